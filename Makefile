@@ -1,0 +1,123 @@
+# SPDX-License-Identifier: BSD-3-Clause
+#
+# Lodestone: the commands people type. CMake + Ninja build underneath; every target that needs
+# packages depends on `deps`, so any target works on a fresh Debian machine.
+#
+#   make            native build: build/bin/
+#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), plus the ARMv6
+#                   unit tests under qemu
+#   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
+#   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
+#   make lint       clang-format check + clang-tidy, zero findings
+#   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
+#   make bench      benchmarks, results in build/bench/*.json
+#   make install    PREFIX (default /usr/local) and DESTDIR honoured
+#   make clean      build outputs (keeps the downloaded toolchain); distclean: everything
+
+SHELL := /bin/bash
+.SHELLFLAGS := -euo pipefail -c
+.DEFAULT_GOAL := all
+
+BUILD        := build
+SAN          := $(BUILD)/san
+FUZZ_DIR     := $(BUILD)/fuzz
+ARMV6        := build-armv6
+TOOLS        := $(BUILD)/tools
+PREFIX       ?= /usr/local
+DESTDIR      ?=
+FUZZ_SECONDS ?= 60
+JOBS         ?= $(shell nproc)
+
+NANOPB_SRC   := $(abspath $(TOOLS)/src/nanopb)
+ARMV6_ROOT   := $(abspath $(ARMV6)/sysroot)
+ZIG_BIN      := $(abspath $(TOOLS)/zig/bin)
+CMAKE_COMMON := -G Ninja -Wno-dev -DLODESTONE_NANOPB_SRC=$(NANOPB_SRC)
+
+# configure DIR ARGS: run CMake once; afterwards Ninja re-runs it when CMake files change.
+define configure
+	@if [ ! -f $(1)/build.ninja ]; then \
+		echo "cmake: configuring $(1)"; \
+		cmake -S . -B $(1) $(CMAKE_COMMON) $(2) >$(1)/configure.log 2>&1 || \
+			{ cat $(1)/configure.log; exit 1; }; \
+	fi
+endef
+
+.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
+	clean distclean
+
+all: deps sources
+	@mkdir -p $(BUILD)
+	$(call configure,$(BUILD),-DCMAKE_BUILD_TYPE=RelWithDebInfo)
+	@cmake --build $(BUILD) -j $(JOBS)
+
+deps:
+	@scripts/deps.sh
+
+sources: deps
+	@scripts/debian-source.sh $(TOOLS) nanopb
+
+# --- tests -------------------------------------------------------------------------------------
+
+test: test-native test-armv6 lint-format
+	@echo "make test: all passed"
+
+test-native: deps sources
+	@mkdir -p $(SAN)
+	$(call configure,$(SAN),-DCMAKE_BUILD_TYPE=Debug -DLODESTONE_SANITIZE=ON)
+	@cmake --build $(SAN) -j $(JOBS)
+	@cd $(SAN) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# --- ARMv6 (Pi Zero) ---------------------------------------------------------------------------
+
+cross: deps
+	@scripts/debian-source.sh $(TOOLS) nanopb cmocka
+	@scripts/zig-toolchain.sh $(TOOLS)
+	@scripts/armv6-cmocka.sh $(TOOLS) $(ARMV6_ROOT)
+	@mkdir -p $(ARMV6)
+	$(call configure,$(ARMV6),-DCMAKE_TOOLCHAIN_FILE=$(abspath cmake/armv6-zig.cmake) \
+		-DLODESTONE_ZIG_BIN=$(ZIG_BIN) -DLODESTONE_CMOCKA_ROOT=$(ARMV6_ROOT) \
+		-DCMAKE_BUILD_TYPE=Release)
+	@cmake --build $(ARMV6) -j $(JOBS)
+	@for f in $(ARMV6)/bin/*; do \
+		readelf -A $$f | grep -q 'Tag_CPU_arch: v6$$' || { echo "$$f is not ARMv6 code"; exit 1; }; \
+	done
+	@echo "cross: $$(ls $(ARMV6)/bin | wc -l) ARMv6 binaries in $(ARMV6)/bin"
+
+test-armv6: cross
+	@cd $(ARMV6) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# --- quality -----------------------------------------------------------------------------------
+
+SOURCES = $(shell git ls-files '*.c' '*.h' '*.cc' '*.hh' '*.cpp' '*.hpp' 2>/dev/null)
+
+lint-format: deps
+	@clang-format --dry-run --Werror $(SOURCES)
+	@echo "clang-format: $(words $(SOURCES)) files clean"
+
+format: deps
+	@clang-format -i $(SOURCES)
+
+lint: lint-format all
+	@scripts/tidy.sh $(BUILD) $(JOBS)
+
+fuzz: deps sources
+	@mkdir -p $(FUZZ_DIR)
+	$(call configure,$(FUZZ_DIR),-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+		-DCMAKE_BUILD_TYPE=RelWithDebInfo -DLODESTONE_FUZZ=ON)
+	@cmake --build $(FUZZ_DIR) -j $(JOBS)
+	@scripts/fuzz.sh $(FUZZ_DIR) $(FUZZ_SECONDS)
+
+bench: all
+	@scripts/bench.sh $(BUILD)
+
+# --- install / clean ---------------------------------------------------------------------------
+
+install: all
+	@DESTDIR="$(DESTDIR)" cmake --install $(BUILD) --prefix "$(PREFIX)"
+
+clean:
+	@rm -rf $(ARMV6)
+	@find $(BUILD) -mindepth 1 -maxdepth 1 ! -name tools -exec rm -rf {} + 2>/dev/null || true
+
+distclean:
+	@rm -rf $(BUILD) $(ARMV6)

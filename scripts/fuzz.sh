@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
+# Run every libFuzzer target in BUILD/fuzz for SECONDS each, seeded from the golden vectors.
+# Corpora persist in BUILD/corpus/NAME between runs; crashes land in BUILD/crashes/.
+#   scripts/fuzz.sh BUILD_DIR SECONDS
+set -euo pipefail
+build=$(realpath "$1")
+seconds=${2:-60}
+top=$(cd "$(dirname "$0")/.." && pwd)
+mkdir -p "$build/crashes"
+status=0
+for fuzzer in "$build"/fuzz/*; do
+	[ -x "$fuzzer" ] || continue
+	name=$(basename "$fuzzer")
+	corpus=$build/corpus/$name
+	mkdir -p "$corpus"
+	# Seeds: each golden frame, and all of them as one stream, with a few feeding chunk sizes
+	# (the first byte of a fuzz input picks the chunk size).
+	for chunk in 00 07 ff; do
+		for v in "$top"/proto/vectors/*.bin; do
+			{ printf "\\x$chunk"; cat "$v"; } >"$corpus/seed-$chunk-$(basename "$v")"
+		done
+		{ printf "\\x$chunk"; cat "$top"/proto/vectors/*.bin; } >"$corpus/seed-$chunk-stream"
+	done
+	echo "fuzz: $name for ${seconds}s"
+	if ! "$fuzzer" -max_total_time="$seconds" -print_final_stats=1 \
+		-artifact_prefix="$build/crashes/$name-" "$corpus" 2>"$build/$name.log"; then
+		tail -n 40 "$build/$name.log"
+		echo "fuzz: $name FAILED (artifacts in $build/crashes/)" >&2
+		status=1
+	else
+		grep -E 'stat::number_of_executed_units|cov:' "$build/$name.log" | tail -n 2
+	fi
+done
+exit $status

@@ -1,0 +1,5 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# Benchmarks: built with the tree, run by `make bench` (scripts/bench.sh), never by ctest.
+add_executable(bench_proto bench_proto.c)
+target_link_libraries(bench_proto PRIVATE lodestone_vectors)
+set_target_properties(bench_proto PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench-bin)

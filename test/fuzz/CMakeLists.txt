@@ -1,0 +1,11 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# libFuzzer targets: one for every decoder of untrusted bytes. `make fuzz` runs each for
+# FUZZ_SECONDS, seeded with the golden vectors.
+function(lodestone_fuzzer name)
+  add_executable(${name} ${ARGN})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
+endfunction()
+
+lodestone_fuzzer(fuzz_frame_decoder fuzz_frame_decoder.c)
+target_link_libraries(fuzz_frame_decoder PRIVATE lodestone_proto)
