@@ -8,7 +8,6 @@
 #include <float.h>
 #include <inttypes.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -40,22 +39,22 @@ static void jw_puts(struct jw *w, const char *s)
 	jw_raw(w, s, strlen(s));
 }
 
-static void jw_fmt(struct jw *w, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void jw_fmt(struct jw *w, const char *fmt, ...)
+/* Append what snprintf() wrote into @p tmp (its return value @p n), or flag overflow. */
+static void jw_num(struct jw *w, const char *tmp, size_t cap, int n)
 {
-	char tmp[64];
-	va_list ap;
-
-	va_start(ap, fmt);
-	int n = vsnprintf(tmp, sizeof(tmp), fmt, ap);
-
-	va_end(ap);
-	if (n < 0 || (size_t)n >= sizeof(tmp)) {
+	if (n < 0 || (size_t)n >= cap) {
 		w->overflow = true;
 		return;
 	}
 	jw_raw(w, tmp, (size_t)n);
 }
+
+#define JW_FMT(w, ...)                                                   \
+	do {                                                             \
+		char jw_tmp_[48];                                        \
+		jw_num((w), jw_tmp_, sizeof(jw_tmp_),                    \
+		       snprintf(jw_tmp_, sizeof(jw_tmp_), __VA_ARGS__)); \
+	} while (0)
 
 static void jw_key(struct jw *w, const char *key)
 {
@@ -94,7 +93,7 @@ static void jw_string_value(struct jw *w, const char *s, size_t n)
 
 			jw_raw(w, esc, 2);
 		} else if (c < 0x20) {
-			jw_fmt(w, "\\u%04x", c);
+			JW_FMT(w, "\\u%04x", c);
 		} else {
 			jw_raw(w, (const char *)&c, 1);
 		}
@@ -106,7 +105,7 @@ static void jw_u32(struct jw *w, const char *key, uint32_t v)
 {
 	if (v != 0) {
 		jw_key(w, key);
-		jw_fmt(w, "%" PRIu32, v);
+		JW_FMT(w, "%" PRIu32, v);
 	}
 }
 
@@ -114,7 +113,7 @@ static void jw_i32(struct jw *w, const char *key, int32_t v)
 {
 	if (v != 0) {
 		jw_key(w, key);
-		jw_fmt(w, "%" PRId32, v);
+		JW_FMT(w, "%" PRId32, v);
 	}
 }
 
@@ -122,7 +121,7 @@ static void jw_u64(struct jw *w, const char *key, uint64_t v)
 {
 	if (v != 0) {
 		jw_key(w, key);
-		jw_fmt(w, "\"%" PRIu64 "\"", v);
+		JW_FMT(w, "\"%" PRIu64 "\"", v);
 	}
 }
 
@@ -165,7 +164,7 @@ static void jw_float(struct jw *w, const char *key, float v)
 			return;
 		}
 	}
-	jw_fmt(w, "%.17g", (double)v);
+	JW_FMT(w, "%.17g", (double)v);
 }
 
 static void jw_str(struct jw *w, const char *key, const char *s)
@@ -196,8 +195,14 @@ static void jw_bytes(struct jw *w, const char *key, const uint8_t *b, size_t n)
 		if (rem > 2) {
 			v |= b[i + 2];
 		}
-		char q[4] = {b64[(v >> 18) & 63], b64[(v >> 12) & 63],
-			     rem > 1 ? b64[(v >> 6) & 63] : '=', rem > 2 ? b64[v & 63] : '='};
+		char q[4] = {b64[(v >> 18) & 63], b64[(v >> 12) & 63], '=', '='};
+
+		if (rem > 1) {
+			q[2] = b64[(v >> 6) & 63];
+		}
+		if (rem > 2) {
+			q[3] = b64[v & 63];
+		}
 
 		jw_raw(w, q, 4);
 	}
@@ -212,7 +217,7 @@ static void jw_enum(struct jw *w, const char *key, int v, const char *name)
 	}
 	jw_key(w, key);
 	if (strcmp(name, "unknown") == 0) {
-		jw_fmt(w, "%d", v);
+		JW_FMT(w, "%d", v);
 	} else {
 		jw_string_value(w, name, strlen(name));
 	}

@@ -267,7 +267,7 @@ static void test_largest_and_empty_payloads_decode(void **state)
 
 	assert_int_equal(a, LS_FRAME_MAX_LEN);
 	assert_int_equal(b, LS_FRAME_OVERHEAD);
-	run(stream, (size_t)(a + b), 0, &r);
+	run(stream, (size_t)a + (size_t)b, 0, &r);
 	assert_int_equal(r.frames, 2);
 	assert_int_equal(r.lens[0], LS_FRAME_MAX_PAYLOAD);
 	assert_memory_equal(r.payload[0], payload, LS_FRAME_MAX_PAYLOAD);
