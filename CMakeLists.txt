@@ -36,6 +36,12 @@ include(Lodestone)
 enable_testing()
 
 add_subdirectory(proto)
+# Each part owns its folder; the folders below join the build as they arrive.
+foreach(part firmware hw daemon)
+  if(EXISTS ${CMAKE_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
 if(LODESTONE_FUZZ)
   add_subdirectory(test/fuzz)
 elseif(LODESTONE_TESTS)

@@ -24,6 +24,7 @@ PACKAGES=(
 	clang clang-format clang-tidy libclang-rt-14-dev
 	# daemon
 	libeigen3-dev libsqlite3-dev sqlite3 libmosquitto-dev mosquitto libusb-1.0-0-dev libhidapi-dev
+	libssl-dev
 	# tests of hardware code paths without hardware; instruction counts
 	umockdev libumockdev-dev valgrind
 	# evaluation scripts (the shared LOBO scorer) and plots

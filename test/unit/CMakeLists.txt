@@ -5,3 +5,10 @@ lodestone_cmocka_test(NAME test_proto_frame SOURCES proto/test_frame.c LIBS lode
   LABELS proto)
 lodestone_cmocka_test(NAME test_proto_msg SOURCES proto/test_msg.c LIBS lodestone_vectors
   ARGS ${CMAKE_SOURCE_DIR}/proto/vectors LABELS proto)
+
+# Unit tests of the other parts, mirroring their source folders.
+foreach(part firmware hw daemon)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
