@@ -1,0 +1,32 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# daemon/: the estimator core (portable: also built for ARMv6), its I/O shell and the CLI.
+
+# The fixed-point path must be bit-identical on x86-64 and ARMv6: no contraction of a*b+c into
+# fused multiply-adds anywhere in the code that feeds it.
+set(_det_flags -ffp-contract=off)
+
+add_library(lodestone_core STATIC
+  core/fixed.cpp
+  core/magmap.cpp
+  core/estimator.cpp
+  core/config_keys.cpp)
+target_include_directories(lodestone_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(lodestone_core PRIVATE ${_det_flags} -Wshadow -Wconversion
+                       -Wno-sign-conversion)
+target_compile_options(lodestone_core PUBLIC ${_det_flags})
+
+add_library(lodestone_io STATIC
+  io/error.cpp
+  io/slam3d.cpp
+  io/magmap_file.cpp
+  io/replay.cpp)
+target_link_libraries(lodestone_io PUBLIC lodestone_core)
+
+add_executable(lodestone
+  cli/main.cpp
+  cli/args.cpp
+  cli/common.cpp
+  cli/cmd_replay.cpp
+  cli/cmd_map.cpp)
+target_link_libraries(lodestone PRIVATE lodestone_io)
+install(TARGETS lodestone)

@@ -1,0 +1,72 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestone replay --format slam3d --trace DIR [--exclude-beacon ID] [--map FILE]
+//                  [--start-at T] [--particles N] [--seed S] [--scalar fixed|double]
+//                  --out FILE.csv
+// Localize a recorded trace offline with the production estimator; one CSV row per VIO sample
+// once initialized (columns in io/replay.hpp). Counters of skipped input go to stderr.
+#include <cstdio>
+#include <memory>
+
+#include "cli/common.hpp"
+#include "io/magmap_file.hpp"
+#include "io/replay.hpp"
+
+namespace lodestone::cli {
+
+int cmd_replay(int argc, char **argv)
+{
+	const Args a("lodestone replay", argc, argv, 2,
+		     {{"format", true}, {"trace", true}, {"exclude-beacon", true}, {"map", true},
+		      {"start-at", true}, {"stop-at", true}, {"particles", true}, {"seed", true},
+		      {"scalar", true}, {"out", true}, {"quiet", false}, {"set", true, true}});
+	a.choice("format", {"slam3d"}, "slam3d");
+	const std::string dir = a.required("trace");
+	const std::string out = a.required("out");
+	EstimatorConfig cfg = estimator_config(a);
+	io::ReplayOptions opt;
+	if (a.has("exclude-beacon")) {
+		opt.exclude_beacon = static_cast<std::uint32_t>(a.integer("exclude-beacon", 0, 0, 0xFFFFFFFFll));
+	}
+	opt.start_at = a.number("start-at", -1e300);
+	opt.stop_at = a.number("stop-at", 1e300);
+	std::unique_ptr<MagMap> map;
+	if (a.has("map")) {
+		map = std::make_unique<MagMap>(io::read_magmap(a.required("map")));
+	}
+	const io::Trace tr = io::read_slam3d(dir);
+	const auto beacons = io::replay_beacons(tr, opt);
+	if (beacons.empty()) {
+		throw UsageError("lodestone replay: no beacons left after --exclude-beacon");
+	}
+	Estimator est(cfg, beacons, map.get());
+	io::PoseCsv csv(out);
+	std::size_t rows = 0;
+	{
+		Progress prog("replay");
+		io::replay(
+			tr, est, opt,
+			[&](const PoseOutput &p) {
+				csv.write(p);
+				rows++;
+			},
+			[&](double f) { prog(f); });
+	}
+	csv.close();
+	if (!a.has("quiet")) {
+		const auto &c = est.counters();
+		std::fprintf(stderr,
+			     "replay: %zu rows; ranges %llu (applied %llu, gated %llu, garbage %llu, "
+			     "unknown beacon %llu); vio jumps %llu, resets %llu; heading updates %llu; "
+			     "resamples %llu, re-initializations %llu; unsorted input rows %llu\n",
+			     rows, (unsigned long long)c.ranges, (unsigned long long)c.ranges_applied,
+			     (unsigned long long)c.ranges_gated, (unsigned long long)c.ranges_garbage,
+			     (unsigned long long)c.ranges_unknown_beacon, (unsigned long long)c.vio_jumps,
+			     (unsigned long long)c.vio_resets, (unsigned long long)c.heading_updates,
+			     (unsigned long long)c.resamples, (unsigned long long)c.reinits,
+			     (unsigned long long)tr.unsorted_rows);
+	}
+	return 0;
+}
+
+} // namespace lodestone::cli

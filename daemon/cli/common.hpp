@@ -1,0 +1,30 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#pragma once
+
+#include <string>
+
+#include "cli/args.hpp"
+#include "core/estimator.hpp"
+
+namespace lodestone::cli {
+
+/// Estimator options shared by every command that localizes: --particles, --seed, --scalar.
+EstimatorConfig estimator_config(const Args &a);
+
+/// A one-line progress display on stderr when it is a terminal (quiet otherwise).
+class Progress {
+public:
+	explicit Progress(std::string label);
+	~Progress();
+	void operator()(double fraction);
+
+private:
+	std::string label_;
+	bool tty_;
+	int last_ = -1;
+};
+
+int cmd_replay(int argc, char **argv);
+int cmd_map(int argc, char **argv);
+
+} // namespace lodestone::cli

@@ -1,0 +1,53 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestone: the command-line tool. One subcommand per job; each prints its own usage errors.
+#include <cstdio>
+#include <cstring>
+#include <exception>
+
+#include "cli/common.hpp"
+#include "io/error.hpp"
+
+namespace {
+
+int usage(FILE *f)
+{
+	std::fprintf(f, "usage: lodestone COMMAND [OPTIONS]\n"
+			"commands:\n"
+			"  replay     localize a recorded trace: --format slam3d --trace DIR --out FILE.csv\n"
+			"  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n");
+	return f == stderr ? 2 : 0;
+}
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+	using namespace lodestone::cli;
+	if (argc < 2) {
+		return usage(stderr);
+	}
+	const char *cmd = argv[1];
+	try {
+		if (std::strcmp(cmd, "replay") == 0) {
+			return cmd_replay(argc, argv);
+		}
+		if (std::strcmp(cmd, "map") == 0) {
+			return cmd_map(argc, argv);
+		}
+		if (std::strcmp(cmd, "--help") == 0 || std::strcmp(cmd, "help") == 0) {
+			return usage(stdout);
+		}
+		std::fprintf(stderr, "lodestone: unknown command '%s'\n", cmd);
+		return usage(stderr);
+	} catch (const UsageError &e) {
+		std::fprintf(stderr, "%s\n", e.what());
+		return 2;
+	} catch (const lodestone::io::InputError &e) {
+		std::fprintf(stderr, "lodestone %s: %s\n", cmd, e.what());
+		return 1;
+	} catch (const std::exception &e) {
+		std::fprintf(stderr, "lodestone %s: error: %s\n", cmd, e.what());
+		return 1;
+	}
+}

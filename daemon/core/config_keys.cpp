@@ -1,0 +1,116 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "core/config_keys.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <functional>
+
+namespace lodestone {
+
+namespace {
+
+struct Entry {
+	ConfigKey key;
+	double min, max;
+	std::function<void(EstimatorConfig &, double)> set;
+};
+
+#define NUM(field, lo, hi, help)                                                                   \
+	Entry{{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; }}
+#define SUB(name, field, lo, hi, help)                                                             \
+	Entry{{name, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; }}
+#define INT(field, lo, hi, help)                                                                   \
+	Entry{{#field, help}, lo, hi,                                                              \
+	      [](EstimatorConfig &c, double v) { c.field = static_cast<decltype(c.field)>(v); }}
+
+const std::vector<Entry> &table()
+{
+	static const std::vector<Entry> t = {
+		INT(particles, 1, 131072, "number of particles"),
+		NUM(range_bias_m, -5, 5, "subtracted from every range [m]"),
+		NUM(range_max_m, 1, 1000, "longer ranges are garbage [m]"),
+		SUB("range_sigma_m", range.sigma_m, 0.005, 5, "LOS range noise [m]"),
+		SUB("range_nlos_prob", range.nlos_prob, 0, 0.95, "NLOS share of ranges (no hint)"),
+		SUB("nlos_class1_prob", nlos_class_prob[0], 0, 0.95, "NLOS share, hint 0.25-0.5"),
+		SUB("nlos_class2_prob", nlos_class_prob[1], 0, 0.95, "NLOS share, hint 0.5-0.75"),
+		SUB("nlos_class3_prob", nlos_class_prob[2], 0, 0.95, "NLOS share, hint above 0.75"),
+		Entry{{"use_nlos_hint", "1: use receive diagnostics, 0: ignore"}, 0, 1,
+		      [](EstimatorConfig &c, double v) { c.use_nlos_hint = v != 0; }},
+		SUB("range_nlos_mean_m", range.nlos_mean_m, 0, 10, "NLOS extra length [m]"),
+		SUB("range_nlos_sigma_m", range.nlos_sigma_m, 0.01, 10, "NLOS spread [m]"),
+		SUB("range_outlier_prob", range.outlier_prob, 0.0001, 0.5, "uniform garbage share"),
+		SUB("height_floor_z_m", height.floor_z_m, -1000, 1000, "floor level in F_BEAC [m]"),
+		SUB("height_min_m", height.min_m, 0, 5, "lowest device height above floor [m]"),
+		SUB("height_max_m", height.max_m, 0, 5, "highest device height above floor [m]"),
+		SUB("height_edge_sigma_m", height.edge_sigma_m, 0.01, 2, "softness of the band [m]"),
+		SUB("height_center_m", height.center_m, 0, 5, "preferred height, 0 = none [m]"),
+		SUB("height_center_sigma_m", height.center_sigma_m, 0.01, 10, "its spread [m]"),
+		SUB("heading_uniform_share", heading.uniform_share, 0, 1, "map heading floor"),
+		SUB("process_distance_sigma", process.distance_sigma, 0, 0.5, "per-step distance noise"),
+		SUB("process_heading_sigma_rad", process.heading_sigma_rad, 0, 1, "heading drift [rad/sqrt s]"),
+		SUB("process_scale_min", process.scale_min, 0.3, 1, "VIO scale bounds"),
+		SUB("process_scale_max", process.scale_max, 1, 3, "VIO scale bounds"),
+		NUM(scale_prior_mean, 0.5, 2, "VIO scale prior mean"),
+		NUM(scale_prior_sigma, 0, 1, "VIO scale prior sigma"),
+		NUM(ess_threshold, 0, 1, "resample below this ESS fraction"),
+		NUM(regularization, 0, 2, "resampling kernel bandwidth (fraction of spread)"),
+		NUM(vio_jump_m, 0.01, 100, "VIO step longer than this is a jump [m]"),
+		NUM(gate_sigmas, 1, 100, "outlier gate width [sigma]"),
+		NUM(gate_min_m, 0, 100, "outlier gate minimum [m]"),
+		INT(gate_reopen, 1, 1000, "rejections that reopen the gate"),
+		NUM(tracking_sigma_xy, 0.01, 100, "tracking status threshold [m]"),
+		NUM(tracking_sigma_theta_deg, 0.1, 180, "tracking status threshold [deg]"),
+		NUM(lost_likelihood, 0, 1, "marginal likelihood counted as a miss"),
+		INT(lost_misses, 1, 16, "misses of the last 16 ranges that mean lost"),
+		NUM(inject_fast, 0.001, 1, "augmented-MCL fast average rate"),
+		NUM(inject_slow, 0.0001, 1, "augmented-MCL slow average rate"),
+		NUM(inject_ratio, 0, 1, "fast/slow likelihood ratio that triggers injection"),
+		NUM(inject_max, 0, 1, "largest share of headings redrawn per update"),
+		NUM(map_uniform_share, 0, 1, "share of headings drawn uniformly at start"),
+		NUM(map_min_confidence, 0, 1, "map cells below this are ignored"),
+		NUM(mag_period_s, 0.01, 60, "heading measurement window [s]"),
+		NUM(mag_move_m, 0, 100, "distance between heading measurements [m]"),
+		NUM(mag_sigma_deg, 0.1, 90, "magnetometer direction noise [deg]"),
+		NUM(contribute_sigma_theta_deg, 0.1, 90, "map contribution threshold [deg]"),
+		NUM(contribute_sigma_xy, 0.01, 10, "map contribution threshold [m]"),
+	};
+	return t;
+}
+
+} // namespace
+
+const std::vector<ConfigKey> &estimator_config_keys()
+{
+	static const std::vector<ConfigKey> keys = [] {
+		std::vector<ConfigKey> k;
+		for (const auto &e : table()) {
+			k.push_back(e.key);
+		}
+		return k;
+	}();
+	return keys;
+}
+
+std::string set_estimator_config(EstimatorConfig &cfg, const std::string &key,
+				 const std::string &value)
+{
+	for (const auto &e : table()) {
+		if (key != e.key.name) {
+			continue;
+		}
+		char *end = nullptr;
+		errno = 0;
+		const double v = std::strtod(value.c_str(), &end);
+		if (value.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v) || v < e.min ||
+		    v > e.max) {
+			return "expected a number in [" + std::to_string(e.min) + ", " +
+			       std::to_string(e.max) + "], got '" + value + "'";
+		}
+		e.set(cfg, v);
+		return {};
+	}
+	return "unknown key";
+}
+
+} // namespace lodestone

@@ -1,0 +1,630 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "core/estimator.hpp"
+
+#include <cmath>
+#include <utility>
+
+namespace lodestone {
+namespace det = fx::det;
+
+namespace {
+
+constexpr double kDeg = det::kPi / 180.0;
+constexpr double kTwoPi = 2 * det::kPi;
+
+double wrap_pi(double a)
+{
+	// into (-pi, pi] with basic operations only
+	while (a > det::kPi) {
+		a -= kTwoPi;
+	}
+	while (a <= -det::kPi) {
+		a += kTwoPi;
+	}
+	return a;
+}
+
+int popcount16(std::uint32_t v)
+{
+	int n = 0;
+	for (; v; v &= v - 1) {
+		n++;
+	}
+	return n;
+}
+
+} // namespace
+
+const char *pose_status_name(PoseStatus s)
+{
+	switch (s) {
+	case PoseStatus::initializing:
+		return "initializing";
+	case PoseStatus::converging:
+		return "converging";
+	case PoseStatus::tracking:
+		return "tracking";
+	case PoseStatus::lost:
+		return "lost";
+	}
+	return "unknown";
+}
+
+void quat_rotate(double w, double x, double y, double z, const double v[3], double out[3])
+{
+	// v' = v + 2 w (q × v) + 2 q × (q × v), q = (x, y, z)
+	const double tx = 2 * (y * v[2] - z * v[1]);
+	const double ty = 2 * (z * v[0] - x * v[2]);
+	const double tz = 2 * (x * v[1] - y * v[0]);
+	out[0] = v[0] + w * tx + (y * tz - z * ty);
+	out[1] = v[1] + w * ty + (z * tx - x * tz);
+	out[2] = v[2] + w * tz + (x * ty - y * tx);
+}
+
+// The per-arithmetic half: everything that touches particles.
+template <class T> struct Core {
+	pf::ParticleFilter<T> pf;
+
+	Core(const EstimatorConfig &c, const std::vector<pf::RangeModel> &ranges)
+		: pf(c.particles, c.seed, c.process, ranges, c.height, c.heading)
+	{
+	}
+};
+
+struct Estimator::Impl {
+	EstimatorConfig cfg;
+	std::vector<BeaconPos> beacons;
+	const MagMap *map = nullptr;
+	std::unique_ptr<Core<pf::FixedTraits>> fixed;
+	std::unique_ptr<Core<pf::DoubleTraits>> dbl;
+
+	// VIO
+	bool have_vio = false;
+	VioInput vio{};
+	double prev_vio_t = 0, rot_rate = 0; // [rad/s] from consecutive attitudes
+	pf::Motion pending{};
+
+	// magnetometer window
+	double win_c = 0, win_s = 0, win_t0 = -1, win_mag = 0, win_inc = 0;
+	int win_n = 0;
+	double phi_ar = 0, phi_t = -1e300; // last window's mean direction in F_AR
+	double last_heading_x = 1e300, last_heading_y = 1e300, last_heading_t = -1e300;
+
+	// filter state
+	bool initialized = false, ever_initialized = false;
+	PoseStatus status = PoseStatus::initializing;
+	pf::CloudStats st{};
+	double sigma_xy = 0, sigma_z = 0, sigma_theta = det::kPi;
+	int since_full = 0;
+	std::uint32_t misses = 0;
+	double w_fast = -1, w_slow = -1; // augmented-MCL likelihood averages
+	int gate_global = 0;
+	std::vector<int> gate_beacon;
+	std::uint32_t range_seq = 0;
+	double t_now = 0;
+	EstimatorCounters counters{};
+	std::vector<MagObservation> contributions;
+	std::uint32_t session_tag = 0;
+
+	Impl(const EstimatorConfig &c, const std::vector<BeaconPos> &b, const MagMap *m)
+		: cfg(c), beacons(b), map(m), gate_beacon(b.size(), 0)
+	{
+		LS_ENSURE(!b.empty(), "an estimator needs beacons");
+		std::vector<pf::RangeModel> classes;
+		// NLOS classes: unknown/LOS, then increasing NLOS probability (APS006 hint buckets).
+		for (double pn : {c.range.nlos_prob, c.nlos_class_prob[0], c.nlos_class_prob[1],
+				  c.nlos_class_prob[2]}) {
+			pf::RangeModel r = c.range;
+			r.nlos_prob = pn;
+			classes.push_back(r);
+		}
+		if (c.scalar == Scalar::fixed) {
+			fixed = std::make_unique<Core<pf::FixedTraits>>(c, classes);
+		} else {
+			dbl = std::make_unique<Core<pf::DoubleTraits>>(c, classes);
+		}
+		session_tag = static_cast<std::uint32_t>(c.seed * 2654435761u) | 1u;
+	}
+
+	template <class F> auto with(F &&f)
+	{
+		return fixed ? f(fixed->pf) : f(dbl->pf);
+	}
+
+	int beacon_index(std::uint32_t id) const
+	{
+		for (std::size_t i = 0; i < beacons.size(); i++) {
+			if (beacons[i].id == id) {
+				return static_cast<int>(i);
+			}
+		}
+		return -1;
+	}
+
+	// ---- output helpers -----------------------------------------------------------------
+
+	// Mean position now: the cloud's mean plus the pending VIO motion, rotated by the mean θ
+	// and scaled by the mean s (the filter applies pending motion at the next range).
+	void mean_now(double &x, double &y, double &z) const
+	{
+		const double R = det::sqrt(st.cos_mean * st.cos_mean + st.sin_mean * st.sin_mean);
+		const double c = R > 0 ? st.cos_mean / R : 1, s = R > 0 ? st.sin_mean / R : 0;
+		const double k = st.s_mean;
+		x = st.mx + k * (c * pending.dx - s * pending.dy);
+		y = st.my + k * (s * pending.dx + c * pending.dy);
+		z = st.mz + k * pending.dz;
+	}
+
+	double theta_mean() const { return det::atan2(st.sin_mean, st.cos_mean); }
+
+	void refresh_stats(bool full)
+	{
+		st = with([&](auto &p) { return p.stats(full); });
+		const double R = det::sqrt(st.cos_mean * st.cos_mean + st.sin_mean * st.sin_mean);
+		sigma_theta = R >= 1 ? 0 : (R > 1e-9 ? det::sqrt(-2 * det::log(R)) : det::kPi);
+		if (full) {
+			sigma_xy = det::sqrt(st.vx + st.vy);
+			sigma_z = det::sqrt(st.vz);
+			since_full = 0;
+		}
+	}
+
+	void update_status()
+	{
+		if (!initialized) {
+			return;
+		}
+		const double sxy = cfg.tracking_sigma_xy, sth = cfg.tracking_sigma_theta_deg * kDeg;
+		if (status != PoseStatus::tracking) {
+			if (sigma_xy < sxy && sigma_theta < sth) {
+				status = PoseStatus::tracking;
+			} else {
+				status = PoseStatus::converging;
+			}
+		} else if (sigma_xy > 2 * sxy || sigma_theta > 2 * sth) {
+			status = PoseStatus::converging;
+		}
+	}
+
+	// ---- initialization (paper §IV: position from ranges, θ from the map, Eq. 4) --------
+
+	bool recent_phi() const { return t_now - phi_t < 1.0; }
+
+	template <class P> void init_from_range(P &p, const BeaconPos &b, double r)
+	{
+		Rng &rng = p.rng();
+		const auto &hm = cfg.height;
+		double minx = b.x, maxx = b.x, miny = b.y, maxy = b.y;
+		for (const auto &o : beacons) {
+			minx = std::fmin(minx, o.x), maxx = std::fmax(maxx, o.x);
+			miny = std::fmin(miny, o.y), maxy = std::fmax(maxy, o.y);
+		}
+		const double margin = 10.0;
+		const bool use_map = map && recent_phi();
+		for (std::size_t i = 0; i < p.size(); i++) {
+			pf::ParticleD q{};
+			for (int tries = 0; tries < 8; tries++) {
+				q.z = hm.floor_z_m + hm.min_m + rng.uniform() * (hm.max_m - hm.min_m);
+				const double dz = q.z - b.z;
+				const double rs = r + cfg.range.sigma_m * rng.gauss();
+				const double rho2 = rs * rs - dz * dz;
+				const double rho = rho2 > 0 ? det::sqrt(rho2) : 0.0;
+				double s = 0, c = 0;
+				det::sincos(rng.uniform() * kTwoPi, s, c);
+				q.x = b.x + rho * c;
+				q.y = b.y + rho * s;
+				if (q.x > minx - margin && q.x < maxx + margin && q.y > miny - margin &&
+				    q.y < maxy + margin) {
+					break;
+				}
+			}
+			q.theta = rng.uniform() * kTwoPi - det::kPi;
+			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
+				const MagLookup l = map->lookup(q.x, q.y);
+				if (l.ok && l.confidence >= cfg.map_min_confidence) {
+					const double sig = det::sqrt(l.sigma_rad * l.sigma_rad +
+								     cfg.mag_sigma_deg * kDeg * cfg.mag_sigma_deg * kDeg);
+					q.theta = wrap_pi(l.mean_rad - phi_ar + sig * rng.gauss()); // Eq. 4
+				}
+			}
+			q.s = cfg.scale_prior_mean + cfg.scale_prior_sigma * rng.gauss();
+			p.set(i, q);
+		}
+		p.reset_weights();
+	}
+
+	// A heading for a fresh particle at (x, y): Eq. 4 from the map where it covers the spot
+	// and the magnetometer is current, else uniform.
+	double draw_heading(Rng &rng, double x, double y) const
+	{
+		double th = rng.uniform() * kTwoPi - det::kPi;
+		if (map && recent_phi()) {
+			const MagLookup l = map->lookup(x, y);
+			if (l.ok && l.confidence >= cfg.map_min_confidence) {
+				th = wrap_pi(l.mean_rad - phi_ar + l.sigma_rad * rng.gauss());
+			}
+		}
+		return th;
+	}
+
+	void inject(double lik)
+	{
+		if (w_slow < 0) {
+			w_slow = w_fast = lik;
+			return;
+		}
+		w_slow += cfg.inject_slow * (lik - w_slow);
+		w_fast += cfg.inject_fast * (lik - w_fast);
+		// Only a clear, sustained drop injects: NLOS ranges make the likelihood noisy, and
+		// every redrawn heading perturbs a good estimate.
+		const double ratio = w_slow > 0 ? w_fast / w_slow : 1.0;
+		double share = ratio < cfg.inject_ratio ? 1.0 - ratio / cfg.inject_ratio : 0.0;
+		share = share > cfg.inject_max ? cfg.inject_max : share;
+		if (share > 0.01) {
+			const std::size_t k = with([&](auto &p) {
+				Rng &rng = p.rng();
+				return p.redraw_headings(share, [&](double x, double y) {
+					return draw_heading(rng, x, y);
+				});
+			});
+			counters.injected += k;
+		}
+	}
+
+	// VIO restarted its session (a new F_AR): positions stay, θ and s start over.
+	template <class P> void respread_heading(P &p)
+	{
+		Rng &rng = p.rng();
+		const bool use_map = map && recent_phi();
+		for (std::size_t i = 0; i < p.size(); i++) {
+			pf::ParticleD q = p.get(i);
+			q.theta = rng.uniform() * kTwoPi - det::kPi;
+			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
+				const MagLookup l = map->lookup(q.x, q.y);
+				if (l.ok && l.confidence >= cfg.map_min_confidence) {
+					q.theta = wrap_pi(l.mean_rad - phi_ar + l.sigma_rad * rng.gauss());
+				}
+			}
+			q.s = cfg.scale_prior_mean + cfg.scale_prior_sigma * rng.gauss();
+			p.set(i, q);
+		}
+	}
+
+	void reset_motion() { pending = pf::Motion{}; }
+
+	// ---- inputs -------------------------------------------------------------------------
+
+	void on_vio(const VioInput &v)
+	{
+		counters.vio++;
+		if (have_vio && v.t < vio.t) {
+			counters.vio_backwards++;
+			return;
+		}
+		if (!have_vio) {
+			have_vio = true;
+			vio = v;
+			t_now = std::fmax(t_now, v.t);
+			return;
+		}
+		const double dx = v.px - vio.px, dy = v.py - vio.py, dz = v.pz - vio.pz;
+		const double step = det::sqrt(dx * dx + dy * dy + dz * dz);
+		const double dt = v.t - vio.t;
+		// attitude rate, for rejecting magnetometer samples taken mid-rotation
+		const double dot = std::fabs(v.qw * vio.qw + v.qx * vio.qx + v.qy * vio.qy + v.qz * vio.qz);
+		const double ang = 2 * det::atan2(det::sqrt(std::fmax(0.0, 1 - dot * dot)), dot);
+		rot_rate = dt > 1e-3 ? ang / dt : rot_rate;
+		const double from_origin = det::sqrt(v.px * v.px + v.py * v.py + v.pz * v.pz);
+		if (step > cfg.vio_jump_m && from_origin < 0.05) {
+			// The AR session restarted at its origin: a new F_AR, so θ is unknown again.
+			counters.vio_resets++;
+			if (initialized) {
+				with([&](auto &p) { respread_heading(p); });
+				refresh_stats(true);
+				status = PoseStatus::converging;
+			}
+			reset_motion();
+		} else if (step > cfg.vio_jump_m) {
+			// Relocalization or loop-closure jump (paper Fig. 2d): not a motion.
+			counters.vio_jumps++;
+			pending.extra_theta_sigma = det::sqrt(pending.extra_theta_sigma * pending.extra_theta_sigma +
+							      (3 * kDeg) * (3 * kDeg));
+		} else {
+			pending.dx += dx;
+			pending.dy += dy;
+			pending.dz += dz;
+			if (v.tracking != Tracking::normal) {
+				// limited tracking: heading may wander faster
+				const double e = 2 * kDeg * det::sqrt(std::fmax(dt, 0.0));
+				pending.extra_theta_sigma =
+					det::sqrt(pending.extra_theta_sigma * pending.extra_theta_sigma + e * e);
+			}
+		}
+		pending.dt += dt > 0 ? dt : 0;
+		vio = v;
+		t_now = std::fmax(t_now, v.t);
+		// No ranges for a while (out of coverage): keep the cloud moving.
+		if (initialized && pending.dt > 1.0) {
+			with([&](auto &p) { p.predict(pending); });
+			reset_motion();
+			refresh_stats(false);
+		}
+	}
+
+	void on_range(const RangeInput &r)
+	{
+		counters.ranges++;
+		const int bi = beacon_index(r.beacon);
+		if (bi < 0) {
+			counters.ranges_unknown_beacon++;
+			return;
+		}
+		const double rc = r.range_m - cfg.range_bias_m;
+		if (!(rc > cfg.range_min_m && rc < cfg.range_max_m)) {
+			counters.ranges_garbage++;
+			return;
+		}
+		if (r.t + 1.0 < t_now) {
+			counters.ranges_backwards++;
+			return;
+		}
+		t_now = std::fmax(t_now, r.t);
+		const BeaconPos &b = beacons[static_cast<std::size_t>(bi)];
+		if (!initialized) {
+			with([&](auto &p) { init_from_range(p, b, rc); });
+			if (status == PoseStatus::lost) {
+				counters.reinits++;
+			}
+			initialized = true;
+			ever_initialized = true;
+			status = PoseStatus::converging;
+			misses = 0;
+			w_fast = w_slow = -1;
+			reset_motion();
+			refresh_stats(true);
+			range_seq = r.seq;
+			return;
+		}
+		// Outlier gate, only once tracking (a wide cloud has no meaningful prediction).
+		if (status == PoseStatus::tracking) {
+			double x, y, z;
+			mean_now(x, y, z);
+			const double d = det::sqrt((x - b.x) * (x - b.x) + (y - b.y) * (y - b.y) +
+						   (z - b.z) * (z - b.z));
+			const double nu = rc - d;
+			const double sc = det::sqrt(cfg.range.sigma_m * cfg.range.sigma_m +
+						    sigma_xy * sigma_xy + sigma_z * sigma_z);
+			const double g = std::fmax(cfg.gate_min_m, cfg.gate_sigmas * sc);
+			int &gb = gate_beacon[static_cast<std::size_t>(bi)];
+			if (nu < -g || nu > g + cfg.range.nlos_mean_m + 3 * cfg.range.nlos_sigma_m) {
+				gb++;
+				gate_global++;
+				if (gb < cfg.gate_reopen && gate_global < 2 * cfg.gate_reopen) {
+					counters.ranges_gated++;
+					return;
+				}
+				counters.gate_reopens++;
+			}
+			gb = 0;
+			gate_global = 0;
+		}
+		std::size_t cls = 0;
+		if (cfg.use_nlos_hint && r.nlos >= 0) {
+			cls = r.nlos < 0.25 ? 0 : (r.nlos < 0.5 ? 1 : (r.nlos < 0.75 ? 2 : 3));
+		}
+		const double bp[3] = {b.x, b.y, b.z};
+		const double lik =
+			with([&](auto &p) { return p.predict_update(pending, bp, rc, cls, true); });
+		reset_motion();
+		counters.ranges_applied++;
+		range_seq = r.seq;
+		misses = ((misses << 1) | (lik < cfg.lost_likelihood ? 1u : 0u)) & 0xFFFFu;
+		inject(lik);
+		const bool resample = with([&](auto &p) {
+			if (p.ess_fraction() < cfg.ess_threshold) {
+				p.resample(cfg.regularization);
+				return true;
+			}
+			return false;
+		});
+		if (resample) {
+			counters.resamples++;
+		}
+		refresh_stats(resample || ++since_full >= 4);
+		if (popcount16(misses) >= cfg.lost_misses) {
+			// The fit collapsed: start over from the next range.
+			status = PoseStatus::lost;
+			initialized = false;
+			misses = 0;
+			return;
+		}
+		update_status();
+	}
+
+	void on_mag(const MagInput &m)
+	{
+		counters.mag++;
+		const double norm = det::sqrt(m.bx * m.bx + m.by * m.by + m.bz * m.bz);
+		if (!have_vio || !m.calibrated || norm < 1.0 || rot_rate > 1.5) {
+			counters.mag_rejected++;
+			return;
+		}
+		const double bd[3] = {m.bx, m.by, m.bz};
+		double ba[3];
+		quat_rotate(vio.qw, vio.qx, vio.qy, vio.qz, bd, ba); // paper §IV Step 2
+		const double h = det::sqrt(ba[0] * ba[0] + ba[1] * ba[1]);
+		if (h < 2.0) {
+			counters.mag_rejected++;
+			return;
+		}
+		const double phi = det::atan2(ba[1], ba[0]); // Step 3: horizontal direction in F_AR
+		const double inc = det::atan2(-ba[2], h);
+		t_now = std::fmax(t_now, m.t);
+		if (win_t0 < 0) {
+			win_t0 = m.t;
+		}
+		win_c += ba[0] / h;
+		win_s += ba[1] / h;
+		win_mag += norm;
+		win_inc += inc;
+		win_n++;
+		contribute(m.t, phi, norm, inc);
+		if (m.t - win_t0 >= cfg.mag_period_s) {
+			close_window();
+		}
+	}
+
+	// Step 4: map observations from converged sessions.
+	void contribute(double t, double phi, double norm, double inc)
+	{
+		(void)t;
+		if (!initialized || status != PoseStatus::tracking ||
+		    sigma_theta > cfg.contribute_sigma_theta_deg * kDeg ||
+		    sigma_xy > cfg.contribute_sigma_xy) {
+			return;
+		}
+		double x, y, z;
+		mean_now(x, y, z);
+		const double th = theta_mean();
+		// device pointing direction: its y axis (top edge) projected on the horizontal
+		const double yd[3] = {0, 1, 0};
+		double ya[3];
+		quat_rotate(vio.qw, vio.qx, vio.qy, vio.qz, yd, ya);
+		MagObservation o;
+		o.x = x;
+		o.y = y;
+		o.dir_rad = wrap_pi(phi + th);
+		o.magnitude_ut = norm;
+		o.inclination_rad = inc;
+		o.device_yaw_rad = wrap_pi(det::atan2(ya[1], ya[0]) + th);
+		o.session = session_tag;
+		contributions.push_back(o);
+	}
+
+	void close_window()
+	{
+		const double n = win_n;
+		const double R = det::sqrt(win_c * win_c + win_s * win_s) / n;
+		const double phi = det::atan2(win_s, win_c);
+		win_c = win_s = win_mag = win_inc = 0;
+		win_n = 0;
+		win_t0 = -1;
+		if (R < 0.9) {
+			return; // the field direction moved within the window: disturbed, skip
+		}
+		phi_ar = phi;
+		phi_t = t_now;
+		if (!initialized || !map) {
+			return;
+		}
+		heading_update();
+	}
+
+	// The map as a heading measurement throughout tracking: θ = M_BEAC(x, y) − M_AR (Eq. 4),
+	// once per new cell (map errors are spatially correlated: repeating a measurement at the
+	// same spot is not new information).
+	void heading_update()
+	{
+		double x, y, z;
+		mean_now(x, y, z);
+		const double moved = det::sqrt((x - last_heading_x) * (x - last_heading_x) +
+					       (y - last_heading_y) * (y - last_heading_y));
+		if (moved < cfg.mag_move_m && t_now - last_heading_t < 10.0) {
+			return;
+		}
+		const double ms = cfg.mag_sigma_deg * kDeg;
+		double lik = 1;
+		if (sigma_xy > 1.0) {
+			// Wide cloud: the map is read where each particle is.
+			const MagMap *mp = map;
+			const double phi = phi_ar, minc = cfg.map_min_confidence;
+			lik = with([&](auto &p) {
+				return p.update_heading_each([&](double px, double py, double &th, double &sg) {
+					const MagLookup l = mp->lookup(px, py);
+					if (!l.ok || l.confidence < minc) {
+						return false;
+					}
+					th = l.mean_rad - phi;
+					sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+					return true;
+				});
+			});
+		} else {
+			const MagLookup l = map->lookup(x, y);
+			if (!l.ok || l.confidence < cfg.map_min_confidence) {
+				return;
+			}
+			const double sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+			lik = with([&](auto &p) { return p.update_heading(l.mean_rad - phi_ar, sg); });
+		}
+		(void)lik;
+		counters.heading_updates++;
+		last_heading_x = x;
+		last_heading_y = y;
+		last_heading_t = t_now;
+		const bool resample = with([&](auto &p) {
+			if (p.ess_fraction() < cfg.ess_threshold) {
+				p.resample(cfg.regularization);
+				return true;
+			}
+			return false;
+		});
+		counters.resamples += resample;
+		refresh_stats(true);
+		update_status();
+	}
+
+	PoseOutput pose() const
+	{
+		PoseOutput o;
+		o.t = t_now;
+		o.status = status;
+		o.range_seq = range_seq;
+		if (!ever_initialized) {
+			return o;
+		}
+		mean_now(o.x, o.y, o.z);
+		o.theta = theta_mean();
+		o.scale = st.s_mean;
+		o.sigma_xy = sigma_xy;
+		o.sigma_z = sigma_z;
+		o.sigma_theta = sigma_theta;
+		// Eq. 1: X_BEAC = R(θ) X_AR + T
+		double s = 0, c = 0;
+		det::sincos(o.theta, s, c);
+		o.tx = o.x - (c * vio.px - s * vio.py);
+		o.ty = o.y - (s * vio.px + c * vio.py);
+		o.tz = o.z - vio.pz;
+		return o;
+	}
+};
+
+Estimator::Estimator(const EstimatorConfig &cfg, const std::vector<BeaconPos> &beacons,
+		     const MagMap *map)
+	: impl_(std::make_unique<Impl>(cfg, beacons, map))
+{
+}
+Estimator::~Estimator() = default;
+Estimator::Estimator(Estimator &&) noexcept = default;
+Estimator &Estimator::operator=(Estimator &&) noexcept = default;
+
+void Estimator::on_vio(const VioInput &v) noexcept { impl_->on_vio(v); }
+void Estimator::on_mag(const MagInput &m) noexcept { impl_->on_mag(m); }
+void Estimator::on_range(const RangeInput &r) noexcept { impl_->on_range(r); }
+void Estimator::set_map(const MagMap *map) noexcept { impl_->map = map; }
+PoseOutput Estimator::pose() const noexcept { return impl_->pose(); }
+PoseStatus Estimator::status() const noexcept { return impl_->status; }
+const EstimatorCounters &Estimator::counters() const noexcept { return impl_->counters; }
+
+std::vector<MagObservation> Estimator::take_contributions()
+{
+	return std::exchange(impl_->contributions, {});
+}
+
+std::size_t Estimator::bytes_per_particle() const noexcept
+{
+	return impl_->fixed ? pf::ParticleFilter<pf::FixedTraits>::bytes_per_particle()
+			    : pf::ParticleFilter<pf::DoubleTraits>::bytes_per_particle();
+}
+
+} // namespace lodestone

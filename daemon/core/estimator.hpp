@@ -1,0 +1,161 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// Estimator: one phone session's fusion of VIO, UWB ranges and the magnetometer into its pose
+// in the building's frame (paper §IV). Owns a particle filter (fixed-point in production,
+// double as the reference) and everything around it: VIO motion accumulation and jump
+// detection, initialization from the first ranges, the outlier gate, heading measurements from
+// the magnetic map, the status machine (initializing / converging / tracking / lost) with
+// recovery, the pose output and the session's map contributions.
+//
+// Pure core: no I/O, no clock. Inputs must arrive in time order (each carries its time);
+// the caller (replay, session) merges streams. Online: the state after an input depends only on
+// inputs up to it. noexcept.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "core/magmap.hpp"
+#include "core/particle_filter.hpp"
+
+namespace lodestone {
+
+enum class PoseStatus : std::uint8_t { initializing = 0, converging = 1, tracking = 2, lost = 3 };
+const char *pose_status_name(PoseStatus s);
+
+enum class Scalar { fixed, dbl };
+
+struct BeaconPos {
+	std::uint32_t id;
+	double x, y, z; ///< [m] F_BEAC
+};
+
+/// ARKit/ARCore tracking state (proto TrackingState).
+enum class Tracking : std::uint8_t { not_available = 0, limited = 1, normal = 2 };
+
+struct VioInput {
+	double t;               ///< [s] the session's clock
+	double px, py, pz;      ///< [m] F_AR, z up
+	double qw, qx, qy, qz;  ///< rotation F_DEV -> F_AR
+	Tracking tracking = Tracking::normal;
+};
+
+struct MagInput {
+	double t;                ///< [s]
+	double bx, by, bz;       ///< [µT] F_DEV
+	bool calibrated = true;
+};
+
+struct RangeInput {
+	double t;                ///< [s]
+	std::uint32_t beacon;
+	double range_m;          ///< as measured (the configured bias is subtracted inside)
+	double nlos = -1;        ///< 0..1 hint from receive diagnostics, < 0 unknown
+	std::uint32_t seq = 0;
+};
+
+struct PoseOutput {
+	double t = 0;
+	double x = 0, y = 0, z = 0;    ///< device in F_BEAC [m]
+	double theta = 0;              ///< θ_AR→BEAC [rad]
+	double tx = 0, ty = 0, tz = 0; ///< T_AR→BEAC [m] (Eq. 1)
+	double scale = 1;
+	double sigma_xy = 0;           ///< sqrt(var x + var y) [m]
+	double sigma_z = 0;
+	double sigma_theta = 0;        ///< circular standard deviation [rad]
+	PoseStatus status = PoseStatus::initializing;
+	std::uint32_t range_seq = 0;   ///< newest range folded in
+};
+
+struct EstimatorConfig {
+	std::size_t particles = 10000;
+	std::uint64_t seed = 1;
+	Scalar scalar = Scalar::fixed;
+	double range_bias_m = 0.20;       ///< subtracted from every range (antenna delays)
+	double range_min_m = 0.0, range_max_m = 30.0; ///< outside: garbage, counted
+	pf::RangeModel range{};           ///< LOS/unknown class; NLOS classes derive from it
+	double nlos_class_prob[3] = {0.30, 0.40, 0.50}; ///< π_n for NLOS hints 0.25-0.5, -0.75, more
+	bool use_nlos_hint = true;
+	pf::HeightModel height{};
+	pf::HeadingModel heading{};
+	pf::ProcessModel process{};
+	double scale_prior_mean = 1.0 / 0.98; ///< paper §III: VIO reads 0.98 of true distance
+	double scale_prior_sigma = 0.05;
+	double ess_threshold = 0.5;       ///< resample below this fraction of N
+	double regularization = 0.50;     ///< kernel bandwidth, fraction of the cloud's spread
+	double vio_jump_m = 0.25;         ///< a single VIO step longer than this is a jump
+	double gate_sigmas = 4.0;         ///< outlier gate, in combined σ
+	double gate_min_m = 0.6;
+	int gate_reopen = 6;              ///< consecutive rejections that reopen the gate
+	double tracking_sigma_xy = 0.5;   ///< status thresholds
+	double tracking_sigma_theta_deg = 10;
+	double lost_likelihood = 0.05;    ///< marginal likelihood counted as a miss
+	int lost_misses = 12;             ///< misses among the last 16 applied ranges -> lost
+	// Augmented MCL (Thrun, Burgard & Fox, Probabilistic Robotics, §8.3.5): when the short-term
+	// average of the measurement likelihood drops below the long-term one, a share
+	// 1 − fast/slow of the particles get a fresh heading (their positions, which ranges pin
+	// down, stay). A wrong θ — after an AR session restart, a misleading map — heals in seconds.
+	double inject_fast = 0.1;
+	double inject_slow = 0.01;
+	double inject_ratio = 0.5; ///< inject only below this fast/slow ratio
+	double inject_max = 0.10;
+	double map_uniform_share = 0.10;  ///< share of θ drawn uniformly even where a map exists
+	double map_min_confidence = 0.15;
+	double mag_period_s = 0.5;        ///< heading measurement cadence
+	double mag_move_m = 0.3;          ///< ... and only after moving this far (a new cell)
+	double mag_sigma_deg = 4;         ///< magnetometer direction noise in F_AR
+	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
+	double contribute_sigma_xy = 0.35;
+};
+
+/// Counters of what the estimator saw and skipped (bad input is counted, never fatal).
+struct EstimatorCounters {
+	std::uint64_t vio = 0, vio_backwards = 0, vio_jumps = 0, vio_resets = 0;
+	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0,
+		      ranges_gated = 0, ranges_applied = 0, ranges_backwards = 0;
+	std::uint64_t mag = 0, mag_rejected = 0, heading_updates = 0;
+	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
+};
+
+class Estimator {
+public:
+	/**
+	 * @param beacons  the beacon map. Precondition: not empty, ids unique.
+	 * @param map      magnetic map for heading (may be null); must outlive the estimator and
+	 *                 not change during a call (the service swaps maps between calls)
+	 */
+	Estimator(const EstimatorConfig &cfg, const std::vector<BeaconPos> &beacons,
+		  const MagMap *map);
+	~Estimator();
+	Estimator(Estimator &&) noexcept;
+	Estimator &operator=(Estimator &&) noexcept;
+
+	void on_vio(const VioInput &v) noexcept;
+	void on_mag(const MagInput &m) noexcept;
+	void on_range(const RangeInput &r) noexcept;
+
+	/// Replace the map (between inputs). May be null.
+	void set_map(const MagMap *map) noexcept;
+
+	/// The pose at the time of the newest input.
+	PoseOutput pose() const noexcept;
+	PoseStatus status() const noexcept;
+	const EstimatorCounters &counters() const noexcept;
+
+	/// Map observations this session produced while converged since the last call.
+	std::vector<MagObservation> take_contributions();
+
+	/// Bytes per particle of the filter state.
+	std::size_t bytes_per_particle() const noexcept;
+
+	struct Impl;
+
+private:
+	std::unique_ptr<Impl> impl_;
+};
+
+/// Rotate @p v (F_DEV) into F_AR by the unit quaternion (w, x, y, z). Deterministic.
+void quat_rotate(double w, double x, double y, double z, const double v[3], double out[3]);
+
+} // namespace lodestone

@@ -1,0 +1,282 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// Integer arithmetic for the production particle filter: Q formats, binary angles, and the
+// table-driven sin/cos, sqrt and Gaussian it uses instead of libm. Everything here is exact
+// integer code or IEEE basic double operations (+ - * / and sqrt, correctly rounded on every
+// platform), so results are bit-identical on x86-64 and on the Pi Zero's ARM1176 — libm's
+// transcendental functions differ between glibc and musl in the last bit, and never appear on
+// the fixed-point path.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <cstdlib>
+
+#include "core/ensure.hpp"
+
+namespace lodestone::fx {
+
+// ---- Q formats ------------------------------------------------------------------------------
+
+/// Position coordinate [m] in Q16.16: 1/65,536 m (15 µm) resolution, ±32.7 km range.
+using q16_16 = std::int32_t;
+inline constexpr int kPosFrac = 16;
+inline constexpr double kPosOne = 65536.0;
+
+/// VIO scale s in unsigned Q1.15: 32,768 = 1.0, range [0, 2).
+using uq1_15 = std::uint16_t;
+inline constexpr int kScaleFrac = 15;
+inline constexpr std::uint32_t kScaleOne = 1u << kScaleFrac;
+
+/// Binary angle: the full circle is 2^16, so wrap-around is free (unsigned overflow).
+using bam16 = std::uint16_t;
+inline constexpr double kBamPerRad = 65536.0 / 6.283185307179586476925286766559;
+
+/// Signed difference a - b of two binary angles, in (-2^15, 2^15].
+constexpr std::int16_t bam_diff(bam16 a, bam16 b)
+{
+	return static_cast<std::int16_t>(static_cast<std::uint16_t>(a - b));
+}
+
+/// Round a double to the nearest integer, halves away from zero (exact, no libm).
+constexpr std::int64_t round_to_i64(double v)
+{
+	return v >= 0 ? static_cast<std::int64_t>(v + 0.5) : -static_cast<std::int64_t>(-v + 0.5);
+}
+
+constexpr q16_16 to_q16(double metres)
+{
+	return static_cast<q16_16>(round_to_i64(metres * kPosOne));
+}
+
+constexpr double from_q16(std::int64_t q)
+{
+	return static_cast<double>(q) / kPosOne;
+}
+
+/// Radians (any value) to a binary angle.
+constexpr bam16 to_bam(double rad)
+{
+	const std::int64_t b = round_to_i64(rad * kBamPerRad);
+	return static_cast<bam16>(static_cast<std::uint64_t>(b) & 0xFFFFu);
+}
+
+/// Binary angle to radians in [-pi, pi).
+constexpr double from_bam(bam16 a)
+{
+	return static_cast<double>(static_cast<std::int16_t>(a)) / kBamPerRad;
+}
+
+// ---- deterministic double math (table construction, input conversion) ----------------------
+
+namespace det {
+
+inline constexpr double kPi = 3.141592653589793238462643383279502884;
+
+/// sin(x) for |x| <= pi/4 by Taylor series to x^19 (error < 1e-17).
+constexpr double sin_small(double x)
+{
+	double x2 = x * x, term = x, sum = x;
+	for (int k = 1; k <= 9; k++) {
+		term *= -x2 / static_cast<double>((2 * k) * (2 * k + 1));
+		sum += term;
+	}
+	return sum;
+}
+
+constexpr double cos_small(double x)
+{
+	double x2 = x * x, term = 1.0, sum = 1.0;
+	for (int k = 1; k <= 9; k++) {
+		term *= -x2 / static_cast<double>((2 * k - 1) * (2 * k));
+		sum += term;
+	}
+	return sum;
+}
+
+/// sin and cos of any x: reduce to an octant, then the series (only + - * /).
+constexpr void sincos(double x, double &s, double &c)
+{
+	const double half_pi = kPi / 2;
+	double q = x / half_pi;
+	std::int64_t n = round_to_i64(q);
+	double r = (x - static_cast<double>(n) * half_pi);
+	double sr = sin_small(r), cr = cos_small(r);
+	switch (static_cast<int>(((n % 4) + 4) % 4)) {
+	case 0:
+		s = sr, c = cr;
+		break;
+	case 1:
+		s = cr, c = -sr;
+		break;
+	case 2:
+		s = -sr, c = -cr;
+		break;
+	default:
+		s = -cr, c = sr;
+		break;
+	}
+}
+
+/// exp(x) by range reduction x = k ln2 + r and a Taylor series in r.
+constexpr double exp(double x)
+{
+	if (x < -745.0) {
+		return 0.0;
+	}
+	const double ln2 = 0.693147180559945309417232121458176568;
+	std::int64_t k = round_to_i64(x / ln2);
+	double r = x - static_cast<double>(k) * ln2;
+	double term = 1.0, sum = 1.0;
+	for (int i = 1; i <= 20; i++) {
+		term *= r / i;
+		sum += term;
+	}
+	while (k > 0) {
+		sum *= 2.0;
+		k--;
+	}
+	while (k < 0) {
+		sum *= 0.5;
+		k++;
+	}
+	return sum;
+}
+
+/// Natural logarithm: x = m 2^k with m in [sqrt(1/2), sqrt 2), then 2 atanh((m-1)/(m+1)).
+constexpr double log(double x)
+{
+	if (x <= 0) {
+		return -1e308;
+	}
+	int k = 0;
+	while (x > 1.4142135623730951) {
+		x *= 0.5;
+		k++;
+	}
+	while (x < 0.7071067811865476) {
+		x *= 2.0;
+		k--;
+	}
+	const double t = (x - 1) / (x + 1), t2 = t * t;
+	double term = t, sum = t;
+	for (int i = 1; i <= 30; i++) {
+		term *= t2;
+		sum += term / (2 * i + 1);
+	}
+	return 2 * sum + k * 0.693147180559945309417232121458176568;
+}
+
+/// Square root by Newton's method (IEEE sqrt would do; this keeps it constexpr).
+constexpr double sqrt(double x)
+{
+	if (x <= 0) {
+		return 0;
+	}
+	double g = x > 1 ? x : 1;
+	for (int i = 0; i < 200; i++) {
+		double n = 0.5 * (g + x / g);
+		if (n == g) {
+			break;
+		}
+		g = n;
+	}
+	return g;
+}
+
+/// atan2(y, x) in (-pi, pi]: octant reduction and the series of atan on [0, tan(pi/8)].
+constexpr double atan2(double y, double x)
+{
+	if (x == 0 && y == 0) {
+		return 0;
+	}
+	double ax = x < 0 ? -x : x, ay = y < 0 ? -y : y;
+	bool swap = ay > ax;
+	double t = swap ? ax / ay : ay / ax; // in [0, 1]
+	// atan(t) = pi/8 + atan((t - tan(pi/8)) / (1 + t tan(pi/8))) brings t below 0.415
+	const double tan8 = 0.414213562373095048801688724209698079;
+	double base = 0;
+	if (t > tan8) {
+		t = (t - tan8) / (1 + t * tan8);
+		base = kPi / 8;
+	}
+	double t2 = t * t, term = t, sum = t;
+	for (int k = 1; k <= 40; k++) {
+		term *= -t2;
+		sum += term / (2 * k + 1);
+	}
+	double a = base + sum;
+	if (swap) {
+		a = kPi / 2 - a;
+	}
+	if (x < 0) {
+		a = kPi - a;
+	}
+	return y < 0 ? -a : a;
+}
+
+} // namespace det
+
+// ---- tables ---------------------------------------------------------------------------------
+
+/// sin/cos: 4,096 entries per circle (0.088° steps), Q1.14, indexed by bam16 >> 4.
+inline constexpr int kTrigBits = 12;
+inline constexpr int kTrigOne = 1 << 14;
+
+/// Gaussian by inverse CDF: 4,096 quantiles of N(0,1) at (i + 0.5) / 4096, in Q4.12.
+inline constexpr int kGaussBits = 12;
+inline constexpr int kGaussOne = 1 << 12;
+
+/// sqrt: 1,024-entry mantissa table (see isqrt64()).
+inline constexpr int kSqrtBits = 10;
+
+struct Tables {
+	std::array<std::int16_t, 1 << kTrigBits> sin;
+	std::array<std::int16_t, 1 << kGaussBits> gauss;
+	std::array<std::uint16_t, 3 << kSqrtBits> sqrt_mant; // sqrt(m) in Q.8, m in [2^10, 2^12)
+};
+
+/// The process-wide immutable tables, built on first use with deterministic arithmetic.
+const Tables &tables();
+
+/// sin of a binary angle, Q1.14.
+inline std::int32_t sin_q14(bam16 a)
+{
+	return tables().sin[a >> (16 - kTrigBits)];
+}
+
+/// cos of a binary angle, Q1.14.
+inline std::int32_t cos_q14(bam16 a)
+{
+	return tables().sin[static_cast<bam16>(a + 0x4000u) >> (16 - kTrigBits)];
+}
+
+/// Number of leading zero bits of a non-zero 64-bit value.
+inline int clz64(std::uint64_t v)
+{
+	return __builtin_clzll(v);
+}
+
+/**
+ * Integer square root of a 64-bit value by table: normalize to a 12-bit mantissa with an even
+ * shift, look up its square root, shift back. Relative error below 2^-11 (0.05 %), so a 30 m
+ * range is off by at most 15 mm; exact for 0. Cost: a clz, two shifts, one load.
+ */
+inline std::uint32_t isqrt64(std::uint64_t v)
+{
+	if (v == 0) {
+		return 0;
+	}
+	int bits = 64 - clz64(v);                // position of the top bit, 1..64
+	int shift = bits - (kSqrtBits + 2); // bring the top bit to bit 11 ...
+	shift += shift & 1;                 // ... or 10: an even shift halves exactly
+	std::uint32_t m = static_cast<std::uint32_t>(shift >= 0 ? v >> shift : v << -shift);
+	std::uint32_t r = tables().sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) in Q.8
+	int rs = shift / 2 - 8;
+	return rs >= 0 ? r << rs : r >> -rs;
+}
+
+/// Integer atan2 for the fixed-point path: deterministic, returns a binary angle.
+bam16 atan2_bam(double y, double x);
+
+} // namespace lodestone::fx

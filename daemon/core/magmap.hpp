@@ -1,0 +1,116 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// The magnetic-field direction map (paper §IV Steps 1-4, Eq. 4): a 2-D grid in F_BEAC that keeps,
+// per cell, additive sufficient statistics of the horizontal field direction — Σcos, Σsin of the
+// angle, a count — plus magnitude and inclination statistics and which device headings and
+// sessions contributed. Because every statistic is a sum, a session's contribution can be added,
+// subtracted again (rollback of a session later found inconsistent) or decayed (a rearranged
+// room heals), exactly.
+//
+// Lookups interpolate between the four surrounding cells and fall back to coarser levels
+// (2×, 4×, 8× the cell) where the fine grid has no data, with a σ that grows with the level and a
+// confidence that grows with samples, passes and heading diversity: a sensor-fixed hard-iron
+// residual rotates with the device, so a cell seen from one heading only is not trusted alone.
+//
+// Pure: no I/O here (see io/magmap_file for the file format), deterministic arithmetic only
+// (the fixed-point filter consumes lookups).
+#pragma once
+
+#include <cstdint>
+#include <unordered_map>
+#include <vector>
+
+namespace lodestone {
+
+/// One calibrated magnetometer sample, already in F_BEAC (paper §IV Steps 1-3).
+struct MagObservation {
+	double x = 0, y = 0;        ///< where [m], F_BEAC
+	double dir_rad = 0;         ///< direction of the horizontal field in F_BEAC
+	double magnitude_ut = 0;    ///< |B| [µT]
+	double inclination_rad = 0; ///< angle below the horizontal
+	double device_yaw_rad = 0;  ///< where the phone pointed, F_BEAC (heading diversity)
+	std::uint32_t session = 0;  ///< contributing session (pass counting)
+	double weight = 1;          ///< contributor's weight (trust); negative subtracts
+};
+
+struct MagCell {
+	double n = 0;              ///< Σ weight
+	double c = 0, s = 0;       ///< Σ w cos, Σ w sin of the direction
+	double mag = 0, mag2 = 0;  ///< Σ w |B|, Σ w |B|²
+	double inc = 0, inc2 = 0;  ///< Σ w inclination, Σ w inclination²
+	std::uint8_t sectors = 0;  ///< bit k: a sample with device yaw in sector k of 8
+	std::uint32_t sessions = 0; ///< distinct sessions seen (saturating)
+	std::uint32_t last_session = 0;
+};
+
+struct MagLookup {
+	bool ok = false;
+	double mean_rad = 0;   ///< map direction M_BEAC(x, y)
+	double sigma_rad = 0;  ///< M^σ(x, y), including interpolation and level penalties
+	double confidence = 0; ///< 0..1
+	int level = 0;         ///< 0 = the finest grid
+};
+
+class MagMap {
+public:
+	struct Params {
+		double cell_m = 0.30;        ///< finest grid (paper: 30 cm)
+		int levels = 4;              ///< 30 cm, 60 cm, 1.2 m, 2.4 m
+		double min_n = 3;            ///< samples for a cell to count
+		double level_sigma_deg = 6;  ///< added σ per coarser level (field varies with distance)
+		double one_sector_sigma_deg = 6; ///< added σ for a cell seen from one heading only
+		double sigma_floor_deg = 2;  ///< no cell is trusted beyond this
+		double full_confidence_n = 20;
+	};
+
+	MagMap() : MagMap(Params{}) {}
+	explicit MagMap(const Params &p);
+
+	const Params &params() const noexcept { return p_; }
+	double cell_m() const noexcept { return p_.cell_m; }
+
+	/// Add (or, with a negative weight, remove) one observation.
+	void add(const MagObservation &o);
+
+	/// Multiply every statistic by @p factor in (0, 1] (ageing of old contributions).
+	void decay(double factor);
+
+	/// Look up the direction at (x, y) in F_BEAC.
+	MagLookup lookup(double x, double y) const;
+
+	/// Number of populated cells of the finest level.
+	std::size_t cells() const noexcept { return level_[0].size(); }
+	/// Total observation weight.
+	double total_weight() const noexcept { return total_; }
+	/// Version: bumped by every change, for the service and the file.
+	std::uint64_t version() const noexcept { return version_; }
+	void set_version(std::uint64_t v) noexcept { version_ = v; }
+
+	/// Cells of the finest level, with their integer coordinates (for files and plots).
+	struct Entry {
+		std::int32_t ix, iy;
+		MagCell cell;
+	};
+	std::vector<Entry> entries() const;
+	/// Restore a cell exactly (file loading).
+	void put(std::int32_t ix, std::int32_t iy, const MagCell &c);
+
+	/// Circular mean and circular standard deviation of one cell.
+	static bool cell_direction(const MagCell &c, double &mean, double &sigma);
+
+private:
+	static std::int64_t key(std::int32_t ix, std::int32_t iy) noexcept
+	{
+		return (static_cast<std::int64_t>(ix) << 32) ^ static_cast<std::uint32_t>(iy);
+	}
+	void add_to(int level, std::int32_t ix, std::int32_t iy, const MagObservation &o,
+		    int sector);
+	bool level_lookup(int level, double x, double y, MagLookup &out) const;
+
+	Params p_;
+	std::vector<std::unordered_map<std::int64_t, MagCell>> level_;
+	double total_ = 0;
+	std::uint64_t version_ = 0;
+};
+
+} // namespace lodestone
