@@ -5,6 +5,14 @@
 # fused multiply-adds anywhere in the code that feeds it.
 set(_det_flags -ffp-contract=off)
 
+# The fixed-point tables are computed at compile time: allow the constexpr evaluation enough
+# steps (GCC and clang count differently).
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  set_source_files_properties(core/fixed.cpp PROPERTIES COMPILE_OPTIONS "-fconstexpr-steps=2000000000")
+else()
+  set_source_files_properties(core/fixed.cpp PROPERTIES COMPILE_OPTIONS "-fconstexpr-ops-limit=4000000000;-fconstexpr-loop-limit=10000000")
+endif()
+
 add_library(lodestone_core STATIC
   core/fixed.cpp
   core/magmap.cpp

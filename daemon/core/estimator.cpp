@@ -95,6 +95,7 @@ struct Estimator::Impl {
 	PoseStatus status = PoseStatus::initializing;
 	pf::CloudStats st{};
 	double sigma_xy = 0, sigma_z = 0, sigma_theta = det::kPi;
+	double theta_cache = 0, theta_sin = 0, theta_cos = 1; // of the last statistics
 	int since_full = 0;
 	std::uint32_t misses = 0;
 	double w_fast = -1, w_slow = -1; // augmented-MCL likelihood averages
@@ -145,24 +146,23 @@ struct Estimator::Impl {
 
 	// Mean position now: the cloud's mean plus the pending VIO motion, rotated by the mean θ
 	// and scaled by the mean s (the filter applies pending motion at the next range).
+	// The mean of q Δ over the cloud is E[q] Δ: exact, not an approximation.
 	void mean_now(double &x, double &y, double &z) const
 	{
-		const double R = det::sqrt(st.cos_mean * st.cos_mean + st.sin_mean * st.sin_mean);
-		const double c = R > 0 ? st.cos_mean / R : 1, s = R > 0 ? st.sin_mean / R : 0;
-		const double k = st.s_mean;
-		x = st.mx + k * (c * pending.dx - s * pending.dy);
-		y = st.my + k * (s * pending.dx + c * pending.dy);
-		z = st.mz + k * pending.dz;
+		x = st.mx + st.qa * pending.dx - st.qb * pending.dy;
+		y = st.my + st.qb * pending.dx + st.qa * pending.dy;
+		z = st.mz + pending.dz;
 	}
 
-	double theta_mean() const { return det::atan2(st.sin_mean, st.cos_mean); }
+	double theta_mean() const { return theta_cache; }
 
 	void refresh_stats(bool full)
 	{
-		st = with([&](auto &p) { return p.stats(full); });
-		const double R = det::sqrt(st.cos_mean * st.cos_mean + st.sin_mean * st.sin_mean);
-		sigma_theta = R >= 1 ? 0 : (R > 1e-9 ? det::sqrt(-2 * det::log(R)) : det::kPi);
-		if (full) {
+		st = with([&](auto &p) { return full ? p.refresh_spread() : p.stats(); });
+		sigma_theta = st.theta_sigma();
+		theta_cache = st.theta();
+		det::sincos(theta_cache, theta_sin, theta_cos);
+		{
 			sigma_xy = det::sqrt(st.vx + st.vy);
 			sigma_z = det::sqrt(st.vz);
 			since_full = 0;
@@ -413,8 +413,10 @@ struct Estimator::Impl {
 			cls = r.nlos < 0.25 ? 0 : (r.nlos < 0.5 ? 1 : (r.nlos < 0.75 ? 2 : 3));
 		}
 		const double bp[3] = {b.x, b.y, b.z};
+		// The height prior on every other update: it is a constraint, not a measurement.
+		const bool height = (counters.ranges_applied & 1) == 0;
 		const double lik =
-			with([&](auto &p) { return p.predict_update(pending, bp, rc, cls, true); });
+			with([&](auto &p) { return p.predict_update(pending, bp, rc, cls, height); });
 		reset_motion();
 		counters.ranges_applied++;
 		range_seq = r.seq;
@@ -425,12 +427,19 @@ struct Estimator::Impl {
 				p.resample(cfg.regularization);
 				return true;
 			}
+			if (p.pending_diffusion().dt > 1.0) {
+				p.diffuse(); // process noise at least once a second
+			}
 			return false;
 		});
 		if (resample) {
 			counters.resamples++;
 		}
-		refresh_stats(resample || ++since_full >= 4);
+		// A resample refreshed the spread; without one, refresh it every 8 updates.
+		refresh_stats(!resample && ++since_full >= 8);
+		if (resample) {
+			since_full = 0;
+		}
 		if (popcount16(misses) >= cfg.lost_misses) {
 			// The fit collapsed: start over from the next range.
 			status = PoseStatus::lost;
@@ -590,8 +599,7 @@ struct Estimator::Impl {
 		o.sigma_z = sigma_z;
 		o.sigma_theta = sigma_theta;
 		// Eq. 1: X_BEAC = R(θ) X_AR + T
-		double s = 0, c = 0;
-		det::sincos(o.theta, s, c);
+		const double s = theta_sin, c = theta_cos;
 		o.tx = o.x - (c * vio.px - s * vio.py);
 		o.ty = o.y - (s * vio.px + c * vio.py);
 		o.tz = o.z - vio.pz;

@@ -200,8 +200,9 @@ constexpr double atan2(double y, double x)
 		t = (t - tan8) / (1 + t * tan8);
 		base = kPi / 8;
 	}
+	// |t| <= tan(pi/8): t^45 / 45 < 1e-19, so 22 terms reach full double precision
 	double t2 = t * t, term = t, sum = t;
-	for (int k = 1; k <= 40; k++) {
+	for (int k = 1; k <= 22; k++) {
 		term *= -t2;
 		sum += term / (2 * k + 1);
 	}
@@ -236,19 +237,26 @@ struct Tables {
 	std::array<std::uint16_t, 3 << kSqrtBits> sqrt_mant; // sqrt(m) in Q.8, m in [2^10, 2^12)
 };
 
-/// The process-wide immutable tables, built on first use with deterministic arithmetic.
-const Tables &tables();
+/// The immutable tables, computed at compile time (constinit) with the deterministic
+/// arithmetic above: the same bytes on every platform, and no initialization at run time.
+extern const Tables kTables;
+
+/// For code that wants a reference (tests).
+inline const Tables &tables()
+{
+	return kTables;
+}
 
 /// sin of a binary angle, Q1.14.
 inline std::int32_t sin_q14(bam16 a)
 {
-	return tables().sin[a >> (16 - kTrigBits)];
+	return kTables.sin[a >> (16 - kTrigBits)];
 }
 
 /// cos of a binary angle, Q1.14.
 inline std::int32_t cos_q14(bam16 a)
 {
-	return tables().sin[static_cast<bam16>(a + 0x4000u) >> (16 - kTrigBits)];
+	return kTables.sin[static_cast<bam16>(a + 0x4000u) >> (16 - kTrigBits)];
 }
 
 /// Number of leading zero bits of a non-zero 64-bit value.
@@ -271,9 +279,35 @@ inline std::uint32_t isqrt64(std::uint64_t v)
 	int shift = bits - (kSqrtBits + 2); // bring the top bit to bit 11 ...
 	shift += shift & 1;                 // ... or 10: an even shift halves exactly
 	std::uint32_t m = static_cast<std::uint32_t>(shift >= 0 ? v >> shift : v << -shift);
-	std::uint32_t r = tables().sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) in Q.8
+	std::uint32_t r = kTables.sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) in Q.8
 	int rs = shift / 2 - 8;
 	return rs >= 0 ? r << rs : r >> -rs;
+}
+
+/// Particle positions [m] in Q21.10: 1/1,024 m (~1 mm) resolution, ±2,097 km range.
+using q21_10 = std::int32_t;
+inline constexpr double kQ10One = 1024.0;
+
+constexpr q21_10 to_q10(double metres)
+{
+	return static_cast<q21_10>(round_to_i64(metres * kQ10One));
+}
+
+/**
+ * Distance from squared distance, both in 1/1024 m units. Branch-free: one bit scan, shifts
+ * and one table load; relative error below 2^-11 (1.5 cm at 30 m). Distances under 3 cm read as
+ * 3-4 cm (no beacon is that close to a phone); distances beyond 2,000 km wrap (positions are
+ * confined to the site, far inside that).
+ */
+inline std::int32_t dist_q10_from_sq(std::uint64_t v)
+{
+	v |= 1u << 10;                                   // top bit at 10 or above
+	const int top = 63 ^ __builtin_clzll(v);         // index of the top bit: 10..63
+	const int sh = (top - 10) & ~1;                  // even, >= 0
+	const std::uint32_t m = static_cast<std::uint32_t>(v >> sh); // [2^10, 2^12)
+	const std::uint64_t r = kTables.sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) << 8
+	// sqrt(v) = r 2^(sh/2) / 256
+	return static_cast<std::int32_t>((r << (sh >> 1)) >> 8);
 }
 
 /// Integer atan2 for the fixed-point path: deterministic, returns a binary angle.

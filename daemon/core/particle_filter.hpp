@@ -1,24 +1,32 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
 // The particle filter of paper §IV over the state (x, y, z, θ, s): position in F_BEAC, the yaw
-// θ_AR→BEAC, and the VIO scale s. One implementation, templated on its arithmetic (Sophus
-// style): FixedTraits is production — integer positions, binary-angle θ, integer weights whose
-// sums are exact, tables instead of libm, no per-particle divide — and DoubleTraits is the
-// reference that evaluates the model equations (models.hpp) directly. Both consume the same
-// random stream, so on the same seed they differ only by arithmetic.
+// θ_AR→BEAC and the VIO scale s. One implementation, templated on its arithmetic (Sophus
+// style): FixedTraits is production — integer positions, integer weights whose sums are exact,
+// tables instead of libm, no per-particle divide — and DoubleTraits is the reference that
+// evaluates the model equations (models.hpp) directly. Both consume the same random stream, so
+// on the same seed they differ only by arithmetic.
+//
+// θ and s are stored together as one complex number q = s e^{iθ} = a + ib: the AR→BEAC
+// similarity of Eq. 1 with the VIO scale. The motion update Δ_BEAC = s R(θ) Δ_AR is then the
+// complex product q Δ_AR — four multiplies, no trigonometry, no table — and a heading is read
+// back as atan2(b, a) only when someone asks. In fixed point a and b are Q1.14 int16, so a
+// particle is x, y, z (3 × int32), a, b (2 × int16), w (uint32): 20 bytes.
+//
+// Process noise (paper §III: heading drift N(0, δt σθ²), distance N(0.98 δd, (0.05 δd)²)) is
+// applied per epoch, not per range: its variance accumulates while ranges arrive and is drawn
+// once, at each resampling (and at least once a second). Between two draws the motion is
+// deterministic, which changes nothing at the draws (variances add) and takes the random number
+// generator out of the hot loop. It also means a particle's position is its position at the
+// start of the epoch plus q times the VIO displacement since: the range pass computes positions
+// on the fly and stores nothing but weights.
 //
 // Pure core: no I/O, no clock, no allocation after construction; every input carries its own
 // time. noexcept throughout.
-//
-// Cost model (the production path): each range update is one fused pass over the particles —
-// motion since the last update, the range likelihood, the height prior, the weight update and
-// the weighted sums for the estimate — plus an O(N) systematic resampling when the effective
-// sample size falls below a threshold, done in place.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <type_traits>
 #include <vector>
 
@@ -36,9 +44,9 @@ struct Motion {
 	double extra_theta_sigma = 0;  ///< [rad] added heading diffusion (unreliable VIO)
 };
 
-/// Tunables of the per-particle models (the filter's Config holds these and more).
+/// Tunables of the per-particle models (the estimator's config holds these and more).
 struct ProcessModel {
-	double distance_sigma = 0.03;      ///< per-step distance noise, fraction of δd (§III)
+	double distance_sigma = 0.03;      ///< distance noise, fraction of the distance (§III)
 	double heading_sigma_rad = 0.0087; ///< σθ: heading drift [rad/√s] (§III: N(0, δt σθ²))
 	double scale_min = 0.80, scale_max = 1.25;
 };
@@ -50,252 +58,34 @@ struct ParticleD {
 
 /// Weighted statistics of the cloud.
 struct CloudStats {
-	double w_sum = 0;       ///< sum of weights (the traits' own units)
-	double ess = 0;         ///< effective sample size (Σw)² / Σw²
-	double mx = 0, my = 0, mz = 0;
-	double vx = 0, vy = 0, vz = 0;  ///< variances [m²] (full pass only)
-	double cos_mean = 0, sin_mean = 0; ///< E[cos θ], E[sin θ]
-	double s_mean = 1, s_var = 0;      ///< (full pass only)
-};
+	double w_sum = 0;               ///< sum of weights (the arithmetic's own units)
+	double ess = 0;                 ///< effective sample size (Σw)² / Σw²
+	double mx = 0, my = 0, mz = 0;  ///< mean position [m]
+	double qa = 1, qb = 0;          ///< E[s cos θ], E[s sin θ]: the mean similarity
+	double vx = 0, vy = 0, vz = 0;  ///< variances [m²] (full statistics only)
+	double s_mean = 1, s_var = 0;   ///< (full statistics only)
 
-// ---------------------------------------------------------------------------------------------
-// Arithmetic: fixed point (production)
-
-struct FixedTraits {
-	static constexpr const char *name = "fixed";
-	using pos_t = fx::q16_16;
-	using ang_t = fx::bam16;
-	using scl_t = fx::uq1_15;
-	using wt_t = std::uint32_t;
-
-	static pos_t pos(double m) { return fx::to_q16(m); }
-	static double pos_m(pos_t p) { return fx::from_q16(p); }
-	static ang_t ang(double rad) { return fx::to_bam(rad); }
-	static double ang_rad(ang_t a) { return fx::from_bam(a); }
-	static scl_t scl(double s) { return static_cast<scl_t>(fx::round_to_i64(s * fx::kScaleOne)); }
-	static double scl_d(scl_t s) { return static_cast<double>(s) / fx::kScaleOne; }
-
-	struct MotionStep {
-		std::int32_t dx, dy, dz;  // Q16.16
-		std::int32_t th_sigma;    // binary-angle units per σ
-		std::int32_t dist_sigma;  // Q12 fraction
-		bool moving;
-	};
-	static MotionStep motion_step(const Motion &m, const ProcessModel &pm)
+	double theta() const { return fx::det::atan2(qb, qa); }
+	/// Mean resultant length of θ (0: uniform, 1: a single heading).
+	double resultant() const
 	{
-		const double th = std::sqrt(m.dt > 0 ? m.dt : 0) * pm.heading_sigma_rad;
-		const double ths = std::sqrt(th * th + m.extra_theta_sigma * m.extra_theta_sigma);
-		MotionStep s{pos(m.dx), pos(m.dy), pos(m.dz),
-			     static_cast<std::int32_t>(fx::round_to_i64(ths * fx::kBamPerRad)),
-			     static_cast<std::int32_t>(fx::round_to_i64(pm.distance_sigma * 4096)),
-			     false};
-		s.moving = s.dx != 0 || s.dy != 0 || s.dz != 0;
-		return s;
+		const double r = fx::det::sqrt(qa * qa + qb * qb) / (s_mean > 0 ? s_mean : 1);
+		return r > 1 ? 1 : r;
 	}
-
-	/// Paper §III motion: rotate the VIO delta by the particle's θ, scale it by its s and a
-	/// per-step distance noise N(1, σ_d²), and let θ drift by N(0, δt σθ²). @p r: 32 random bits.
-	static void move(pos_t &x, pos_t &y, pos_t &z, ang_t &th, scl_t s, std::uint32_t r,
-			 const MotionStep &m)
+	/// Circular standard deviation of θ, sqrt(−2 ln R) (Mardia & Jupp 2000, §2.3.4) [rad].
+	double theta_sigma() const
 	{
-		const std::int32_t g1 = Rng::gauss_q12(r);
-		const std::int32_t g2 = Rng::gauss_q12(r << fx::kGaussBits);
-		th = static_cast<ang_t>(th + ((g2 * m.th_sigma + 2048) >> 12));
-		if (!m.moving) {
-			return;
-		}
-		const std::int64_t c = fx::cos_q14(th), sn = fx::sin_q14(th);
-		const std::int64_t bx = (c * m.dx - sn * m.dy + (1 << 13)) >> 14; // Q16.16
-		const std::int64_t by = (sn * m.dx + c * m.dy + (1 << 13)) >> 14;
-		const std::int64_t k = (static_cast<std::int64_t>(s) * (4096 + ((g1 * m.dist_sigma) >> 12))) >> 12; // Q15
-		x += static_cast<pos_t>((bx * k + (1 << 14)) >> 15);
-		y += static_cast<pos_t>((by * k + (1 << 14)) >> 15);
-		z += static_cast<pos_t>((static_cast<std::int64_t>(m.dz) * k + (1 << 14)) >> 15);
-	}
-
-	// Likelihood tables: Q0.16 factors (65,535 = 1) over a grid of the argument.
-	static constexpr int kRangeStepShift = 8;   // 1/256 m per entry
-	static constexpr double kRangeMin = -1.5;   // [m]
-	static constexpr double kRangeMax = 4.5;
-	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 256);
-	static constexpr int kHeightStepShift = 9;  // 1/128 m per entry
-	static constexpr double kHeightBelow = 1.5; // table spans floor - 1.5 m .. floor + 4.5 m
-	static constexpr int kHeightEntries = 6 * 128;
-
-	struct RangeTable {
-		std::vector<std::uint16_t> lik; // kRangeEntries
-		std::uint16_t outside;          // beyond the table: the floor
-	};
-	static RangeTable range_table(const RangeModel &rm)
-	{
-		RangeTable t{std::vector<std::uint16_t>(kRangeEntries), 0};
-		const double peak = rm.peak();
-		for (int i = 0; i < kRangeEntries; i++) {
-			const double e = kRangeMin + (i + 0.5) / 256.0;
-			t.lik[static_cast<std::size_t>(i)] = q16(rm.density(e) / peak);
-		}
-		t.outside = q16(rm.density(1e3) / peak);
-		return t;
-	}
-	struct HeightTable {
-		std::vector<std::uint16_t> f;
-		pos_t z0; // table origin
-	};
-	static HeightTable height_table(const HeightModel &hm)
-	{
-		HeightTable t{std::vector<std::uint16_t>(kHeightEntries), pos(hm.floor_z_m - kHeightBelow)};
-		for (int i = 0; i < kHeightEntries; i++) {
-			const double z = hm.floor_z_m - kHeightBelow + (i + 0.5) / 128.0;
-			t.f[static_cast<std::size_t>(i)] = q16(hm.factor(z));
-		}
-		return t;
-	}
-
-	struct RangeStep {
-		pos_t bx, by, bz, r, emin;
-		const RangeTable *tab;
-	};
-	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
-	{
-		return {pos(bx), pos(by), pos(bz), pos(r), pos(kRangeMin), &t};
-	}
-
-	/// Range likelihood factor, Q0.16.
-	static std::uint32_t range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
-	{
-		const std::int64_t ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		const std::uint64_t d2 = static_cast<std::uint64_t>(ex * ex + ey * ey + ez * ez);
-		const pos_t d = static_cast<pos_t>(fx::isqrt64(d2)); // Q32.32 -> Q16.16
-		const std::uint32_t idx =
-			static_cast<std::uint32_t>(rs.r - d - rs.emin) >> kRangeStepShift;
-		return idx < static_cast<std::uint32_t>(kRangeEntries) ? rs.tab->lik[idx] : rs.tab->outside;
-	}
-
-	static std::uint32_t height_factor(pos_t z, const HeightTable &t)
-	{
-		std::int64_t idx = (static_cast<std::int64_t>(z) - t.z0) >> kHeightStepShift;
-		idx = idx < 0 ? 0 : (idx >= kHeightEntries ? kHeightEntries - 1 : idx);
-		return t.f[static_cast<std::size_t>(idx)];
-	}
-
-	/// Heading table: wrapped Gaussian over the circle, 1,024 entries (0.35°).
-	static constexpr int kHeadingBits = 10;
-	using HeadingTable = std::vector<std::uint16_t>;
-	static HeadingTable heading_table(const HeadingModel &hm, double sigma_rad)
-	{
-		HeadingTable t(1u << kHeadingBits);
-		for (std::size_t i = 0; i < t.size(); i++) {
-			double d = (static_cast<double>(i) + 0.5) / static_cast<double>(t.size()) *
-					   2 * fx::det::kPi -
-				   fx::det::kPi;
-			t[i] = q16(hm.factor(d, sigma_rad));
-		}
-		return t;
-	}
-	static std::uint32_t heading_factor(ang_t th, ang_t meas, const HeadingTable &t)
-	{
-		const std::uint16_t d = static_cast<std::uint16_t>(th - meas + 0x8000u);
-		return t[d >> (16 - kHeadingBits)];
-	}
-
-	static std::uint16_t q16(double f)
-	{
-		const std::int64_t v = fx::round_to_i64(f * 65535.0);
-		return static_cast<std::uint16_t>(v < 1 ? 1 : (v > 65535 ? 65535 : v));
+		const double R = resultant();
+		return R >= 1 ? 0 : (R > 1e-9 ? fx::det::sqrt(-2 * fx::det::log(R)) : fx::det::kPi);
 	}
 };
 
-// ---------------------------------------------------------------------------------------------
-// Arithmetic: double (reference)
-
-struct DoubleTraits {
-	static constexpr const char *name = "double";
-	using pos_t = double;
-	using ang_t = double;
-	using scl_t = double;
-	using wt_t = double;
-
-	static pos_t pos(double m) { return m; }
-	static double pos_m(pos_t p) { return p; }
-	static ang_t ang(double rad) { return wrap(rad); }
-	static double ang_rad(ang_t a) { return a; }
-	static scl_t scl(double s) { return s; }
-	static double scl_d(scl_t s) { return s; }
-
-	static double wrap(double a)
-	{
-		a = std::remainder(a, 2 * M_PI);
-		return a;
-	}
-
-	struct MotionStep {
-		double dx, dy, dz, th_sigma, dist_sigma;
-		bool moving;
-	};
-	static MotionStep motion_step(const Motion &m, const ProcessModel &pm)
-	{
-		const double th = std::sqrt(m.dt > 0 ? m.dt : 0) * pm.heading_sigma_rad;
-		return {m.dx, m.dy, m.dz,
-			std::sqrt(th * th + m.extra_theta_sigma * m.extra_theta_sigma),
-			pm.distance_sigma, m.dx != 0 || m.dy != 0 || m.dz != 0};
-	}
-	static void move(pos_t &x, pos_t &y, pos_t &z, ang_t &th, scl_t s, std::uint32_t r,
-			 const MotionStep &m)
-	{
-		const double g1 = static_cast<double>(Rng::gauss_q12(r)) / fx::kGaussOne;
-		const double g2 = static_cast<double>(Rng::gauss_q12(r << fx::kGaussBits)) / fx::kGaussOne;
-		th = wrap(th + g2 * m.th_sigma);
-		if (!m.moving) {
-			return;
-		}
-		const double c = std::cos(th), sn = std::sin(th);
-		const double k = s * (1.0 + g1 * m.dist_sigma);
-		x += k * (c * m.dx - sn * m.dy);
-		y += k * (sn * m.dx + c * m.dy);
-		z += k * m.dz;
-	}
-
-	struct RangeTable {
-		RangeModel model;
-		double peak;
-	};
-	static RangeTable range_table(const RangeModel &rm) { return {rm, rm.peak()}; }
-	struct HeightTable {
-		HeightModel model;
-	};
-	static HeightTable height_table(const HeightModel &hm) { return {hm}; }
-
-	struct RangeStep {
-		double bx, by, bz, r;
-		const RangeTable *tab;
-	};
-	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
-	{
-		return {bx, by, bz, r, &t};
-	}
-	static double range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
-	{
-		const double ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		const double e = rs.r - std::sqrt(ex * ex + ey * ey + ez * ez);
-		return rs.tab->model.density(e) / rs.tab->peak;
-	}
-	static double height_factor(pos_t z, const HeightTable &t) { return t.model.factor(z); }
-
-	struct HeadingTable {
-		HeadingModel model;
-		double sigma;
-	};
-	static HeadingTable heading_table(const HeadingModel &hm, double sigma_rad)
-	{
-		return {hm, sigma_rad};
-	}
-	static double heading_factor(ang_t th, ang_t meas, const HeadingTable &t)
-	{
-		return t.model.factor(wrap(th - meas), t.sigma);
-	}
+/// Process noise accumulated since the last draw.
+struct Diffusion {
+	double dt = 0;                 ///< [s]
+	double ax = 0, ay = 0;         ///< VIO displacement in F_AR [m]
+	double extra_theta_var = 0;    ///< [rad²]
 };
-
-// ---------------------------------------------------------------------------------------------
 
 /// σ levels of the prebuilt heading tables [deg]; a heading update uses the nearest level in
 /// both arithmetics, so fixed and double see the same model.
@@ -321,8 +111,362 @@ inline double heading_level_rad(std::size_t level) noexcept
 	return kHeadingSigmaLevelsDeg[level] / 57.295779513082320876798154814105;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Arithmetic: fixed point (production)
+
+struct FixedTraits {
+	static constexpr const char *name = "fixed";
+	static constexpr bool fixed = true;
+	using pos_t = fx::q21_10;   ///< position [m], Q21.10 (1/1024 m)
+	using rot_t = std::int16_t; ///< a, b of q = s e^{iθ}, Q1.14
+	using wt_t = std::uint32_t; ///< weight; the exact integer total stays below 2^32
+	static constexpr int kRotFrac = 14;
+	static constexpr double kRotOne = 1 << kRotFrac;
+
+	static pos_t pos(double m) { return fx::to_q10(m); }
+	static double pos_m(pos_t p) { return static_cast<double>(p) / fx::kQ10One; }
+	static void rot(double theta, double s, rot_t &a, rot_t &b)
+	{
+		double sn = 0, c = 0;
+		fx::det::sincos(theta, sn, c);
+		a = static_cast<rot_t>(fx::round_to_i64(s * c * kRotOne));
+		b = static_cast<rot_t>(fx::round_to_i64(s * sn * kRotOne));
+	}
+	static double rot_a(rot_t a) { return a / kRotOne; }
+	static std::uint32_t rot_norm2(rot_t a, rot_t b) // Q2.28
+	{
+		return static_cast<std::uint32_t>(a * a + b * b);
+	}
+
+	// ---- motion: Δ_BEAC = q Δ_AR (a complex product)
+	struct Step {
+		std::int32_t dx, dy, dz; // Q21.10
+		bool moving;
+	};
+	static Step step(const Motion &m)
+	{
+		Step s{pos(m.dx), pos(m.dy), pos(m.dz), false};
+		s.moving = s.dx != 0 || s.dy != 0 || s.dz != 0;
+		return s;
+	}
+	static void add_step(Step &acc, const Step &s)
+	{
+		acc.dx += s.dx;
+		acc.dy += s.dy;
+		acc.dz += s.dz;
+		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
+	}
+	static void move(pos_t &x, pos_t &y, pos_t &z, rot_t a, rot_t b, const Step &m)
+	{
+		x += static_cast<pos_t>((std::int64_t{a} * m.dx - std::int64_t{b} * m.dy + (1 << 13)) >> 14);
+		y += static_cast<pos_t>((std::int64_t{b} * m.dx + std::int64_t{a} * m.dy + (1 << 13)) >> 14);
+		z += m.dz;
+	}
+
+	// ---- noise drawn at resampling: the regularization kernel for copies, plus the epoch's
+	// process noise for everyone
+	struct Jitter {
+		std::int32_t x, y, z; // Q21.10 per σ
+		std::int32_t th;      // binary angle per σ
+		std::int32_t s;       // Q12 relative scale per σ
+		std::uint32_t smin2, smax2; // Q2.28
+	};
+	static Jitter jitter_step(double jx, double jy, double jz, double jth, double js,
+				  const ProcessModel &pm)
+	{
+		return {pos(jx), pos(jy), pos(jz),
+			static_cast<std::int32_t>(fx::round_to_i64(jth * fx::kBamPerRad)),
+			static_cast<std::int32_t>(fx::round_to_i64(js * 4096)),
+			static_cast<std::uint32_t>(fx::round_to_i64(pm.scale_min * pm.scale_min * (1 << 28))),
+			static_cast<std::uint32_t>(fx::round_to_i64(pm.scale_max * pm.scale_max * (1 << 28)))};
+	}
+	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, pos_t &z, rot_t &a,
+							 rot_t &b, std::uint32_t r1, std::uint32_t r2,
+							 const Jitter &j)
+	{
+		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r1)) >> 12);
+		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r1 << 12)) >> 12);
+		z += static_cast<pos_t>((std::int64_t{j.z} * Rng::gauss_q12(r2)) >> 12);
+		const fx::bam16 d = static_cast<fx::bam16>((j.th * Rng::gauss_q12(r2 << 12)) >> 12);
+		// rotate by d and scale by 1 + js g, in one complex product
+		const std::int32_t k = 4096 + ((j.s * Rng::gauss_q12((r1 >> 20) | (r2 << 24))) >> 12);
+		const std::int32_t c = (fx::cos_q14(d) * k) >> 12, sn = (fx::sin_q14(d) * k) >> 12;
+		std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
+		std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
+		clamp_scale(na, nb, j.smin2, j.smax2);
+		a = static_cast<rot_t>(na);
+		b = static_cast<rot_t>(nb);
+	}
+	/// The epoch's process noise alone (survivors of a resampling): heading drift and an
+	/// isotropic position share, from one random word (three 10-bit quantiles).
+	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r, const Jitter &j)
+	{
+		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r)) >> 12);
+		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r << 10)) >> 12);
+		const fx::bam16 d = static_cast<fx::bam16>((j.th * Rng::gauss_q12(r << 20)) >> 12);
+		const std::int32_t c = fx::cos_q14(d), sn = fx::sin_q14(d);
+		const std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
+		const std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
+		a = static_cast<rot_t>(na);
+		b = static_cast<rot_t>(nb);
+	}
+
+	/// Keep s in [smin, smax] by nudging |q| 1/64 at a time (no divide).
+	static void clamp_scale(std::int32_t &a, std::int32_t &b, std::uint32_t lo2, std::uint32_t hi2)
+	{
+		for (int it = 0; it < 32; it++) {
+			const std::uint32_t n2 = static_cast<std::uint32_t>(a * a + b * b);
+			if (n2 > hi2) {
+				a -= a >> 6, b -= b >> 6;
+			} else if (n2 < lo2) {
+				a += a >> 6, b += b >> 6;
+			} else {
+				return;
+			}
+		}
+	}
+
+	// ---- likelihood tables: Q0.16 factors (65,535 = 1) over a grid of the argument
+	static constexpr int kRangeStepShift = 2;   // Q10 to 1/256 m per entry
+	static constexpr double kRangeMin = -1.5;   // [m]
+	static constexpr double kRangeMax = 4.5;
+	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 256);
+	static constexpr int kHeightStepShift = 3;  // Q10 to 1/128 m per entry
+	static constexpr double kHeightBelow = 1.5; // floor - 1.5 m .. floor + 4.5 m
+	static constexpr int kHeightEntries = 6 * 128;
+
+	static std::uint16_t q16(double f)
+	{
+		const std::int64_t v = fx::round_to_i64(f * 65535.0);
+		return static_cast<std::uint16_t>(v < 1 ? 1 : (v > 65535 ? 65535 : v));
+	}
+
+	struct RangeTable {
+		std::vector<std::uint16_t> lik;
+		std::uint16_t outside;
+	};
+	static RangeTable range_table(const RangeModel &rm)
+	{
+		RangeTable t{std::vector<std::uint16_t>(kRangeEntries), 0};
+		const double peak = rm.peak();
+		for (int i = 0; i < kRangeEntries; i++) {
+			const double e = kRangeMin + (i + 0.5) / 256.0;
+			t.lik[static_cast<std::size_t>(i)] = q16(rm.density(e) / peak);
+		}
+		t.outside = q16(rm.density(1e3) / peak);
+		return t;
+	}
+	struct HeightTable {
+		std::vector<std::uint16_t> f;
+		pos_t z0;
+	};
+	static HeightTable height_table(const HeightModel &hm)
+	{
+		HeightTable t{std::vector<std::uint16_t>(kHeightEntries), pos(hm.floor_z_m - kHeightBelow)};
+		for (int i = 0; i < kHeightEntries; i++) {
+			const double z = hm.floor_z_m - kHeightBelow + (i + 0.5) / 128.0;
+			t.f[static_cast<std::size_t>(i)] = q16(hm.factor(z));
+		}
+		return t;
+	}
+
+	struct RangeStep {
+		pos_t bx, by, bz, r_minus_emin;
+		const std::uint16_t *lik;
+		std::uint32_t outside;
+	};
+	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
+	{
+		return {pos(bx), pos(by), pos(bz), pos(r) - pos(kRangeMin), t.lik.data(), t.outside};
+	}
+	/// Range likelihood factor (Q0.16) of a particle.
+	static std::uint32_t range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
+	{
+		// In 1/1024 m each offset up to 64 m squares into 32 bits (unsigned), their sum in 64.
+		const std::int32_t ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
+		const std::uint32_t ux = static_cast<std::uint32_t>(ex), uy = static_cast<std::uint32_t>(ey),
+				    uz = static_cast<std::uint32_t>(ez);
+		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + uz * uz;
+		const std::uint32_t idx =
+			static_cast<std::uint32_t>(rs.r_minus_emin - fx::dist_q10_from_sq(d2)) >>
+			kRangeStepShift;
+		return idx < static_cast<std::uint32_t>(kRangeEntries) ? rs.lik[idx] : rs.outside;
+	}
+	static std::uint32_t height_factor(pos_t z, const HeightTable &t)
+	{
+		std::uint32_t idx = static_cast<std::uint32_t>(z - t.z0) >> kHeightStepShift;
+		idx = idx < static_cast<std::uint32_t>(kHeightEntries) ? idx : kHeightEntries - 1;
+		return t.f[idx];
+	}
+
+	// ---- heading likelihood: indexed by the sine of the difference (cross product), one
+	// table for the front half-circle (cos > 0) and one for the back
+	static constexpr int kHeadingBits = 10;
+	struct HeadingTable {
+		std::vector<std::uint16_t> front, back;
+	};
+	static HeadingTable heading_table(const HeadingModel &hm, double sigma_rad)
+	{
+		const std::size_t n = std::size_t{1} << kHeadingBits;
+		HeadingTable t{std::vector<std::uint16_t>(n), std::vector<std::uint16_t>(n)};
+		for (std::size_t i = 0; i < n; i++) {
+			const double sn = -1.0 + 2.0 * (static_cast<double>(i) + 0.5) / static_cast<double>(n);
+			const double d = fx::det::atan2(sn, fx::det::sqrt(1 - sn * sn)); // asin
+			t.front[i] = q16(hm.factor(d, sigma_rad));
+			t.back[i] = q16(hm.factor(d >= 0 ? fx::det::kPi - d : -fx::det::kPi - d, sigma_rad));
+		}
+		return t;
+	}
+	struct HeadingStep {
+		std::int32_t c, s;     // unit vector of the measured θ, Q1.14
+		std::uint32_t inv_s;   // 2^16 / s̄ in Q16, to normalize the cross product
+	};
+	static HeadingStep heading_step(double theta, double s_mean)
+	{
+		double sn = 0, c = 0;
+		fx::det::sincos(theta, sn, c);
+		return {static_cast<std::int32_t>(fx::round_to_i64(c * kRotOne)),
+			static_cast<std::int32_t>(fx::round_to_i64(sn * kRotOne)),
+			static_cast<std::uint32_t>(fx::round_to_i64(65536.0 / s_mean))};
+	}
+	static std::uint32_t heading_factor(rot_t a, rot_t b, const HeadingStep &h,
+					    const HeadingTable &t)
+	{
+		const std::int32_t cross = b * h.c - a * h.s; // s sin(θ − θm), Q2.28
+		const std::int32_t dot = a * h.c + b * h.s;
+		std::int64_t u = (std::int64_t{cross} * h.inv_s) >> 16; // sin(θ − θm), Q2.28
+		u = u < -(1 << 28) ? -(1 << 28) : (u >= (1 << 28) ? (1 << 28) - 1 : u);
+		const std::size_t idx = static_cast<std::size_t>((u + (1 << 28)) >> (29 - kHeadingBits));
+		return dot >= 0 ? t.front[idx] : t.back[idx];
+	}
+};
+
+// ---------------------------------------------------------------------------------------------
+// Arithmetic: double (reference)
+
+struct DoubleTraits {
+	static constexpr const char *name = "double";
+	static constexpr bool fixed = false;
+	using pos_t = double;
+	using rot_t = double;
+	using wt_t = double;
+
+	static pos_t pos(double m) { return m; }
+	static double pos_m(pos_t p) { return p; }
+	static void rot(double theta, double s, rot_t &a, rot_t &b)
+	{
+		a = s * std::cos(theta);
+		b = s * std::sin(theta);
+	}
+	static double rot_a(rot_t a) { return a; }
+
+	struct Step {
+		double dx, dy, dz;
+		bool moving;
+	};
+	static Step step(const Motion &m) { return {m.dx, m.dy, m.dz, m.dx != 0 || m.dy != 0 || m.dz != 0}; }
+	static void add_step(Step &acc, const Step &s)
+	{
+		acc.dx += s.dx;
+		acc.dy += s.dy;
+		acc.dz += s.dz;
+		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
+	}
+	static void move(pos_t &x, pos_t &y, pos_t &z, rot_t a, rot_t b, const Step &m)
+	{
+		x += a * m.dx - b * m.dy;
+		y += b * m.dx + a * m.dy;
+		z += m.dz;
+	}
+
+	static double g(std::uint32_t r) { return Rng::gauss_q12(r) / double(fx::kGaussOne); }
+
+	struct Jitter {
+		double x, y, z, th, s, smin, smax;
+	};
+	static Jitter jitter_step(double jx, double jy, double jz, double jth, double js,
+				  const ProcessModel &pm)
+	{
+		return {jx, jy, jz, jth, js, pm.scale_min, pm.scale_max};
+	}
+	static void jitter(pos_t &x, pos_t &y, pos_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
+			   std::uint32_t r2, const Jitter &j)
+	{
+		x += j.x * g(r1);
+		y += j.y * g(r1 << 12);
+		z += j.z * g(r2);
+		const double d = j.th * g(r2 << 12);
+		const double k = 1.0 + j.s * g((r1 >> 20) | (r2 << 24));
+		const double c = std::cos(d) * k, sn = std::sin(d) * k;
+		double na = a * c - b * sn, nb = a * sn + b * c;
+		const double s = std::sqrt(na * na + nb * nb);
+		if (s > j.smax || s < j.smin) {
+			const double f = (s > j.smax ? j.smax : j.smin) / s;
+			na *= f, nb *= f;
+		}
+		a = na;
+		b = nb;
+	}
+
+	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r, const Jitter &j)
+	{
+		x += j.x * g(r);
+		y += j.y * g(r << 10);
+		const double d = j.th * g(r << 20);
+		const double c = std::cos(d), sn = std::sin(d);
+		const double na = a * c - b * sn, nb = a * sn + b * c;
+		a = na;
+		b = nb;
+	}
+
+	struct RangeTable {
+		RangeModel model;
+		double peak;
+	};
+	static RangeTable range_table(const RangeModel &rm) { return {rm, rm.peak()}; }
+	struct HeightTable {
+		HeightModel model;
+	};
+	static HeightTable height_table(const HeightModel &hm) { return {hm}; }
+
+	struct RangeStep {
+		double bx, by, bz, r;
+		const RangeTable *tab;
+	};
+	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
+	{
+		return {bx, by, bz, r, &t};
+	}
+	static double range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
+	{
+		const double ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
+		return rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) / rs.tab->peak;
+	}
+	static double height_factor(pos_t z, const HeightTable &t) { return t.model.factor(z); }
+
+	struct HeadingTable {
+		HeadingModel model;
+		double sigma;
+	};
+	static HeadingTable heading_table(const HeadingModel &hm, double sigma_rad)
+	{
+		return {hm, sigma_rad};
+	}
+	struct HeadingStep {
+		double theta;
+	};
+	static HeadingStep heading_step(double theta, double) { return {theta}; }
+	static double heading_factor(rot_t a, rot_t b, const HeadingStep &h, const HeadingTable &t)
+	{
+		const double d = std::remainder(std::atan2(b, a) - h.theta, 2 * M_PI);
+		return t.model.factor(d, t.sigma);
+	}
+};
+
+// ---------------------------------------------------------------------------------------------
+
 /**
- * The particle cloud and its four operations (paper §IV: initialization, motion update,
+ * The particle cloud and its operations (paper §IV: initialization, motion update,
  * measurement update, resampling). Storage is structure-of-arrays, allocated once.
  *
  * Weights: in FixedTraits an unsigned 32-bit integer per particle whose exact integer total
@@ -332,21 +476,27 @@ inline double heading_level_rad(std::size_t level) noexcept
 template <class T> class ParticleFilter {
 public:
 	using pos_t = typename T::pos_t;
-	using ang_t = typename T::ang_t;
-	using scl_t = typename T::scl_t;
+	using rot_t = typename T::rot_t;
 	using wt_t = typename T::wt_t;
-	static constexpr bool kFixed = std::is_integral_v<wt_t>;
+	static constexpr bool kFixed = T::fixed;
+
+	/// One particle: 20 bytes in FixedTraits (x, y, z, w: 4 × 4; a, b: 2 × 2). x, y, z are
+	/// its position at the start of the current epoch.
+	struct P {
+		pos_t x, y, z;
+		wt_t w;
+		rot_t a, b;
+	};
 
 	/**
 	 * @param n       number of particles. Precondition: 0 < n <= 2^17.
-	 * @param seed    random stream
-	 * @param ranges  one range model per NLOS class (predict_update's @c table). Precondition:
-	 *                not empty.
+	 * @param ranges  one range model per NLOS class (predict_update's @c table).
+	 *                Precondition: not empty.
 	 */
 	ParticleFilter(std::size_t n, std::uint64_t seed, const ProcessModel &pm,
 		       const std::vector<RangeModel> &ranges, const HeightModel &hm,
 		       const HeadingModel &headm)
-		: n_(n), rng_(seed), pm_(pm), hm_(hm), x_(n), y_(n), z_(n), th_(n), s_(n), w_(n),
+		: n_(n), rng_(seed), pm_(pm), hm_(hm), p_(n),
 		  height_tab_(T::height_table(hm))
 	{
 		LS_ENSURE(n > 0 && n <= (1u << 17), "particle count out of range");
@@ -357,6 +507,7 @@ public:
 		for (std::size_t l = 0; l < kHeadingLevels; l++) {
 			heading_tab_.push_back(T::heading_table(headm, heading_level_rad(l)));
 		}
+		stride_ = n >= 4096 ? 8 : (n >= 1024 ? 4 : 1);
 		reset_weights();
 	}
 
@@ -364,51 +515,53 @@ public:
 	std::size_t range_classes() const noexcept { return range_tab_.size(); }
 	Rng &rng() noexcept { return rng_; }
 	const ProcessModel &process_model() const noexcept { return pm_; }
-	const HeightModel &height_model() const noexcept { return hm_; }
 
 	/// Bytes of state per particle (all this class allocates per particle).
 	static constexpr std::size_t bytes_per_particle()
 	{
-		return 3 * sizeof(pos_t) + sizeof(ang_t) + sizeof(scl_t) + sizeof(wt_t);
+		return 3 * sizeof(pos_t) + 2 * sizeof(rot_t) + sizeof(wt_t);
 	}
 
 	/// Set particle @p i (initialization). Call reset_weights() after a batch.
 	void set(std::size_t i, const ParticleD &p) noexcept
 	{
-		x_[i] = T::pos(p.x);
-		y_[i] = T::pos(p.y);
-		z_[i] = T::pos(p.z);
-		th_[i] = T::ang(p.theta);
-		s_[i] = T::scl(clamp_scale(p.s));
+		materialize();
+		p_[i].x = T::pos(p.x);
+		p_[i].y = T::pos(p.y);
+		p_[i].z = T::pos(p.z);
+		T::rot(p.theta, clamp_scale(p.s), p_[i].a, p_[i].b);
 		stats_valid_ = false;
 	}
 	ParticleD get(std::size_t i) const noexcept
 	{
-		return {T::pos_m(x_[i]), T::pos_m(y_[i]), T::pos_m(z_[i]), T::ang_rad(th_[i]),
-			T::scl_d(s_[i])};
+		pos_t x, y, z;
+		position(p_[i], x, y, z);
+		const double a = T::rot_a(p_[i].a), b = T::rot_a(p_[i].b);
+		return {T::pos_m(x), T::pos_m(y), T::pos_m(z), fx::det::atan2(b, a),
+			fx::det::sqrt(a * a + b * b)};
 	}
 	/// Normalized weight of particle @p i (the weights sum to 1).
 	double weight(std::size_t i) const noexcept
 	{
-		return static_cast<double>(w_[i]) / static_cast<double>(total());
+		return static_cast<double>(p_[i].w) / static_cast<double>(total());
 	}
-	/// Raw weight (tests: exactness of sums).
-	wt_t raw_weight(std::size_t i) const noexcept { return w_[i]; }
+	wt_t raw_weight(std::size_t i) const noexcept { return p_[i].w; }
 	/// Exact total of the raw weights (an integer for FixedTraits).
 	auto total() const noexcept
 	{
+		std::conditional_t<kFixed, std::uint64_t, double> t = 0;
+		for (const auto &q : p_) {
+			t += q.w;
+		}
+		return t;
+	}
+
+	wt_t uniform_weight() const noexcept
+	{
 		if constexpr (kFixed) {
-			std::uint64_t t = 0;
-			for (auto w : w_) {
-				t += w;
-			}
-			return t;
+			return static_cast<wt_t>(0xFFFFFFFFu / n_);
 		} else {
-			double t = 0;
-			for (auto w : w_) {
-				t += w;
-			}
-			return t;
+			return 1.0 / static_cast<double>(n_);
 		}
 	}
 
@@ -416,15 +569,14 @@ public:
 	void reset_weights() noexcept
 	{
 		if constexpr (kFixed) {
-			const wt_t u = static_cast<wt_t>(0xFFFFFFFFu / n_);
-			for (auto &w : w_) {
-				w = u;
+			const wt_t u = uniform_weight();
+			for (auto &q : p_) {
+				q.w = u;
 			}
-			prev_total_ = static_cast<std::uint64_t>(u) * n_;
-			shift_ = 0;
+			prev_total_ = std::uint64_t{u} * n_;
 		} else {
-			for (auto &w : w_) {
-				w = 1.0 / static_cast<double>(n_);
+			for (auto &q : p_) {
+				q.w = 1.0 / static_cast<double>(n_);
 			}
 			norm_ = 1.0;
 		}
@@ -438,43 +590,79 @@ public:
 	 * @param range_m    measured range, bias-corrected [m]
 	 * @param table      range-likelihood class (NLOS level). Precondition: < range_classes().
 	 * @param use_height apply the height prior in this update
-	 * @return the marginal likelihood of the measurement under the cloud, Σ w L H / Σ w,
-	 *         in [0, 1]: near 1 when every particle agrees with it, near the floor of the
-	 *         likelihood when none does (lost detection)
+	 * @return the marginal likelihood of the measurement under the cloud, Σ w L H / Σ w, in
+	 *         [0, 1]: near 1 when the particles agree with it, near the likelihood's floor when
+	 *         none does (lost detection)
 	 */
 	double predict_update(const Motion &m, const double beacon[3], double range_m,
 			      std::size_t table, bool use_height) noexcept
 	{
-		const auto ms = T::motion_step(m, pm_);
+		accumulate(m);
+		T::add_step(epoch_, T::step(m));
+		const auto es = epoch_;
 		const auto rs = T::range_step(beacon[0], beacon[1], beacon[2], range_m,
 					      range_tab_[table < range_tab_.size() ? table : 0]);
 		const auto &ht = height_tab_;
+		P *__restrict pp = p_.data();
+		const double norm = norm_;
 		Acc acc{};
-		for (std::size_t i = 0; i < n_; i++) {
-			pos_t x = x_[i], y = y_[i], z = z_[i];
-			ang_t th = th_[i];
-			T::move(x, y, z, th, s_[i], rng_.next(), ms);
-			x_[i] = x;
-			y_[i] = y;
-			z_[i] = z;
-			th_[i] = th;
-			const wt_t w = reweigh(w_[i], T::range_factor(x, y, z, rs),
-					       use_height ? T::height_factor(z, ht) : unit());
-			w_[i] = w;
-			acc.add(w, x, y, z, th);
+		// Pass 1, every particle: where it is now, its new weight, the exact total. Only the
+		// weight is stored.
+		std::conditional_t<kFixed, std::uint64_t, double> tot = 0;
+		if (use_height) {
+			for (std::size_t i = 0; i < n_; i++) {
+				P &q = pp[i];
+				pos_t x = q.x, y = q.y, z = q.z;
+				T::move(x, y, z, q.a, q.b, es);
+				q.w = reweigh(q.w, T::range_factor(x, y, z, rs), T::height_factor(z, ht), norm);
+				tot += q.w;
+			}
+		} else {
+			for (std::size_t i = 0; i < n_; i++) {
+				P &q = pp[i];
+				pos_t x = q.x, y = q.y, z = q.z;
+				T::move(x, y, z, q.a, q.b, es);
+				q.w = reweigh1(q.w, T::range_factor(x, y, z, rs), norm);
+				tot += q.w;
+			}
+		}
+		acc.set_total(tot);
+		// Pass 2, every stride-th particle: the sums for the estimate.
+		for (std::size_t i = 0; i < n_; i += stride_) {
+			pos_t x, y, z;
+			position(pp[i], x, y, z);
+			acc.add(pp[i].w, x, y, z, pp[i].a, pp[i].b);
 		}
 		return finish(acc);
 	}
 
-	/// Motion only.
+	/// Motion only (no range for a while): nothing to do but remember it.
 	void predict(const Motion &m) noexcept
 	{
-		const auto ms = T::motion_step(m, pm_);
-		for (std::size_t i = 0; i < n_; i++) {
-			T::move(x_[i], y_[i], z_[i], th_[i], s_[i], rng_.next(), ms);
-		}
+		accumulate(m);
+		T::add_step(epoch_, T::step(m));
 		stats_valid_ = false;
 	}
+
+	/// Draw the process noise accumulated since the last draw, without resampling (the
+	/// estimator calls this when no resampling happened for a while).
+	void diffuse() noexcept
+	{
+		if (diff_.dt <= 0 && diff_.extra_theta_var <= 0) {
+			return;
+		}
+		const auto j = process_jitter();
+		Rng rng = rng_;
+		for (auto &q : p_) {
+			materialize(q);
+			T::process(q.x, q.y, q.a, q.b, rng.next(), j);
+		}
+		rng_ = rng;
+		epoch_ = typename T::Step{};
+		diff_ = Diffusion{};
+		stats_valid_ = false;
+	}
+	const Diffusion &pending_diffusion() const noexcept { return diff_; }
 
 	/**
 	 * Heading measurement (paper Eq. 4 as a likelihood): reweigh each particle by how well its
@@ -484,12 +672,18 @@ public:
 	double update_heading(double theta_meas, double sigma_rad) noexcept
 	{
 		const auto &tab = heading_tab_[heading_level(sigma_rad)];
-		const ang_t meas = T::ang(theta_meas);
+		const auto hs = T::heading_step(theta_meas, stats().s_mean);
 		Acc acc{};
 		for (std::size_t i = 0; i < n_; i++) {
-			const wt_t w = reweigh(w_[i], T::heading_factor(th_[i], meas, tab), unit());
-			w_[i] = w;
-			acc.add(w, x_[i], y_[i], z_[i], th_[i]);
+			const wt_t w = reweigh(p_[i].w, T::heading_factor(p_[i].a, p_[i].b, hs, tab), unit(),
+					       norm_);
+			p_[i].w = w;
+			acc.total(w);
+			if ((i & (stride_ - 1)) == 0) {
+				pos_t x, y, z;
+				position(p_[i], x, y, z);
+				acc.add(w, x, y, z, p_[i].a, p_[i].b);
+			}
 		}
 		return finish(acc);
 	}
@@ -497,27 +691,33 @@ public:
 	/**
 	 * Heading measurement whose value depends on each particle's position (a map lookup per
 	 * particle, while the cloud is still wide). @p at(x, y, theta, sigma) returns false where
-	 * the map says nothing (factor 1).
+	 * the map says nothing (factor 1). Costly: for the converging phase only.
 	 */
 	template <class F> double update_heading_each(F &&at) noexcept
 	{
+		const double s_mean = stats().s_mean;
 		Acc acc{};
 		for (std::size_t i = 0; i < n_; i++) {
 			double th_meas = 0, sigma = 0;
 			wt_t f = unit();
-			if (at(T::pos_m(x_[i]), T::pos_m(y_[i]), th_meas, sigma)) {
-				f = T::heading_factor(th_[i], T::ang(th_meas),
+			pos_t x, y, z;
+			position(p_[i], x, y, z);
+			if (at(T::pos_m(x), T::pos_m(y), th_meas, sigma)) {
+				f = T::heading_factor(p_[i].a, p_[i].b, T::heading_step(th_meas, s_mean),
 						      heading_tab_[heading_level(sigma)]);
 			}
-			const wt_t w = reweigh(w_[i], f, unit());
-			w_[i] = w;
-			acc.add(w, x_[i], y_[i], z_[i], th_[i]);
+			const wt_t w = reweigh(p_[i].w, f, unit(), norm_);
+			p_[i].w = w;
+			acc.total(w);
+			if ((i & (stride_ - 1)) == 0) {
+				acc.add(w, x, y, z, p_[i].a, p_[i].b);
+			}
 		}
 		return finish(acc);
 	}
 
 	/**
-	 * Give a random share @p share of the particles a new heading from @p draw(x, y) (the
+	 * Give a random share @p share of the particles a new heading from @p draw(x, y) (their
 	 * positions, weights and scales stay): the injection step of augmented MCL.
 	 * @return how many were redrawn
 	 */
@@ -526,12 +726,14 @@ public:
 		if (!(share > 0)) {
 			return 0;
 		}
+		materialize(); // positions depend on q within an epoch
 		const std::uint32_t thr = share >= 1 ? 0xFFFFFFFFu
 						     : static_cast<std::uint32_t>(share * 4294967296.0);
 		std::size_t k = 0;
 		for (std::size_t i = 0; i < n_; i++) {
 			if (rng_.next() < thr) {
-				th_[i] = T::ang(draw(T::pos_m(x_[i]), T::pos_m(y_[i])));
+				const ParticleD p = get(i);
+				T::rot(draw(p.x, p.y), p.s, p_[i].a, p_[i].b);
 				k++;
 			}
 		}
@@ -539,85 +741,169 @@ public:
 		return k;
 	}
 
-	/// Statistics of the cloud (means and ESS always; variances and scale when @p full).
-	const CloudStats &stats(bool full = true) noexcept
+	/**
+	 * Statistics of the cloud: means and ESS as of now; the spread (variances, scale) as of
+	 * the last refresh_spread() — which every resample() does, so it is at most a few updates
+	 * old.
+	 */
+	const CloudStats &stats() noexcept
 	{
 		if (!stats_valid_) {
 			Acc acc{};
 			for (std::size_t i = 0; i < n_; i++) {
-				acc.add(w_[i], x_[i], y_[i], z_[i], th_[i]);
+				acc.total(p_[i].w);
+				if ((i & (stride_ - 1)) == 0) {
+					pos_t x, y, z;
+					position(p_[i], x, y, z);
+					acc.add(p_[i].w, x, y, z, p_[i].a, p_[i].b);
+				}
 			}
 			summarize(acc);
-		}
-		if (full && !stats_full_) {
-			second_moments();
 		}
 		return stats_;
 	}
 
-	double ess_fraction() noexcept { return stats(false).ess / static_cast<double>(n_); }
+	/// Recompute the spread (variances, scale mean and variance) from the current cloud.
+	const CloudStats &refresh_spread() noexcept
+	{
+		stats();
+		second_moments();
+		return stats_;
+	}
+
+	double ess_fraction() noexcept { return stats().ess / static_cast<double>(n_); }
 
 	/**
 	 * Systematic resampling (Kitagawa 1996), O(N) and in place: copy counts are computed into
 	 * the weight array, then extra copies overwrite the particles that got none. Exactly N
 	 * copies are made (exact integer arithmetic in FixedTraits). Copies, not originals, are
 	 * jittered with a kernel of @p h times the cloud's spread per dimension (regularized PF),
-	 * so duplicates diverge even while the phone stands still. Weights leave uniform.
+	 * so duplicates diverge even while the phone stands still. Weights leave uniform. The
+	 * pending process noise is drawn first.
 	 */
 	void resample(double h) noexcept
 	{
-		const CloudStats st = stats(true);
+		// Pass 1: copy counts into the weights, and (from the weights before they are
+		// overwritten) the cloud's spread, which sizes the kernel and is kept as the statistics.
 		count_copies();
-		const double jx = h * std::sqrt(st.vx), jy = h * std::sqrt(st.vy),
-			     jz = h * std::sqrt(st.vz);
-		const double R = fx::det::sqrt(st.cos_mean * st.cos_mean + st.sin_mean * st.sin_mean);
-		const double sth = R >= 1 ? 0 : (R > 1e-9 ? fx::det::sqrt(-2 * fx::det::log(R)) : 3.0);
-		const double jth = h * (sth < 1.0 ? sth : 1.0);
-		const double js = h * std::sqrt(st.s_var);
+		const CloudStats &st = stats_;
+		const double sth = st.theta_sigma();
+		// Process noise is drawn once its epoch has lasted half a second (variances add, so
+		// drawing it later changes nothing but the cost); until then copies get the kernel only.
+		const bool noisy = diff_.dt >= 0.5;
+		const auto jp = noisy ? process_jitter() : T::jitter_step(0, 0, 0, 0, 0, pm_);
+		const double pp = noisy ? jp_pos_ : 0.0, pth = noisy ? jp_th_ : 0.0;
+		const auto jc = T::jitter_step(hyp(h * std::sqrt(st.vx), pp), hyp(h * std::sqrt(st.vy), pp),
+					       h * std::sqrt(st.vz), hyp(h * (sth < 1.0 ? sth : 1.0), pth),
+					       h * std::sqrt(st.s_var) / st.s_mean, pm_);
+		if (noisy) {
+			diff_ = Diffusion{};
+		}
+		// Pass 2: each survivor keeps its slot (brought to the end of the epoch), its extra
+		// copies fill the slots of particles that got none (jittered), and the weights become
+		// uniform — in place, one pass, collecting the new cloud's sums on the way. A copy
+		// placed ahead of the scan is marked so the scan takes it for done.
+		const wt_t u = uniform_weight();
+		const wt_t placed = kFixed ? static_cast<wt_t>(0xFFFFFFFFu) : static_cast<wt_t>(-1);
+		const std::size_t mask = stride_ - 1;
+		Acc acc{};
+		Rng rng = rng_;
 		std::size_t hole = 0;
 		for (std::size_t i = 0; i < n_; i++) {
-			for (std::uint32_t extra = copies(i); extra > 1; extra--) {
+			if (p_[i].w == placed) {
+				p_[i].w = u;
+				continue;
+			}
+			const std::uint32_t c = copies(i);
+			if (c == 0) {
+				continue;
+			}
+			P src = p_[i];
+			materialize(src);
+			for (std::uint32_t extra = c; extra > 1; extra--) {
 				while (copies(hole) != 0) {
 					hole++;
 				}
-				copy_jittered(hole, i, jx, jy, jz, jth, js);
-				set_copies(hole, 1); // taken
+				P &d = p_[hole];
+				d = src;
+				const std::uint32_t r1 = rng.next(), r2 = rng.next();
+				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
+				d.w = hole < i ? u : placed;
+				if ((hole & mask) == 0) {
+					acc.add(u, d.x, d.y, d.z, d.a, d.b);
+				}
+			}
+			P &o = p_[i];
+			o = src;
+			if (noisy) {
+				T::process(o.x, o.y, o.a, o.b, rng.next(), jp);
+			}
+			o.w = u;
+			if ((i & mask) == 0) {
+				acc.add(u, o.x, o.y, o.z, o.a, o.b);
 			}
 		}
-		reset_weights();
+		epoch_ = typename T::Step{};
+		if constexpr (kFixed) {
+			acc.set_total(std::uint64_t{u} * n_);
+		} else {
+			acc.set_total(u * static_cast<double>(n_));
+		}
+		rng_ = rng;
+		if constexpr (kFixed) {
+			prev_total_ = std::uint64_t{u} * n_;
+		} else {
+			norm_ = 1.0;
+		}
+		summarize(acc); // means of the new cloud; the spread in stats_ is kept
 	}
 
 	/// Distinct particles that survived the last resample().
 	std::size_t last_resample_distinct() const noexcept { return last_distinct_; }
 
 private:
-	// Weighted sums of one pass over the cloud.
+	// Weighted sums of one pass: the exact total from every particle, the rest from every
+	// stride-th (a mean over N/4 of 10,000 particles is within millimetres of the full one).
 	struct Acc {
-		std::uint64_t t = 0;         // fixed: exact Σw
-		std::uint64_t w = 0, w2 = 0; // fixed: Σ(w>>8), Σ(w>>8)²
-		std::int64_t sx = 0, sy = 0, sz = 0, sc = 0, ss = 0;
-		double wd = 0, w2d = 0, dx = 0, dy = 0, dz = 0, dc = 0, ds = 0;
+		std::uint64_t t = 0, w = 0, w2 = 0; // fixed: Σw, Σ(w>>8), Σ(w>>8)²
+		std::int64_t sx = 0, sy = 0, sz = 0, sa = 0, sb = 0;
+		double td = 0, wd = 0, w2d = 0, dx = 0, dy = 0, dz = 0, da = 0, db = 0;
 
-		void add(wt_t wt, pos_t x, pos_t y, pos_t z, ang_t th) noexcept
+		void total(wt_t wt) noexcept
+		{
+			if constexpr (kFixed) {
+				t += wt;
+			} else {
+				td += wt;
+			}
+		}
+		template <class U> void set_total(U v) noexcept
+		{
+			if constexpr (kFixed) {
+				t = v;
+			} else {
+				td = v;
+			}
+		}
+		void add(wt_t wt, pos_t x, pos_t y, pos_t z, rot_t a, rot_t b) noexcept
 		{
 			if constexpr (kFixed) {
 				const std::int64_t w8 = wt >> 8;
-				t += wt;
 				w += static_cast<std::uint64_t>(w8);
 				w2 += static_cast<std::uint64_t>(w8 * w8);
-				sx += w8 * (x >> 4);
-				sy += w8 * (y >> 4);
-				sz += w8 * (z >> 4);
-				sc += w8 * fx::cos_q14(th);
-				ss += w8 * fx::sin_q14(th);
+				sx += w8 * x;
+				sy += w8 * y;
+				sz += w8 * z;
+				sa += w8 * a;
+				sb += w8 * b;
 			} else {
 				wd += wt;
 				w2d += wt * wt;
 				dx += wt * x;
 				dy += wt * y;
 				dz += wt * z;
-				dc += wt * std::cos(th);
-				ds += wt * std::sin(th);
+				da += wt * a;
+				db += wt * b;
 			}
 		}
 	};
@@ -631,43 +917,63 @@ private:
 		}
 	}
 
-	// New weight = old × f × h, normalized. Fixed: (w << shift) f h / 2^32 computed as
-	// w f h >> (32 − shift), which cannot overflow: w < 2^(32−shift) and f, h < 2^16.
-	wt_t reweigh(wt_t w, wt_t f, wt_t h) const noexcept
+	// New weight = old × f × h. Fixed: w f h / 2^32 (f, h < 2^16, so no overflow); the total
+	// only shrinks, and when it falls below 2^24 a shift pass restores it (rare: resampling
+	// resets the weights every few updates). Double: normalized by the previous total.
+	static wt_t reweigh(wt_t w, wt_t f, wt_t h, double norm) noexcept
 	{
 		if constexpr (kFixed) {
-			return static_cast<wt_t>((static_cast<std::uint64_t>(w) * f * h) >> (32 - shift_));
+			(void)norm;
+			return static_cast<wt_t>((std::uint64_t{w} * f * h) >> 32);
 		} else {
-			return w * f * h * norm_;
+			return w * f * h * norm;
 		}
 	}
 
-	// Estimate fields from one pass's sums.
+	// One factor: w f / 2^16.
+	static wt_t reweigh1(wt_t w, wt_t f, double norm) noexcept
+	{
+		if constexpr (kFixed) {
+			(void)norm;
+			return static_cast<wt_t>((std::uint64_t{w} * f) >> 16);
+		} else {
+			return w * f * norm;
+		}
+	}
+
+	void accumulate(const Motion &m) noexcept
+	{
+		diff_.dt += m.dt > 0 ? m.dt : 0;
+		diff_.ax += m.dx;
+		diff_.ay += m.dy;
+		diff_.extra_theta_var += m.extra_theta_sigma * m.extra_theta_sigma;
+	}
+
 	void summarize(const Acc &a) noexcept
 	{
+		const double sd = static_cast<double>(stride_);
 		if constexpr (kFixed) {
 			const double wq = static_cast<double>(a.w);
 			stats_.w_sum = static_cast<double>(a.t);
-			stats_.ess = a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) : 0.0;
+			stats_.ess = a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) * sd : 0.0;
 			const double inv = a.w > 0 ? 1.0 / wq : 0.0;
-			// x >> 4 floors: add half its step back
-			stats_.mx = static_cast<double>(a.sx) * inv / 4096.0 + 0.5 / 4096.0;
-			stats_.my = static_cast<double>(a.sy) * inv / 4096.0 + 0.5 / 4096.0;
-			stats_.mz = static_cast<double>(a.sz) * inv / 4096.0 + 0.5 / 4096.0;
-			stats_.cos_mean = static_cast<double>(a.sc) * inv / fx::kTrigOne;
-			stats_.sin_mean = static_cast<double>(a.ss) * inv / fx::kTrigOne;
+			stats_.mx = static_cast<double>(a.sx) * inv / fx::kQ10One;
+			stats_.my = static_cast<double>(a.sy) * inv / fx::kQ10One;
+			stats_.mz = static_cast<double>(a.sz) * inv / fx::kQ10One;
+			stats_.qa = static_cast<double>(a.sa) * inv / T::kRotOne;
+			stats_.qb = static_cast<double>(a.sb) * inv / T::kRotOne;
 		} else {
-			stats_.w_sum = a.wd;
-			stats_.ess = a.w2d > 0 ? a.wd * a.wd / a.w2d : 0.0;
+			stats_.w_sum = a.td;
+			stats_.ess = a.w2d > 0 ? a.wd * a.wd / a.w2d * sd : 0.0;
 			const double inv = a.wd > 0 ? 1.0 / a.wd : 0.0;
 			stats_.mx = a.dx * inv;
 			stats_.my = a.dy * inv;
 			stats_.mz = a.dz * inv;
-			stats_.cos_mean = a.dc * inv;
-			stats_.sin_mean = a.ds * inv;
+			stats_.qa = a.da * inv;
+			stats_.qb = a.db * inv;
 		}
+		stats_.ess = stats_.ess > static_cast<double>(n_) ? static_cast<double>(n_) : stats_.ess;
 		stats_valid_ = true;
-		stats_full_ = false;
 	}
 
 	// After a reweighing pass: statistics, normalization for the next pass, and the
@@ -677,26 +983,34 @@ private:
 		summarize(a);
 		double lik;
 		if constexpr (kFixed) {
-			// Σw' = 2^shift (65535²/2^32) Σ w F H for factors F, H in (0, 1].
-			lik = static_cast<double>(a.t) / static_cast<double>(prev_total_) /
-			      static_cast<double>(1ull << shift_) * (4294967296.0 / (65535.0 * 65535.0));
+			// Σw' = (65535²/2^32) Σ w F H for factors F, H in (0, 1].
+			lik = static_cast<double>(a.t) / static_cast<double>(prev_total_) *
+			      (4294967296.0 / (65535.0 * 65535.0));
 			if (a.t == 0) {
 				// The measurement contradicted every particle beyond integer range.
 				reset_weights();
 				return 0;
 			}
-			prev_total_ = a.t;
-			shift_ = 0;
-			while (shift_ < 31 && (a.t << (shift_ + 1)) <= 0xFFFFFFFFull) {
-				shift_++;
+			std::uint64_t t = a.t;
+			if (t < (1u << 24)) {
+				// Bring the total back into [2^31, 2^32): every weight shifts alike.
+				int sh = 0;
+				while ((t << (sh + 1)) <= 0xFFFFFFFFull) {
+					sh++;
+				}
+				for (auto &q : p_) {
+					q.w <<= sh;
+				}
+				t <<= sh;
 			}
+			prev_total_ = t;
 		} else {
-			lik = a.wd; // norm_ made the previous total 1
-			if (!(a.wd > 0)) {
+			lik = a.td; // norm_ made the previous total 1
+			if (!(a.td > 0)) {
 				reset_weights();
 				return 0;
 			}
-			norm_ = 1.0 / a.wd;
+			norm_ = 1.0 / a.td;
 		}
 		return lik > 1 ? 1 : lik;
 	}
@@ -704,18 +1018,21 @@ private:
 	void second_moments() noexcept
 	{
 		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0;
-		for (std::size_t i = 0; i < n_; i++) {
-			const double w = static_cast<double>(w_[i]);
-			const double dx = T::pos_m(x_[i]) - stats_.mx;
-			const double dy = T::pos_m(y_[i]) - stats_.my;
-			const double dz = T::pos_m(z_[i]) - stats_.mz;
-			const double s = T::scl_d(s_[i]);
+		for (std::size_t i = 0; i < n_; i += stride_) {
+			const double w = static_cast<double>(p_[i].w);
+			pos_t x, y, z;
+			position(p_[i], x, y, z);
+			const double dx = T::pos_m(x) - stats_.mx;
+			const double dy = T::pos_m(y) - stats_.my;
+			const double dz = T::pos_m(z) - stats_.mz;
+			const double a = T::rot_a(p_[i].a), b = T::rot_a(p_[i].b);
+			const double ss = a * a + b * b; // s²
 			sw += w;
 			vx += w * dx * dx;
 			vy += w * dy * dy;
 			vz += w * dz * dz;
-			sm += w * s;
-			s2 += w * s * s;
+			sm += w * std::sqrt(ss); // IEEE sqrt: correctly rounded everywhere
+			s2 += w * ss;
 		}
 		if (sw > 0) {
 			stats_.vx = vx / sw;
@@ -725,7 +1042,6 @@ private:
 			stats_.s_var = s2 / sw - stats_.s_mean * stats_.s_mean;
 			stats_.s_var = stats_.s_var < 0 ? 0 : stats_.s_var;
 		}
-		stats_full_ = true;
 	}
 
 	// Copy counts of systematic resampling into w_. Fixed: with T = Σw < 2^32, pointer k sits
@@ -733,75 +1049,80 @@ private:
 	// apart and the intervals exactly N w_i wide, so the counts are exact and sum to N.
 	void count_copies() noexcept
 	{
+		refresh_spread(); // spread of the cloud as weighted now
 		last_distinct_ = 0;
 		std::size_t k = 0;
 		if constexpr (kFixed) {
-			const std::uint64_t T_ = total(), N = n_;
-			std::uint64_t ptr = (static_cast<std::uint64_t>(rng_.next()) * T_) >> 32;
+			const std::uint64_t tot = total(), N = n_;
+			std::uint64_t ptr = (std::uint64_t{rng_.next()} * tot) >> 32;
 			std::uint64_t cum = 0;
 			for (std::size_t i = 0; i < n_; i++) {
-				cum += w_[i];
+				cum += p_[i].w;
 				const std::uint64_t lim = cum * N;
 				std::uint32_t c = 0;
 				while (k < n_ && ptr < lim) {
 					c++;
 					k++;
-					ptr += T_;
+					ptr += tot;
 				}
-				w_[i] = c;
+				p_[i].w = c;
 				last_distinct_ += c > 0;
 			}
 		} else {
-			const double T_ = total();
-			const double step = T_ / static_cast<double>(n_);
+			const double tot = total();
+			const double step = tot / static_cast<double>(n_);
 			double ptr = rng_.uniform() * step, cum = 0;
 			for (std::size_t i = 0; i < n_; i++) {
-				cum += w_[i];
+				cum += p_[i].w;
 				double c = 0;
 				while (k < n_ && ptr < cum) {
 					c += 1;
 					k++;
 					ptr += step;
 				}
-				w_[i] = c;
+				p_[i].w = c;
 				last_distinct_ += c > 0;
 			}
 		}
 		// Floating-point rounding (double only) can leave the last pointers unassigned.
 		if (k < n_) {
-			w_[n_ - 1] += static_cast<wt_t>(n_ - k);
+			p_[n_ - 1].w += static_cast<wt_t>(n_ - k);
 		}
 	}
+
+	// Where a particle is now: its epoch start plus q times the epoch's VIO displacement.
+	void position(const P &q, pos_t &x, pos_t &y, pos_t &z) const noexcept
+	{
+		x = q.x, y = q.y, z = q.z;
+		T::move(x, y, z, q.a, q.b, epoch_);
+	}
+	void materialize(P &q) const noexcept { T::move(q.x, q.y, q.z, q.a, q.b, epoch_); }
+	// Make every stored position current and start a new epoch.
+	void materialize() noexcept
+	{
+		if (!epoch_.moving) {
+			return;
+		}
+		for (auto &q : p_) {
+			materialize(q);
+		}
+		epoch_ = typename T::Step{};
+	}
+
+	// The epoch's process noise as a kernel: heading drift σθ √Δt (plus VIO's extra), and the
+	// distance noise as an isotropic position σ of σ_d times the distance travelled.
+	typename T::Jitter process_jitter() noexcept
+	{
+		jp_th_ = fx::det::sqrt(diff_.dt * pm_.heading_sigma_rad * pm_.heading_sigma_rad +
+				       diff_.extra_theta_var);
+		jp_pos_ = pm_.distance_sigma * fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
+		return T::jitter_step(jp_pos_, jp_pos_, 0.0, jp_th_, 0.0, pm_);
+	}
+	static double hyp(double a, double b) noexcept { return fx::det::sqrt(a * a + b * b); }
 
 	std::uint32_t copies(std::size_t i) const noexcept
 	{
-		return static_cast<std::uint32_t>(w_[i]);
-	}
-	void set_copies(std::size_t i, std::uint32_t c) noexcept { w_[i] = static_cast<wt_t>(c); }
-
-	void copy_jittered(std::size_t dst, std::size_t src, double jx, double jy, double jz,
-			   double jth, double js) noexcept
-	{
-		const std::uint32_t r1 = rng_.next(), r2 = rng_.next();
-		const double g1 = Rng::gauss_q12(r1) / double(fx::kGaussOne);
-		const double g2 = Rng::gauss_q12(r1 << 12) / double(fx::kGaussOne);
-		const double g3 = Rng::gauss_q12(r2) / double(fx::kGaussOne);
-		const double g4 = Rng::gauss_q12(r2 << 12) / double(fx::kGaussOne);
-		const double g5 = Rng::gauss_q12((r1 >> 20) | (r2 << 24)) / double(fx::kGaussOne);
-		x_[dst] = x_[src] + T::pos(jx * g1);
-		y_[dst] = y_[src] + T::pos(jy * g2);
-		z_[dst] = z_[src] + T::pos(jz * g3);
-		th_[dst] = add_angle(th_[src], jth * g4);
-		s_[dst] = T::scl(clamp_scale(T::scl_d(s_[src]) + js * g5));
-	}
-
-	static ang_t add_angle(ang_t a, double rad) noexcept
-	{
-		if constexpr (std::is_integral_v<ang_t>) {
-			return static_cast<ang_t>(a + T::ang(rad));
-		} else {
-			return T::ang(a + rad);
-		}
+		return static_cast<std::uint32_t>(p_[i].w);
 	}
 
 	double clamp_scale(double s) const noexcept
@@ -813,19 +1134,19 @@ private:
 	Rng rng_;
 	ProcessModel pm_;
 	HeightModel hm_;
-	std::vector<pos_t> x_, y_, z_;
-	std::vector<ang_t> th_;
-	std::vector<scl_t> s_;
-	std::vector<wt_t> w_;
+	std::vector<P> p_;
 	std::vector<typename T::RangeTable> range_tab_;
 	typename T::HeightTable height_tab_;
 	std::vector<typename T::HeadingTable> heading_tab_;
-	int shift_ = 0;                           // fixed: pending normalization shift
-	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the total that shift applies to
-	double norm_ = 1.0;                       // double: reciprocal of the previous total
+	Diffusion diff_{};
+	typename T::Step epoch_{};  // VIO displacement since the stored positions
+	double jp_th_ = 0, jp_pos_ = 0; // the current epoch's process noise
+	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the previous exact total
+	double norm_ = 1.0;                        // double: reciprocal of the previous total
 	CloudStats stats_{};
-	bool stats_valid_ = false, stats_full_ = false;
+	bool stats_valid_ = false;
 	std::size_t last_distinct_ = 0;
+	std::size_t stride_ = 1;
 };
 
 } // namespace lodestone::pf

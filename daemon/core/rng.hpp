@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
-// The filter's random numbers: xoshiro128** (Blackman & Vigna, "Scrambled linear pseudorandom
+// The filter's random numbers: xoshiro128+ (Blackman & Vigna, "Scrambled linear pseudorandom
 // number generators", 2018) — 32-bit operations only, so it is as fast on the ARM1176 as on
 // x86, and exactly reproducible everywhere for a seed. Seeded through SplitMix64. Gaussian
 // draws come from the quantile table in fixed.hpp, so the fixed-point filter and its double
@@ -29,9 +29,11 @@ public:
 		}
 	}
 
+	/// xoshiro128+ output: the sum scrambler is weak only in the lowest bits, and every use
+	/// here takes the top 24 (two 12-bit table indices) or converts to a double.
 	std::uint32_t next() noexcept
 	{
-		const std::uint32_t result = rotl(s_[1] * 5, 7) * 9;
+		const std::uint32_t result = s_[0] + s_[3];
 		const std::uint32_t t = s_[1] << 9;
 		s_[2] ^= s_[0];
 		s_[3] ^= s_[1];

@@ -5,6 +5,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lodestone::io {
@@ -27,12 +28,12 @@ private:
 
 /// Parse a whole field as a finite double; false if it is empty, has trailing junk, or is not
 /// finite. Uses strtod, which is correctly rounded in glibc and musl alike.
-bool parse_double(const std::string &s, double &out);
+bool parse_double(std::string_view s, double &out);
 /// Parse a whole field as a non-negative integer.
-bool parse_uint(const std::string &s, unsigned long long &out);
+bool parse_uint(std::string_view s, unsigned long long &out);
 
 /// Split a CSV line on commas (no quoting: the formats read here have none). Strips a
-/// trailing carriage return.
-void split_csv(const std::string &line, std::vector<std::string> &fields);
+/// trailing carriage return. The views point into @p line.
+void split_csv(std::string_view line, std::vector<std::string_view> &fields);
 
 } // namespace lodestone::io

@@ -58,7 +58,7 @@ MagMap read_magmap(const std::string &path)
 		throw InputError(path, no, std::string("expected the column line '") + kColumns + "'");
 	}
 	MagMap map(p);
-	std::vector<std::string> f;
+	std::vector<std::string_view> f;
 	unsigned long long seen = 0;
 	while (std::getline(in, line)) {
 		no++;

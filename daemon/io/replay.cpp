@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "io/replay.hpp"
 
+#include <cstdint>
+
 #include "io/error.hpp"
 
 namespace lodestone::io {
@@ -73,10 +75,70 @@ PoseCsv::~PoseCsv()
 	}
 }
 
+namespace {
+
+// Fixed-point decimal: v rounded to @p dec decimals, written at @p o; returns the end. The
+// same digits printf("%.*f") gives except in exact ties, and the same on every platform.
+char *put_fixed(char *o, double v, int dec)
+{
+	static constexpr double scale[] = {1, 10, 100, 1e3, 1e4, 1e5, 1e6};
+	if (!(v == v) || v > 9e12 || v < -9e12) {
+		return o + std::sprintf(o, "%.*f", dec, v);
+	}
+	const bool neg = v < 0;
+	const double a = (neg ? -v : v) * scale[dec] + 0.5;
+	std::uint64_t n = static_cast<std::uint64_t>(a);
+	char buf[32];
+	int len = 0;
+	for (int i = 0; i < dec; i++) {
+		buf[len++] = static_cast<char>('0' + n % 10);
+		n /= 10;
+	}
+	if (dec > 0) {
+		buf[len++] = '.';
+	}
+	do {
+		buf[len++] = static_cast<char>('0' + n % 10);
+		n /= 10;
+	} while (n > 0);
+	if (neg && !(len == dec + 2 && buf[len - 1] == '0' && [&] {
+		    for (int i = 0; i < dec; i++) {
+			    if (buf[i] != '0') {
+				    return false;
+			    }
+		    }
+		    return true;
+	    }())) {
+		*o++ = '-';
+	}
+	while (len > 0) {
+		*o++ = buf[--len];
+	}
+	return o;
+}
+
+} // namespace
+
 void PoseCsv::write(const PoseOutput &p)
 {
-	std::fprintf(f_, "%.6f,%.4f,%.4f,%.4f,%.5f,%d,%.4f,%.5f\n", p.t, p.x, p.y, p.z, p.theta,
-		     static_cast<int>(p.status), p.sigma_xy, p.sigma_theta);
+	char line[256], *o = line;
+	o = put_fixed(o, p.t, 6);
+	*o++ = ',';
+	o = put_fixed(o, p.x, 4);
+	*o++ = ',';
+	o = put_fixed(o, p.y, 4);
+	*o++ = ',';
+	o = put_fixed(o, p.z, 4);
+	*o++ = ',';
+	o = put_fixed(o, p.theta, 5);
+	*o++ = ',';
+	*o++ = static_cast<char>('0' + static_cast<int>(p.status));
+	*o++ = ',';
+	o = put_fixed(o, p.sigma_xy, 4);
+	*o++ = ',';
+	o = put_fixed(o, p.sigma_theta, 5);
+	*o++ = '\n';
+	std::fwrite(line, 1, static_cast<std::size_t>(o - line), f_);
 }
 
 void PoseCsv::close()

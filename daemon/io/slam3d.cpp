@@ -16,7 +16,7 @@ struct Lines {
 	std::ifstream in;
 	std::string path, line;
 	std::size_t no = 0;
-	std::vector<std::string> f;
+	std::vector<std::string_view> f;
 
 	explicit Lines(const std::string &p) : in(p), path(p)
 	{
@@ -42,7 +42,7 @@ struct Lines {
 		if (i >= f.size() || !parse_double(f[i], v)) {
 			throw InputError(path, no, std::string("column ") + std::to_string(i + 1) + " (" +
 							   what + "): not a number: '" +
-							   (i < f.size() ? f[i] : "") + "'");
+							   (i < f.size() ? std::string(f[i]) : std::string()) + "'");
 		}
 		return v;
 	}
@@ -125,12 +125,12 @@ Trace read_slam3d(const std::string &dir)
 			unsigned long long id;
 			l.need(4, "beacon");
 			if (!parse_uint(l.f[0], id) || id > 0xFFFFFFFFull) {
-				throw InputError(l.path, l.no, "column 1 (beacon id): not an id: '" + l.f[0] + "'");
+				throw InputError(l.path, l.no, "column 1 (beacon id): not an id: '" + std::string(l.f[0]) + "'");
 			}
 			BeaconPos b{static_cast<std::uint32_t>(id), l.num(1, "x"), l.num(2, "y"), l.num(3, "z")};
 			for (const auto &o : tr.beacons) {
 				if (o.id == b.id) {
-					throw InputError(l.path, l.no, "beacon " + l.f[0] + " listed twice");
+					throw InputError(l.path, l.no, "beacon " + std::string(l.f[0]) + " listed twice");
 				}
 			}
 			tr.beacons.push_back(b);
@@ -145,13 +145,13 @@ Trace read_slam3d(const std::string &dir)
 		while (l.next()) {
 			l.need(5, "uwb_range");
 			if (l.f[1] != "uwb_range") {
-				throw InputError(l.path, l.no, "column 2: expected 'uwb_range', found '" + l.f[1] + "'");
+				throw InputError(l.path, l.no, "column 2: expected 'uwb_range', found '" + std::string(l.f[1]) + "'");
 			}
 			RangeInput r{};
 			r.t = l.num(0, "time");
-			const int id = slam3d_beacon_id(l.f[3]);
+			const int id = slam3d_beacon_id(std::string(l.f[3]));
 			if (id < 0) {
-				throw InputError(l.path, l.no, "column 4 (hostname): no beacon letter: '" + l.f[3] + "'");
+				throw InputError(l.path, l.no, "column 4 (hostname): no beacon letter: '" + std::string(l.f[3]) + "'");
 			}
 			r.beacon = static_cast<std::uint32_t>(id);
 			r.range_m = l.num(4, "range");
@@ -171,13 +171,13 @@ Trace read_slam3d(const std::string &dir)
 		while (l.next()) {
 			l.need(7, "vio");
 			if (l.f[1] != "position") {
-				throw InputError(l.path, l.no, "expected a 'position' row, found '" + l.f[1] + "'");
+				throw InputError(l.path, l.no, "expected a 'position' row, found '" + std::string(l.f[1]) + "'");
 			}
 			const double t = l.num(0, "time");
 			const double a = l.num(4, "x"), b = l.num(5, "y"), c = l.num(6, "z");
 			unsigned long long trk = 2;
 			if (!parse_uint(l.f[3], trk)) {
-				throw InputError(l.path, l.no, "column 4 (tracking): not a state: '" + l.f[3] + "'");
+				throw InputError(l.path, l.no, "column 4 (tracking): not a state: '" + std::string(l.f[3]) + "'");
 			}
 			const std::size_t pos_line = l.no;
 			if (!l.next()) {
@@ -185,7 +185,7 @@ Trace read_slam3d(const std::string &dir)
 			}
 			l.need(7, "vio");
 			if (l.f[1] != "orientation" || l.num(0, "time") != t) {
-				throw InputError(l.path, l.no, "expected the 'orientation' row of time " + l.f[0]);
+				throw InputError(l.path, l.no, "expected the 'orientation' row of time " + std::string(l.f[0]));
 			}
 			VioInput v{};
 			v.t = t;
