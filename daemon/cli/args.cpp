@@ -5,11 +5,12 @@
 #include <cmath>
 #include <cstdlib>
 
-namespace lodestone::cli {
+namespace lodestone::cli
+{
 
 Args::Args(const std::string &command, int argc, char **argv, int first,
 	   const std::vector<OptionSpec> &spec)
-	: command_(command)
+    : command_(command)
 {
 	for (int i = first; i < argc; i++) {
 		std::string a = argv[i];
@@ -82,7 +83,8 @@ double Args::number(const std::string &name, double dflt) const
 	errno = 0;
 	const double v = std::strtod(it->second.c_str(), &end);
 	if (it->second.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v)) {
-		throw UsageError(command_ + ": --" + name + ": expected a number, got '" + it->second + "'");
+		throw UsageError(command_ + ": --" + name + ": expected a number, got '" +
+				 it->second + "'");
 	}
 	return v;
 }

@@ -9,10 +9,12 @@
 #include <string>
 #include <vector>
 
-namespace lodestone::cli {
+namespace lodestone::cli
+{
 
-class UsageError : public std::runtime_error {
-public:
+class UsageError : public std::runtime_error
+{
+      public:
 	using std::runtime_error::runtime_error;
 };
 
@@ -22,25 +24,33 @@ struct OptionSpec {
 	bool repeatable = false;
 };
 
-class Args {
-public:
+class Args
+{
+      public:
 	/// Parse argv[first..argc). @throws UsageError
 	Args(const std::string &command, int argc, char **argv, int first,
 	     const std::vector<OptionSpec> &spec);
 
-	bool has(const std::string &name) const { return values_.count(name) > 0; }
+	bool has(const std::string &name) const
+	{
+		return values_.count(name) > 0;
+	}
 	/// The value of a required option. @throws UsageError when missing
 	const std::string &required(const std::string &name) const;
 	std::string get(const std::string &name, const std::string &dflt) const;
 	std::vector<std::string> all(const std::string &name) const;
 	double number(const std::string &name, double dflt) const;
-	long long integer(const std::string &name, long long dflt, long long min, long long max) const;
+	long long integer(const std::string &name, long long dflt, long long min,
+			  long long max) const;
 	/// Value restricted to a set of choices.
 	std::string choice(const std::string &name, const std::vector<std::string> &choices,
 			   const std::string &dflt) const;
-	const std::string &command() const { return command_; }
+	const std::string &command() const
+	{
+		return command_;
+	}
 
-private:
+      private:
 	std::string command_;
 	std::multimap<std::string, std::string> values_;
 };

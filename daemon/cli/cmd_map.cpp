@@ -10,17 +10,26 @@
 #include "io/magmap_file.hpp"
 #include "io/replay.hpp"
 
-namespace lodestone::cli {
+namespace lodestone::cli
+{
 
 int cmd_map(int argc, char **argv)
 {
 	if (argc < 3 || std::string(argv[2]) != "build") {
-		throw UsageError("usage: lodestone map build --format slam3d --trace DIR [--trace DIR ...] "
-				 "[--cell 0.3] --out MAP");
+		throw UsageError(
+			"usage: lodestone map build --format slam3d --trace DIR [--trace DIR ...] "
+			"[--cell 0.3] --out MAP");
 	}
 	const Args a("lodestone map build", argc, argv, 3,
-		     {{"format", true}, {"trace", true, true}, {"cell", true}, {"particles", true},
-		      {"seed", true}, {"scalar", true}, {"out", true}, {"quiet", false}, {"set", true, true}});
+		     {{"format", true},
+		      {"trace", true, true},
+		      {"cell", true},
+		      {"particles", true},
+		      {"seed", true},
+		      {"scalar", true},
+		      {"out", true},
+		      {"quiet", false},
+		      {"set", true, true}});
 	a.choice("format", {"slam3d"}, "slam3d");
 	const auto dirs = a.all("trace");
 	if (dirs.empty()) {
@@ -39,7 +48,8 @@ int cmd_map(int argc, char **argv)
 		const io::Trace tr = io::read_slam3d(dir);
 		Estimator est(cfg, tr.beacons, nullptr);
 		Progress prog("map " + dir);
-		io::replay(tr, est, {}, [](const PoseOutput &) {}, [&](double f) { prog(f); });
+		io::replay(
+			tr, est, {}, [](const PoseOutput &) {}, [&](double f) { prog(f); });
 		std::size_t n = 0;
 		for (auto o : est.take_contributions()) {
 			o.session = session;
@@ -53,8 +63,8 @@ int cmd_map(int argc, char **argv)
 	}
 	io::write_magmap(map, out);
 	if (!a.has("quiet")) {
-		std::fprintf(stderr, "map: %zu cells of %.2f m written to %s\n", map.cells(), mp.cell_m,
-			     out.c_str());
+		std::fprintf(stderr, "map: %zu cells of %.2f m written to %s\n", map.cells(),
+			     mp.cell_m, out.c_str());
 	}
 	return 0;
 }

@@ -6,7 +6,8 @@
 #include "core/config_keys.hpp"
 #include <unistd.h>
 
-namespace lodestone::cli {
+namespace lodestone::cli
+{
 
 EstimatorConfig estimator_config(const Args &a)
 {
@@ -14,13 +15,15 @@ EstimatorConfig estimator_config(const Args &a)
 	c.particles = static_cast<std::size_t>(a.integer("particles", 10000, 1, 1 << 17));
 	c.seed = static_cast<std::uint64_t>(a.integer("seed", 1, 0, (1ll << 62)));
 	c.scalar = a.choice("scalar", {"fixed", "double"}, "fixed") == "fixed" ? Scalar::fixed
-										 : Scalar::dbl;
+									       : Scalar::dbl;
 	for (const auto &kv : a.all("set")) {
 		const auto eq = kv.find('=');
 		if (eq == std::string::npos) {
-			throw UsageError(a.command() + ": --set: expected KEY=VALUE, got '" + kv + "'");
+			throw UsageError(a.command() + ": --set: expected KEY=VALUE, got '" + kv +
+					 "'");
 		}
-		const std::string err = set_estimator_config(c, kv.substr(0, eq), kv.substr(eq + 1));
+		const std::string err =
+			set_estimator_config(c, kv.substr(0, eq), kv.substr(eq + 1));
 		if (!err.empty()) {
 			throw UsageError(a.command() + ": --set " + kv.substr(0, eq) + ": " + err);
 		}
@@ -28,7 +31,9 @@ EstimatorConfig estimator_config(const Args &a)
 	return c;
 }
 
-Progress::Progress(std::string label) : label_(std::move(label)), tty_(isatty(2) != 0) {}
+Progress::Progress(std::string label) : label_(std::move(label)), tty_(isatty(2) != 0)
+{
+}
 
 Progress::~Progress()
 {

@@ -6,19 +6,21 @@
 #include "cli/args.hpp"
 #include "core/estimator.hpp"
 
-namespace lodestone::cli {
+namespace lodestone::cli
+{
 
 /// Estimator options shared by every command that localizes: --particles, --seed, --scalar.
 EstimatorConfig estimator_config(const Args &a);
 
 /// A one-line progress display on stderr when it is a terminal (quiet otherwise).
-class Progress {
-public:
+class Progress
+{
+      public:
 	explicit Progress(std::string label);
 	~Progress();
 	void operator()(double fraction);
 
-private:
+      private:
 	std::string label_;
 	bool tty_;
 	int last_ = -1;

@@ -8,14 +8,17 @@
 #include "cli/common.hpp"
 #include "io/error.hpp"
 
-namespace {
+namespace
+{
 
 int usage(FILE *f)
 {
-	std::fprintf(f, "usage: lodestone COMMAND [OPTIONS]\n"
-			"commands:\n"
-			"  replay     localize a recorded trace: --format slam3d --trace DIR --out FILE.csv\n"
-			"  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n");
+	std::fprintf(f,
+		     "usage: lodestone COMMAND [OPTIONS]\n"
+		     "commands:\n"
+		     "  replay     localize a recorded trace: --format slam3d --trace DIR --out "
+		     "FILE.csv\n"
+		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n");
 	return f == stderr ? 2 : 0;
 }
 

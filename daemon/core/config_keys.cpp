@@ -6,9 +6,11 @@
 #include <cstdlib>
 #include <functional>
 
-namespace lodestone {
+namespace lodestone
+{
 
-namespace {
+namespace
+{
 
 struct Entry {
 	ConfigKey key;
@@ -16,13 +18,23 @@ struct Entry {
 	std::function<void(EstimatorConfig &, double)> set;
 };
 
-#define NUM(field, lo, hi, help)                                                                   \
-	Entry{{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; }}
-#define SUB(name, field, lo, hi, help)                                                             \
-	Entry{{name, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; }}
-#define INT(field, lo, hi, help)                                                                   \
-	Entry{{#field, help}, lo, hi,                                                              \
-	      [](EstimatorConfig &c, double v) { c.field = static_cast<decltype(c.field)>(v); }}
+#define NUM(field, lo, hi, help)                                                          \
+	Entry                                                                             \
+	{                                                                                 \
+		{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; } \
+	}
+#define SUB(name, field, lo, hi, help)                                                  \
+	Entry                                                                           \
+	{                                                                               \
+		{name, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; } \
+	}
+#define INT(field, lo, hi, help)                                           \
+	Entry                                                              \
+	{                                                                  \
+		{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { \
+			c.field = static_cast<decltype(c.field)>(v);       \
+		}                                                          \
+	}
 
 const std::vector<Entry> &table()
 {
@@ -35,7 +47,9 @@ const std::vector<Entry> &table()
 		SUB("nlos_class1_prob", nlos_class_prob[0], 0, 0.95, "NLOS share, hint 0.25-0.5"),
 		SUB("nlos_class2_prob", nlos_class_prob[1], 0, 0.95, "NLOS share, hint 0.5-0.75"),
 		SUB("nlos_class3_prob", nlos_class_prob[2], 0, 0.95, "NLOS share, hint above 0.75"),
-		Entry{{"use_nlos_hint", "1: use receive diagnostics, 0: ignore"}, 0, 1,
+		Entry{{"use_nlos_hint", "1: use receive diagnostics, 0: ignore"},
+		      0,
+		      1,
 		      [](EstimatorConfig &c, double v) { c.use_nlos_hint = v != 0; }},
 		SUB("range_nlos_mean_m", range.nlos_mean_m, 0, 10, "NLOS extra length [m]"),
 		SUB("range_nlos_sigma_m", range.nlos_sigma_m, 0.01, 10, "NLOS spread [m]"),
@@ -43,12 +57,16 @@ const std::vector<Entry> &table()
 		SUB("height_floor_z_m", height.floor_z_m, -1000, 1000, "floor level in F_BEAC [m]"),
 		SUB("height_min_m", height.min_m, 0, 5, "lowest device height above floor [m]"),
 		SUB("height_max_m", height.max_m, 0, 5, "highest device height above floor [m]"),
-		SUB("height_edge_sigma_m", height.edge_sigma_m, 0.01, 2, "softness of the band [m]"),
+		SUB("height_edge_sigma_m", height.edge_sigma_m, 0.01, 2,
+		    "softness of the band [m]"),
+		INT(height_every, 1, 100, "apply the height prior every n-th range update"),
 		SUB("height_center_m", height.center_m, 0, 5, "preferred height, 0 = none [m]"),
 		SUB("height_center_sigma_m", height.center_sigma_m, 0.01, 10, "its spread [m]"),
 		SUB("heading_uniform_share", heading.uniform_share, 0, 1, "map heading floor"),
-		SUB("process_distance_sigma", process.distance_sigma, 0, 0.5, "per-step distance noise"),
-		SUB("process_heading_sigma_rad", process.heading_sigma_rad, 0, 1, "heading drift [rad/sqrt s]"),
+		SUB("process_distance_sigma", process.distance_sigma, 0, 0.5,
+		    "per-step distance noise"),
+		SUB("process_heading_sigma_rad", process.heading_sigma_rad, 0, 1,
+		    "heading drift [rad/sqrt s]"),
 		SUB("process_scale_min", process.scale_min, 0.3, 1, "VIO scale bounds"),
 		SUB("process_scale_max", process.scale_max, 1, 3, "VIO scale bounds"),
 		NUM(scale_prior_mean, 0.5, 2, "VIO scale prior mean"),
@@ -102,8 +120,8 @@ std::string set_estimator_config(EstimatorConfig &cfg, const std::string &key,
 		char *end = nullptr;
 		errno = 0;
 		const double v = std::strtod(value.c_str(), &end);
-		if (value.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v) || v < e.min ||
-		    v > e.max) {
+		if (value.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v) ||
+		    v < e.min || v > e.max) {
 			return "expected a number in [" + std::to_string(e.min) + ", " +
 			       std::to_string(e.max) + "], got '" + value + "'";
 		}

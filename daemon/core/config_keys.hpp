@@ -9,7 +9,8 @@
 
 #include "core/estimator.hpp"
 
-namespace lodestone {
+namespace lodestone
+{
 
 struct ConfigKey {
 	const char *name;

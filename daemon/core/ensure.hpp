@@ -8,11 +8,11 @@
 #include <cstdio>
 #include <cstdlib>
 
-#define LS_ENSURE(cond, msg)                                                                       \
-	do {                                                                                       \
-		if (!(cond)) [[unlikely]] {                                                        \
-			std::fprintf(stderr, "%s:%d: precondition failed: %s (%s)\n", __FILE__,    \
-				     __LINE__, #cond, msg);                                        \
-			std::abort();                                                              \
-		}                                                                                  \
+#define LS_ENSURE(cond, msg)                                                                    \
+	do {                                                                                    \
+		if (!(cond)) [[unlikely]] {                                                     \
+			std::fprintf(stderr, "%s:%d: precondition failed: %s (%s)\n", __FILE__, \
+				     __LINE__, #cond, msg);                                     \
+			std::abort();                                                           \
+		}                                                                               \
 	} while (0)

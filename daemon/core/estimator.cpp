@@ -4,10 +4,12 @@
 #include <cmath>
 #include <utility>
 
-namespace lodestone {
+namespace lodestone
+{
 namespace det = fx::det;
 
-namespace {
+namespace
+{
 
 constexpr double kDeg = det::kPi / 180.0;
 constexpr double kTwoPi = 2 * det::kPi;
@@ -66,7 +68,7 @@ template <class T> struct Core {
 	pf::ParticleFilter<T> pf;
 
 	Core(const EstimatorConfig &c, const std::vector<pf::RangeModel> &ranges)
-		: pf(c.particles, c.seed, c.process, ranges, c.height, c.heading)
+	    : pf(c.particles, c.seed, c.process, ranges, c.height, c.heading)
 	{
 	}
 };
@@ -108,7 +110,7 @@ struct Estimator::Impl {
 	std::uint32_t session_tag = 0;
 
 	Impl(const EstimatorConfig &c, const std::vector<BeaconPos> &b, const MagMap *m)
-		: cfg(c), beacons(b), map(m), gate_beacon(b.size(), 0)
+	    : cfg(c), beacons(b), map(m), gate_beacon(b.size(), 0)
 	{
 		LS_ENSURE(!b.empty(), "an estimator needs beacons");
 		std::vector<pf::RangeModel> classes;
@@ -154,7 +156,10 @@ struct Estimator::Impl {
 		z = st.mz + pending.dz;
 	}
 
-	double theta_mean() const { return theta_cache; }
+	double theta_mean() const
+	{
+		return theta_cache;
+	}
 
 	void refresh_stats(bool full)
 	{
@@ -188,7 +193,10 @@ struct Estimator::Impl {
 
 	// ---- initialization (paper §IV: position from ranges, θ from the map, Eq. 4) --------
 
-	bool recent_phi() const { return t_now - phi_t < 1.0; }
+	bool recent_phi() const
+	{
+		return t_now - phi_t < 1.0;
+	}
 
 	template <class P> void init_from_range(P &p, const BeaconPos &b, double r)
 	{
@@ -204,7 +212,8 @@ struct Estimator::Impl {
 		for (std::size_t i = 0; i < p.size(); i++) {
 			pf::ParticleD q{};
 			for (int tries = 0; tries < 8; tries++) {
-				q.z = hm.floor_z_m + hm.min_m + rng.uniform() * (hm.max_m - hm.min_m);
+				q.z = hm.floor_z_m + hm.min_m +
+				      rng.uniform() * (hm.max_m - hm.min_m);
 				const double dz = q.z - b.z;
 				const double rs = r + cfg.range.sigma_m * rng.gauss();
 				const double rho2 = rs * rs - dz * dz;
@@ -213,8 +222,8 @@ struct Estimator::Impl {
 				det::sincos(rng.uniform() * kTwoPi, s, c);
 				q.x = b.x + rho * c;
 				q.y = b.y + rho * s;
-				if (q.x > minx - margin && q.x < maxx + margin && q.y > miny - margin &&
-				    q.y < maxy + margin) {
+				if (q.x > minx - margin && q.x < maxx + margin &&
+				    q.y > miny - margin && q.y < maxy + margin) {
 					break;
 				}
 			}
@@ -222,9 +231,12 @@ struct Estimator::Impl {
 			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
 				const MagLookup l = map->lookup(q.x, q.y);
 				if (l.ok && l.confidence >= cfg.map_min_confidence) {
-					const double sig = det::sqrt(l.sigma_rad * l.sigma_rad +
-								     cfg.mag_sigma_deg * kDeg * cfg.mag_sigma_deg * kDeg);
-					q.theta = wrap_pi(l.mean_rad - phi_ar + sig * rng.gauss()); // Eq. 4
+					const double sig =
+						det::sqrt(l.sigma_rad * l.sigma_rad +
+							  cfg.mag_sigma_deg * kDeg *
+								  cfg.mag_sigma_deg * kDeg);
+					q.theta = wrap_pi(l.mean_rad - phi_ar +
+							  sig * rng.gauss()); // Eq. 4
 				}
 			}
 			q.s = cfg.scale_prior_mean + cfg.scale_prior_sigma * rng.gauss();
@@ -282,7 +294,8 @@ struct Estimator::Impl {
 			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
 				const MagLookup l = map->lookup(q.x, q.y);
 				if (l.ok && l.confidence >= cfg.map_min_confidence) {
-					q.theta = wrap_pi(l.mean_rad - phi_ar + l.sigma_rad * rng.gauss());
+					q.theta = wrap_pi(l.mean_rad - phi_ar +
+							  l.sigma_rad * rng.gauss());
 				}
 			}
 			q.s = cfg.scale_prior_mean + cfg.scale_prior_sigma * rng.gauss();
@@ -290,7 +303,10 @@ struct Estimator::Impl {
 		}
 	}
 
-	void reset_motion() { pending = pf::Motion{}; }
+	void reset_motion()
+	{
+		pending = pf::Motion{};
+	}
 
 	// ---- inputs -------------------------------------------------------------------------
 
@@ -311,7 +327,8 @@ struct Estimator::Impl {
 		const double step = det::sqrt(dx * dx + dy * dy + dz * dz);
 		const double dt = v.t - vio.t;
 		// attitude rate, for rejecting magnetometer samples taken mid-rotation
-		const double dot = std::fabs(v.qw * vio.qw + v.qx * vio.qx + v.qy * vio.qy + v.qz * vio.qz);
+		const double dot =
+			std::fabs(v.qw * vio.qw + v.qx * vio.qx + v.qy * vio.qy + v.qz * vio.qz);
 		const double ang = 2 * det::atan2(det::sqrt(std::fmax(0.0, 1 - dot * dot)), dot);
 		rot_rate = dt > 1e-3 ? ang / dt : rot_rate;
 		const double from_origin = det::sqrt(v.px * v.px + v.py * v.py + v.pz * v.pz);
@@ -327,8 +344,9 @@ struct Estimator::Impl {
 		} else if (step > cfg.vio_jump_m) {
 			// Relocalization or loop-closure jump (paper Fig. 2d): not a motion.
 			counters.vio_jumps++;
-			pending.extra_theta_sigma = det::sqrt(pending.extra_theta_sigma * pending.extra_theta_sigma +
-							      (3 * kDeg) * (3 * kDeg));
+			pending.extra_theta_sigma =
+				det::sqrt(pending.extra_theta_sigma * pending.extra_theta_sigma +
+					  (3 * kDeg) * (3 * kDeg));
 		} else {
 			pending.dx += dx;
 			pending.dy += dy;
@@ -336,8 +354,9 @@ struct Estimator::Impl {
 			if (v.tracking != Tracking::normal) {
 				// limited tracking: heading may wander faster
 				const double e = 2 * kDeg * det::sqrt(std::fmax(dt, 0.0));
-				pending.extra_theta_sigma =
-					det::sqrt(pending.extra_theta_sigma * pending.extra_theta_sigma + e * e);
+				pending.extra_theta_sigma = det::sqrt(
+					pending.extra_theta_sigma * pending.extra_theta_sigma +
+					e * e);
 			}
 		}
 		pending.dt += dt > 0 ? dt : 0;
@@ -396,7 +415,8 @@ struct Estimator::Impl {
 						    sigma_xy * sigma_xy + sigma_z * sigma_z);
 			const double g = std::fmax(cfg.gate_min_m, cfg.gate_sigmas * sc);
 			int &gb = gate_beacon[static_cast<std::size_t>(bi)];
-			if (nu < -g || nu > g + cfg.range.nlos_mean_m + 3 * cfg.range.nlos_sigma_m) {
+			if (nu < -g ||
+			    nu > g + cfg.range.nlos_mean_m + 3 * cfg.range.nlos_sigma_m) {
 				gb++;
 				gate_global++;
 				if (gb < cfg.gate_reopen && gate_global < 2 * cfg.gate_reopen) {
@@ -413,10 +433,11 @@ struct Estimator::Impl {
 			cls = r.nlos < 0.25 ? 0 : (r.nlos < 0.5 ? 1 : (r.nlos < 0.75 ? 2 : 3));
 		}
 		const double bp[3] = {b.x, b.y, b.z};
-		// The height prior on every other update: it is a constraint, not a measurement.
-		const bool height = (counters.ranges_applied & 1) == 0;
-		const double lik =
-			with([&](auto &p) { return p.predict_update(pending, bp, rc, cls, height); });
+		// The height prior every height_every-th update: a constraint, not a measurement.
+		const bool height =
+			counters.ranges_applied % static_cast<std::uint64_t>(cfg.height_every) == 0;
+		const double lik = with(
+			[&](auto &p) { return p.predict_update(pending, bp, rc, cls, height); });
 		reset_motion();
 		counters.ranges_applied++;
 		range_seq = r.seq;
@@ -548,15 +569,16 @@ struct Estimator::Impl {
 			const MagMap *mp = map;
 			const double phi = phi_ar, minc = cfg.map_min_confidence;
 			lik = with([&](auto &p) {
-				return p.update_heading_each([&](double px, double py, double &th, double &sg) {
-					const MagLookup l = mp->lookup(px, py);
-					if (!l.ok || l.confidence < minc) {
-						return false;
-					}
-					th = l.mean_rad - phi;
-					sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
-					return true;
-				});
+				return p.update_heading_each(
+					[&](double px, double py, double &th, double &sg) {
+						const MagLookup l = mp->lookup(px, py);
+						if (!l.ok || l.confidence < minc) {
+							return false;
+						}
+						th = l.mean_rad - phi;
+						sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+						return true;
+					});
 			});
 		} else {
 			const MagLookup l = map->lookup(x, y);
@@ -564,7 +586,8 @@ struct Estimator::Impl {
 				return;
 			}
 			const double sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
-			lik = with([&](auto &p) { return p.update_heading(l.mean_rad - phi_ar, sg); });
+			lik = with(
+				[&](auto &p) { return p.update_heading(l.mean_rad - phi_ar, sg); });
 		}
 		(void)lik;
 		counters.heading_updates++;
@@ -609,20 +632,41 @@ struct Estimator::Impl {
 
 Estimator::Estimator(const EstimatorConfig &cfg, const std::vector<BeaconPos> &beacons,
 		     const MagMap *map)
-	: impl_(std::make_unique<Impl>(cfg, beacons, map))
+    : impl_(std::make_unique<Impl>(cfg, beacons, map))
 {
 }
 Estimator::~Estimator() = default;
 Estimator::Estimator(Estimator &&) noexcept = default;
 Estimator &Estimator::operator=(Estimator &&) noexcept = default;
 
-void Estimator::on_vio(const VioInput &v) noexcept { impl_->on_vio(v); }
-void Estimator::on_mag(const MagInput &m) noexcept { impl_->on_mag(m); }
-void Estimator::on_range(const RangeInput &r) noexcept { impl_->on_range(r); }
-void Estimator::set_map(const MagMap *map) noexcept { impl_->map = map; }
-PoseOutput Estimator::pose() const noexcept { return impl_->pose(); }
-PoseStatus Estimator::status() const noexcept { return impl_->status; }
-const EstimatorCounters &Estimator::counters() const noexcept { return impl_->counters; }
+void Estimator::on_vio(const VioInput &v) noexcept
+{
+	impl_->on_vio(v);
+}
+void Estimator::on_mag(const MagInput &m) noexcept
+{
+	impl_->on_mag(m);
+}
+void Estimator::on_range(const RangeInput &r) noexcept
+{
+	impl_->on_range(r);
+}
+void Estimator::set_map(const MagMap *map) noexcept
+{
+	impl_->map = map;
+}
+PoseOutput Estimator::pose() const noexcept
+{
+	return impl_->pose();
+}
+PoseStatus Estimator::status() const noexcept
+{
+	return impl_->status;
+}
+const EstimatorCounters &Estimator::counters() const noexcept
+{
+	return impl_->counters;
+}
 
 std::vector<MagObservation> Estimator::take_contributions()
 {

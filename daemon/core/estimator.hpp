@@ -19,12 +19,21 @@
 #include "core/magmap.hpp"
 #include "core/particle_filter.hpp"
 
-namespace lodestone {
+namespace lodestone
+{
 
-enum class PoseStatus : std::uint8_t { initializing = 0, converging = 1, tracking = 2, lost = 3 };
+enum class PoseStatus : std::uint8_t {
+	initializing = 0,
+	converging = 1,
+	tracking = 2,
+	lost = 3
+};
 const char *pose_status_name(PoseStatus s);
 
-enum class Scalar { fixed, dbl };
+enum class Scalar {
+	fixed,
+	dbl
+};
 
 struct BeaconPos {
 	std::uint32_t id;
@@ -32,26 +41,30 @@ struct BeaconPos {
 };
 
 /// ARKit/ARCore tracking state (proto TrackingState).
-enum class Tracking : std::uint8_t { not_available = 0, limited = 1, normal = 2 };
+enum class Tracking : std::uint8_t {
+	not_available = 0,
+	limited = 1,
+	normal = 2
+};
 
 struct VioInput {
-	double t;               ///< [s] the session's clock
-	double px, py, pz;      ///< [m] F_AR, z up
-	double qw, qx, qy, qz;  ///< rotation F_DEV -> F_AR
+	double t;              ///< [s] the session's clock
+	double px, py, pz;     ///< [m] F_AR, z up
+	double qw, qx, qy, qz; ///< rotation F_DEV -> F_AR
 	Tracking tracking = Tracking::normal;
 };
 
 struct MagInput {
-	double t;                ///< [s]
-	double bx, by, bz;       ///< [µT] F_DEV
+	double t;          ///< [s]
+	double bx, by, bz; ///< [µT] F_DEV
 	bool calibrated = true;
 };
 
 struct RangeInput {
-	double t;                ///< [s]
+	double t; ///< [s]
 	std::uint32_t beacon;
-	double range_m;          ///< as measured (the configured bias is subtracted inside)
-	double nlos = -1;        ///< 0..1 hint from receive diagnostics, < 0 unknown
+	double range_m;   ///< as measured (the configured bias is subtracted inside)
+	double nlos = -1; ///< 0..1 hint from receive diagnostics, < 0 unknown
 	std::uint32_t seq = 0;
 };
 
@@ -61,37 +74,39 @@ struct PoseOutput {
 	double theta = 0;              ///< θ_AR→BEAC [rad]
 	double tx = 0, ty = 0, tz = 0; ///< T_AR→BEAC [m] (Eq. 1)
 	double scale = 1;
-	double sigma_xy = 0;           ///< sqrt(var x + var y) [m]
+	double sigma_xy = 0; ///< sqrt(var x + var y) [m]
 	double sigma_z = 0;
-	double sigma_theta = 0;        ///< circular standard deviation [rad]
+	double sigma_theta = 0; ///< circular standard deviation [rad]
 	PoseStatus status = PoseStatus::initializing;
-	std::uint32_t range_seq = 0;   ///< newest range folded in
+	std::uint32_t range_seq = 0; ///< newest range folded in
 };
 
 struct EstimatorConfig {
 	std::size_t particles = 10000;
 	std::uint64_t seed = 1;
 	Scalar scalar = Scalar::fixed;
-	double range_bias_m = 0.20;       ///< subtracted from every range (antenna delays)
+	double range_bias_m = 0.20; ///< subtracted from every range (antenna delays)
 	double range_min_m = 0.0, range_max_m = 30.0; ///< outside: garbage, counted
-	pf::RangeModel range{};           ///< LOS/unknown class; NLOS classes derive from it
-	double nlos_class_prob[3] = {0.30, 0.40, 0.50}; ///< π_n for NLOS hints 0.25-0.5, -0.75, more
+	pf::RangeModel range{}; ///< LOS/unknown class; NLOS classes derive from it
+	double nlos_class_prob[3] = {0.30, 0.40,
+				     0.50}; ///< π_n for NLOS hints 0.25-0.5, -0.75, more
 	bool use_nlos_hint = true;
 	pf::HeightModel height{};
+	int height_every = 2; ///< apply the height prior on every n-th range update
 	pf::HeadingModel heading{};
 	pf::ProcessModel process{};
 	double scale_prior_mean = 1.0 / 0.98; ///< paper §III: VIO reads 0.98 of true distance
 	double scale_prior_sigma = 0.05;
-	double ess_threshold = 0.25;      ///< resample below this fraction of N
-	double regularization = 0.50;     ///< kernel bandwidth, fraction of the cloud's spread
-	double vio_jump_m = 0.25;         ///< a single VIO step longer than this is a jump
-	double gate_sigmas = 4.0;         ///< outlier gate, in combined σ
+	double ess_threshold = 0.25;  ///< resample below this fraction of N
+	double regularization = 0.50; ///< kernel bandwidth, fraction of the cloud's spread
+	double vio_jump_m = 0.25;     ///< a single VIO step longer than this is a jump
+	double gate_sigmas = 4.0;     ///< outlier gate, in combined σ
 	double gate_min_m = 0.6;
-	int gate_reopen = 6;              ///< consecutive rejections that reopen the gate
-	double tracking_sigma_xy = 0.5;   ///< status thresholds
+	int gate_reopen = 6;            ///< consecutive rejections that reopen the gate
+	double tracking_sigma_xy = 0.5; ///< status thresholds
 	double tracking_sigma_theta_deg = 10;
-	double lost_likelihood = 0.05;    ///< marginal likelihood counted as a miss
-	int lost_misses = 12;             ///< misses among the last 16 applied ranges -> lost
+	double lost_likelihood = 0.05; ///< marginal likelihood counted as a miss
+	int lost_misses = 12;          ///< misses among the last 16 applied ranges -> lost
 	// Augmented MCL (Thrun, Burgard & Fox, Probabilistic Robotics, §8.3.5): when the short-term
 	// average of the measurement likelihood drops below the long-term one, a share
 	// 1 − fast/slow of the particles get a fresh heading (their positions, which ranges pin
@@ -100,11 +115,11 @@ struct EstimatorConfig {
 	double inject_slow = 0.01;
 	double inject_ratio = 0.5; ///< inject only below this fast/slow ratio
 	double inject_max = 0.10;
-	double map_uniform_share = 0.10;  ///< share of θ drawn uniformly even where a map exists
+	double map_uniform_share = 0.10; ///< share of θ drawn uniformly even where a map exists
 	double map_min_confidence = 0.15;
-	double mag_period_s = 0.5;        ///< heading measurement cadence
-	double mag_move_m = 0.3;          ///< ... and only after moving this far (a new cell)
-	double mag_sigma_deg = 4;         ///< magnetometer direction noise in F_AR
+	double mag_period_s = 0.5;             ///< heading measurement cadence
+	double mag_move_m = 0.3;               ///< ... and only after moving this far (a new cell)
+	double mag_sigma_deg = 4;              ///< magnetometer direction noise in F_AR
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
 };
@@ -112,14 +127,15 @@ struct EstimatorConfig {
 /// Counters of what the estimator saw and skipped (bad input is counted, never fatal).
 struct EstimatorCounters {
 	std::uint64_t vio = 0, vio_backwards = 0, vio_jumps = 0, vio_resets = 0;
-	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0,
-		      ranges_gated = 0, ranges_applied = 0, ranges_backwards = 0;
+	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0, ranges_gated = 0,
+		      ranges_applied = 0, ranges_backwards = 0;
 	std::uint64_t mag = 0, mag_rejected = 0, heading_updates = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
 };
 
-class Estimator {
-public:
+class Estimator
+{
+      public:
 	/**
 	 * @param beacons  the beacon map. Precondition: not empty, ids unique.
 	 * @param map      magnetic map for heading (may be null); must outlive the estimator and
@@ -151,7 +167,7 @@ public:
 
 	struct Impl;
 
-private:
+      private:
 	std::unique_ptr<Impl> impl_;
 };
 

@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "core/fixed.hpp"
 
-namespace lodestone::fx {
-namespace {
+namespace lodestone::fx
+{
+namespace
+{
 
 // Phi(x) = (1 + erf(x / sqrt 2)) / 2 by the Maclaurin series of erf; |x| <= 3.6 here, where
 // 90 terms are accurate to ~1e-15 in double.
@@ -27,7 +29,8 @@ constexpr Tables build()
 	Tables t{};
 	for (std::size_t i = 0; i < t.sin.size(); i++) {
 		double s = 0, c = 0;
-		det::sincos(2 * det::kPi * static_cast<double>(i) / static_cast<double>(t.sin.size()),
+		det::sincos(2 * det::kPi * static_cast<double>(i) /
+				    static_cast<double>(t.sin.size()),
 			    s, c);
 		t.sin[i] = static_cast<std::int16_t>(round_to_i64(s * kTrigOne));
 	}

@@ -14,7 +14,8 @@
 
 #include "core/ensure.hpp"
 
-namespace lodestone::fx {
+namespace lodestone::fx
+{
 
 // ---- Q formats ------------------------------------------------------------------------------
 
@@ -69,7 +70,8 @@ constexpr double from_bam(bam16 a)
 
 // ---- deterministic double math (table construction, input conversion) ----------------------
 
-namespace det {
+namespace det
+{
 
 inline constexpr double kPi = 3.141592653589793238462643383279502884;
 
@@ -275,7 +277,7 @@ inline std::uint32_t isqrt64(std::uint64_t v)
 	if (v == 0) {
 		return 0;
 	}
-	int bits = 64 - clz64(v);                // position of the top bit, 1..64
+	int bits = 64 - clz64(v);           // position of the top bit, 1..64
 	int shift = bits - (kSqrtBits + 2); // bring the top bit to bit 11 ...
 	shift += shift & 1;                 // ... or 10: an even shift halves exactly
 	std::uint32_t m = static_cast<std::uint32_t>(shift >= 0 ? v >> shift : v << -shift);
@@ -301,9 +303,9 @@ constexpr q21_10 to_q10(double metres)
  */
 inline std::int32_t dist_q10_from_sq(std::uint64_t v)
 {
-	v |= 1u << 10;                                   // top bit at 10 or above
-	const int top = 63 ^ __builtin_clzll(v);         // index of the top bit: 10..63
-	const int sh = (top - 10) & ~1;                  // even, >= 0
+	v |= 1u << 10;                                               // top bit at 10 or above
+	const int top = 63 ^ __builtin_clzll(v);                     // index of the top bit: 10..63
+	const int sh = (top - 10) & ~1;                              // even, >= 0
 	const std::uint32_t m = static_cast<std::uint32_t>(v >> sh); // [2^10, 2^12)
 	const std::uint64_t r = kTables.sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) << 8
 	// sqrt(v) = r 2^(sh/2) / 256

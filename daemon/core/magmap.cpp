@@ -6,10 +6,12 @@
 
 #include "core/fixed.hpp"
 
-namespace lodestone {
+namespace lodestone
+{
 namespace det = fx::det;
 
-namespace {
+namespace
+{
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
@@ -132,7 +134,7 @@ bool MagMap::level_lookup(int level, double x, double y, MagLookup &out) const
 		}
 		if (popcount8(c.sectors) < 2) {
 			sigma = det::sqrt(sigma * sigma + (p_.one_sector_sigma_deg * kDeg) *
-								(p_.one_sector_sigma_deg * kDeg));
+								  (p_.one_sector_sigma_deg * kDeg));
 		}
 		double s = 0, co = 0;
 		det::sincos(mean, s, co);
@@ -176,7 +178,8 @@ std::vector<MagMap::Entry> MagMap::entries() const
 	v.reserve(level_[0].size());
 	for (const auto &[k, c] : level_[0]) {
 		v.push_back({static_cast<std::int32_t>(k >> 32),
-			     static_cast<std::int32_t>(static_cast<std::uint32_t>(k & 0xFFFFFFFF)), c});
+			     static_cast<std::int32_t>(static_cast<std::uint32_t>(k & 0xFFFFFFFF)),
+			     c});
 	}
 	std::sort(v.begin(), v.end(), [](const Entry &a, const Entry &b) {
 		return a.ix != b.ix ? a.ix < b.ix : a.iy < b.iy;

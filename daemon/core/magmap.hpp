@@ -20,7 +20,8 @@
 #include <unordered_map>
 #include <vector>
 
-namespace lodestone {
+namespace lodestone
+{
 
 /// One calibrated magnetometer sample, already in F_BEAC (paper §IV Steps 1-3).
 struct MagObservation {
@@ -34,11 +35,11 @@ struct MagObservation {
 };
 
 struct MagCell {
-	double n = 0;              ///< Σ weight
-	double c = 0, s = 0;       ///< Σ w cos, Σ w sin of the direction
-	double mag = 0, mag2 = 0;  ///< Σ w |B|, Σ w |B|²
-	double inc = 0, inc2 = 0;  ///< Σ w inclination, Σ w inclination²
-	std::uint8_t sectors = 0;  ///< bit k: a sample with device yaw in sector k of 8
+	double n = 0;               ///< Σ weight
+	double c = 0, s = 0;        ///< Σ w cos, Σ w sin of the direction
+	double mag = 0, mag2 = 0;   ///< Σ w |B|, Σ w |B|²
+	double inc = 0, inc2 = 0;   ///< Σ w inclination, Σ w inclination²
+	std::uint8_t sectors = 0;   ///< bit k: a sample with device yaw in sector k of 8
 	std::uint32_t sessions = 0; ///< distinct sessions seen (saturating)
 	std::uint32_t last_session = 0;
 };
@@ -51,23 +52,33 @@ struct MagLookup {
 	int level = 0;         ///< 0 = the finest grid
 };
 
-class MagMap {
-public:
+class MagMap
+{
+      public:
 	struct Params {
-		double cell_m = 0.30;        ///< finest grid (paper: 30 cm)
-		int levels = 4;              ///< 30 cm, 60 cm, 1.2 m, 2.4 m
-		double min_n = 3;            ///< samples for a cell to count
-		double level_sigma_deg = 6;  ///< added σ per coarser level (field varies with distance)
+		double cell_m = 0.30; ///< finest grid (paper: 30 cm)
+		int levels = 4;       ///< 30 cm, 60 cm, 1.2 m, 2.4 m
+		double min_n = 3;     ///< samples for a cell to count
+		double level_sigma_deg =
+			6; ///< added σ per coarser level (field varies with distance)
 		double one_sector_sigma_deg = 6; ///< added σ for a cell seen from one heading only
-		double sigma_floor_deg = 2;  ///< no cell is trusted beyond this
+		double sigma_floor_deg = 2;      ///< no cell is trusted beyond this
 		double full_confidence_n = 20;
 	};
 
-	MagMap() : MagMap(Params{}) {}
+	MagMap() : MagMap(Params{})
+	{
+	}
 	explicit MagMap(const Params &p);
 
-	const Params &params() const noexcept { return p_; }
-	double cell_m() const noexcept { return p_.cell_m; }
+	const Params &params() const noexcept
+	{
+		return p_;
+	}
+	double cell_m() const noexcept
+	{
+		return p_.cell_m;
+	}
 
 	/// Add (or, with a negative weight, remove) one observation.
 	void add(const MagObservation &o);
@@ -79,12 +90,24 @@ public:
 	MagLookup lookup(double x, double y) const;
 
 	/// Number of populated cells of the finest level.
-	std::size_t cells() const noexcept { return level_[0].size(); }
+	std::size_t cells() const noexcept
+	{
+		return level_[0].size();
+	}
 	/// Total observation weight.
-	double total_weight() const noexcept { return total_; }
+	double total_weight() const noexcept
+	{
+		return total_;
+	}
 	/// Version: bumped by every change, for the service and the file.
-	std::uint64_t version() const noexcept { return version_; }
-	void set_version(std::uint64_t v) noexcept { version_ = v; }
+	std::uint64_t version() const noexcept
+	{
+		return version_;
+	}
+	void set_version(std::uint64_t v) noexcept
+	{
+		version_ = v;
+	}
 
 	/// Cells of the finest level, with their integer coordinates (for files and plots).
 	struct Entry {
@@ -98,7 +121,7 @@ public:
 	/// Circular mean and circular standard deviation of one cell.
 	static bool cell_direction(const MagCell &c, double &mean, double &sigma);
 
-private:
+      private:
 	static std::int64_t key(std::int32_t ix, std::int32_t iy) noexcept
 	{
 		return (static_cast<std::int64_t>(ix) << 32) ^ static_cast<std::uint32_t>(iy);

@@ -10,7 +10,8 @@
 
 #include "core/fixed.hpp"
 
-namespace lodestone::pf {
+namespace lodestone::pf
+{
 
 /**
  * Range likelihood (paper §IV measurement update, made robust). e = r_measured − d_predicted:
@@ -55,7 +56,7 @@ struct HeightModel {
 	double floor_z_m = 0.0;
 	double min_m = 0.7;
 	double max_m = 1.8;
-	double edge_sigma_m = 0.08;
+	double edge_sigma_m = 0.02;
 	/// Optional preference inside the band for the usual AR pose, phone at chest height:
 	/// a broad Gaussian around @c center_m (0 disables). It separates a common range bias from
 	/// height where beacons are coplanar, which the flat band alone cannot.

@@ -35,7 +35,8 @@
 #include "core/models.hpp"
 #include "core/rng.hpp"
 
-namespace lodestone::pf {
+namespace lodestone::pf
+{
 
 /// Motion since the previous update, from VIO (paper §III): a displacement in F_AR.
 struct Motion {
@@ -51,21 +52,24 @@ struct ProcessModel {
 	double scale_min = 0.80, scale_max = 1.25;
 };
 
-/// A particle as doubles (tests, initialization, output).
+/// A particle as doubles (tests, initialization, output). z is absolute (F_BEAC).
 struct ParticleD {
 	double x, y, z, theta, s;
 };
 
 /// Weighted statistics of the cloud.
 struct CloudStats {
-	double w_sum = 0;               ///< sum of weights (the arithmetic's own units)
-	double ess = 0;                 ///< effective sample size (Σw)² / Σw²
-	double mx = 0, my = 0, mz = 0;  ///< mean position [m]
-	double qa = 1, qb = 0;          ///< E[s cos θ], E[s sin θ]: the mean similarity
-	double vx = 0, vy = 0, vz = 0;  ///< variances [m²] (full statistics only)
-	double s_mean = 1, s_var = 0;   ///< (full statistics only)
+	double w_sum = 0;              ///< sum of weights (the arithmetic's own units)
+	double ess = 0;                ///< effective sample size (Σw)² / Σw²
+	double mx = 0, my = 0, mz = 0; ///< mean position [m]
+	double qa = 1, qb = 0;         ///< E[s cos θ], E[s sin θ]: the mean similarity
+	double vx = 0, vy = 0, vz = 0; ///< variances [m²] (spread statistics)
+	double s_mean = 1, s_var = 0;  ///< (spread statistics)
 
-	double theta() const { return fx::det::atan2(qb, qa); }
+	double theta() const
+	{
+		return fx::det::atan2(qb, qa);
+	}
 	/// Mean resultant length of θ (0: uniform, 1: a single heading).
 	double resultant() const
 	{
@@ -82,9 +86,9 @@ struct CloudStats {
 
 /// Process noise accumulated since the last draw.
 struct Diffusion {
-	double dt = 0;                 ///< [s]
-	double ax = 0, ay = 0;         ///< VIO displacement in F_AR [m]
-	double extra_theta_var = 0;    ///< [rad²]
+	double dt = 0;              ///< [s]
+	double ax = 0, ay = 0;      ///< VIO displacement in F_AR [m]
+	double extra_theta_var = 0; ///< [rad²]
 };
 
 /// σ levels of the prebuilt heading tables [deg]; a heading update uses the nearest level in
@@ -98,7 +102,8 @@ inline std::size_t heading_level(double sigma_rad) noexcept
 	const double deg = sigma_rad * 57.295779513082320876798154814105;
 	std::size_t best = 0;
 	for (std::size_t i = 1; i < kHeadingLevels; i++) {
-		const double mid = fx::det::sqrt(kHeadingSigmaLevelsDeg[i - 1] * kHeadingSigmaLevelsDeg[i]);
+		const double mid =
+			fx::det::sqrt(kHeadingSigmaLevelsDeg[i - 1] * kHeadingSigmaLevelsDeg[i]);
 		if (deg > mid) {
 			best = i;
 		}
@@ -118,13 +123,25 @@ struct FixedTraits {
 	static constexpr const char *name = "fixed";
 	static constexpr bool fixed = true;
 	using pos_t = fx::q21_10;   ///< position [m], Q21.10 (1/1024 m)
+	using hgt_t = std::int16_t; ///< height above the floor [m], Q5.10 (±32 m)
 	using rot_t = std::int16_t; ///< a, b of q = s e^{iθ}, Q1.14
 	using wt_t = std::uint32_t; ///< weight; the exact integer total stays below 2^32
 	static constexpr int kRotFrac = 14;
 	static constexpr double kRotOne = 1 << kRotFrac;
 
-	static pos_t pos(double m) { return fx::to_q10(m); }
-	static double pos_m(pos_t p) { return static_cast<double>(p) / fx::kQ10One; }
+	static pos_t pos(double m)
+	{
+		return fx::to_q10(m);
+	}
+	static double pos_m(pos_t p)
+	{
+		return static_cast<double>(p) / fx::kQ10One;
+	}
+	static hgt_t hgt(double m)
+	{
+		const std::int32_t v = fx::to_q10(m);
+		return static_cast<hgt_t>(v < -32767 ? -32767 : (v > 32767 ? 32767 : v));
+	}
 	static void rot(double theta, double s, rot_t &a, rot_t &b)
 	{
 		double sn = 0, c = 0;
@@ -132,7 +149,10 @@ struct FixedTraits {
 		a = static_cast<rot_t>(fx::round_to_i64(s * c * kRotOne));
 		b = static_cast<rot_t>(fx::round_to_i64(s * sn * kRotOne));
 	}
-	static double rot_a(rot_t a) { return a / kRotOne; }
+	static double rot_a(rot_t a)
+	{
+		return a / kRotOne;
+	}
 	static std::uint32_t rot_norm2(rot_t a, rot_t b) // Q2.28
 	{
 		return static_cast<std::uint32_t>(a * a + b * b);
@@ -156,40 +176,47 @@ struct FixedTraits {
 		acc.dz += s.dz;
 		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
 	}
-	static void move(pos_t &x, pos_t &y, pos_t &z, rot_t a, rot_t b, const Step &m)
+	template <class Z>
+	static void move(pos_t &x, pos_t &y, Z &z, rot_t a, rot_t b, const Step &m)
 	{
-		x += static_cast<pos_t>((std::int64_t{a} * m.dx - std::int64_t{b} * m.dy + (1 << 13)) >> 14);
-		y += static_cast<pos_t>((std::int64_t{b} * m.dx + std::int64_t{a} * m.dy + (1 << 13)) >> 14);
-		z += m.dz;
+		x += static_cast<pos_t>(
+			(std::int64_t{a} * m.dx - std::int64_t{b} * m.dy + (1 << 13)) >> 14);
+		y += static_cast<pos_t>(
+			(std::int64_t{b} * m.dx + std::int64_t{a} * m.dy + (1 << 13)) >> 14);
+		z = static_cast<Z>(z + m.dz);
 	}
 
 	// ---- noise drawn at resampling: the regularization kernel for copies, plus the epoch's
 	// process noise for everyone
 	struct Jitter {
-		std::int32_t x, y, z; // Q21.10 per σ
-		std::int32_t th;      // binary angle per σ
-		std::int32_t s;       // Q12 relative scale per σ
+		std::int32_t x, y, z;       // Q21.10 per σ
+		std::int32_t th;            // binary angle per σ
+		std::int32_t s;             // Q12 relative scale per σ
 		std::uint32_t smin2, smax2; // Q2.28
 	};
 	static Jitter jitter_step(double jx, double jy, double jz, double jth, double js,
 				  const ProcessModel &pm)
 	{
-		return {pos(jx), pos(jy), pos(jz),
+		return {pos(jx),
+			pos(jy),
+			pos(jz),
 			static_cast<std::int32_t>(fx::round_to_i64(jth * fx::kBamPerRad)),
 			static_cast<std::int32_t>(fx::round_to_i64(js * 4096)),
-			static_cast<std::uint32_t>(fx::round_to_i64(pm.scale_min * pm.scale_min * (1 << 28))),
-			static_cast<std::uint32_t>(fx::round_to_i64(pm.scale_max * pm.scale_max * (1 << 28)))};
+			static_cast<std::uint32_t>(
+				fx::round_to_i64(pm.scale_min * pm.scale_min * (1 << 28))),
+			static_cast<std::uint32_t>(
+				fx::round_to_i64(pm.scale_max * pm.scale_max * (1 << 28)))};
 	}
-	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, pos_t &z, rot_t &a,
-							 rot_t &b, std::uint32_t r1, std::uint32_t r2,
-							 const Jitter &j)
+	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a,
+							 rot_t &b, std::uint32_t r1,
+							 std::uint32_t r2, const Jitter &j)
 	{
 		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r1)) >> 12);
 		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r1 << 12)) >> 12);
-		z += static_cast<pos_t>((std::int64_t{j.z} * Rng::gauss_q12(r2)) >> 12);
+		z = static_cast<hgt_t>(z + ((j.z * Rng::gauss_q12(r2)) >> 12));
 		const fx::bam16 d = static_cast<fx::bam16>((j.th * Rng::gauss_q12(r2 << 12)) >> 12);
 		// rotate by d and scale by 1 + js g, in one complex product
-		const std::int32_t k = 4096 + ((j.s * Rng::gauss_q12((r1 >> 20) | (r2 << 24))) >> 12);
+		const std::int32_t k = 4096 + ((j.s * Rng::gauss_q12(r2 << 24)) >> 12);
 		const std::int32_t c = (fx::cos_q14(d) * k) >> 12, sn = (fx::sin_q14(d) * k) >> 12;
 		std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
 		std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
@@ -197,9 +224,11 @@ struct FixedTraits {
 		a = static_cast<rot_t>(na);
 		b = static_cast<rot_t>(nb);
 	}
+
 	/// The epoch's process noise alone (survivors of a resampling): heading drift and an
 	/// isotropic position share, from one random word (three 10-bit quantiles).
-	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r, const Jitter &j)
+	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r,
+			    const Jitter &j)
 	{
 		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r)) >> 12);
 		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r << 10)) >> 12);
@@ -212,7 +241,8 @@ struct FixedTraits {
 	}
 
 	/// Keep s in [smin, smax] by nudging |q| 1/64 at a time (no divide).
-	static void clamp_scale(std::int32_t &a, std::int32_t &b, std::uint32_t lo2, std::uint32_t hi2)
+	static void clamp_scale(std::int32_t &a, std::int32_t &b, std::uint32_t lo2,
+				std::uint32_t hi2)
 	{
 		for (int it = 0; it < 32; it++) {
 			const std::uint32_t n2 = static_cast<std::uint32_t>(a * a + b * b);
@@ -227,8 +257,8 @@ struct FixedTraits {
 	}
 
 	// ---- likelihood tables: Q0.16 factors (65,535 = 1) over a grid of the argument
-	static constexpr int kRangeStepShift = 2;   // Q10 to 1/256 m per entry
-	static constexpr double kRangeMin = -1.5;   // [m]
+	static constexpr int kRangeStepShift = 2; // Q10 to 1/256 m per entry
+	static constexpr double kRangeMin = -1.5; // [m]
 	static constexpr double kRangeMax = 4.5;
 	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 256);
 	static constexpr int kHeightStepShift = 3;  // Q10 to 1/128 m per entry
@@ -258,11 +288,11 @@ struct FixedTraits {
 	}
 	struct HeightTable {
 		std::vector<std::uint16_t> f;
-		pos_t z0;
+		std::int32_t z0; // table origin relative to the floor, Q10
 	};
 	static HeightTable height_table(const HeightModel &hm)
 	{
-		HeightTable t{std::vector<std::uint16_t>(kHeightEntries), pos(hm.floor_z_m - kHeightBelow)};
+		HeightTable t{std::vector<std::uint16_t>(kHeightEntries), pos(-kHeightBelow)};
 		for (int i = 0; i < kHeightEntries; i++) {
 			const double z = hm.floor_z_m - kHeightBelow + (i + 0.5) / 128.0;
 			t.f[static_cast<std::size_t>(i)] = q16(hm.factor(z));
@@ -275,16 +305,20 @@ struct FixedTraits {
 		const std::uint16_t *lik;
 		std::uint32_t outside;
 	};
-	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
+	/// @p bz_rel: the beacon's height above the floor (particles store z that way).
+	static RangeStep range_step(double bx, double by, double bz_rel, double r,
+				    const RangeTable &t)
 	{
-		return {pos(bx), pos(by), pos(bz), pos(r) - pos(kRangeMin), t.lik.data(), t.outside};
+		return {pos(bx),      pos(by),  pos(bz_rel), pos(r) - pos(kRangeMin),
+			t.lik.data(), t.outside};
 	}
-	/// Range likelihood factor (Q0.16) of a particle.
-	static std::uint32_t range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
+	/// Range likelihood factor (Q0.16) of a particle at (x, y, z).
+	static std::uint32_t range_factor(pos_t x, pos_t y, std::int32_t z, const RangeStep &rs)
 	{
 		// In 1/1024 m each offset up to 64 m squares into 32 bits (unsigned), their sum in 64.
 		const std::int32_t ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		const std::uint32_t ux = static_cast<std::uint32_t>(ex), uy = static_cast<std::uint32_t>(ey),
+		const std::uint32_t ux = static_cast<std::uint32_t>(ex),
+				    uy = static_cast<std::uint32_t>(ey),
 				    uz = static_cast<std::uint32_t>(ez);
 		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + uz * uz;
 		const std::uint32_t idx =
@@ -292,7 +326,7 @@ struct FixedTraits {
 			kRangeStepShift;
 		return idx < static_cast<std::uint32_t>(kRangeEntries) ? rs.lik[idx] : rs.outside;
 	}
-	static std::uint32_t height_factor(pos_t z, const HeightTable &t)
+	static std::uint32_t height_factor(std::int32_t z, const HeightTable &t)
 	{
 		std::uint32_t idx = static_cast<std::uint32_t>(z - t.z0) >> kHeightStepShift;
 		idx = idx < static_cast<std::uint32_t>(kHeightEntries) ? idx : kHeightEntries - 1;
@@ -310,16 +344,18 @@ struct FixedTraits {
 		const std::size_t n = std::size_t{1} << kHeadingBits;
 		HeadingTable t{std::vector<std::uint16_t>(n), std::vector<std::uint16_t>(n)};
 		for (std::size_t i = 0; i < n; i++) {
-			const double sn = -1.0 + 2.0 * (static_cast<double>(i) + 0.5) / static_cast<double>(n);
+			const double sn = -1.0 + 2.0 * (static_cast<double>(i) + 0.5) /
+							 static_cast<double>(n);
 			const double d = fx::det::atan2(sn, fx::det::sqrt(1 - sn * sn)); // asin
 			t.front[i] = q16(hm.factor(d, sigma_rad));
-			t.back[i] = q16(hm.factor(d >= 0 ? fx::det::kPi - d : -fx::det::kPi - d, sigma_rad));
+			t.back[i] = q16(hm.factor(d >= 0 ? fx::det::kPi - d : -fx::det::kPi - d,
+						  sigma_rad));
 		}
 		return t;
 	}
 	struct HeadingStep {
-		std::int32_t c, s;     // unit vector of the measured θ, Q1.14
-		std::uint32_t inv_s;   // 2^16 / s̄ in Q16, to normalize the cross product
+		std::int32_t c, s;   // unit vector of the measured θ, Q1.14
+		std::uint32_t inv_s; // 2^16 / s̄ in Q16, to normalize the cross product
 	};
 	static HeadingStep heading_step(double theta, double s_mean)
 	{
@@ -336,7 +372,8 @@ struct FixedTraits {
 		const std::int32_t dot = a * h.c + b * h.s;
 		std::int64_t u = (std::int64_t{cross} * h.inv_s) >> 16; // sin(θ − θm), Q2.28
 		u = u < -(1 << 28) ? -(1 << 28) : (u >= (1 << 28) ? (1 << 28) - 1 : u);
-		const std::size_t idx = static_cast<std::size_t>((u + (1 << 28)) >> (29 - kHeadingBits));
+		const std::size_t idx =
+			static_cast<std::size_t>((u + (1 << 28)) >> (29 - kHeadingBits));
 		return dot >= 0 ? t.front[idx] : t.back[idx];
 	}
 };
@@ -348,23 +385,40 @@ struct DoubleTraits {
 	static constexpr const char *name = "double";
 	static constexpr bool fixed = false;
 	using pos_t = double;
+	using hgt_t = double;
 	using rot_t = double;
 	using wt_t = double;
 
-	static pos_t pos(double m) { return m; }
-	static double pos_m(pos_t p) { return p; }
+	static pos_t pos(double m)
+	{
+		return m;
+	}
+	static double pos_m(pos_t p)
+	{
+		return p;
+	}
+	static hgt_t hgt(double m)
+	{
+		return m;
+	}
 	static void rot(double theta, double s, rot_t &a, rot_t &b)
 	{
 		a = s * std::cos(theta);
 		b = s * std::sin(theta);
 	}
-	static double rot_a(rot_t a) { return a; }
+	static double rot_a(rot_t a)
+	{
+		return a;
+	}
 
 	struct Step {
 		double dx, dy, dz;
 		bool moving;
 	};
-	static Step step(const Motion &m) { return {m.dx, m.dy, m.dz, m.dx != 0 || m.dy != 0 || m.dz != 0}; }
+	static Step step(const Motion &m)
+	{
+		return {m.dx, m.dy, m.dz, m.dx != 0 || m.dy != 0 || m.dz != 0};
+	}
 	static void add_step(Step &acc, const Step &s)
 	{
 		acc.dx += s.dx;
@@ -372,14 +426,17 @@ struct DoubleTraits {
 		acc.dz += s.dz;
 		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
 	}
-	static void move(pos_t &x, pos_t &y, pos_t &z, rot_t a, rot_t b, const Step &m)
+	static void move(pos_t &x, pos_t &y, hgt_t &z, rot_t a, rot_t b, const Step &m)
 	{
 		x += a * m.dx - b * m.dy;
 		y += b * m.dx + a * m.dy;
 		z += m.dz;
 	}
 
-	static double g(std::uint32_t r) { return Rng::gauss_q12(r) / double(fx::kGaussOne); }
+	static double g(std::uint32_t r)
+	{
+		return Rng::gauss_q12(r) / double(fx::kGaussOne);
+	}
 
 	struct Jitter {
 		double x, y, z, th, s, smin, smax;
@@ -387,16 +444,20 @@ struct DoubleTraits {
 	static Jitter jitter_step(double jx, double jy, double jz, double jth, double js,
 				  const ProcessModel &pm)
 	{
-		return {jx, jy, jz, jth, js, pm.scale_min, pm.scale_max};
+		// the same quantization as the fixed path's, so both draw the same values
+		const double x = FixedTraits::pos_m(FixedTraits::pos(jx));
+		const double y = FixedTraits::pos_m(FixedTraits::pos(jy));
+		const double z = FixedTraits::pos_m(FixedTraits::pos(jz));
+		return {x, y, z, jth, js, pm.scale_min, pm.scale_max};
 	}
-	static void jitter(pos_t &x, pos_t &y, pos_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
+	static void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
 			   std::uint32_t r2, const Jitter &j)
 	{
 		x += j.x * g(r1);
 		y += j.y * g(r1 << 12);
 		z += j.z * g(r2);
 		const double d = j.th * g(r2 << 12);
-		const double k = 1.0 + j.s * g((r1 >> 20) | (r2 << 24));
+		const double k = 1.0 + j.s * g(r2 << 24);
 		const double c = std::cos(d) * k, sn = std::sin(d) * k;
 		double na = a * c - b * sn, nb = a * sn + b * c;
 		const double s = std::sqrt(na * na + nb * nb);
@@ -408,7 +469,8 @@ struct DoubleTraits {
 		b = nb;
 	}
 
-	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r, const Jitter &j)
+	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r,
+			    const Jitter &j)
 	{
 		x += j.x * g(r);
 		y += j.y * g(r << 10);
@@ -423,26 +485,38 @@ struct DoubleTraits {
 		RangeModel model;
 		double peak;
 	};
-	static RangeTable range_table(const RangeModel &rm) { return {rm, rm.peak()}; }
+	static RangeTable range_table(const RangeModel &rm)
+	{
+		return {rm, rm.peak()};
+	}
 	struct HeightTable {
 		HeightModel model;
 	};
-	static HeightTable height_table(const HeightModel &hm) { return {hm}; }
+	static HeightTable height_table(const HeightModel &hm)
+	{
+		return {hm};
+	}
 
 	struct RangeStep {
 		double bx, by, bz, r;
 		const RangeTable *tab;
 	};
-	static RangeStep range_step(double bx, double by, double bz, double r, const RangeTable &t)
+	static RangeStep range_step(double bx, double by, double bz_rel, double r,
+				    const RangeTable &t)
 	{
-		return {bx, by, bz, r, &t};
+		return {bx, by, bz_rel, r, &t};
 	}
-	static double range_factor(pos_t x, pos_t y, pos_t z, const RangeStep &rs)
+	static double range_factor(pos_t x, pos_t y, hgt_t z, const RangeStep &rs)
 	{
 		const double ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		return rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) / rs.tab->peak;
+		return rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) /
+		       rs.tab->peak;
 	}
-	static double height_factor(pos_t z, const HeightTable &t) { return t.model.factor(z); }
+	/// @p z relative to the floor
+	static double height_factor(hgt_t z, const HeightTable &t)
+	{
+		return t.model.factor(z + t.model.floor_z_m);
+	}
 
 	struct HeadingTable {
 		HeadingModel model;
@@ -455,7 +529,10 @@ struct DoubleTraits {
 	struct HeadingStep {
 		double theta;
 	};
-	static HeadingStep heading_step(double theta, double) { return {theta}; }
+	static HeadingStep heading_step(double theta, double)
+	{
+		return {theta};
+	}
 	static double heading_factor(rot_t a, rot_t b, const HeadingStep &h, const HeadingTable &t)
 	{
 		const double d = std::remainder(std::atan2(b, a) - h.theta, 2 * M_PI);
@@ -473,18 +550,22 @@ struct DoubleTraits {
  * stays below 2^32; normalization is a power-of-two shift folded into the next update (no
  * divide per particle). In DoubleTraits a double, normalized by one reciprocal per update.
  */
-template <class T> class ParticleFilter {
-public:
+template <class T> class ParticleFilter
+{
+      public:
 	using pos_t = typename T::pos_t;
+	using hgt_t = typename T::hgt_t;
 	using rot_t = typename T::rot_t;
 	using wt_t = typename T::wt_t;
 	static constexpr bool kFixed = T::fixed;
 
-	/// One particle: 20 bytes in FixedTraits (x, y, z, w: 4 × 4; a, b: 2 × 2). x, y, z are
-	/// its position at the start of the current epoch.
+	/// One particle. FixedTraits: x, y, w (3 × 4 bytes), z above the floor, a, b (3 × 2
+	/// bytes): 18 bytes, 20 with alignment. x, y, z are its position at the start of the
+	/// current epoch.
 	struct P {
-		pos_t x, y, z;
+		pos_t x, y;
 		wt_t w;
+		hgt_t z;
 		rot_t a, b;
 	};
 
@@ -496,8 +577,7 @@ public:
 	ParticleFilter(std::size_t n, std::uint64_t seed, const ProcessModel &pm,
 		       const std::vector<RangeModel> &ranges, const HeightModel &hm,
 		       const HeadingModel &headm)
-		: n_(n), rng_(seed), pm_(pm), hm_(hm), p_(n),
-		  height_tab_(T::height_table(hm))
+	    : n_(n), rng_(seed), pm_(pm), hm_(hm), p_(n), height_tab_(T::height_table(hm))
 	{
 		LS_ENSURE(n > 0 && n <= (1u << 17), "particle count out of range");
 		LS_ENSURE(!ranges.empty(), "at least one range model");
@@ -511,15 +591,27 @@ public:
 		reset_weights();
 	}
 
-	std::size_t size() const noexcept { return n_; }
-	std::size_t range_classes() const noexcept { return range_tab_.size(); }
-	Rng &rng() noexcept { return rng_; }
-	const ProcessModel &process_model() const noexcept { return pm_; }
+	std::size_t size() const noexcept
+	{
+		return n_;
+	}
+	std::size_t range_classes() const noexcept
+	{
+		return range_tab_.size();
+	}
+	Rng &rng() noexcept
+	{
+		return rng_;
+	}
+	const ProcessModel &process_model() const noexcept
+	{
+		return pm_;
+	}
 
 	/// Bytes of state per particle (all this class allocates per particle).
 	static constexpr std::size_t bytes_per_particle()
 	{
-		return 3 * sizeof(pos_t) + 2 * sizeof(rot_t) + sizeof(wt_t);
+		return sizeof(P);
 	}
 
 	/// Set particle @p i (initialization). Call reset_weights() after a batch.
@@ -528,16 +620,17 @@ public:
 		materialize();
 		p_[i].x = T::pos(p.x);
 		p_[i].y = T::pos(p.y);
-		p_[i].z = T::pos(p.z);
+		p_[i].z = T::hgt(p.z - hm_.floor_z_m);
 		T::rot(p.theta, clamp_scale(p.s), p_[i].a, p_[i].b);
 		stats_valid_ = false;
 	}
 	ParticleD get(std::size_t i) const noexcept
 	{
-		pos_t x, y, z;
+		pos_t x, y;
+		hgt_t z;
 		position(p_[i], x, y, z);
 		const double a = T::rot_a(p_[i].a), b = T::rot_a(p_[i].b);
-		return {T::pos_m(x), T::pos_m(y), T::pos_m(z), fx::det::atan2(b, a),
+		return {T::pos_m(x), T::pos_m(y), T::pos_m(z) + hm_.floor_z_m, fx::det::atan2(b, a),
 			fx::det::sqrt(a * a + b * b)};
 	}
 	/// Normalized weight of particle @p i (the weights sum to 1).
@@ -545,7 +638,10 @@ public:
 	{
 		return static_cast<double>(p_[i].w) / static_cast<double>(total());
 	}
-	wt_t raw_weight(std::size_t i) const noexcept { return p_[i].w; }
+	wt_t raw_weight(std::size_t i) const noexcept
+	{
+		return p_[i].w;
+	}
 	/// Exact total of the raw weights (an integer for FixedTraits).
 	auto total() const noexcept
 	{
@@ -600,8 +696,9 @@ public:
 		accumulate(m);
 		T::add_step(epoch_, T::step(m));
 		const auto es = epoch_;
-		const auto rs = T::range_step(beacon[0], beacon[1], beacon[2], range_m,
-					      range_tab_[table < range_tab_.size() ? table : 0]);
+		const auto rs =
+			T::range_step(beacon[0], beacon[1], beacon[2] - hm_.floor_z_m, range_m,
+				      range_tab_[table < range_tab_.size() ? table : 0]);
 		const auto &ht = height_tab_;
 		P *__restrict pp = p_.data();
 		const double norm = norm_;
@@ -612,15 +709,18 @@ public:
 		if (use_height) {
 			for (std::size_t i = 0; i < n_; i++) {
 				P &q = pp[i];
-				pos_t x = q.x, y = q.y, z = q.z;
+				pos_t x = q.x, y = q.y;
+				hgt_t z = q.z;
 				T::move(x, y, z, q.a, q.b, es);
-				q.w = reweigh(q.w, T::range_factor(x, y, z, rs), T::height_factor(z, ht), norm);
+				q.w = reweigh(q.w, T::range_factor(x, y, z, rs),
+					      T::height_factor(z, ht), norm);
 				tot += q.w;
 			}
 		} else {
 			for (std::size_t i = 0; i < n_; i++) {
 				P &q = pp[i];
-				pos_t x = q.x, y = q.y, z = q.z;
+				pos_t x = q.x, y = q.y;
+				hgt_t z = q.z;
 				T::move(x, y, z, q.a, q.b, es);
 				q.w = reweigh1(q.w, T::range_factor(x, y, z, rs), norm);
 				tot += q.w;
@@ -629,9 +729,10 @@ public:
 		acc.set_total(tot);
 		// Pass 2, every stride-th particle: the sums for the estimate.
 		for (std::size_t i = 0; i < n_; i += stride_) {
-			pos_t x, y, z;
+			pos_t x, y;
+			hgt_t z;
 			position(pp[i], x, y, z);
-			acc.add(pp[i].w, x, y, z, pp[i].a, pp[i].b);
+			acc.add(pp[i], x, y, z);
 		}
 		return finish(acc);
 	}
@@ -662,7 +763,10 @@ public:
 		diff_ = Diffusion{};
 		stats_valid_ = false;
 	}
-	const Diffusion &pending_diffusion() const noexcept { return diff_; }
+	const Diffusion &pending_diffusion() const noexcept
+	{
+		return diff_;
+	}
 
 	/**
 	 * Heading measurement (paper Eq. 4 as a likelihood): reweigh each particle by how well its
@@ -675,14 +779,16 @@ public:
 		const auto hs = T::heading_step(theta_meas, stats().s_mean);
 		Acc acc{};
 		for (std::size_t i = 0; i < n_; i++) {
-			const wt_t w = reweigh(p_[i].w, T::heading_factor(p_[i].a, p_[i].b, hs, tab), unit(),
-					       norm_);
+			const wt_t w =
+				reweigh(p_[i].w, T::heading_factor(p_[i].a, p_[i].b, hs, tab),
+					unit(), norm_);
 			p_[i].w = w;
 			acc.total(w);
 			if ((i & (stride_ - 1)) == 0) {
-				pos_t x, y, z;
+				pos_t x, y;
+				hgt_t z;
 				position(p_[i], x, y, z);
-				acc.add(w, x, y, z, p_[i].a, p_[i].b);
+				acc.add(p_[i], x, y, z);
 			}
 		}
 		return finish(acc);
@@ -700,17 +806,19 @@ public:
 		for (std::size_t i = 0; i < n_; i++) {
 			double th_meas = 0, sigma = 0;
 			wt_t f = unit();
-			pos_t x, y, z;
+			pos_t x, y;
+			hgt_t z;
 			position(p_[i], x, y, z);
 			if (at(T::pos_m(x), T::pos_m(y), th_meas, sigma)) {
-				f = T::heading_factor(p_[i].a, p_[i].b, T::heading_step(th_meas, s_mean),
+				f = T::heading_factor(p_[i].a, p_[i].b,
+						      T::heading_step(th_meas, s_mean),
 						      heading_tab_[heading_level(sigma)]);
 			}
 			const wt_t w = reweigh(p_[i].w, f, unit(), norm_);
 			p_[i].w = w;
 			acc.total(w);
 			if ((i & (stride_ - 1)) == 0) {
-				acc.add(w, x, y, z, p_[i].a, p_[i].b);
+				acc.add(p_[i], x, y, z);
 			}
 		}
 		return finish(acc);
@@ -727,8 +835,8 @@ public:
 			return 0;
 		}
 		materialize(); // positions depend on q within an epoch
-		const std::uint32_t thr = share >= 1 ? 0xFFFFFFFFu
-						     : static_cast<std::uint32_t>(share * 4294967296.0);
+		const std::uint32_t thr =
+			share >= 1 ? 0xFFFFFFFFu : static_cast<std::uint32_t>(share * 4294967296.0);
 		std::size_t k = 0;
 		for (std::size_t i = 0; i < n_; i++) {
 			if (rng_.next() < thr) {
@@ -753,9 +861,10 @@ public:
 			for (std::size_t i = 0; i < n_; i++) {
 				acc.total(p_[i].w);
 				if ((i & (stride_ - 1)) == 0) {
-					pos_t x, y, z;
+					pos_t x, y;
+					hgt_t z;
 					position(p_[i], x, y, z);
-					acc.add(p_[i].w, x, y, z, p_[i].a, p_[i].b);
+					acc.add(p_[i], x, y, z);
 				}
 			}
 			summarize(acc);
@@ -771,17 +880,20 @@ public:
 		return stats_;
 	}
 
-	double ess_fraction() noexcept { return stats().ess / static_cast<double>(n_); }
+	double ess_fraction() noexcept
+	{
+		return stats().ess / static_cast<double>(n_);
+	}
 
 	/**
 	 * Systematic resampling (Kitagawa 1996), O(N) and in place: copy counts are computed into
 	 * the weight array, then extra copies overwrite the particles that got none. Exactly N
 	 * copies are made (exact integer arithmetic in FixedTraits). Copies, not originals, are
 	 * jittered with a kernel of @p h times the cloud's spread per dimension (regularized PF),
-	 * so duplicates diverge even while the phone stands still. Weights leave uniform. The
-	 * pending process noise is drawn first.
+	 * so duplicates diverge even while the phone stands still. Weights leave uniform. With
+	 * @p adapt false the scale gets no kernel.
 	 */
-	void resample(double h) noexcept
+	void resample(double h, bool adapt = true) noexcept
 	{
 		// Pass 1: copy counts into the weights, and (from the weights before they are
 		// overwritten) the cloud's spread, which sizes the kernel and is kept as the statistics.
@@ -793,9 +905,10 @@ public:
 		const bool noisy = diff_.dt >= 0.5;
 		const auto jp = noisy ? process_jitter() : T::jitter_step(0, 0, 0, 0, 0, pm_);
 		const double pp = noisy ? jp_pos_ : 0.0, pth = noisy ? jp_th_ : 0.0;
-		const auto jc = T::jitter_step(hyp(h * std::sqrt(st.vx), pp), hyp(h * std::sqrt(st.vy), pp),
-					       h * std::sqrt(st.vz), hyp(h * (sth < 1.0 ? sth : 1.0), pth),
-					       h * std::sqrt(st.s_var) / st.s_mean, pm_);
+		const auto jc =
+			T::jitter_step(hyp(h * std::sqrt(st.vx), pp), hyp(h * std::sqrt(st.vy), pp),
+				       h * std::sqrt(st.vz), hyp(h * (sth < 1.0 ? sth : 1.0), pth),
+				       adapt ? h * std::sqrt(st.s_var) / st.s_mean : 0.0, pm_);
 		if (noisy) {
 			diff_ = Diffusion{};
 		}
@@ -830,7 +943,7 @@ public:
 				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
 				d.w = hole < i ? u : placed;
 				if ((hole & mask) == 0) {
-					acc.add(u, d.x, d.y, d.z, d.a, d.b);
+					acc.add(d, d.x, d.y, d.z, u);
 				}
 			}
 			P &o = p_[i];
@@ -840,7 +953,7 @@ public:
 			}
 			o.w = u;
 			if ((i & mask) == 0) {
-				acc.add(u, o.x, o.y, o.z, o.a, o.b);
+				acc.add(o, o.x, o.y, o.z, u);
 			}
 		}
 		epoch_ = typename T::Step{};
@@ -859,9 +972,12 @@ public:
 	}
 
 	/// Distinct particles that survived the last resample().
-	std::size_t last_resample_distinct() const noexcept { return last_distinct_; }
+	std::size_t last_resample_distinct() const noexcept
+	{
+		return last_distinct_;
+	}
 
-private:
+      private:
 	// Weighted sums of one pass: the exact total from every particle, the rest from every
 	// stride-th (a mean over N/4 of 10,000 particles is within millimetres of the full one).
 	struct Acc {
@@ -885,7 +1001,12 @@ private:
 				td = v;
 			}
 		}
-		void add(wt_t wt, pos_t x, pos_t y, pos_t z, rot_t a, rot_t b) noexcept
+		/// @p q's weight, scale, heading and bias; its current position (x, y, z).
+		void add(const P &q, pos_t x, pos_t y, hgt_t z) noexcept
+		{
+			add(q, x, y, z, q.w);
+		}
+		void add(const P &q, pos_t x, pos_t y, hgt_t z, wt_t wt) noexcept
 		{
 			if constexpr (kFixed) {
 				const std::int64_t w8 = wt >> 8;
@@ -894,16 +1015,16 @@ private:
 				sx += w8 * x;
 				sy += w8 * y;
 				sz += w8 * z;
-				sa += w8 * a;
-				sb += w8 * b;
+				sa += w8 * q.a;
+				sb += w8 * q.b;
 			} else {
 				wd += wt;
 				w2d += wt * wt;
 				dx += wt * x;
 				dy += wt * y;
 				dz += wt * z;
-				da += wt * a;
-				db += wt * b;
+				da += wt * q.a;
+				db += wt * q.b;
 			}
 		}
 	};
@@ -959,7 +1080,7 @@ private:
 			const double inv = a.w > 0 ? 1.0 / wq : 0.0;
 			stats_.mx = static_cast<double>(a.sx) * inv / fx::kQ10One;
 			stats_.my = static_cast<double>(a.sy) * inv / fx::kQ10One;
-			stats_.mz = static_cast<double>(a.sz) * inv / fx::kQ10One;
+			stats_.mz = static_cast<double>(a.sz) * inv / fx::kQ10One + hm_.floor_z_m;
 			stats_.qa = static_cast<double>(a.sa) * inv / T::kRotOne;
 			stats_.qb = static_cast<double>(a.sb) * inv / T::kRotOne;
 		} else {
@@ -968,11 +1089,12 @@ private:
 			const double inv = a.wd > 0 ? 1.0 / a.wd : 0.0;
 			stats_.mx = a.dx * inv;
 			stats_.my = a.dy * inv;
-			stats_.mz = a.dz * inv;
+			stats_.mz = a.dz * inv + hm_.floor_z_m;
 			stats_.qa = a.da * inv;
 			stats_.qb = a.db * inv;
 		}
-		stats_.ess = stats_.ess > static_cast<double>(n_) ? static_cast<double>(n_) : stats_.ess;
+		stats_.ess =
+			stats_.ess > static_cast<double>(n_) ? static_cast<double>(n_) : stats_.ess;
 		stats_valid_ = true;
 	}
 
@@ -1020,11 +1142,12 @@ private:
 		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0;
 		for (std::size_t i = 0; i < n_; i += stride_) {
 			const double w = static_cast<double>(p_[i].w);
-			pos_t x, y, z;
+			pos_t x, y;
+			hgt_t z;
 			position(p_[i], x, y, z);
 			const double dx = T::pos_m(x) - stats_.mx;
 			const double dy = T::pos_m(y) - stats_.my;
-			const double dz = T::pos_m(z) - stats_.mz;
+			const double dz = T::pos_m(z) + hm_.floor_z_m - stats_.mz;
 			const double a = T::rot_a(p_[i].a), b = T::rot_a(p_[i].b);
 			const double ss = a * a + b * b; // s²
 			sw += w;
@@ -1091,12 +1214,15 @@ private:
 	}
 
 	// Where a particle is now: its epoch start plus q times the epoch's VIO displacement.
-	void position(const P &q, pos_t &x, pos_t &y, pos_t &z) const noexcept
+	void position(const P &q, pos_t &x, pos_t &y, hgt_t &z) const noexcept
 	{
 		x = q.x, y = q.y, z = q.z;
 		T::move(x, y, z, q.a, q.b, epoch_);
 	}
-	void materialize(P &q) const noexcept { T::move(q.x, q.y, q.z, q.a, q.b, epoch_); }
+	void materialize(P &q) const noexcept
+	{
+		T::move(q.x, q.y, q.z, q.a, q.b, epoch_);
+	}
 	// Make every stored position current and start a new epoch.
 	void materialize() noexcept
 	{
@@ -1115,10 +1241,14 @@ private:
 	{
 		jp_th_ = fx::det::sqrt(diff_.dt * pm_.heading_sigma_rad * pm_.heading_sigma_rad +
 				       diff_.extra_theta_var);
-		jp_pos_ = pm_.distance_sigma * fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
+		jp_pos_ = pm_.distance_sigma *
+			  fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
 		return T::jitter_step(jp_pos_, jp_pos_, 0.0, jp_th_, 0.0, pm_);
 	}
-	static double hyp(double a, double b) noexcept { return fx::det::sqrt(a * a + b * b); }
+	static double hyp(double a, double b) noexcept
+	{
+		return fx::det::sqrt(a * a + b * b);
+	}
 
 	std::uint32_t copies(std::size_t i) const noexcept
 	{
@@ -1139,8 +1269,8 @@ private:
 	typename T::HeightTable height_tab_;
 	std::vector<typename T::HeadingTable> heading_tab_;
 	Diffusion diff_{};
-	typename T::Step epoch_{};  // VIO displacement since the stored positions
-	double jp_th_ = 0, jp_pos_ = 0; // the current epoch's process noise
+	typename T::Step epoch_{};                 // VIO displacement since the stored positions
+	double jp_th_ = 0, jp_pos_ = 0;            // the current epoch's process noise
 	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the previous exact total
 	double norm_ = 1.0;                        // double: reciprocal of the previous total
 	CloudStats stats_{};

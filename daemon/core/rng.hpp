@@ -11,10 +11,12 @@
 
 #include "core/fixed.hpp"
 
-namespace lodestone {
+namespace lodestone
+{
 
-class Rng {
-public:
+class Rng
+{
+      public:
 	explicit Rng(std::uint64_t seed) noexcept
 	{
 		for (auto &w : s_) {
@@ -62,7 +64,7 @@ public:
 		return static_cast<double>(gauss_q12(next())) / fx::kGaussOne;
 	}
 
-private:
+      private:
 	static std::uint32_t rotl(std::uint32_t x, int k) noexcept
 	{
 		return (x << k) | (x >> (32 - k));

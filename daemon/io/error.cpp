@@ -6,9 +6,11 @@
 #include <cstdint>
 #include <cstdlib>
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
-namespace {
+namespace
+{
 
 // 10^k for k in [0, 22]: all exactly representable in double.
 constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,

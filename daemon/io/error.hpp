@@ -8,20 +8,28 @@
 #include <string_view>
 #include <vector>
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
-class InputError : public std::runtime_error {
-public:
+class InputError : public std::runtime_error
+{
+      public:
 	InputError(const std::string &file, std::size_t line, const std::string &what)
-		: std::runtime_error(file + (line ? ":" + std::to_string(line) : std::string()) +
-				     ": " + what),
-		  file_(file), line_(line)
+	    : std::runtime_error(file + (line ? ":" + std::to_string(line) : std::string()) + ": " +
+				 what),
+	      file_(file), line_(line)
 	{
 	}
-	const std::string &file() const noexcept { return file_; }
-	std::size_t line() const noexcept { return line_; }
+	const std::string &file() const noexcept
+	{
+		return file_;
+	}
+	std::size_t line() const noexcept
+	{
+		return line_;
+	}
 
-private:
+      private:
 	std::string file_;
 	std::size_t line_;
 };

@@ -7,9 +7,11 @@
 
 #include "io/error.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
-namespace {
+namespace
+{
 constexpr const char *kMagic = "lodestone-magmap";
 constexpr int kVersion = 1;
 constexpr const char *kColumns = "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors,sessions";
@@ -30,14 +32,18 @@ MagMap read_magmap(const std::string &path)
 		no++;
 		const auto sp = line.find(' ');
 		if (sp == std::string::npos || line.substr(0, sp) != key) {
-			throw InputError(path, no, std::string("expected '") + key + " ...', found '" + line + "'");
+			throw InputError(path, no,
+					 std::string("expected '") + key + " ...', found '" + line +
+						 "'");
 		}
 		return line.substr(sp + 1);
 	};
 	const std::string ver = header(kMagic);
 	if (ver != std::to_string(kVersion)) {
-		throw InputError(path, no, "map format version " + ver + " is not supported (this build reads " +
-						   std::to_string(kVersion) + ")");
+		throw InputError(path, no,
+				 "map format version " + ver +
+					 " is not supported (this build reads " +
+					 std::to_string(kVersion) + ")");
 	}
 	MagMap::Params p;
 	if (!parse_double(header("cell_m"), p.cell_m) || !(p.cell_m > 0)) {
@@ -55,7 +61,8 @@ MagMap read_magmap(const std::string &path)
 		throw InputError(path, no, "cells: not a number");
 	}
 	if (!std::getline(in, line) || (no++, line != kColumns)) {
-		throw InputError(path, no, std::string("expected the column line '") + kColumns + "'");
+		throw InputError(path, no,
+				 std::string("expected the column line '") + kColumns + "'");
 	}
 	MagMap map(p);
 	std::vector<std::string_view> f;
@@ -67,12 +74,15 @@ MagMap read_magmap(const std::string &path)
 		}
 		split_csv(line, f);
 		if (f.size() != 11) {
-			throw InputError(path, no, "expected 11 columns, found " + std::to_string(f.size()));
+			throw InputError(path, no,
+					 "expected 11 columns, found " + std::to_string(f.size()));
 		}
 		double v[9];
 		for (int i = 0; i < 9; i++) {
 			if (!parse_double(f[static_cast<std::size_t>(i)], v[i])) {
-				throw InputError(path, no, "column " + std::to_string(i + 1) + ": not a number");
+				throw InputError(path, no,
+						 "column " + std::to_string(i + 1) +
+							 ": not a number");
 			}
 		}
 		unsigned long long sec = 0, ses = 0;
@@ -80,15 +90,17 @@ MagMap read_magmap(const std::string &path)
 			throw InputError(path, no, "sectors/sessions: not counts");
 		}
 		MagCell c;
-		c.n = v[2], c.c = v[3], c.s = v[4], c.mag = v[5], c.mag2 = v[6], c.inc = v[7], c.inc2 = v[8];
+		c.n = v[2], c.c = v[3], c.s = v[4], c.mag = v[5], c.mag2 = v[6], c.inc = v[7],
+		c.inc2 = v[8];
 		c.sectors = static_cast<std::uint8_t>(sec);
 		c.sessions = static_cast<std::uint32_t>(ses);
 		map.put(static_cast<std::int32_t>(v[0]), static_cast<std::int32_t>(v[1]), c);
 		seen++;
 	}
 	if (seen != cells) {
-		throw InputError(path, no, "header says " + std::to_string(cells) + " cells, file has " +
-						   std::to_string(seen) + " (truncated?)");
+		throw InputError(path, no,
+				 "header says " + std::to_string(cells) + " cells, file has " +
+					 std::to_string(seen) + " (truncated?)");
 	}
 	map.set_version(version);
 	return map;
@@ -107,9 +119,9 @@ void write_magmap(const MagMap &map, const std::string &path)
 		     static_cast<unsigned long long>(map.version()), cells.size(), kColumns);
 	for (const auto &e : cells) {
 		const MagCell &c = e.cell;
-		std::fprintf(f, "%d,%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u\n", e.ix, e.iy, c.n,
-			     c.c, c.s, c.mag, c.mag2, c.inc, c.inc2, static_cast<unsigned>(c.sectors),
-			     c.sessions);
+		std::fprintf(f, "%d,%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u\n", e.ix,
+			     e.iy, c.n, c.c, c.s, c.mag, c.mag2, c.inc, c.inc2,
+			     static_cast<unsigned>(c.sectors), c.sessions);
 	}
 	const bool ok = std::fflush(f) == 0 && fsync(fileno(f)) == 0;
 	if (std::fclose(f) != 0 || !ok) {

@@ -19,7 +19,8 @@
 
 #include "core/magmap.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
 /// @throws InputError naming the file and line of a problem (bad header, version, column)
 MagMap read_magmap(const std::string &path);

@@ -5,7 +5,8 @@
 
 #include "io/error.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
 std::vector<BeaconPos> replay_beacons(const Trace &tr, const ReplayOptions &opt)
 {
@@ -75,7 +76,8 @@ PoseCsv::~PoseCsv()
 	}
 }
 
-namespace {
+namespace
+{
 
 // Fixed-point decimal: v rounded to @p dec decimals, written at @p o; returns the end. The
 // same digits printf("%.*f") gives except in exact ties, and the same on every platform.

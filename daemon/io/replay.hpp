@@ -14,7 +14,8 @@
 #include "core/estimator.hpp"
 #include "io/slam3d.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
 struct ReplayOptions {
 	std::optional<std::uint32_t> exclude_beacon;
@@ -35,8 +36,9 @@ void replay(const Trace &tr, Estimator &est, const ReplayOptions &opt,
 	    const std::function<void(double)> &progress = {});
 
 /// The shared pose CSV.
-class PoseCsv {
-public:
+class PoseCsv
+{
+      public:
 	/// @throws InputError if @p path cannot be created
 	explicit PoseCsv(const std::string &path);
 	~PoseCsv();
@@ -45,9 +47,12 @@ public:
 	void write(const PoseOutput &p);
 	/// @throws InputError if writing failed
 	void close();
-	static const char *header() { return "t,x,y,z,theta,status,sigma_xy,sigma_theta"; }
+	static const char *header()
+	{
+		return "t,x,y,z,theta,status,sigma_xy,sigma_theta";
+	}
 
-private:
+      private:
 	std::string path_;
 	FILE *f_ = nullptr;
 };

@@ -7,10 +7,12 @@
 #include "core/fixed.hpp"
 #include "io/error.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 namespace det = fx::det;
 
-namespace {
+namespace
+{
 
 struct Lines {
 	std::ifstream in;
@@ -40,18 +42,21 @@ struct Lines {
 	{
 		double v;
 		if (i >= f.size() || !parse_double(f[i], v)) {
-			throw InputError(path, no, std::string("column ") + std::to_string(i + 1) + " (" +
-							   what + "): not a number: '" +
-							   (i < f.size() ? std::string(f[i]) : std::string()) + "'");
+			throw InputError(
+				path, no,
+				std::string("column ") + std::to_string(i + 1) + " (" + what +
+					"): not a number: '" +
+					(i < f.size() ? std::string(f[i]) : std::string()) + "'");
 		}
 		return v;
 	}
 	void need(std::size_t n, const char *what)
 	{
 		if (f.size() < n) {
-			throw InputError(path, no, std::string(what) + ": expected at least " +
-							   std::to_string(n) + " columns, found " +
-							   std::to_string(f.size()));
+			throw InputError(path, no,
+					 std::string(what) + ": expected at least " +
+						 std::to_string(n) + " columns, found " +
+						 std::to_string(f.size()));
 		}
 	}
 };
@@ -125,12 +130,17 @@ Trace read_slam3d(const std::string &dir)
 			unsigned long long id;
 			l.need(4, "beacon");
 			if (!parse_uint(l.f[0], id) || id > 0xFFFFFFFFull) {
-				throw InputError(l.path, l.no, "column 1 (beacon id): not an id: '" + std::string(l.f[0]) + "'");
+				throw InputError(l.path, l.no,
+						 "column 1 (beacon id): not an id: '" +
+							 std::string(l.f[0]) + "'");
 			}
-			BeaconPos b{static_cast<std::uint32_t>(id), l.num(1, "x"), l.num(2, "y"), l.num(3, "z")};
+			BeaconPos b{static_cast<std::uint32_t>(id), l.num(1, "x"), l.num(2, "y"),
+				    l.num(3, "z")};
 			for (const auto &o : tr.beacons) {
 				if (o.id == b.id) {
-					throw InputError(l.path, l.no, "beacon " + std::string(l.f[0]) + " listed twice");
+					throw InputError(l.path, l.no,
+							 "beacon " + std::string(l.f[0]) +
+								 " listed twice");
 				}
 			}
 			tr.beacons.push_back(b);
@@ -145,19 +155,24 @@ Trace read_slam3d(const std::string &dir)
 		while (l.next()) {
 			l.need(5, "uwb_range");
 			if (l.f[1] != "uwb_range") {
-				throw InputError(l.path, l.no, "column 2: expected 'uwb_range', found '" + std::string(l.f[1]) + "'");
+				throw InputError(l.path, l.no,
+						 "column 2: expected 'uwb_range', found '" +
+							 std::string(l.f[1]) + "'");
 			}
 			RangeInput r{};
 			r.t = l.num(0, "time");
 			const int id = slam3d_beacon_id(std::string(l.f[3]));
 			if (id < 0) {
-				throw InputError(l.path, l.no, "column 4 (hostname): no beacon letter: '" + std::string(l.f[3]) + "'");
+				throw InputError(l.path, l.no,
+						 "column 4 (hostname): no beacon letter: '" +
+							 std::string(l.f[3]) + "'");
 			}
 			r.beacon = static_cast<std::uint32_t>(id);
 			r.range_m = l.num(4, "range");
 			if (l.f.size() >= 11) {
-				r.nlos = slam3d_nlos_hint(l.num(5, "diag"), l.num(6, "rxpacc"), l.num(7, "fp1"),
-							  l.num(8, "fp2"), l.num(9, "fp3"), l.num(10, "cir"));
+				r.nlos = slam3d_nlos_hint(l.num(5, "diag"), l.num(6, "rxpacc"),
+							  l.num(7, "fp1"), l.num(8, "fp2"),
+							  l.num(9, "fp3"), l.num(10, "cir"));
 			}
 			r.seq = static_cast<std::uint32_t>(tr.ranges.size() + 1);
 			tr.unsorted_rows += r.t < last;
@@ -171,21 +186,28 @@ Trace read_slam3d(const std::string &dir)
 		while (l.next()) {
 			l.need(7, "vio");
 			if (l.f[1] != "position") {
-				throw InputError(l.path, l.no, "expected a 'position' row, found '" + std::string(l.f[1]) + "'");
+				throw InputError(l.path, l.no,
+						 "expected a 'position' row, found '" +
+							 std::string(l.f[1]) + "'");
 			}
 			const double t = l.num(0, "time");
 			const double a = l.num(4, "x"), b = l.num(5, "y"), c = l.num(6, "z");
 			unsigned long long trk = 2;
 			if (!parse_uint(l.f[3], trk)) {
-				throw InputError(l.path, l.no, "column 4 (tracking): not a state: '" + std::string(l.f[3]) + "'");
+				throw InputError(l.path, l.no,
+						 "column 4 (tracking): not a state: '" +
+							 std::string(l.f[3]) + "'");
 			}
 			const std::size_t pos_line = l.no;
 			if (!l.next()) {
-				throw InputError(l.path, pos_line, "position row without its orientation row");
+				throw InputError(l.path, pos_line,
+						 "position row without its orientation row");
 			}
 			l.need(7, "vio");
 			if (l.f[1] != "orientation" || l.num(0, "time") != t) {
-				throw InputError(l.path, l.no, "expected the 'orientation' row of time " + std::string(l.f[0]));
+				throw InputError(l.path, l.no,
+						 "expected the 'orientation' row of time " +
+							 std::string(l.f[0]));
 			}
 			VioInput v{};
 			v.t = t;
@@ -193,7 +215,9 @@ Trace read_slam3d(const std::string &dir)
 			double q[4];
 			slam3d_attitude(l.num(4, "pitch"), l.num(5, "yaw"), l.num(6, "roll"), q);
 			v.qw = q[0], v.qx = q[1], v.qy = q[2], v.qz = q[3];
-			v.tracking = trk >= 2 ? Tracking::normal : (trk == 1 ? Tracking::limited : Tracking::not_available);
+			v.tracking =
+				trk >= 2 ? Tracking::normal
+					 : (trk == 1 ? Tracking::limited : Tracking::not_available);
 			tr.unsorted_rows += t < last;
 			last = std::max(last, t);
 			tr.vio.push_back(v);
@@ -229,9 +253,10 @@ Trace read_slam3d(const std::string &dir)
 	for (std::size_t i = 0; i < tr.ranges.size(); i++) {
 		tr.events.push_back({TraceEvent::range, tr.ranges[i].t, i});
 	}
-	std::stable_sort(tr.events.begin(), tr.events.end(), [](const TraceEvent &a, const TraceEvent &b) {
-		return a.t != b.t ? a.t < b.t : a.kind < b.kind;
-	});
+	std::stable_sort(tr.events.begin(), tr.events.end(),
+			 [](const TraceEvent &a, const TraceEvent &b) {
+				 return a.t != b.t ? a.t < b.t : a.kind < b.kind;
+			 });
 	if (!tr.events.empty()) {
 		tr.t_first = tr.events.front().t;
 		tr.t_last = tr.events.back().t;

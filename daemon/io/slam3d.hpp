@@ -20,10 +20,15 @@
 
 #include "core/estimator.hpp"
 
-namespace lodestone::io {
+namespace lodestone::io
+{
 
 struct TraceEvent {
-	enum Kind : std::uint8_t { vio = 0, mag = 1, range = 2 } kind;
+	enum Kind : std::uint8_t {
+		vio = 0,
+		mag = 1,
+		range = 2
+	} kind;
 	double t;
 	std::size_t index; ///< into the matching vector of Trace
 };
@@ -34,7 +39,7 @@ struct Trace {
 	std::vector<VioInput> vio;
 	std::vector<MagInput> mag;
 	std::vector<RangeInput> ranges;
-	std::vector<TraceEvent> events; ///< all inputs in time order (stable: vio, mag, range)
+	std::vector<TraceEvent> events;  ///< all inputs in time order (stable: vio, mag, range)
 	std::uint64_t unsorted_rows = 0; ///< rows whose time went backwards within their file
 	double t_first = 0, t_last = 0;
 };
