@@ -98,7 +98,14 @@ int cmd_replay(int argc, char **argv)
 			(unsigned long long)c.vio_jumps, (unsigned long long)c.vio_resets,
 			(unsigned long long)c.heading_updates, (unsigned long long)c.resamples,
 			(unsigned long long)c.reinits, (unsigned long long)tr.unsorted_rows);
-		std::fprintf(stderr, "replay: final VIO scale %.4f\n", last.scale);
+		std::fprintf(stderr,
+			     "replay: final VIO scale %.4f; magnetometer %llu samples (%llu "
+			     "rejected, %llu "
+			     "disturbed windows, %llu heading lookups off the map)\n",
+			     last.scale, (unsigned long long)c.mag,
+			     (unsigned long long)c.mag_rejected,
+			     (unsigned long long)c.mag_windows_disturbed,
+			     (unsigned long long)c.heading_no_map);
 	}
 	return 0;
 }

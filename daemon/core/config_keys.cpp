@@ -90,6 +90,8 @@ const std::vector<Entry> &table()
 		NUM(mag_period_s, 0.01, 60, "heading measurement window [s]"),
 		NUM(mag_move_m, 0, 100, "distance between heading measurements [m]"),
 		NUM(mag_sigma_deg, 0.1, 90, "magnetometer direction noise [deg]"),
+		NUM(mag_max_rotation_rad_s, 0.1, 100,
+		    "skip magnetometer samples while turning faster [rad/s]"),
 		NUM(contribute_sigma_theta_deg, 0.1, 90, "map contribution threshold [deg]"),
 		NUM(contribute_sigma_xy, 0.01, 10, "map contribution threshold [m]"),
 	};

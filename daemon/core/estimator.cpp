@@ -91,6 +91,7 @@ struct Estimator::Impl {
 	int win_n = 0;
 	double phi_ar = 0, phi_t = -1e300; // last window's mean direction in F_AR
 	double last_heading_x = 1e300, last_heading_y = 1e300, last_heading_t = -1e300;
+	int heading_repeats = 0;
 
 	// filter state
 	bool initialized = false, ever_initialized = false;
@@ -475,7 +476,8 @@ struct Estimator::Impl {
 	{
 		counters.mag++;
 		const double norm = det::sqrt(m.bx * m.bx + m.by * m.by + m.bz * m.bz);
-		if (!have_vio || !m.calibrated || norm < 1.0 || rot_rate > 1.5) {
+		if (!have_vio || !m.calibrated || norm < 1.0 ||
+		    rot_rate > cfg.mag_max_rotation_rad_s) {
 			counters.mag_rejected++;
 			return;
 		}
@@ -540,6 +542,7 @@ struct Estimator::Impl {
 		win_n = 0;
 		win_t0 = -1;
 		if (R < 0.9) {
+			counters.mag_windows_disturbed++;
 			return; // the field direction moved within the window: disturbed, skip
 		}
 		phi_ar = phi;
@@ -559,9 +562,15 @@ struct Estimator::Impl {
 		mean_now(x, y, z);
 		const double moved = det::sqrt((x - last_heading_x) * (x - last_heading_x) +
 					       (y - last_heading_y) * (y - last_heading_y));
-		if (moved < cfg.mag_move_m && t_now - last_heading_t < 10.0) {
-			return;
+		// A measurement at the spot of the previous one shares its map error: repeat it, but
+		// with σ grown by sqrt(1 + repeats), so k of them weigh like one (their job is to
+		// wash out the uniform floor, not to add confidence).
+		if (moved < cfg.mag_move_m) {
+			heading_repeats++;
+		} else {
+			heading_repeats = 0;
 		}
+		const double inflate = det::sqrt(1.0 + heading_repeats);
 		const double ms = cfg.mag_sigma_deg * kDeg;
 		double lik = 1;
 		if (sigma_xy > 1.0) {
@@ -576,23 +585,27 @@ struct Estimator::Impl {
 							return false;
 						}
 						th = l.mean_rad - phi;
-						sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+						sg = inflate *
+						     det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
 						return true;
 					});
 			});
 		} else {
 			const MagLookup l = map->lookup(x, y);
 			if (!l.ok || l.confidence < cfg.map_min_confidence) {
+				counters.heading_no_map++;
 				return;
 			}
-			const double sg = det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+			const double sg = inflate * det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
 			lik = with(
 				[&](auto &p) { return p.update_heading(l.mean_rad - phi_ar, sg); });
 		}
 		(void)lik;
 		counters.heading_updates++;
-		last_heading_x = x;
-		last_heading_y = y;
+		if (heading_repeats == 0) {
+			last_heading_x = x;
+			last_heading_y = y;
+		}
 		last_heading_t = t_now;
 		const bool resample = with([&](auto &p) {
 			if (p.ess_fraction() < cfg.ess_threshold) {

@@ -117,9 +117,12 @@ struct EstimatorConfig {
 	double inject_max = 0.10;
 	double map_uniform_share = 0.10; ///< share of θ drawn uniformly even where a map exists
 	double map_min_confidence = 0.15;
-	double mag_period_s = 0.5;             ///< heading measurement cadence
-	double mag_move_m = 0.3;               ///< ... and only after moving this far (a new cell)
-	double mag_sigma_deg = 4;              ///< magnetometer direction noise in F_AR
+	double mag_period_s = 0.25; ///< heading measurement cadence
+	double mag_move_m = 0.3;    ///< ... and only after moving this far (a new cell)
+	double mag_sigma_deg = 4;   ///< magnetometer direction noise in F_AR
+	/// Magnetometer samples taken while the phone turns faster than this are skipped: the
+	/// attitude they are rotated with is up to one VIO period old.
+	double mag_max_rotation_rad_s = 3.0;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
 };
@@ -129,7 +132,8 @@ struct EstimatorCounters {
 	std::uint64_t vio = 0, vio_backwards = 0, vio_jumps = 0, vio_resets = 0;
 	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0, ranges_gated = 0,
 		      ranges_applied = 0, ranges_backwards = 0;
-	std::uint64_t mag = 0, mag_rejected = 0, heading_updates = 0;
+	std::uint64_t mag = 0, mag_rejected = 0, mag_windows_disturbed = 0, heading_updates = 0,
+		      heading_no_map = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
 };
 

@@ -86,7 +86,7 @@ struct HeightModel {
  * the chance that the map is wrong here (a moved shelf), so a wrong map cannot lock θ.
  */
 struct HeadingModel {
-	double uniform_share = 0.05;
+	double uniform_share = 0.02;
 
 	constexpr double factor(double diff_rad, double sigma_rad) const
 	{

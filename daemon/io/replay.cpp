@@ -34,6 +34,13 @@ void replay(const Trace &tr, Estimator &est, const ReplayOptions &opt,
 		if (e.t < opt.start_at || e.t > opt.stop_at) {
 			continue;
 		}
+		bool skip = false;
+		for (const auto &w : opt.exclude) {
+			skip = skip || (e.t >= w.first && e.t < w.second);
+		}
+		if (skip) {
+			continue;
+		}
 		switch (e.kind) {
 		case TraceEvent::vio:
 			est.on_vio(tr.vio[e.index]);

@@ -10,6 +10,8 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/estimator.hpp"
 #include "io/slam3d.hpp"
@@ -21,6 +23,8 @@ struct ReplayOptions {
 	std::optional<std::uint32_t> exclude_beacon;
 	double start_at = -1e300; ///< ignore every input before this time
 	double stop_at = 1e300;   ///< ... and after this one
+	/// ... and inside these windows [from, to) (cross-validation: leave a stretch out)
+	std::vector<std::pair<double, double>> exclude;
 };
 
 /// Beacons of @p tr minus the excluded one.

@@ -82,7 +82,8 @@ def main():
 
     with cf.ThreadPoolExecutor(a.jobs) as ex:
         for i, _ in enumerate(ex.map(run, runs)):
-            print(f"\rlobo: {i + 1}/{len(runs)} replays", end="", file=sys.stderr, flush=True)
+            if sys.stderr.isatty():
+                print(f"\rlobo: {i + 1}/{len(runs)} replays", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
 
     summary = {}

@@ -1,0 +1,182 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
+"""Heading acquisition from fresh starts, with and without a magnetic map.
+
+For one trace:
+  1. the reference: `lodestone replay` over the whole trace (converged heading θ_ref(t)), with
+     a map of the whole trace (--ref-map, the default: the best heading the data supports) or
+     without (--ref-nomap: heading from motion alone, which drifts where VIO's tracking does);
+  2. maps from *other data of the same site*, two ways with a single trace per site:
+     "halves" — the map built from one half (`lodestone map build --start-at/--stop-at`) serves
+     the fresh starts in the other; "leave-out" — for each start T the map is built from the
+     whole trace except [T - W, T + W] (`--exclude-time`), the other passes over the same spots;
+  3. fresh starts every STEP seconds (`lodestone replay --start-at T`): θ at T + 2 s compared
+     with θ_ref(T + 2 s); the share within 10° is the number the estimator goal names;
+  4. the same starts without a map (heading from motion alone) for comparison, and the time each
+     map-less start takes to settle within 10° of the reference for good.
+
+usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE] TRACE
+"""
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import os
+import subprocess
+import sys
+
+
+def run(cmd):
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def read_csv(path):
+    rows = []
+    with open(path) as f:
+        head = f.readline().strip().split(",")
+        it, ith, ix, iy = head.index("t"), head.index("theta"), head.index("x"), head.index("y")
+        ist = head.index("status")
+        for line in f:
+            p = line.split(",")
+            rows.append((float(p[it]), float(p[ith]), float(p[ix]), float(p[iy]), int(p[ist])))
+    return rows
+
+
+def at(rows, t):
+    """First row at or after t (rows sorted by time)."""
+    lo, hi = 0, len(rows)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if rows[mid][0] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return rows[lo] if lo < len(rows) else None
+
+
+def angdiff(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def trace_span(trace):
+    with open(os.path.join(trace, "uwb.csv")) as f:
+        ts = [float(line.split(",")[0]) for line in f if line.strip()]
+    return ts[0], ts[-1]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--bin", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--step", type=float, default=2.0)
+    ap.add_argument("--json")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--settle-window", type=float, default=40.0)
+    ap.add_argument("--leave-out", type=float, default=15.0, help="W for the leave-out maps [s]")
+    ap.add_argument("--ref-nomap", action="store_true")
+    ap.add_argument("trace")
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    lod = a.bin
+    t0, t1 = trace_span(a.trace)
+    mid = (t0 + t1) / 2
+
+    ref = os.path.join(a.out, "ref.csv")
+    cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--out", ref, "--quiet"]
+    if not a.ref_nomap:
+        full = os.path.join(a.out, "full.map")
+        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--out", full, "--quiet"])
+        cmd += ["--map", full]
+    run(cmd)
+    maps = {"first": os.path.join(a.out, "first.map"), "second": os.path.join(a.out, "second.map")}
+    run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--stop-at", str(mid),
+         "--out", maps["first"], "--quiet"])
+    run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--start-at", str(mid),
+         "--out", maps["second"], "--quiet"])
+    R = read_csv(ref)
+
+    starts = []
+    T = t0 + 12.0
+    while T < t1 - a.settle_window * 0 - 5:
+        if abs(T - mid) > 3:
+            starts.append(T)
+        T += a.step
+
+    def one(job):
+        T, mode = job
+        out = os.path.join(a.out, f"start_{T:.1f}_{mode}.csv")
+        stop = T + (3.0 if mode != "nomap" else a.settle_window)
+        cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--start-at", f"{T:.3f}",
+               "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"]
+        if mode == "halves":
+            cmd += ["--map", maps["first"] if T > mid else maps["second"]]
+        elif mode == "leaveout":
+            m = os.path.join(a.out, f"leaveout_{T:.1f}.map")
+            run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
+                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"])
+            cmd += ["--map", m]
+        run(cmd)
+        rows = read_csv(out)
+        r2, ref2 = at(rows, T + 2.0), at(R, T + 2.0)
+        err2 = angdiff(r2[1], ref2[1]) if r2 and ref2 else float("inf")
+        pos2 = math.hypot(r2[2] - ref2[2], r2[3] - ref2[3]) if r2 and ref2 else float("inf")
+        settle = None
+        if mode == "nomap":
+            # the first time after which the heading stays within 10° of the reference
+            last_bad = None
+            for row in rows:
+                rr = at(R, row[0])
+                if rr is None or angdiff(row[1], rr[1]) > math.radians(10):
+                    last_bad = row[0]
+            settle = (last_bad - T) if last_bad is not None else 0.0
+            if rows and last_bad is not None and last_bad >= rows[-1][0] - 0.1:
+                settle = float("inf")
+        return T, mode, math.degrees(err2), pos2, settle
+
+    modes = ("halves", "leaveout", "nomap")
+    jobs = [(T, m) for m in modes for T in starts]
+    res = []
+    with cf.ThreadPoolExecutor(a.jobs) as ex:
+        for i, r in enumerate(ex.map(one, jobs)):
+            res.append(r)
+            if sys.stderr.isatty():
+                print(f"\rheading: {i + 1}/{len(jobs)} fresh starts", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+
+    with open(os.path.join(a.out, "starts.csv"), "w") as f:
+        f.write("t_start,mode,err_deg_2s,pos_err_m_2s,settle_s\n")
+        for r in sorted(res):
+            f.write(f"{r[0]:.3f},{r[1]},{r[2]:.2f},{r[3]:.3f},{'' if r[4] is None else f'{r[4]:.2f}'}\n")
+
+    def summary(mode):
+        rs = [r for r in res if r[1] == mode]
+        errs = sorted(r[2] for r in rs)
+        within = sum(e <= 10.0 for e in errs) / len(errs)
+        fix = sum(r[2] <= 10.0 and r[3] <= 0.5 for r in rs) / len(rs)
+        return {"starts": len(rs), "within_10deg_at_2s": within, "fix_at_2s": fix,
+                "median_err_deg_at_2s": errs[len(errs) // 2],
+                "p80_err_deg_at_2s": errs[int(0.8 * (len(errs) - 1))]}
+
+    out = {"trace": a.trace}
+    for m in modes:
+        out[m] = summary(m)
+    settles = sorted(r[4] for r in res if r[1] == "nomap")
+    out["nomap"]["settle_median_s"] = settles[len(settles) // 2]
+    out["nomap"]["settle_p80_s"] = settles[int(0.8 * (len(settles) - 1))]
+    names = {"halves": "map from the other half", "leaveout": f"map leaving ±{a.leave_out:g} s out",
+             "nomap": "no map"}
+    for m in modes:
+        s = out[m]
+        print(f"{a.trace} {names[m]:>26s}: {s['starts']} starts, θ within 10° at 2 s: "
+              f"{100 * s['within_10deg_at_2s']:.0f}% (and position within 0.5 m: "
+              f"{100 * s['fix_at_2s']:.0f}%), median {s['median_err_deg_at_2s']:.1f}°, "
+              f"p80 {s['p80_err_deg_at_2s']:.1f}°")
+    print(f"{a.trace} {'no map':>26s}: heading within 10° for good after "
+          f"{out['nomap']['settle_median_s']:.1f} s (median), {out['nomap']['settle_p80_s']:.1f} s (p80)")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
