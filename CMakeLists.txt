@@ -36,7 +36,10 @@ include(Lodestone)
 enable_testing()
 
 add_subdirectory(proto)
-# Each part owns its folder; the folders below join the build as they arrive.
+# Each part owns its folder; the folders below join the build as they arrive (the glob makes a
+# newly added part's CMakeLists.txt re-run CMake in an existing build tree).
+file(GLOB _lodestone_parts CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/*/CMakeLists.txt
+     ${CMAKE_SOURCE_DIR}/test/unit/*/CMakeLists.txt)
 foreach(part firmware hw daemon)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})
