@@ -297,13 +297,13 @@ constexpr q21_10 to_q10(double metres)
 
 /**
  * Distance from squared distance, both in 1/1024 m units. Branch-free: one bit scan, shifts
- * and one table load; relative error below 2^-11 (1.5 cm at 30 m). Distances under 3 cm read as
- * 3-4 cm (no beacon is that close to a phone); distances beyond 2,000 km wrap (positions are
+ * and one table load; relative error below 2^-11 (1.5 cm at 30 m). Distances under 4.5 cm read as
+ * 3-4.5 cm (no beacon is that close to a phone); distances beyond 2,000 km wrap (positions are
  * confined to the site, far inside that).
  */
 inline std::int32_t dist_q10_from_sq(std::uint64_t v)
 {
-	v |= 1u << 10;                                               // top bit at 10 or above
+	v = v < (1u << 10) ? (1u << 10) : v; // top bit at 10 or above
 	const int top = 63 ^ __builtin_clzll(v);                     // index of the top bit: 10..63
 	const int sh = (top - 10) & ~1;                              // even, >= 0
 	const std::uint32_t m = static_cast<std::uint32_t>(v >> sh); // [2^10, 2^12)

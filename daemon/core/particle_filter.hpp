@@ -186,6 +186,10 @@ struct FixedTraits {
 		z = static_cast<Z>(z + m.dz);
 	}
 
+	/// v g / 2^12 rounded to nearest: noise terms must not drift (a floor would push every
+	/// jittered coordinate half a unit down per resampling).
+	static std::int64_t q12(std::int64_t v, std::int32_t g) { return (v * g + 2048) >> 12; }
+
 	// ---- noise drawn at resampling: the regularization kernel for copies, plus the epoch's
 	// process noise for everyone
 	struct Jitter {
@@ -211,13 +215,14 @@ struct FixedTraits {
 							 rot_t &b, std::uint32_t r1,
 							 std::uint32_t r2, const Jitter &j)
 	{
-		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r1)) >> 12);
-		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r1 << 12)) >> 12);
-		z = static_cast<hgt_t>(z + ((j.z * Rng::gauss_q12(r2)) >> 12));
-		const fx::bam16 d = static_cast<fx::bam16>((j.th * Rng::gauss_q12(r2 << 12)) >> 12);
+		x += static_cast<pos_t>(q12(j.x, Rng::gauss_q12(r1)));
+		y += static_cast<pos_t>(q12(j.y, Rng::gauss_q12(r1 << 12)));
+		z = static_cast<hgt_t>(z + q12(j.z, Rng::gauss_q12(r2)));
+		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r2 << 12)));
 		// rotate by d and scale by 1 + js g, in one complex product
-		const std::int32_t k = 4096 + ((j.s * Rng::gauss_q12(r2 << 24)) >> 12);
-		const std::int32_t c = (fx::cos_q14(d) * k) >> 12, sn = (fx::sin_q14(d) * k) >> 12;
+		const std::int32_t k = 4096 + static_cast<std::int32_t>(q12(j.s, Rng::gauss_q12(r2 << 24)));
+		const std::int32_t c = static_cast<std::int32_t>(q12(fx::cos_q14(d), k - 4096) + fx::cos_q14(d)),
+				   sn = static_cast<std::int32_t>(q12(fx::sin_q14(d), k - 4096) + fx::sin_q14(d));
 		std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
 		std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
 		clamp_scale(na, nb, j.smin2, j.smax2);
@@ -230,9 +235,9 @@ struct FixedTraits {
 	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r,
 			    const Jitter &j)
 	{
-		x += static_cast<pos_t>((std::int64_t{j.x} * Rng::gauss_q12(r)) >> 12);
-		y += static_cast<pos_t>((std::int64_t{j.y} * Rng::gauss_q12(r << 10)) >> 12);
-		const fx::bam16 d = static_cast<fx::bam16>((j.th * Rng::gauss_q12(r << 20)) >> 12);
+		x += static_cast<pos_t>(q12(j.x, Rng::gauss_q12(r)));
+		y += static_cast<pos_t>(q12(j.y, Rng::gauss_q12(r << 10)));
+		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r << 20)));
 		const std::int32_t c = fx::cos_q14(d), sn = fx::sin_q14(d);
 		const std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
 		const std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
@@ -257,10 +262,10 @@ struct FixedTraits {
 	}
 
 	// ---- likelihood tables: Q0.16 factors (65,535 = 1) over a grid of the argument
-	static constexpr int kRangeStepShift = 2; // Q10 to 1/256 m per entry
+	static constexpr int kRangeStepShift = 0; // one entry per Q10 unit (1/1024 m)
 	static constexpr double kRangeMin = -1.5; // [m]
 	static constexpr double kRangeMax = 4.5;
-	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 256);
+	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 1024);
 	static constexpr int kHeightStepShift = 3;  // Q10 to 1/128 m per entry
 	static constexpr double kHeightBelow = 1.5; // floor - 1.5 m .. floor + 4.5 m
 	static constexpr int kHeightEntries = 6 * 128;
@@ -280,7 +285,7 @@ struct FixedTraits {
 		RangeTable t{std::vector<std::uint16_t>(kRangeEntries), 0};
 		const double peak = rm.peak();
 		for (int i = 0; i < kRangeEntries; i++) {
-			const double e = kRangeMin + (i + 0.5) / 256.0;
+			const double e = kRangeMin + i / 1024.0; // the likelihood at each Q10 value of e
 			t.lik[static_cast<std::size_t>(i)] = q16(rm.density(e) / peak);
 		}
 		t.outside = q16(rm.density(1e3) / peak);
@@ -506,16 +511,19 @@ struct DoubleTraits {
 	{
 		return {bx, by, bz_rel, r, &t};
 	}
+	// Every factor has the fixed path's floor of one Q0.16 step: no particle ever gets exactly
+	// zero weight, so no single measurement can wipe out the cloud (one model, both arithmetics).
+	static double floor16(double f) { return f < 1.0 / 65535 ? 1.0 / 65535 : f; }
 	static double range_factor(pos_t x, pos_t y, hgt_t z, const RangeStep &rs)
 	{
 		const double ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		return rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) /
-		       rs.tab->peak;
+		return floor16(rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) /
+			       rs.tab->peak);
 	}
 	/// @p z relative to the floor
 	static double height_factor(hgt_t z, const HeightTable &t)
 	{
-		return t.model.factor(z + t.model.floor_z_m);
+		return floor16(t.model.factor(z + t.model.floor_z_m));
 	}
 
 	struct HeadingTable {
@@ -536,11 +544,68 @@ struct DoubleTraits {
 	static double heading_factor(rot_t a, rot_t b, const HeadingStep &h, const HeadingTable &t)
 	{
 		const double d = std::remainder(std::atan2(b, a) - h.theta, 2 * M_PI);
-		return t.model.factor(d, t.sigma);
+		return floor16(t.model.factor(d, t.sigma));
 	}
 };
 
 // ---------------------------------------------------------------------------------------------
+
+/**
+ * Systematic resampling counts (Kitagawa 1996), in place: @p n weights, @p stride bytes apart
+ * starting at @p w, are replaced by how many copies each particle gets. @p u: 32 random bits for
+ * the common offset. The counts always sum to exactly @p n.
+ *
+ * Integer weights (total < 2^32): pointer k sits at k T + ⌊u T / 2^32⌋ and particle i owns
+ * [n cum_{i−1}, n cum_i), so pointers are exactly T apart, intervals exactly n w_i wide and the
+ * counts exact: |count_i − n w_i / T| < 1. Double weights: the same walk in floating point, with
+ * any pointer rounding leaves at the end given to the last particle.
+ */
+template <class W> void systematic_counts(W *w, std::size_t stride, std::size_t n, std::uint32_t u)
+{
+	auto at = [&](std::size_t i) -> W & {
+		return *reinterpret_cast<W *>(reinterpret_cast<char *>(w) + i * stride);
+	};
+	std::size_t k = 0;
+	if constexpr (std::is_integral_v<W>) {
+		std::uint64_t tot = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			tot += at(i);
+		}
+		const std::uint64_t N = n;
+		std::uint64_t ptr = (std::uint64_t{u} * tot) >> 32, cum = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			cum += at(i);
+			const std::uint64_t lim = cum * N;
+			W c = 0;
+			while (k < n && ptr < lim) {
+				c++;
+				k++;
+				ptr += tot;
+			}
+			at(i) = c;
+		}
+	} else {
+		double tot = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			tot += at(i);
+		}
+		const double step = tot / static_cast<double>(n);
+		double ptr = static_cast<double>(u) * (1.0 / 4294967296.0) * step, cum = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			cum += at(i);
+			double c = 0;
+			while (k < n && ptr < cum) {
+				c += 1;
+				k++;
+				ptr += step;
+			}
+			at(i) = c;
+		}
+	}
+	if (k < n) {
+		at(n - 1) += static_cast<W>(n - k);
+	}
+}
 
 /**
  * The particle cloud and its operations (paper §IV: initialization, motion update,
@@ -918,6 +983,10 @@ template <class T> class ParticleFilter
 		// placed ahead of the scan is marked so the scan takes it for done.
 		const wt_t u = uniform_weight();
 		const wt_t placed = kFixed ? static_cast<wt_t>(0xFFFFFFFFu) : static_cast<wt_t>(-1);
+		// The height prior gives no gradient to a cloud that is wholly outside the band (every
+		// particle gets the same floor): a particle more than 5 edge σ outside is put back at
+		// the edge, where the prior says it must be.
+		const auto z_lim = height_limits();
 		const std::size_t mask = stride_ - 1;
 		Acc acc{};
 		Rng rng = rng_;
@@ -934,13 +1003,14 @@ template <class T> class ParticleFilter
 			P src = p_[i];
 			materialize(src);
 			for (std::uint32_t extra = c; extra > 1; extra--) {
-				while (copies(hole) != 0) {
+				while (p_[hole].w != 0) { // a slot with no copies is a hole
 					hole++;
 				}
 				P &d = p_[hole];
 				d = src;
 				const std::uint32_t r1 = rng.next(), r2 = rng.next();
 				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
+				d.z = z_lim.clamp(d.z);
 				d.w = hole < i ? u : placed;
 				if ((hole & mask) == 0) {
 					acc.add(d, d.x, d.y, d.z, u);
@@ -948,6 +1018,7 @@ template <class T> class ParticleFilter
 			}
 			P &o = p_[i];
 			o = src;
+			o.z = z_lim.clamp(o.z);
 			if (noisy) {
 				T::process(o.x, o.y, o.a, o.b, rng.next(), jp);
 			}
@@ -1124,6 +1195,7 @@ template <class T> class ParticleFilter
 					q.w <<= sh;
 				}
 				t <<= sh;
+				stats_.w_sum = static_cast<double>(t);
 			}
 			prev_total_ = t;
 		} else {
@@ -1167,49 +1239,13 @@ template <class T> class ParticleFilter
 		}
 	}
 
-	// Copy counts of systematic resampling into w_. Fixed: with T = Σw < 2^32, pointer k sits
-	// at k T + ⌊u T / 2^32⌋ and particle i owns [N cum_{i−1}, N cum_i): pointers are exactly T
-	// apart and the intervals exactly N w_i wide, so the counts are exact and sum to N.
 	void count_copies() noexcept
 	{
 		refresh_spread(); // spread of the cloud as weighted now
 		last_distinct_ = 0;
-		std::size_t k = 0;
-		if constexpr (kFixed) {
-			const std::uint64_t tot = total(), N = n_;
-			std::uint64_t ptr = (std::uint64_t{rng_.next()} * tot) >> 32;
-			std::uint64_t cum = 0;
-			for (std::size_t i = 0; i < n_; i++) {
-				cum += p_[i].w;
-				const std::uint64_t lim = cum * N;
-				std::uint32_t c = 0;
-				while (k < n_ && ptr < lim) {
-					c++;
-					k++;
-					ptr += tot;
-				}
-				p_[i].w = c;
-				last_distinct_ += c > 0;
-			}
-		} else {
-			const double tot = total();
-			const double step = tot / static_cast<double>(n_);
-			double ptr = rng_.uniform() * step, cum = 0;
-			for (std::size_t i = 0; i < n_; i++) {
-				cum += p_[i].w;
-				double c = 0;
-				while (k < n_ && ptr < cum) {
-					c += 1;
-					k++;
-					ptr += step;
-				}
-				p_[i].w = c;
-				last_distinct_ += c > 0;
-			}
-		}
-		// Floating-point rounding (double only) can leave the last pointers unassigned.
-		if (k < n_) {
-			p_[n_ - 1].w += static_cast<wt_t>(n_ - k);
+		systematic_counts(&p_[0].w, sizeof(P), n_, rng_.next());
+		for (const auto &q : p_) {
+			last_distinct_ += q.w != 0;
 		}
 	}
 
@@ -1219,10 +1255,7 @@ template <class T> class ParticleFilter
 		x = q.x, y = q.y, z = q.z;
 		T::move(x, y, z, q.a, q.b, epoch_);
 	}
-	void materialize(P &q) const noexcept
-	{
-		T::move(q.x, q.y, q.z, q.a, q.b, epoch_);
-	}
+	void materialize(P &q) const noexcept { T::move(q.x, q.y, q.z, q.a, q.b, epoch_); }
 	// Make every stored position current and start a new epoch.
 	void materialize() noexcept
 	{
@@ -1241,13 +1274,18 @@ template <class T> class ParticleFilter
 	{
 		jp_th_ = fx::det::sqrt(diff_.dt * pm_.heading_sigma_rad * pm_.heading_sigma_rad +
 				       diff_.extra_theta_var);
-		jp_pos_ = pm_.distance_sigma *
-			  fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
+		jp_pos_ = pm_.distance_sigma * fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
 		return T::jitter_step(jp_pos_, jp_pos_, 0.0, jp_th_, 0.0, pm_);
 	}
-	static double hyp(double a, double b) noexcept
+	static double hyp(double a, double b) noexcept { return fx::det::sqrt(a * a + b * b); }
+
+	struct HeightLimits {
+		hgt_t lo, hi;
+		hgt_t clamp(hgt_t z) const noexcept { return z < lo ? lo : (z > hi ? hi : z); }
+	};
+	HeightLimits height_limits() const noexcept
 	{
-		return fx::det::sqrt(a * a + b * b);
+		return {T::hgt(hm_.min_m - 5 * hm_.edge_sigma_m), T::hgt(hm_.max_m + 5 * hm_.edge_sigma_m)};
 	}
 
 	std::uint32_t copies(std::size_t i) const noexcept

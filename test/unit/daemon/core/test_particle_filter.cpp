@@ -1,0 +1,239 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The particle filter's models and operations, each test run on both arithmetics (fixed point,
+// the production one, and the double reference) with the tolerance each can promise.
+#include <cmath>
+#include <vector>
+
+#include "../../cmocka.hpp"
+#include "core/particle_filter.hpp"
+
+using namespace lodestone;
+using namespace lodestone::pf;
+
+namespace {
+
+template <class T> struct Tol;
+template <> struct Tol<FixedTraits> {
+	static constexpr double pos = 0.002;     // [m]: Q21.10 steps and Q1.14 rotation
+	static constexpr double weight = 0.02;   // relative: Q0.16 table of 1/256 m cells
+	static constexpr double angle = 0.002;   // [rad]
+};
+template <> struct Tol<DoubleTraits> {
+	static constexpr double pos = 1e-9;
+	static constexpr double weight = 1e-9;
+	static constexpr double angle = 1e-9;
+};
+
+std::vector<RangeModel> one_range_model()
+{
+	return {RangeModel{}};
+}
+
+template <class T> ParticleFilter<T> make(std::size_t n, std::uint64_t seed = 7)
+{
+	return ParticleFilter<T>(n, seed, ProcessModel{}, one_range_model(), HeightModel{},
+				 HeadingModel{});
+}
+
+double wrap(double a)
+{
+	return std::remainder(a, 2 * M_PI);
+}
+
+} // namespace
+
+template <class T> static void test_motion_rotates_and_scales_the_vio_step(void **)
+{
+	auto pf = make<T>(1);
+	const double th = 0.52, s = 1.05;
+	pf.set(0, {1.0, 2.0, 1.2, th, s});
+	pf.reset_weights();
+	Motion m;
+	m.dx = 0.5, m.dy = -0.2, m.dz = 0.1, m.dt = 0.1;
+	pf.predict(m);
+	pf.predict(m); // two steps accumulate in one epoch
+	const ParticleD p = pf.get(0);
+	const double ex = 1.0 + 2 * s * (std::cos(th) * 0.5 - std::sin(th) * -0.2);
+	const double ey = 2.0 + 2 * s * (std::sin(th) * 0.5 + std::cos(th) * -0.2);
+	expect_near(p.x, ex, Tol<T>::pos);
+	expect_near(p.y, ey, Tol<T>::pos);
+	expect_near(p.z, 1.4, Tol<T>::pos);
+	expect_near(p.theta, th, Tol<T>::angle);
+	expect_near(p.s, s, 2 * Tol<T>::angle);
+}
+
+template <class T> static void test_range_likelihood_follows_the_model_around_the_range(void **)
+{
+	// Particles on a line away from a beacon at the floor's height; the range says 5 m.
+	const std::size_t n = 201;
+	auto pf = make<T>(n);
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {4.0 + 0.01 * static_cast<double>(i), 0, 1.2, 0, 1});
+	}
+	pf.reset_weights();
+	const double beacon[3] = {0, 0, 1.2};
+	pf.predict_update(Motion{}, beacon, 5.0, 0, false);
+	const RangeModel rm;
+	std::size_t best = 0;
+	for (std::size_t i = 0; i < n; i++) {
+		if (pf.weight(i) > pf.weight(best)) {
+			best = i;
+		}
+	}
+	expect_near(4.0 + 0.01 * static_cast<double>(best), 5.0, 0.01);
+	for (std::size_t i = 0; i < n; i += 10) {
+		const double d = 4.0 + 0.01 * static_cast<double>(i);
+		const double e = 5.0 - d;
+		const double want = rm.density(e) / rm.density(0);
+		const double got = pf.weight(i) / pf.weight(100);
+		// fixed point: e is known to the 1/1024 m grid and the table-based distance to 2^-11,
+		// which moves the Gaussian core by |e|/σ² per metre; plus one Q0.16 step
+		const double de = 1.0 / 1024 + d * 0x1p-11;
+		const double slope = std::fabs(e) / (rm.sigma_m * rm.sigma_m) + 1 / rm.sigma_m;
+		const double tol = T::fixed ? want * slope * de + 2.0 / 65535 : 1e-9;
+		expect_near(got, want, tol);
+	}
+}
+
+template <class T> static void test_height_prior_is_flat_in_the_band_and_falls_off_outside(void **)
+{
+	const HeightModel hm;
+	const auto t = T::height_table(hm);
+	auto f = [&](double z) {
+		if constexpr (T::fixed) {
+			return T::height_factor(static_cast<std::int32_t>(fx::to_q10(z - hm.floor_z_m)), t) /
+			       65535.0;
+		} else {
+			return T::height_factor(z - hm.floor_z_m, t);
+		}
+	};
+	expect_near(f(1.0), 1.0, 1e-4);
+	expect_near(f(0.75), 1.0, 1e-4);
+	expect_near(f(1.75), 1.0, 1e-4);
+	// two edge σ outside the band: exp(-2)
+	expect_near(f(hm.max_m + 2 * hm.edge_sigma_m), std::exp(-2.0), 0.02);
+	expect_near(f(hm.min_m - 2 * hm.edge_sigma_m), std::exp(-2.0), 0.02);
+	assert_true(f(3.0) < 1e-3);
+}
+
+template <class T> static void test_heading_update_pulls_theta_across_the_wrap(void **)
+{
+	for (double meas : {M_PI - 0.02, -M_PI + 0.02}) {
+		const std::size_t n = 4000;
+		auto pf = make<T>(n, 11);
+		for (std::size_t i = 0; i < n; i++) {
+			pf.set(i, {0, 0, 1.2, -M_PI + 2 * M_PI * (static_cast<double>(i) + 0.5) / n, 1});
+		}
+		pf.reset_weights();
+		pf.update_heading(meas, 5 * M_PI / 180);
+		const double got = pf.stats().theta();
+		expect_near(std::fabs(wrap(got - meas)), 0, 0.5 * M_PI / 180);
+	}
+}
+
+template <class T> static void test_systematic_counts_sum_to_n_and_track_the_weights(void **)
+{
+	using W = typename T::wt_t;
+	Rng rng(3);
+	for (int trial = 0; trial < 50; trial++) {
+		const std::size_t n = 1 + rng.next() % 3000;
+		std::vector<W> w(n);
+		double tot = 0;
+		for (auto &x : w) {
+			// zeros, small and large weights; the integer total stays below 2^32
+			const std::uint32_t r = rng.next();
+			x = static_cast<W>((r & 3) == 0 ? 0 : (r >> 12) % (1u << 20));
+			tot += static_cast<double>(x);
+		}
+		if (tot == 0) {
+			w[0] = 1, tot = 1;
+		}
+		const std::vector<W> before = w;
+		systematic_counts(w.data(), sizeof(W), n, rng.next());
+		double sum = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			sum += static_cast<double>(w[i]);
+			const double expect = static_cast<double>(n) * static_cast<double>(before[i]) / tot;
+			assert_true(std::fabs(static_cast<double>(w[i]) - expect) < 1.0 + 1e-9);
+		}
+		assert_true(sum == static_cast<double>(n));
+	}
+}
+
+template <class T> static void test_weights_have_an_exact_total_after_every_operation(void **)
+{
+	const std::size_t n = 3000;
+	auto pf = make<T>(n, 5);
+	Rng rng(9);
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {rng.uniform() * 6 - 3, rng.uniform() * 6 - 3, 1.2, rng.uniform() * 6, 1});
+	}
+	pf.reset_weights();
+	const double beacon[3] = {2, 1, 2.5};
+	for (int k = 0; k < 20; k++) {
+		Motion m;
+		m.dx = 0.05, m.dt = 0.1;
+		pf.predict_update(m, beacon, 2.0 + 0.1 * k, 0, (k & 1) != 0);
+		const auto &st = pf.stats();
+		// the statistics' total is the exact sum of the stored weights
+		assert_true(st.w_sum == static_cast<double>(pf.total()));
+		if (pf.ess_fraction() < 0.5) {
+			pf.resample(0.5);
+			if constexpr (T::fixed) {
+				assert_true(pf.total() == std::uint64_t{0xFFFFFFFFu / n} * n);
+			} else {
+				expect_near(pf.total(), 1.0, 1e-12);
+			}
+		}
+	}
+}
+
+template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
+{
+	const std::size_t n = 10000;
+	auto pf = make<T>(n, 21);
+	Rng rng(4);
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {rng.gauss() * 0.5 + 3, rng.gauss() * 0.5 - 1, 1.2 + 0.1 * rng.gauss(),
+			   0.3 + 0.1 * rng.gauss(), 1});
+	}
+	pf.reset_weights();
+	const double beacon[3] = {0, 0, 2.5};
+	pf.predict_update(Motion{}, beacon, 3.3, 0, false);
+	// exact weighted means over every particle (the filter's own statistics subsample)
+	auto means = [&](double &mx, double &my, double &th) {
+		double sx = 0, sy = 0, sc = 0, ss = 0;
+		for (std::size_t i = 0; i < n; i++) {
+			const ParticleD p = pf.get(i);
+			const double w = pf.weight(i);
+			sx += w * p.x, sy += w * p.y, sc += w * std::cos(p.theta), ss += w * std::sin(p.theta);
+		}
+		mx = sx, my = sy, th = std::atan2(ss, sc);
+	};
+	double bx, by, bt, ax, ay, at;
+	means(bx, by, bt);
+	pf.resample(0.5);
+	means(ax, ay, at);
+	// systematic resampling moves the means by far less than σ/sqrt(N) (3 mm, 1 mrad here);
+	// the kernel adds zero-mean noise of the same order
+	expect_near(ax, bx, 0.01);
+	expect_near(ay, by, 0.01);
+	expect_near(at, bt, 0.004);
+	assert_true(pf.last_resample_distinct() > n / 10);
+}
+
+#define BOTH(name) cmocka_unit_test(name<FixedTraits>), cmocka_unit_test(name<DoubleTraits>)
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		BOTH(test_motion_rotates_and_scales_the_vio_step),
+		BOTH(test_range_likelihood_follows_the_model_around_the_range),
+		BOTH(test_height_prior_is_flat_in_the_band_and_falls_off_outside),
+		BOTH(test_heading_update_pulls_theta_across_the_wrap),
+		BOTH(test_systematic_counts_sum_to_n_and_track_the_weights),
+		BOTH(test_weights_have_an_exact_total_after_every_operation),
+		BOTH(test_resampling_keeps_the_weighted_mean),
+	};
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
+}
