@@ -101,6 +101,7 @@ struct Estimator::Impl {
 	double theta_cache = 0, theta_sin = 0, theta_cos = 1; // of the last statistics
 	int since_full = 0;
 	std::uint32_t misses = 0;
+	int since_resample = 0; // updates since the last resampling
 	double w_fast = -1, w_slow = -1; // augmented-MCL likelihood averages
 	int gate_global = 0;
 	std::vector<int> gate_beacon;
@@ -445,11 +446,13 @@ struct Estimator::Impl {
 		misses = ((misses << 1) | (lik < cfg.lost_likelihood ? 1u : 0u)) & 0xFFFFu;
 		inject(lik);
 		const bool resample = with([&](auto &p) {
-			if (p.ess_fraction() < cfg.ess_threshold) {
+			if (p.ess_fraction() < cfg.ess_threshold ||
+			    (cfg.resample_every > 0 && ++since_resample >= cfg.resample_every)) {
+				since_resample = 0;
 				p.resample(cfg.regularization);
 				return true;
 			}
-			if (p.pending_diffusion().dt > 1.0) {
+			if (p.pending_diffusion().dt > cfg.diffuse_interval_s) {
 				p.diffuse(); // process noise at least once a second
 			}
 			return false;

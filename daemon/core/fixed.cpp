@@ -49,10 +49,6 @@ constexpr Tables build()
 		}
 		t.gauss[i] = static_cast<std::int16_t>(round_to_i64(x * kGaussOne));
 	}
-	for (std::size_t i = 0; i < t.sqrt_mant.size(); i++) {
-		const double m = static_cast<double>(i + (1u << kSqrtBits)) + 0.5; // cell centre
-		t.sqrt_mant[i] = static_cast<std::uint16_t>(round_to_i64(det::sqrt(m) * 256.0));
-	}
 	return t;
 }
 

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
 // Integer arithmetic for the production particle filter: Q formats, binary angles, and the
-// table-driven sin/cos, sqrt and Gaussian it uses instead of libm. Everything here is exact
+// table-driven sin/cos and Gaussian it uses instead of libm (distances never need a square
+// root per particle: see the squared-distance likelihood table in particle_filter.hpp). Everything here is exact
 // integer code or IEEE basic double operations (+ - * / and sqrt, correctly rounded on every
 // platform), so results are bit-identical on x86-64 and on the Pi Zero's ARM1176 — libm's
 // transcendental functions differ between glibc and musl in the last bit, and never appear on
@@ -9,6 +10,7 @@
 #pragma once
 
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <cstdlib>
 
@@ -134,13 +136,11 @@ constexpr double exp(double x)
 		term *= r / i;
 		sum += term;
 	}
-	while (k > 0) {
-		sum *= 2.0;
-		k--;
-	}
-	while (k < 0) {
-		sum *= 0.5;
-		k++;
+	// times 2^k, in exact power-of-two steps of at most 2^±512 (bit_cast builds them)
+	while (k != 0) {
+		const std::int64_t s = k > 512 ? 512 : (k < -512 ? -512 : k);
+		sum *= std::bit_cast<double>(static_cast<std::uint64_t>(1023 + s) << 52);
+		k -= s;
 	}
 	return sum;
 }
@@ -230,13 +230,10 @@ inline constexpr int kTrigOne = 1 << 14;
 inline constexpr int kGaussBits = 12;
 inline constexpr int kGaussOne = 1 << 12;
 
-/// sqrt: 1,024-entry mantissa table (see isqrt64()).
-inline constexpr int kSqrtBits = 10;
 
 struct Tables {
 	std::array<std::int16_t, 1 << kTrigBits> sin;
 	std::array<std::int16_t, 1 << kGaussBits> gauss;
-	std::array<std::uint16_t, 3 << kSqrtBits> sqrt_mant; // sqrt(m) in Q.8, m in [2^10, 2^12)
 };
 
 /// The immutable tables, computed at compile time (constinit) with the deterministic
@@ -261,31 +258,6 @@ inline std::int32_t cos_q14(bam16 a)
 	return kTables.sin[static_cast<bam16>(a + 0x4000u) >> (16 - kTrigBits)];
 }
 
-/// Number of leading zero bits of a non-zero 64-bit value.
-inline int clz64(std::uint64_t v)
-{
-	return __builtin_clzll(v);
-}
-
-/**
- * Integer square root of a 64-bit value by table: normalize to a 12-bit mantissa with an even
- * shift, look up its square root, shift back. Relative error below 2^-11 (0.05 %), so a 30 m
- * range is off by at most 15 mm; exact for 0. Cost: a clz, two shifts, one load.
- */
-inline std::uint32_t isqrt64(std::uint64_t v)
-{
-	if (v == 0) {
-		return 0;
-	}
-	int bits = 64 - clz64(v);           // position of the top bit, 1..64
-	int shift = bits - (kSqrtBits + 2); // bring the top bit to bit 11 ...
-	shift += shift & 1;                 // ... or 10: an even shift halves exactly
-	std::uint32_t m = static_cast<std::uint32_t>(shift >= 0 ? v >> shift : v << -shift);
-	std::uint32_t r = kTables.sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) in Q.8
-	int rs = shift / 2 - 8;
-	return rs >= 0 ? r << rs : r >> -rs;
-}
-
 /// Particle positions [m] in Q21.10: 1/1,024 m (~1 mm) resolution, ±2,097 km range.
 using q21_10 = std::int32_t;
 inline constexpr double kQ10One = 1024.0;
@@ -293,23 +265,6 @@ inline constexpr double kQ10One = 1024.0;
 constexpr q21_10 to_q10(double metres)
 {
 	return static_cast<q21_10>(round_to_i64(metres * kQ10One));
-}
-
-/**
- * Distance from squared distance, both in 1/1024 m units. Branch-free: one bit scan, shifts
- * and one table load; relative error below 2^-11 (1.5 cm at 30 m). Distances under 4.5 cm read as
- * 3-4.5 cm (no beacon is that close to a phone); distances beyond 2,000 km wrap (positions are
- * confined to the site, far inside that).
- */
-inline std::int32_t dist_q10_from_sq(std::uint64_t v)
-{
-	v = v < (1u << 10) ? (1u << 10) : v; // top bit at 10 or above
-	const int top = 63 ^ __builtin_clzll(v);                     // index of the top bit: 10..63
-	const int sh = (top - 10) & ~1;                              // even, >= 0
-	const std::uint32_t m = static_cast<std::uint32_t>(v >> sh); // [2^10, 2^12)
-	const std::uint64_t r = kTables.sqrt_mant[m - (1u << kSqrtBits)]; // sqrt(m) << 8
-	// sqrt(v) = r 2^(sh/2) / 256
-	return static_cast<std::int32_t>((r << (sh >> 1)) >> 8);
 }
 
 /// Integer atan2 for the fixed-point path: deterministic, returns a binary angle.

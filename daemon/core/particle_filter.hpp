@@ -50,6 +50,13 @@ struct ProcessModel {
 	double distance_sigma = 0.03;      ///< distance noise, fraction of the distance (§III)
 	double heading_sigma_rad = 0.0087; ///< σθ: heading drift [rad/√s] (§III: N(0, δt σθ²))
 	double scale_min = 0.80, scale_max = 1.25;
+	/// VIO's vertical drift as a share of the distance noise: z gets N(0, (k σ_d δd)²) per
+	/// epoch, drawn for resampled copies. Without it z has no process noise at all and, where
+	/// the beacons are coplanar, freezes wherever initialization left it.
+	double height_share = 1.0;
+	/// Process noise is drawn at the first resampling once this much time has accumulated
+	/// (and at least every second by diffuse()) [s].
+	double noise_interval_s = 0.5;
 };
 
 /// A particle as doubles (tests, initialization, output). z is absolute (F_BEAC).
@@ -169,12 +176,13 @@ struct FixedTraits {
 		s.moving = s.dx != 0 || s.dy != 0 || s.dz != 0;
 		return s;
 	}
-	static void add_step(Step &acc, const Step &s)
+	static void step_m(const Step &s, double d[3])
 	{
-		acc.dx += s.dx;
-		acc.dy += s.dy;
-		acc.dz += s.dz;
-		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
+		d[0] = pos_m(s.dx), d[1] = pos_m(s.dy), d[2] = pos_m(s.dz);
+	}
+	static Step reverse(const Step &s)
+	{
+		return {-s.dx, -s.dy, -s.dz, s.moving};
 	}
 	template <class Z>
 	static void move(pos_t &x, pos_t &y, Z &z, rot_t a, rot_t b, const Step &m)
@@ -266,9 +274,9 @@ struct FixedTraits {
 	static constexpr double kRangeMin = -1.5; // [m]
 	static constexpr double kRangeMax = 4.5;
 	static constexpr int kRangeEntries = static_cast<int>((kRangeMax - kRangeMin) * 1024);
-	static constexpr int kHeightStepShift = 3;  // Q10 to 1/128 m per entry
+	static constexpr int kHeightStepShift = 0;  // one entry per Q10 unit (1/1024 m)
 	static constexpr double kHeightBelow = 1.5; // floor - 1.5 m .. floor + 4.5 m
-	static constexpr int kHeightEntries = 6 * 128;
+	static constexpr int kHeightEntries = 6 * 1024;
 
 	static std::uint16_t q16(double f)
 	{
@@ -282,13 +290,16 @@ struct FixedTraits {
 	};
 	static RangeTable range_table(const RangeModel &rm)
 	{
-		RangeTable t{std::vector<std::uint16_t>(kRangeEntries), 0};
+		// One entry past the grid holds the value outside it, so a lookup clamps its index
+		// instead of branching.
+		RangeTable t{std::vector<std::uint16_t>(kRangeEntries + 1), 0};
 		const double peak = rm.peak();
 		for (int i = 0; i < kRangeEntries; i++) {
 			const double e = kRangeMin + i / 1024.0; // the likelihood at each Q10 value of e
 			t.lik[static_cast<std::size_t>(i)] = q16(rm.density(e) / peak);
 		}
 		t.outside = q16(rm.density(1e3) / peak);
+		t.lik[kRangeEntries] = t.outside;
 		return t;
 	}
 	struct HeightTable {
@@ -299,23 +310,57 @@ struct FixedTraits {
 	{
 		HeightTable t{std::vector<std::uint16_t>(kHeightEntries), pos(-kHeightBelow)};
 		for (int i = 0; i < kHeightEntries; i++) {
-			const double z = hm.floor_z_m - kHeightBelow + (i + 0.5) / 128.0;
+			const double z = hm.floor_z_m - kHeightBelow + i / 1024.0;
 			t.f[static_cast<std::size_t>(i)] = q16(hm.factor(z));
 		}
 		return t;
 	}
 
+	/**
+	 * One range measurement's likelihood as a function of the squared distance d² — so a
+	 * particle needs no square root. Per measurement, kD2Entries cells of 2^sh units of d²
+	 * (1/1024² m²) span the distances where the likelihood varies, r − 4.5 m .. r + 1.5 m;
+	 * each cell holds the likelihood at its centre, read from the Q10 table of e = r − d, and
+	 * one more cell holds the value outside. A cell is Δd = 2^sh / (2 d) wide: 0.5-1 mm near
+	 * d = r for any r up to 30 m, coarser only far out in the flat NLOS tail.
+	 */
+	static constexpr int kD2Entries = 2048;
 	struct RangeStep {
-		pos_t bx, by, bz, r_minus_emin;
+		pos_t bx, by, bz;
+		std::uint64_t lo; // d² at the first cell
+		int sh;           // log2 of the cell width in d² units
 		const std::uint16_t *lik;
-		std::uint32_t outside;
 	};
 	/// @p bz_rel: the beacon's height above the floor (particles store z that way).
+	/// @p scratch: kD2Entries + 1 entries, the per-measurement table.
 	static RangeStep range_step(double bx, double by, double bz_rel, double r,
-				    const RangeTable &t)
+				    const RangeTable &t, std::uint16_t *scratch)
 	{
-		return {pos(bx),      pos(by),  pos(bz_rel), pos(r) - pos(kRangeMin),
-			t.lik.data(), t.outside};
+		const double ru = r * fx::kQ10One; // [1/1024 m]
+		// the distances that matter: e = r − d in [kRangeMin, kRangeMax)
+		double d_min = ru - kRangeMax * fx::kQ10One, d_max = ru - kRangeMin * fx::kQ10One;
+		d_min = d_min > 0 ? d_min : 0;
+		const std::uint64_t lo = static_cast<std::uint64_t>(d_min * d_min);
+		const double span = d_max * d_max - static_cast<double>(lo);
+		int sh = 0;
+		while (static_cast<double>(std::uint64_t{kD2Entries} << sh) < span && sh < 40) {
+			sh++;
+		}
+		// Cell centres step by an exact power of two (all sums exact in double); the
+		// e-table index is e − kRangeMin in Q10, rounded: (ru − kRangeMin·1024 + ½) − d,
+		// truncated. d ≤ ru − kRangeMin·1024 keeps it ≥ 0 up to rounding.
+		const double cell = static_cast<double>(std::uint64_t{1} << sh);
+		const double top = ru - kRangeMin * fx::kQ10One + 0.5;
+		double d2c = static_cast<double>(lo) + 0.5 * cell;
+		const std::uint16_t *lik = t.lik.data();
+		for (int k = 0; k < kD2Entries; k++, d2c += cell) {
+			// IEEE sqrt is correctly rounded on every platform: the same table everywhere
+			const double x = top - std::sqrt(d2c);
+			const std::int32_t i = x > 0 ? static_cast<std::int32_t>(x) : 0;
+			scratch[k] = lik[i < kRangeEntries ? i : kRangeEntries];
+		}
+		scratch[kD2Entries] = t.outside;
+		return {pos(bx), pos(by), pos(bz_rel), lo, sh, scratch};
 	}
 	/// Range likelihood factor (Q0.16) of a particle at (x, y, z).
 	static std::uint32_t range_factor(pos_t x, pos_t y, std::int32_t z, const RangeStep &rs)
@@ -326,10 +371,9 @@ struct FixedTraits {
 				    uy = static_cast<std::uint32_t>(ey),
 				    uz = static_cast<std::uint32_t>(ez);
 		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + uz * uz;
-		const std::uint32_t idx =
-			static_cast<std::uint32_t>(rs.r_minus_emin - fx::dist_q10_from_sq(d2)) >>
-			kRangeStepShift;
-		return idx < static_cast<std::uint32_t>(kRangeEntries) ? rs.lik[idx] : rs.outside;
+		// below the first cell wraps to a huge index: both sides clamp to the outside cell
+		const std::uint64_t idx = (d2 - rs.lo) >> rs.sh;
+		return rs.lik[idx < std::uint64_t{kD2Entries} ? idx : std::uint64_t{kD2Entries}];
 	}
 	static std::uint32_t height_factor(std::int32_t z, const HeightTable &t)
 	{
@@ -424,12 +468,13 @@ struct DoubleTraits {
 	{
 		return {m.dx, m.dy, m.dz, m.dx != 0 || m.dy != 0 || m.dz != 0};
 	}
-	static void add_step(Step &acc, const Step &s)
+	static void step_m(const Step &s, double d[3])
 	{
-		acc.dx += s.dx;
-		acc.dy += s.dy;
-		acc.dz += s.dz;
-		acc.moving = acc.dx != 0 || acc.dy != 0 || acc.dz != 0;
+		d[0] = s.dx, d[1] = s.dy, d[2] = s.dz;
+	}
+	static Step reverse(const Step &s)
+	{
+		return {-s.dx, -s.dy, -s.dz, s.moving};
 	}
 	static void move(pos_t &x, pos_t &y, hgt_t &z, rot_t a, rot_t b, const Step &m)
 	{
@@ -507,7 +552,7 @@ struct DoubleTraits {
 		const RangeTable *tab;
 	};
 	static RangeStep range_step(double bx, double by, double bz_rel, double r,
-				    const RangeTable &t)
+				    const RangeTable &t, std::uint16_t *)
 	{
 		return {bx, by, bz_rel, r, &t};
 	}
@@ -560,35 +605,32 @@ struct DoubleTraits {
  * counts exact: |count_i − n w_i / T| < 1. Double weights: the same walk in floating point, with
  * any pointer rounding leaves at the end given to the last particle.
  */
-template <class W> void systematic_counts(W *w, std::size_t stride, std::size_t n, std::uint32_t u)
+template <class W>
+void systematic_counts(W *w, std::size_t stride, std::size_t n, std::uint32_t u,
+		       std::conditional_t<std::is_integral_v<W>, std::uint64_t, double> tot)
 {
 	auto at = [&](std::size_t i) -> W & {
 		return *reinterpret_cast<W *>(reinterpret_cast<char *>(w) + i * stride);
 	};
 	std::size_t k = 0;
 	if constexpr (std::is_integral_v<W>) {
-		std::uint64_t tot = 0;
-		for (std::size_t i = 0; i < n; i++) {
-			tot += at(i);
-		}
+		// Pointer n − 1 sits below n T, the end of the last interval, and pointer n at or
+		// past it: exactly n pointers land, so the walk needs no bound on k.
 		const std::uint64_t N = n;
 		std::uint64_t ptr = (std::uint64_t{u} * tot) >> 32, cum = 0;
+		const std::uint64_t first = ptr;
 		for (std::size_t i = 0; i < n; i++) {
 			cum += at(i);
 			const std::uint64_t lim = cum * N;
 			W c = 0;
-			while (k < n && ptr < lim) {
+			while (ptr < lim) {
 				c++;
-				k++;
 				ptr += tot;
 			}
 			at(i) = c;
 		}
+		k = tot ? static_cast<std::size_t>((ptr - first) / tot) : 0;
 	} else {
-		double tot = 0;
-		for (std::size_t i = 0; i < n; i++) {
-			tot += at(i);
-		}
 		const double step = tot / static_cast<double>(n);
 		double ptr = static_cast<double>(u) * (1.0 / 4294967296.0) * step, cum = 0;
 		for (std::size_t i = 0; i < n; i++) {
@@ -605,6 +647,16 @@ template <class W> void systematic_counts(W *w, std::size_t stride, std::size_t 
 	if (k < n) {
 		at(n - 1) += static_cast<W>(n - k);
 	}
+}
+
+/// The same, summing the weights first.
+template <class W> void systematic_counts(W *w, std::size_t stride, std::size_t n, std::uint32_t u)
+{
+	std::conditional_t<std::is_integral_v<W>, std::uint64_t, double> tot = 0;
+	for (std::size_t i = 0; i < n; i++) {
+		tot += *reinterpret_cast<const W *>(reinterpret_cast<const char *>(w) + i * stride);
+	}
+	systematic_counts(w, stride, n, u, tot);
 }
 
 /**
@@ -652,7 +704,7 @@ template <class T> class ParticleFilter
 		for (std::size_t l = 0; l < kHeadingLevels; l++) {
 			heading_tab_.push_back(T::heading_table(headm, heading_level_rad(l)));
 		}
-		stride_ = n >= 4096 ? 8 : (n >= 1024 ? 4 : 1);
+		stride_ = n >= 8192 ? 16 : (n >= 4096 ? 8 : (n >= 1024 ? 4 : 1));
 		reset_weights();
 	}
 
@@ -759,27 +811,31 @@ template <class T> class ParticleFilter
 			      std::size_t table, bool use_height) noexcept
 	{
 		accumulate(m);
-		T::add_step(epoch_, T::step(m));
+		advance(m);
 		const auto es = epoch_;
 		const auto rs =
 			T::range_step(beacon[0], beacon[1], beacon[2] - hm_.floor_z_m, range_m,
-				      range_tab_[table < range_tab_.size() ? table : 0]);
+				      range_tab_[table < range_tab_.size() ? table : 0], d2_tab_.data());
 		const auto &ht = height_tab_;
 		P *__restrict pp = p_.data();
 		const double norm = norm_;
 		Acc acc{};
 		// Pass 1, every particle: where it is now, its new weight, the exact total. Only the
 		// weight is stored.
-		std::conditional_t<kFixed, std::uint64_t, double> tot = 0;
+		// The ESS comes from every particle too: it decides when to resample, and a sample of
+		// the weights misjudges it.
+		std::conditional_t<kFixed, std::uint64_t, double> tot = 0, tot2 = 0;
 		if (use_height) {
 			for (std::size_t i = 0; i < n_; i++) {
 				P &q = pp[i];
 				pos_t x = q.x, y = q.y;
 				hgt_t z = q.z;
 				T::move(x, y, z, q.a, q.b, es);
-				q.w = reweigh(q.w, T::range_factor(x, y, z, rs),
-					      T::height_factor(z, ht), norm);
-				tot += q.w;
+				const wt_t w = reweigh(q.w, T::range_factor(x, y, z, rs),
+						       T::height_factor(z, ht), norm);
+				q.w = w;
+				tot += w;
+				tot2 += sq(w);
 			}
 		} else {
 			for (std::size_t i = 0; i < n_; i++) {
@@ -787,11 +843,14 @@ template <class T> class ParticleFilter
 				pos_t x = q.x, y = q.y;
 				hgt_t z = q.z;
 				T::move(x, y, z, q.a, q.b, es);
-				q.w = reweigh1(q.w, T::range_factor(x, y, z, rs), norm);
-				tot += q.w;
+				const wt_t w = reweigh1(q.w, T::range_factor(x, y, z, rs), norm);
+				q.w = w;
+				tot += w;
+				tot2 += sq(w);
 			}
 		}
 		acc.set_total(tot);
+		acc.set_total2(tot2);
 		// Pass 2, every stride-th particle: the sums for the estimate.
 		for (std::size_t i = 0; i < n_; i += stride_) {
 			pos_t x, y;
@@ -806,7 +865,7 @@ template <class T> class ParticleFilter
 	void predict(const Motion &m) noexcept
 	{
 		accumulate(m);
-		T::add_step(epoch_, T::step(m));
+		advance(m);
 		stats_valid_ = false;
 	}
 
@@ -824,7 +883,7 @@ template <class T> class ParticleFilter
 			T::process(q.x, q.y, q.a, q.b, rng.next(), j);
 		}
 		rng_ = rng;
-		epoch_ = typename T::Step{};
+		start_epoch();
 		diff_ = Diffusion{};
 		stats_valid_ = false;
 	}
@@ -965,81 +1024,34 @@ template <class T> class ParticleFilter
 		count_copies();
 		const CloudStats &st = stats_;
 		const double sth = st.theta_sigma();
-		// Process noise is drawn once its epoch has lasted half a second (variances add, so
-		// drawing it later changes nothing but the cost); until then copies get the kernel only.
-		const bool noisy = diff_.dt >= 0.5;
+		// Process noise is drawn once its epoch has lasted pm_.noise_interval_s (variances add,
+		// so drawing it later changes nothing but the cost); until then copies get the kernel
+		// only, and survivors are not touched at all.
+		const bool noisy = diff_.dt >= pm_.noise_interval_s;
 		const auto jp = noisy ? process_jitter() : T::jitter_step(0, 0, 0, 0, 0, pm_);
 		const double pp = noisy ? jp_pos_ : 0.0, pth = noisy ? jp_th_ : 0.0;
 		const auto jc =
 			T::jitter_step(hyp(h * std::sqrt(st.vx), pp), hyp(h * std::sqrt(st.vy), pp),
-				       h * std::sqrt(st.vz), hyp(h * (sth < 1.0 ? sth : 1.0), pth),
+				       hyp(h * std::sqrt(st.vz), pp * pm_.height_share),
+				       hyp(h * (sth < 1.0 ? sth : 1.0), pth),
 				       adapt ? h * std::sqrt(st.s_var) / st.s_mean : 0.0, pm_);
 		if (noisy) {
 			diff_ = Diffusion{};
 		}
-		// Pass 2: each survivor keeps its slot (brought to the end of the epoch), its extra
-		// copies fill the slots of particles that got none (jittered), and the weights become
-		// uniform — in place, one pass, collecting the new cloud's sums on the way. A copy
-		// placed ahead of the scan is marked so the scan takes it for done.
-		const wt_t u = uniform_weight();
-		const wt_t placed = kFixed ? static_cast<wt_t>(0xFFFFFFFFu) : static_cast<wt_t>(-1);
-		// The height prior gives no gradient to a cloud that is wholly outside the band (every
-		// particle gets the same floor): a particle more than 5 edge σ outside is put back at
-		// the edge, where the prior says it must be.
-		const auto z_lim = height_limits();
-		const std::size_t mask = stride_ - 1;
-		Acc acc{};
-		Rng rng = rng_;
-		std::size_t hole = 0;
-		for (std::size_t i = 0; i < n_; i++) {
-			if (p_[i].w == placed) {
-				p_[i].w = u;
-				continue;
-			}
-			const std::uint32_t c = copies(i);
-			if (c == 0) {
-				continue;
-			}
-			P src = p_[i];
-			materialize(src);
-			for (std::uint32_t extra = c; extra > 1; extra--) {
-				while (p_[hole].w != 0) { // a slot with no copies is a hole
-					hole++;
-				}
-				P &d = p_[hole];
-				d = src;
-				const std::uint32_t r1 = rng.next(), r2 = rng.next();
-				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
-				d.z = z_lim.clamp(d.z);
-				d.w = hole < i ? u : placed;
-				if ((hole & mask) == 0) {
-					acc.add(d, d.x, d.y, d.z, u);
-				}
-			}
-			P &o = p_[i];
-			o = src;
-			o.z = z_lim.clamp(o.z);
-			if (noisy) {
-				T::process(o.x, o.y, o.a, o.b, rng.next(), jp);
-			}
-			o.w = u;
-			if ((i & mask) == 0) {
-				acc.add(o, o.x, o.y, o.z, u);
-			}
-		}
-		epoch_ = typename T::Step{};
-		if constexpr (kFixed) {
-			acc.set_total(std::uint64_t{u} * n_);
+		// Pass 2: each survivor keeps its slot, its extra copies fill the slots of particles
+		// that got none (jittered), and the weights become uniform — in place, one pass,
+		// collecting the new cloud's sums on the way. A copy placed ahead of the scan is
+		// marked so the scan takes it for done.
+		if (noisy) {
+			scatter<true>(jc, jp);
 		} else {
-			acc.set_total(u * static_cast<double>(n_));
+			scatter<false>(jc, jp);
 		}
-		rng_ = rng;
 		if constexpr (kFixed) {
-			prev_total_ = std::uint64_t{u} * n_;
+			prev_total_ = std::uint64_t{uniform_weight()} * n_;
 		} else {
 			norm_ = 1.0;
 		}
-		summarize(acc); // means of the new cloud; the spread in stats_ is kept
 	}
 
 	/// Distinct particles that survived the last resample().
@@ -1049,10 +1061,100 @@ template <class T> class ParticleFilter
 	}
 
       private:
+	/**
+	 * Resampling's pass 2. Noisy: every particle is brought to the end of the epoch and gets
+	 * the epoch's process noise, and a new epoch starts. Quiet: survivors stay as stored
+	 * (epoch start, same q), and a copy, jittered at its current position, is stored back at
+	 * the epoch start along its own new q — so the epoch continues for everyone and a quiet
+	 * resampling costs a survivor nothing but its new weight.
+	 */
+	template <bool Noisy>
+	void scatter(const typename T::Jitter &jc, const typename T::Jitter &jp) noexcept
+	{
+		const wt_t u = uniform_weight();
+		const wt_t placed = kFixed ? static_cast<wt_t>(0xFFFFFFFFu) : static_cast<wt_t>(-1);
+		// The height prior gives no gradient to a cloud that is wholly outside the band (every
+		// particle gets the same floor): a particle more than 5 edge σ outside is put back at
+		// the edge, where the prior says it must be. (Quiet survivors keep their z: the next
+		// noisy resampling or a copy of theirs catches them.)
+		const auto z_lim = height_limits();
+		const std::size_t mask = stride_ - 1;
+		const auto back = T::reverse(epoch_); // from "now" back to the epoch start
+		Acc acc{};
+		Rng rng = rng_;
+		std::size_t hole = 0, distinct = 0;
+		for (std::size_t i = 0; i < n_; i++) {
+			P &o = p_[i];
+			if (o.w == placed) {
+				o.w = u;
+				continue;
+			}
+			const std::uint32_t c = copies(i);
+			if (c == 0) {
+				continue;
+			}
+			distinct++;
+			const bool sampled = (i & mask) == 0;
+			// o's position now: materialized in place when noisy, on the side when quiet
+			// (and only if a copy or the statistics need it)
+			pos_t x = 0, y = 0;
+			hgt_t z = 0;
+			if constexpr (Noisy) {
+				materialize(o);
+				o.z = z_lim.clamp(o.z);
+				x = o.x, y = o.y, z = o.z;
+			} else if (c > 1 || sampled) {
+				position(o, x, y, z);
+			}
+			for (std::uint32_t extra = c; extra > 1; extra--) {
+				while (p_[hole].w != 0) { // a slot with no copies is a hole
+					hole++;
+				}
+				P &d = p_[hole];
+				d.x = x, d.y = y, d.z = z, d.a = o.a, d.b = o.b;
+				const std::uint32_t r1 = rng.next(), r2 = rng.next();
+				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
+				d.z = z_lim.clamp(d.z);
+				if ((hole & mask) == 0) {
+					acc.add(d, d.x, d.y, d.z, u);
+				}
+				if constexpr (!Noisy) {
+					T::move(d.x, d.y, d.z, d.a, d.b, back);
+				}
+				d.w = hole < i ? u : placed;
+			}
+			if constexpr (Noisy) {
+				T::process(o.x, o.y, o.a, o.b, rng.next(), jp);
+				x = o.x, y = o.y;
+			}
+			o.w = u;
+			if (sampled) {
+				acc.add(o, x, y, z, u);
+			}
+		}
+		if constexpr (Noisy) {
+			start_epoch();
+		}
+		last_distinct_ = distinct;
+		if constexpr (kFixed) {
+			acc.set_total(std::uint64_t{u} * n_);
+		} else {
+			acc.set_total(u * static_cast<double>(n_));
+		}
+		rng_ = rng;
+		summarize(acc); // means of the new cloud; the spread in stats_ is kept
+	}
+
+      private:
 	// Weighted sums of one pass: the exact total from every particle, the rest from every
 	// stride-th (a mean over N/4 of 10,000 particles is within millimetres of the full one).
 	struct Acc {
-		std::uint64_t t = 0, w = 0, w2 = 0; // fixed: Σw, Σ(w>>8), Σ(w>>8)²
+		// Fixed: Σw over all, and Σw, Σw², Σw·x... over the sampled particles. No shift is
+		// needed: the weights' total is below 2^32, so Σw² ≤ (Σw)² < 2^64 and, with int32
+		// positions and int16 a, b, |Σw·x| < 2^32 · 2^31 = 2^63.
+		std::uint64_t t = 0, w = 0, w2 = 0, t2 = 0;
+		double t2d = 0;
+		bool full2 = false;
 		std::int64_t sx = 0, sy = 0, sz = 0, sa = 0, sb = 0;
 		double td = 0, wd = 0, w2d = 0, dx = 0, dy = 0, dz = 0, da = 0, db = 0;
 
@@ -1072,6 +1174,16 @@ template <class T> class ParticleFilter
 				td = v;
 			}
 		}
+		/// Σw² over every particle (then the ESS is exact, not sampled).
+		template <class U> void set_total2(U v) noexcept
+		{
+			full2 = true;
+			if constexpr (kFixed) {
+				t2 = v;
+			} else {
+				t2d = v;
+			}
+		}
 		/// @p q's weight, scale, heading and bias; its current position (x, y, z).
 		void add(const P &q, pos_t x, pos_t y, hgt_t z) noexcept
 		{
@@ -1080,14 +1192,14 @@ template <class T> class ParticleFilter
 		void add(const P &q, pos_t x, pos_t y, hgt_t z, wt_t wt) noexcept
 		{
 			if constexpr (kFixed) {
-				const std::int64_t w8 = wt >> 8;
-				w += static_cast<std::uint64_t>(w8);
-				w2 += static_cast<std::uint64_t>(w8 * w8);
-				sx += w8 * x;
-				sy += w8 * y;
-				sz += w8 * z;
-				sa += w8 * q.a;
-				sb += w8 * q.b;
+				const std::int64_t wi = wt;
+				w += wt;
+				w2 += std::uint64_t{wt} * wt;
+				sx += wi * x;
+				sy += wi * y;
+				sz += wi * z;
+				sa += wi * q.a;
+				sb += wi * q.b;
 			} else {
 				wd += wt;
 				w2d += wt * wt;
@@ -1123,6 +1235,15 @@ template <class T> class ParticleFilter
 	}
 
 	// One factor: w f / 2^16.
+	static auto sq(wt_t w) noexcept
+	{
+		if constexpr (kFixed) {
+			return std::uint64_t{w} * w;
+		} else {
+			return w * w;
+		}
+	}
+
 	static wt_t reweigh1(wt_t w, wt_t f, double norm) noexcept
 	{
 		if constexpr (kFixed) {
@@ -1147,7 +1268,9 @@ template <class T> class ParticleFilter
 		if constexpr (kFixed) {
 			const double wq = static_cast<double>(a.w);
 			stats_.w_sum = static_cast<double>(a.t);
-			stats_.ess = a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) * sd : 0.0;
+			const double tq = static_cast<double>(a.t);
+			stats_.ess = a.full2 ? (a.t2 > 0 ? tq * tq / static_cast<double>(a.t2) : 0.0)
+					     : (a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) * sd : 0.0);
 			const double inv = a.w > 0 ? 1.0 / wq : 0.0;
 			stats_.mx = static_cast<double>(a.sx) * inv / fx::kQ10One;
 			stats_.my = static_cast<double>(a.sy) * inv / fx::kQ10One;
@@ -1156,7 +1279,8 @@ template <class T> class ParticleFilter
 			stats_.qb = static_cast<double>(a.sb) * inv / T::kRotOne;
 		} else {
 			stats_.w_sum = a.td;
-			stats_.ess = a.w2d > 0 ? a.wd * a.wd / a.w2d * sd : 0.0;
+			stats_.ess = a.full2 ? (a.t2d > 0 ? a.td * a.td / a.t2d : 0.0)
+					     : (a.w2d > 0 ? a.wd * a.wd / a.w2d * sd : 0.0);
 			const double inv = a.wd > 0 ? 1.0 / a.wd : 0.0;
 			stats_.mx = a.dx * inv;
 			stats_.my = a.dy * inv;
@@ -1211,8 +1335,11 @@ template <class T> class ParticleFilter
 
 	void second_moments() noexcept
 	{
+		// The spread only sizes the kernel and the reported σ: every 4th sampled particle
+		// (every 32nd of 10,000) is plenty.
 		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0;
-		for (std::size_t i = 0; i < n_; i += stride_) {
+		const std::size_t step = n_ >= 4096 ? 4 * stride_ : stride_;
+		for (std::size_t i = 0; i < n_; i += step) {
 			const double w = static_cast<double>(p_[i].w);
 			pos_t x, y;
 			hgt_t z;
@@ -1241,11 +1368,12 @@ template <class T> class ParticleFilter
 
 	void count_copies() noexcept
 	{
-		refresh_spread(); // spread of the cloud as weighted now
-		last_distinct_ = 0;
-		systematic_counts(&p_[0].w, sizeof(P), n_, rng_.next());
-		for (const auto &q : p_) {
-			last_distinct_ += q.w != 0;
+		refresh_spread(); // spread of the cloud as weighted now; stats_.w_sum is the exact total
+		if constexpr (kFixed) {
+			systematic_counts(&p_[0].w, sizeof(P), n_, rng_.next(),
+					  static_cast<std::uint64_t>(stats_.w_sum));
+		} else {
+			systematic_counts(&p_[0].w, sizeof(P), n_, rng_.next(), stats_.w_sum);
 		}
 	}
 
@@ -1256,6 +1384,27 @@ template <class T> class ParticleFilter
 		T::move(x, y, z, q.a, q.b, epoch_);
 	}
 	void materialize(P &q) const noexcept { T::move(q.x, q.y, q.z, q.a, q.b, epoch_); }
+
+	// The epoch's displacement is the sum of VIO's steps since the stored positions, carried in
+	// double and rounded once: rounding every 60 Hz step to 1/1024 m would add a random walk
+	// of ~0.3 mm per step to z (30 mm over a 3-minute trace), and z has little else to hold it.
+	void advance(const Motion &m) noexcept
+	{
+		carry_[0] += m.dx, carry_[1] += m.dy, carry_[2] += m.dz;
+		Motion c;
+		c.dx = carry_[0], c.dy = carry_[1], c.dz = carry_[2];
+		epoch_ = T::step(c);
+	}
+	// The stored positions now include epoch_: keep only what its rounding left out.
+	void start_epoch() noexcept
+	{
+		double d[3];
+		T::step_m(epoch_, d);
+		for (int k = 0; k < 3; k++) {
+			carry_[k] -= d[k];
+		}
+		epoch_ = typename T::Step{};
+	}
 	// Make every stored position current and start a new epoch.
 	void materialize() noexcept
 	{
@@ -1265,7 +1414,7 @@ template <class T> class ParticleFilter
 		for (auto &q : p_) {
 			materialize(q);
 		}
-		epoch_ = typename T::Step{};
+		start_epoch();
 	}
 
 	// The epoch's process noise as a kernel: heading drift σθ √Δt (plus VIO's extra), and the
@@ -1308,6 +1457,8 @@ template <class T> class ParticleFilter
 	std::vector<typename T::HeadingTable> heading_tab_;
 	Diffusion diff_{};
 	typename T::Step epoch_{};                 // VIO displacement since the stored positions
+	double carry_[3] = {0, 0, 0};              // VIO displacement not yet in stored positions [m]
+	std::vector<std::uint16_t> d2_tab_ = std::vector<std::uint16_t>(FixedTraits::kD2Entries + 1);
 	double jp_th_ = 0, jp_pos_ = 0;            // the current epoch's process noise
 	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the previous exact total
 	double norm_ = 1.0;                        // double: reciprocal of the previous total

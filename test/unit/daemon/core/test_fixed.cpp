@@ -44,19 +44,6 @@ static void test_rounding_takes_halves_away_from_zero(void **)
 	assert_int_equal(fx::to_q10(-0.0004), 0);
 }
 
-static void test_table_distance_is_within_its_stated_error_from_5_cm_to_60_m(void **)
-{
-	for (double d = 0.045; d < 60.0; d *= 1.003) {
-		const double v = d * 1024;
-		const auto sq = static_cast<std::uint64_t>(v * v);
-		const double got = fx::dist_q10_from_sq(sq) / 1024.0;
-		// 2^-11 relative from the table, plus the one-unit floor of the squared argument
-		expect_near(got, std::sqrt(static_cast<double>(sq)) / 1024.0, d * 0x1p-11 + 2.0 / 1024);
-	}
-	// below 4.5 cm it saturates at a few centimetres instead of failing
-	assert_true(fx::dist_q10_from_sq(0) > 0 && fx::dist_q10_from_sq(0) < 47);
-}
-
 static void test_gaussian_table_is_a_symmetric_unit_normal(void **)
 {
 	const auto &g = fx::tables().gauss;
@@ -118,7 +105,6 @@ int main(void)
 		cmocka_unit_test(test_sin_cos_tables_match_the_functions_to_their_resolution),
 		cmocka_unit_test(test_binary_angles_wrap_around_the_circle),
 		cmocka_unit_test(test_rounding_takes_halves_away_from_zero),
-		cmocka_unit_test(test_table_distance_is_within_its_stated_error_from_5_cm_to_60_m),
 		cmocka_unit_test(test_gaussian_table_is_a_symmetric_unit_normal),
 		cmocka_unit_test(test_deterministic_functions_agree_with_libm),
 		cmocka_unit_test(test_random_stream_is_reproducible_and_uniform),

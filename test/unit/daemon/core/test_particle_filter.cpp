@@ -64,34 +64,51 @@ template <class T> static void test_motion_rotates_and_scales_the_vio_step(void 
 
 template <class T> static void test_range_likelihood_follows_the_model_around_the_range(void **)
 {
-	// Particles on a line away from a beacon at the floor's height; the range says 5 m.
-	const std::size_t n = 201;
-	auto pf = make<T>(n);
-	for (std::size_t i = 0; i < n; i++) {
-		pf.set(i, {4.0 + 0.01 * static_cast<double>(i), 0, 1.2, 0, 1});
-	}
-	pf.reset_weights();
-	const double beacon[3] = {0, 0, 1.2};
-	pf.predict_update(Motion{}, beacon, 5.0, 0, false);
 	const RangeModel rm;
-	std::size_t best = 0;
-	for (std::size_t i = 0; i < n; i++) {
-		if (pf.weight(i) > pf.weight(best)) {
-			best = i;
+	// |d ln L / de| of the mixture is at most the larger of its components' log-slopes
+	auto log_slope = [&](double e) {
+		const double core = std::fabs(e) / (rm.sigma_m * rm.sigma_m);
+		const double nlos = std::fabs(e - rm.nlos_mean_m) / (rm.nlos_sigma_m * rm.nlos_sigma_m);
+		return core > nlos ? core : nlos;
+	};
+	for (double r : {1.5, 5.0, 20.0}) {
+		// particles on a line through a beacon at the floor's height, e = r - d from -1.2 m
+		// (too far) to +3 m (too close, the NLOS tail), one at e = 0 as the reference
+		std::vector<double> es;
+		for (double e = -1.2; e <= 3.0 + 1e-9; e += 0.05) {
+			if (r - e > 0.1) {
+				es.push_back(e);
+			}
 		}
-	}
-	expect_near(4.0 + 0.01 * static_cast<double>(best), 5.0, 0.01);
-	for (std::size_t i = 0; i < n; i += 10) {
-		const double d = 4.0 + 0.01 * static_cast<double>(i);
-		const double e = 5.0 - d;
-		const double want = rm.density(e) / rm.density(0);
-		const double got = pf.weight(i) / pf.weight(100);
-		// fixed point: e is known to the 1/1024 m grid and the table-based distance to 2^-11,
-		// which moves the Gaussian core by |e|/σ² per metre; plus one Q0.16 step
-		const double de = 1.0 / 1024 + d * 0x1p-11;
-		const double slope = std::fabs(e) / (rm.sigma_m * rm.sigma_m) + 1 / rm.sigma_m;
-		const double tol = T::fixed ? want * slope * de + 2.0 / 65535 : 1e-9;
-		expect_near(got, want, tol);
+		es.push_back(0.0);
+		const std::size_t n = es.size(), ref = n - 1;
+		auto pf = make<T>(n);
+		for (std::size_t i = 0; i < n; i++) {
+			pf.set(i, {r - es[i], 0, 1.2, 0, 1});
+		}
+		pf.reset_weights();
+		const double beacon[3] = {0, 0, 1.2};
+		pf.predict_update(Motion{}, beacon, r, 0, false);
+		for (std::size_t i = 0; i < ref; i++) {
+			const double d = r - es[i];
+			const double want = rm.density(es[i]) / rm.density(0);
+			const double got = pf.weight(i) / pf.weight(ref);
+			// fixed point: positions on the 1/1024 m grid; the squared-distance table's
+			// cells (at most 2 span / K of d², i.e. half a cell of span / (2 K d) in d) and
+			// its e lookup (half a unit); one Q0.16 step per factor
+			const double hi = r + 1.5, lo = r > 4.5 ? r - 4.5 : 0;
+			const double span = hi * hi - lo * lo;
+			const double de = 1.0 / 1024 + span / (2.0 * FixedTraits::kD2Entries * d) +
+					  0.5 / 1024;
+			const double tol =
+				T::fixed ? want * (log_slope(es[i]) + log_slope(0)) * de + 2.0 / 65535
+					 : 1e-9;
+			if (std::fabs(got - want) > tol) {
+				print_error("r %.1f e %.3f: got %.6f want %.6f tol %.6f\n", r, es[i], got,
+					    want, tol);
+			}
+			expect_near(got, want, tol);
+		}
 	}
 }
 
