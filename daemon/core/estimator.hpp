@@ -100,7 +100,7 @@ struct EstimatorConfig {
 	double ess_threshold = 0.50;  ///< resample below this fraction of N
 	double diffuse_interval_s = 1.0; ///< process noise at least this often [s]
 	int resample_every = 0;          ///< resample after this many updates regardless (0: off)
-	double regularization = 0.50; ///< kernel bandwidth, fraction of the cloud's spread
+	double regularization = 0.55; ///< kernel bandwidth, fraction of the cloud's spread
 	double vio_jump_m = 0.25;     ///< a single VIO step longer than this is a jump
 	double gate_sigmas = 4.0;     ///< outlier gate, in combined σ
 	double gate_min_m = 0.6;
