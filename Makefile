@@ -34,11 +34,14 @@ ZIG_BIN      := $(abspath $(TOOLS)/zig/bin)
 CMAKE_COMMON := -G Ninja -Wno-dev -DLODESTONE_NANOPB_SRC=$(NANOPB_SRC)
 
 # configure DIR ARGS: run CMake once; afterwards Ninja re-runs it when CMake files change.
+# Configure a build tree once, and again whenever its arguments change.
 define configure
-	@if [ ! -f $(1)/build.ninja ]; then \
+	@args='$(CMAKE_COMMON) $(2)'; \
+	if [ ! -f $(1)/build.ninja ] || [ "$$(cat $(1)/.configure-args 2>/dev/null)" != "$$args" ]; then \
 		echo "cmake: configuring $(1)"; \
-		cmake -S . -B $(1) $(CMAKE_COMMON) $(2) >$(1)/configure.log 2>&1 || \
+		cmake -S . -B $(1) $$args >$(1)/configure.log 2>&1 || \
 			{ cat $(1)/configure.log; exit 1; }; \
+		echo "$$args" >$(1)/.configure-args; \
 	fi
 endef
 
@@ -76,6 +79,7 @@ cross: deps
 	@mkdir -p $(ARMV6)
 	$(call configure,$(ARMV6),-DCMAKE_TOOLCHAIN_FILE=$(abspath cmake/armv6-zig.cmake) \
 		-DLODESTONE_ZIG_BIN=$(ZIG_BIN) -DLODESTONE_CMOCKA_ROOT=$(ARMV6_ROOT) \
+		-DLODESTONE_NATIVE_LODESTONE=$(abspath $(BUILD))/bin/lodestone \
 		-DCMAKE_BUILD_TYPE=Release)
 	@cmake --build $(ARMV6) -j $(JOBS)
 	@for f in $(ARMV6)/bin/*; do \
@@ -83,7 +87,8 @@ cross: deps
 	done
 	@echo "cross: $$(ls $(ARMV6)/bin | wc -l) ARMv6 binaries in $(ARMV6)/bin"
 
-test-armv6: cross
+# (the native release build too: the estimator's ARMv6 output is compared with its output)
+test-armv6: cross all
 	@cd $(ARMV6) && ctest --output-on-failure -j $(JOBS) --timeout 900
 
 # --- quality -----------------------------------------------------------------------------------

@@ -17,3 +17,15 @@ endif()
 add_test(NAME proto_vectors_check
   COMMAND lodestone-proto vectors --check ${CMAKE_SOURCE_DIR}/proto/vectors)
 set_tests_properties(proto_vectors_check PROPERTIES LABELS "proto" TIMEOUT 60)
+
+# Cross builds: the fixed-point estimator's output is bit-identical to the native build's
+# (LODESTONE_NATIVE_LODESTONE: the native lodestone binary; `make test-armv6` passes it).
+if(CMAKE_CROSSCOMPILING AND LODESTONE_NATIVE_LODESTONE AND TARGET lodestone)
+  set(_slam3d ${CMAKE_SOURCE_DIR}/../shared/data/slam3d/scott/0)
+  add_test(NAME estimator_fixed_identical_on_armv6
+    COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cross/fixed_identical.sh ${LODESTONE_NATIVE_LODESTONE}
+            $<TARGET_FILE:lodestone> ${LODESTONE_QEMU_ARM} ${_slam3d}
+            ${CMAKE_CURRENT_BINARY_DIR}/cross)
+  set_tests_properties(estimator_fixed_identical_on_armv6 PROPERTIES LABELS "daemon;cross"
+    TIMEOUT 900)
+endif()

@@ -15,12 +15,10 @@ namespace {
 template <class T> struct Tol;
 template <> struct Tol<FixedTraits> {
 	static constexpr double pos = 0.002;     // [m]: Q21.10 steps and Q1.14 rotation
-	static constexpr double weight = 0.02;   // relative: Q0.16 table of 1/256 m cells
 	static constexpr double angle = 0.002;   // [rad]
 };
 template <> struct Tol<DoubleTraits> {
 	static constexpr double pos = 1e-9;
-	static constexpr double weight = 1e-9;
 	static constexpr double angle = 1e-9;
 };
 
