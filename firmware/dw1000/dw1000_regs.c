@@ -1,0 +1,100 @@
+/* SPDX-License-Identifier: BSD-3-Clause */
+/*
+ * The DW1000 register table (User Manual v2.x, §7.2 "Register map"). Lengths and access types
+ * are the manual's; reset values are the manual's where it states them and where the model
+ * relies on them (PANADR, SYS_CFG, TX_FCTRL, TX_POWER, CHAN_CTRL, PMSC, LDE_CFG1 ...). A reset
+ * value of 0 on a tuning register means "the manual says it must be overwritten" (§2.5.5): the
+ * model does not depend on the silicon's value there, only on whether the driver wrote the one
+ * the configuration needs.
+ */
+#include <assert.h>
+
+#include "dw1000_regs.h"
+
+#define ROW(id, f, s, l, a, r) [id] = {.file = (f), .sub = (s), .len = (l), .access = (a),         \
+				       .reset = (r), .name = #id}
+
+const struct dw1000_reg_desc dw1000_regs[DW1000_REG_COUNT] = {
+	ROW(DW1000_DEV_ID, 0x00, 0x00, 4, DW1000_RO, DW1000_DEVICE_ID),
+	ROW(DW1000_EUI, 0x01, 0x00, 8, DW1000_RW, 0),
+	ROW(DW1000_PANADR, 0x03, 0x00, 4, DW1000_RW, 0xFFFFFFFFu),
+	ROW(DW1000_SYS_CFG, 0x04, 0x00, 4, DW1000_RW, 0x00001200u),
+	ROW(DW1000_SYS_TIME, 0x06, 0x00, 5, DW1000_ROV, 0),
+	ROW(DW1000_TX_FCTRL, 0x08, 0x00, 5, DW1000_RW, 0x0015400Cu),
+	ROW(DW1000_TX_BUFFER, 0x09, 0x00, 1024, DW1000_WO, 0),
+	ROW(DW1000_DX_TIME, 0x0A, 0x00, 5, DW1000_RW, 0),
+	ROW(DW1000_RX_FWTO, 0x0C, 0x00, 2, DW1000_RW, 0),
+	ROW(DW1000_SYS_CTRL, 0x0D, 0x00, 4, DW1000_RWV, 0),
+	ROW(DW1000_SYS_MASK, 0x0E, 0x00, 4, DW1000_RW, 0),
+	ROW(DW1000_SYS_STATUS, 0x0F, 0x00, 5, DW1000_W1C, 0),
+	ROW(DW1000_RX_FINFO, 0x10, 0x00, 4, DW1000_ROV, 0),
+	ROW(DW1000_RX_BUFFER, 0x11, 0x00, 1024, DW1000_ROV, 0),
+	ROW(DW1000_RX_FQUAL, 0x12, 0x00, 8, DW1000_ROV, 0),
+	ROW(DW1000_RX_TTCKI, 0x13, 0x00, 4, DW1000_ROV, 0),
+	ROW(DW1000_RX_TTCKO, 0x14, 0x00, 5, DW1000_ROV, 0),
+	ROW(DW1000_RX_TIME, 0x15, 0x00, 14, DW1000_ROV, 0),
+	ROW(DW1000_TX_TIME, 0x17, 0x00, 10, DW1000_ROV, 0),
+	ROW(DW1000_TX_ANTD, 0x18, 0x00, 2, DW1000_RW, 0),
+	ROW(DW1000_SYS_STATE, 0x19, 0x00, 5, DW1000_ROV, 0),
+	ROW(DW1000_ACK_RESP_T, 0x1A, 0x00, 4, DW1000_RW, 0),
+	ROW(DW1000_RX_SNIFF, 0x1D, 0x00, 4, DW1000_RW, 0),
+	ROW(DW1000_TX_POWER, 0x1E, 0x00, 4, DW1000_RW, 0x1E080222u),
+	ROW(DW1000_CHAN_CTRL, 0x1F, 0x00, 4, DW1000_RW, 0x00000055u),
+	ROW(DW1000_AGC_CTRL1, 0x23, 0x02, 2, DW1000_RW, 0x0001u),
+	ROW(DW1000_AGC_TUNE1, 0x23, 0x04, 2, DW1000_RW, 0x8870u),
+	ROW(DW1000_AGC_TUNE2, 0x23, 0x0C, 4, DW1000_RW, 0),
+	ROW(DW1000_AGC_TUNE3, 0x23, 0x12, 2, DW1000_RW, 0),
+	ROW(DW1000_DRX_TUNE0B, 0x27, 0x02, 2, DW1000_RW, 0),
+	ROW(DW1000_DRX_TUNE1A, 0x27, 0x04, 2, DW1000_RW, 0),
+	ROW(DW1000_DRX_TUNE1B, 0x27, 0x06, 2, DW1000_RW, 0),
+	ROW(DW1000_DRX_TUNE2, 0x27, 0x08, 4, DW1000_RW, 0),
+	ROW(DW1000_DRX_SFDTOC, 0x27, 0x20, 2, DW1000_RW, 0x1041u),
+	ROW(DW1000_DRX_PRETOC, 0x27, 0x24, 2, DW1000_RW, 0),
+	ROW(DW1000_DRX_TUNE4H, 0x27, 0x26, 2, DW1000_RW, 0x0010u),
+	ROW(DW1000_DRX_CAR_INT, 0x27, 0x28, 3, DW1000_ROV, 0),
+	ROW(DW1000_RXPACC_NOSAT, 0x27, 0x2C, 2, DW1000_ROV, 0),
+	ROW(DW1000_RF_CONF, 0x28, 0x00, 4, DW1000_RW, 0),
+	ROW(DW1000_RF_RXCTRLH, 0x28, 0x0B, 1, DW1000_RW, 0xD8u),
+	ROW(DW1000_RF_TXCTRL, 0x28, 0x0C, 4, DW1000_RW, 0),
+	ROW(DW1000_RF_STATUS, 0x28, 0x2C, 4, DW1000_ROV, 0),
+	ROW(DW1000_LDOTUNE, 0x28, 0x30, 5, DW1000_RW, 0x8888888888ull),
+	ROW(DW1000_TC_PGDELAY, 0x2A, 0x0B, 1, DW1000_RW, 0),
+	ROW(DW1000_FS_PLLCFG, 0x2B, 0x07, 4, DW1000_RW, 0),
+	ROW(DW1000_FS_PLLTUNE, 0x2B, 0x0B, 1, DW1000_RW, 0),
+	ROW(DW1000_FS_XTALT, 0x2B, 0x0E, 1, DW1000_RW, 0x70u),
+	ROW(DW1000_OTP_WDAT, 0x2D, 0x00, 4, DW1000_RW, 0),
+	ROW(DW1000_OTP_ADDR, 0x2D, 0x04, 2, DW1000_RW, 0),
+	ROW(DW1000_OTP_CTRL, 0x2D, 0x06, 2, DW1000_RWV, 0),
+	ROW(DW1000_OTP_STAT, 0x2D, 0x08, 2, DW1000_ROV, 0),
+	ROW(DW1000_OTP_RDAT, 0x2D, 0x0A, 4, DW1000_ROV, 0),
+	ROW(DW1000_OTP_SRDAT, 0x2D, 0x0E, 4, DW1000_ROV, 0),
+	ROW(DW1000_OTP_SF, 0x2D, 0x12, 1, DW1000_RWV, 0),
+	ROW(DW1000_LDE_THRESH, 0x2E, 0x0000, 2, DW1000_ROV, 0),
+	ROW(DW1000_LDE_CFG1, 0x2E, 0x0806, 1, DW1000_RW, 0x6Cu),
+	ROW(DW1000_LDE_PPINDX, 0x2E, 0x1000, 2, DW1000_ROV, 0),
+	ROW(DW1000_LDE_PPAMPL, 0x2E, 0x1002, 2, DW1000_ROV, 0),
+	ROW(DW1000_LDE_RXANTD, 0x2E, 0x1804, 2, DW1000_RW, 0),
+	ROW(DW1000_LDE_CFG2, 0x2E, 0x1806, 2, DW1000_RW, 0),
+	ROW(DW1000_LDE_REPC, 0x2E, 0x2804, 2, DW1000_RW, 0),
+	ROW(DW1000_PMSC_CTRL0, 0x36, 0x00, 4, DW1000_RW, 0xF0300200u),
+	ROW(DW1000_PMSC_CTRL1, 0x36, 0x04, 4, DW1000_RW, 0x81020738u),
+	ROW(DW1000_PMSC_LEDC, 0x36, 0x28, 4, DW1000_RW, 0x00000020u),
+};
+
+const struct dw1000_reg_desc *dw1000_reg(enum dw1000_reg r)
+{
+	assert((unsigned)r < DW1000_REG_COUNT);
+	return &dw1000_regs[r];
+}
+
+int dw1000_reg_find(uint8_t file, uint16_t sub, uint16_t len)
+{
+	for (int i = 0; i < DW1000_REG_COUNT; i++) {
+		const struct dw1000_reg_desc *d = &dw1000_regs[i];
+
+		if (d->file == file && sub >= d->sub && (uint32_t)sub + len <= (uint32_t)d->sub + d->len) {
+			return i;
+		}
+	}
+	return -1;
+}

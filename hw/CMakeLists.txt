@@ -1,0 +1,10 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# The virtual hardware: register-level DW1000, radio channel, scheduler, simulated hosts.
+
+add_library(lodestone_sim STATIC
+  sim/sim_sched.c
+  sim/dw1000_model.c
+  sim/sim_channel.c
+  sim/sim_hal.c)
+target_include_directories(lodestone_sim PUBLIC sim)
+target_link_libraries(lodestone_sim PUBLIC lodestone_dw1000 lodestone_twr m)
