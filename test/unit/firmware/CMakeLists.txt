@@ -1,0 +1,5 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# Unit tests of firmware/, mirroring its folders. All of them also run as ARMv6 code under
+# qemu-arm -cpu arm1176 in the cross build.
+lodestone_cmocka_test(NAME test_dw1000 SOURCES dw1000/test_dw1000.c
+  LIBS lodestone_dw1000 lodestone_sim LABELS firmware)
