@@ -20,3 +20,11 @@ add_library(lodestone_dw1000 STATIC
 target_include_directories(lodestone_dw1000 PUBLIC dw1000)
 target_link_libraries(lodestone_dw1000 PUBLIC lodestone_twr m)
 lodestone_core(lodestone_dw1000)
+
+# The node: driver + core + relay joined; the programs' heart and the simulator's firmware.
+add_library(lodestone_node STATIC
+  app/config.c
+  app/log.c
+  app/node.c)
+target_include_directories(lodestone_node PUBLIC app)
+target_link_libraries(lodestone_node PUBLIC lodestone_dw1000 lodestone_twr lodestone_proto)
