@@ -6,6 +6,8 @@
 #include "config.h"
 #include "log.h"
 
+static uint32_t min_reply_us(const struct dw1000_radio *r, uint32_t host_us);
+
 void node_config_default(struct node_config *c, enum node_role role)
 {
 	memset(c, 0, sizeof(*c));
@@ -20,7 +22,7 @@ void node_config_default(struct node_config *c, enum node_role role)
 	snprintf(c->gpio_chip, sizeof(c->gpio_chip), "/dev/gpiochip0");
 	c->irq_line = 25;
 	c->reset_line = 24;
-	c->reply_us = 600;
+	c->reply_us = 0; /* from the radio settings, node_reply_us() */
 	c->gap_us = 0;
 	c->bias_correction = true;
 	c->slot_count = 1;
@@ -67,7 +69,7 @@ static const struct key keys[] = {
 	{"radio.smart_power", K_BOOL, OFF(dw.radio.smart_power), 0, 0, 0},
 	{"antenna.tx_delay", K_U16, OFF(dw.tx_antenna_delay), 0, 0, 0xFFFF},
 	{"antenna.rx_delay", K_U16, OFF(dw.rx_antenna_delay), 0, 0, 0xFFFF},
-	{"twr.reply_us", K_U32, OFF(reply_us), 0, 200, 100000},
+	{"twr.reply_us", K_U32, OFF(reply_us), 0, 0, 100000},
 	{"twr.gap_us", K_U32, OFF(gap_us), 0, 0, 10000000},
 	{"twr.bias_correction", K_BOOL, OFF(bias_correction), 0, 0, 0},
 	{"twr.beacons", K_LIST, OFF(beacons), 0, 1, 0xFFFD},
@@ -336,6 +338,13 @@ int node_config_check(const struct node_config *c, struct config_error *e)
 	if (dw1000_radio_check(&c->dw.radio, &why) != 0) {
 		return fail(e, NULL, 0, "radio", "%s", why);
 	}
+	if (c->reply_us != 0 && c->reply_us < min_reply_us(&c->dw.radio, 100)) {
+		char m[64];
+
+		snprintf(m, sizeof(m), "%u us is shorter than these radio settings allow (%u us)",
+			 c->reply_us, min_reply_us(&c->dw.radio, 100));
+		return fail(e, NULL, 0, "twr.reply_us", "%s", m);
+	}
 	if (c->role == NODE_TAG) {
 		if (c->n_beacons == 0) {
 			return fail(e, NULL, 0, "twr.beacons", "a tag needs at least one beacon%s",
@@ -494,6 +503,29 @@ static uint32_t ps_to_us(int64_t ps)
 	return (uint32_t)((ps + 999999) / 1000000);
 }
 
+/* The shortest reply the radio settings allow: the rest of the frame just received (PHR and
+ * data after its RMARKER), then the host's work, then the reply's own preamble and SFD before
+ * its RMARKER. */
+static uint32_t min_reply_us(const struct dw1000_radio *r, uint32_t host_us)
+{
+	struct dw1000_frame_timing resp;
+
+	dw1000_frame_timing(r, twr_frame_len(TWR_MSG_RESPONSE) + 2, &resp);
+	return ps_to_us(resp.phr_ps + resp.data_ps) + host_us + ps_to_us(resp.shr_ps);
+}
+
+uint32_t node_reply_us(const struct node_config *c)
+{
+	if (c->reply_us != 0) {
+		return c->reply_us;
+	}
+	/* 350 us of host work: a Pi Zero's GPIO-to-user-space latency plus ~15 SPI
+	 * transactions at 20 MHz. Rounded up to 50 us. */
+	uint32_t us = min_reply_us(&c->dw.radio, 350);
+
+	return (us + 49) / 50 * 50;
+}
+
 void node_twr_config(const struct node_config *c, struct twr_config *t)
 {
 	struct dw1000_frame_timing poll, resp, fin, rep;
@@ -515,16 +547,19 @@ void node_twr_config(const struct node_config *c, struct twr_config *t)
 	t->pan_id = c->dw.pan_id;
 	t->addr = c->id;
 	t->tx_antenna_delay = c->dw.tx_antenna_delay;
-	t->reply_us = c->reply_us;
+	const uint32_t reply = node_reply_us(c);
+
+	t->reply_us = reply;
 	/* Receiver on from the end of our frame to the end of the answer, RMARKER to RMARKER
 	 * being reply_us. */
-	t->resp_timeout_us = c->reply_us + tail_resp - tail_poll + margin;
-	t->final_timeout_us = c->reply_us + tail_fin - tail_resp + margin;
+	t->resp_timeout_us = reply + tail_resp - tail_poll + margin;
+	t->final_timeout_us = reply + tail_fin - tail_resp + margin;
 	/* The REPORT goes out as soon as the beacon has handled the FINAL: allow reply_us for
 	 * that, then its preamble and body. */
-	t->report_timeout_us = c->reply_us + ps_to_us(rep.shr_ps) + tail_rep + margin;
+	t->report_timeout_us = reply + ps_to_us(rep.shr_ps) + tail_rep + margin;
 	t->shr_us = ps_to_us(poll.shr_ps);
-	t->exchange_us = t->shr_us + 2 * c->reply_us + tail_fin + t->report_timeout_us + 400;
+	t->frame_us = ps_to_us(rep.total_ps);
+	t->exchange_us = t->shr_us + 2 * reply + tail_fin + t->report_timeout_us + 400;
 	t->gap_us = c->gap_us;
 	t->backstop_us = 2000;
 	t->channel = r->channel;

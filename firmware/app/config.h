@@ -50,7 +50,7 @@ struct node_config {
 	uint32_t irq_line;
 	uint32_t reset_line;
 	/* ranging */
-	uint32_t reply_us;
+	uint32_t reply_us;      /**< 0 = the shortest the radio settings allow, node_reply_us() */
 	uint32_t gap_us;
 	bool bias_correction;
 	uint16_t beacons[TWR_MAX_BEACONS];
@@ -101,6 +101,9 @@ int config_error_format(const struct config_error *e, char *buf, size_t cap);
  *        airtime at these radio settings (dw1000_frame_timing()).
  */
 void node_twr_config(const struct node_config *c, struct twr_config *t);
+
+/** @brief The reply time in use: reply_us, or when 0 one derived from the airtime. */
+uint32_t node_reply_us(const struct node_config *c);
 
 /** @brief Names of every accepted key, NULL-terminated (documentation, tests). */
 const char *const *node_config_keys(void);

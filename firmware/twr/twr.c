@@ -280,7 +280,8 @@ static void tag_poll(struct twr *t, const struct twr_input *in, struct twr_outpu
 	}
 	t->state = TWR_S_POLL_SENT;
 	t->rx_deadline_us = TWR_NO_TIMEOUT;
-	t->deadline_us = in->now_us + until_tx + t->cfg.resp_timeout_us + t->cfg.backstop_us;
+	t->deadline_us = in->now_us + until_tx + t->cfg.frame_us + t->cfg.resp_timeout_us +
+			 t->cfg.backstop_us;
 }
 
 /* Start the next exchange now, or set the time to. */
@@ -485,8 +486,8 @@ static void tag_rx(struct twr *t, const struct twr_input *in, struct twr_output 
 		out->rx_timeout_us = t->cfg.report_timeout_us;
 		t->state = TWR_S_FINAL_SENT;
 		t->rx_deadline_us = TWR_NO_TIMEOUT;
-		t->deadline_us = in->now_us + t->cfg.reply_us + t->cfg.report_timeout_us +
-				 t->cfg.backstop_us;
+		t->deadline_us = in->now_us + t->cfg.reply_us + t->cfg.frame_us +
+				 t->cfg.report_timeout_us + t->cfg.backstop_us;
 		return;
 	case TWR_S_WAIT_REPORT:
 		if (f.type != TWR_MSG_REPORT) {
@@ -607,7 +608,8 @@ static void beacon_respond(struct twr *t, const struct twr_input *in, const stru
 	out->wait_resp = true;
 	out->rx_timeout_us = t->cfg.final_timeout_us;
 	t->state = TWR_S_RESP_SENT;
-	t->deadline_us = in->now_us + t->cfg.reply_us + t->cfg.final_timeout_us + t->cfg.backstop_us;
+	t->deadline_us = in->now_us + t->cfg.reply_us + t->cfg.frame_us + t->cfg.final_timeout_us +
+			 t->cfg.backstop_us;
 }
 
 static void beacon_rx(struct twr *t, const struct twr_input *in, struct twr_output *out)
@@ -637,7 +639,8 @@ static void beacon_rx(struct twr *t, const struct twr_input *in, struct twr_outp
 		out->wait_resp = true; /* back to listening as soon as the REPORT is out */
 		out->rx_timeout_us = 0;
 		t->state = TWR_S_REPORT_SENT;
-		t->deadline_us = in->now_us + t->cfg.report_timeout_us + t->cfg.backstop_us;
+		t->deadline_us = in->now_us + t->cfg.frame_us + t->cfg.report_timeout_us +
+				 t->cfg.backstop_us;
 		return;
 	}
 	t->stats.unexpected++;

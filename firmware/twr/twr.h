@@ -61,6 +61,7 @@ struct twr_config {
 	uint32_t report_timeout_us; /**< tag: from FINAL end to REPORT end */
 	uint32_t exchange_us;      /**< tag: worst case from POLL preamble to REPORT handled */
 	uint32_t shr_us;           /**< preamble + SFD airtime (delayed POLL at a slot start) */
+	uint32_t frame_us;         /**< airtime of the longest ranging frame (host deadlines) */
 	uint32_t gap_us;           /**< tag: idle time between exchanges */
 	uint32_t backstop_us;      /**< host timeout added to every chip timeout */
 	uint8_t channel;           /**< for the bias table */

@@ -34,7 +34,7 @@ static void usage(FILE *f)
 		"  --los-std M           LOS range noise std [m] (default 0.05)\n"
 		"radio (both ends)\n"
 		"  --channel C  --prf MHZ  --preamble LEN  --code PCODE  --rate KBPS\n"
-		"  --reply-us US         reply time RMARKER to RMARKER (default 600)\n"
+		"  --reply-us US         reply time RMARKER to RMARKER (default: from the airtime)\n"
 		"  --no-tdma             several tags without slots (they collide)\n"
 		"  --slot-us US          TDMA slot length (default 40000)\n"
 		"faults (NODE: beacons 0..N-1, tags N..N+M-1)\n"
@@ -208,12 +208,15 @@ int main(int argc, char **argv)
 			static const char *const lv[] = {"err", "warn", "info", "debug"};
 			static const int lvn[] = {3, 4, 6, 7};
 
-			e = bad(a, "expected err, warn, info or debug");
+			e = 2;
 			for (int k = 0; val != NULL && k < 4; k++) {
 				if (strcmp(val, lv[k]) == 0) {
 					o.log_level = lvn[k];
 					e = 0;
 				}
+			}
+			if (e != 0) {
+				return bad(a, "expected err, warn, info or debug");
 			}
 		} else {
 			return bad(a, "unknown option");

@@ -62,7 +62,7 @@ void sim_ranging_opts_default(struct sim_ranging_opts *o)
 	o->nlos_fraction = 0.0;
 	o->los_std_m = 0.05;
 	dw1000_radio_default(&o->radio);
-	o->reply_us = 600;
+	o->reply_us = 0; /* derived from the radio settings */
 	o->tdma = true;
 	o->slot_us = 40000;
 	o->fail_spi_node = -1;
