@@ -3,3 +3,8 @@
 # qemu-arm -cpu arm1176 in the cross build.
 lodestone_cmocka_test(NAME test_dw1000 SOURCES dw1000/test_dw1000.c
   LIBS lodestone_dw1000 lodestone_sim LABELS firmware)
+lodestone_cmocka_test(NAME test_twr_time SOURCES twr/test_twr_time.c LIBS lodestone_twr
+  LABELS firmware)
+lodestone_cmocka_test(NAME test_twr_frame SOURCES twr/test_twr_frame.c LIBS lodestone_twr
+  LABELS firmware)
+lodestone_cmocka_test(NAME test_twr SOURCES twr/test_twr.c LIBS lodestone_twr LABELS firmware)
