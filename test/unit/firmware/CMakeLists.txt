@@ -8,3 +8,5 @@ lodestone_cmocka_test(NAME test_twr_time SOURCES twr/test_twr_time.c LIBS lodest
 lodestone_cmocka_test(NAME test_twr_frame SOURCES twr/test_twr_frame.c LIBS lodestone_twr
   LABELS firmware)
 lodestone_cmocka_test(NAME test_twr SOURCES twr/test_twr.c LIBS lodestone_twr LABELS firmware)
+lodestone_cmocka_test(NAME test_config SOURCES app/test_config.c LIBS lodestone_node
+  ARGS ${CMAKE_SOURCE_DIR}/hw/config LABELS firmware)

@@ -1,2 +1,4 @@
 # SPDX-License-Identifier: BSD-3-Clause
-# Unit tests of hw/ (the simulated chip, channel and scheduler).
+# Unit tests of hw/ (the simulated chip, channel and scheduler), mirroring its folders.
+lodestone_cmocka_test(NAME test_dw1000_model SOURCES sim/test_dw1000_model.c
+  LIBS lodestone_sim LABELS hw sim)
