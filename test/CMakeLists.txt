@@ -17,3 +17,8 @@ endif()
 add_test(NAME proto_vectors_check
   COMMAND lodestone-proto vectors --check ${CMAKE_SOURCE_DIR}/proto/vectors)
 set_tests_properties(proto_vectors_check PROPERTIES LABELS "proto" TIMEOUT 60)
+
+# End-to-end simulation: the firmware on simulated hardware.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/sim/CMakeLists.txt)
+  add_subdirectory(sim)
+endif()

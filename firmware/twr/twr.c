@@ -380,6 +380,17 @@ static void tag_fail(struct twr *t, const struct twr_input *in, struct twr_outpu
 	}
 	/* The transceiver may still be waiting (a host timeout, a radio error): idle it. */
 	out->trx_off = true;
+	/* A receive error can come before the answer did (a false preamble): the beacon may still
+	 * be sending. Do not start the next exchange on top of it. */
+	uint64_t hold = t->rx_deadline_us;
+
+	if ((ev == TWR_EV_RX_ERROR || ev == TWR_EV_RX_TIMEOUT) && hold != TWR_NO_TIMEOUT &&
+	    hold > in->now_us) {
+		t->state = TWR_S_IDLE;
+		t->rx_deadline_us = TWR_NO_TIMEOUT;
+		t->deadline_us = hold;
+		return;
+	}
 	tag_next(t, in, out);
 }
 
