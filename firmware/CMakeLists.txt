@@ -28,3 +28,38 @@ add_library(lodestone_node STATIC
   app/node.c)
 target_include_directories(lodestone_node PUBLIC app)
 target_link_libraries(lodestone_node PUBLIC lodestone_dw1000 lodestone_twr lodestone_proto)
+
+# Linux HAL: spidev + libgpiod v2. Natively from Debian's libgpiod-dev (bookworm-backports on
+# Debian 12); for ARMv6 from the static build of scripts/armv6-libgpiod.sh in the sysroot.
+if(CMAKE_CROSSCOMPILING)
+  if(NOT LODESTONE_GPIOD_ROOT)
+    set(LODESTONE_GPIOD_ROOT ${LODESTONE_CMOCKA_ROOT})
+  endif()
+  find_library(GPIOD_LIB NAMES libgpiod.a gpiod PATHS ${LODESTONE_GPIOD_ROOT}/lib NO_DEFAULT_PATH
+               REQUIRED)
+  add_library(lodestone::gpiod STATIC IMPORTED GLOBAL)
+  set_target_properties(lodestone::gpiod PROPERTIES IMPORTED_LOCATION ${GPIOD_LIB}
+                        INTERFACE_INCLUDE_DIRECTORIES ${LODESTONE_GPIOD_ROOT}/include)
+else()
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(GPIOD REQUIRED IMPORTED_TARGET GLOBAL libgpiod>=2)
+  add_library(lodestone::gpiod ALIAS PkgConfig::GPIOD)
+endif()
+
+add_library(lodestone_hal_linux STATIC hal/linux/hal_linux.c)
+target_include_directories(lodestone_hal_linux PUBLIC hal/linux)
+target_link_libraries(lodestone_hal_linux PUBLIC lodestone_dw1000 lodestone::gpiod)
+
+# The programs' shell: socket relay, systemd notification, the event loop.
+add_library(lodestone_app STATIC
+  app/relay_socket.c
+  app/sdnotify.c
+  app/app_main.c)
+target_include_directories(lodestone_app PUBLIC app)
+target_link_libraries(lodestone_app PUBLIC lodestone_node lodestone_hal_linux)
+
+add_executable(lodestone-beacon app/beacon_main.c)
+target_link_libraries(lodestone-beacon PRIVATE lodestone_app)
+add_executable(lodestone-tag app/tag_main.c)
+target_link_libraries(lodestone-tag PRIVATE lodestone_app)
+install(TARGETS lodestone-beacon lodestone-tag)

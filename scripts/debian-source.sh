@@ -5,9 +5,12 @@
 # configuration (its own deb-src list, package lists and cache) so the system's sources are left
 # alone. Only Debian's archive is contacted. Idempotent: an unpacked package is not fetched again.
 #
-#   scripts/debian-source.sh TOOLS_DIR PACKAGE...
+#   scripts/debian-source.sh TOOLS_DIR PACKAGE[/SUITE]...
 # prints nothing on success but one line per package it fetches; the unpacked tree of PACKAGE is
-# TOOLS_DIR/src/PACKAGE (a symlink to the versioned directory dpkg-source made).
+# TOOLS_DIR/src/PACKAGE (a symlink to the versioned directory dpkg-source made). PACKAGE/SUITE
+# takes the package from another suite of the same release (e.g. libgpiod/bookworm-backports,
+# for libgpiod v2 on Debian 12); on a release other than the one SUITE belongs to, the package
+# comes from the release itself.
 set -euo pipefail
 tools=$(realpath -m "$1"); shift
 apt_dir=$tools/apt
@@ -19,7 +22,15 @@ if [ -r /etc/os-release ]; then
 	suite=$(. /etc/os-release && echo "${VERSION_CODENAME:-bookworm}")
 fi
 mirror=${LODESTONE_DEBIAN_MIRROR:-http://deb.debian.org/debian}
-echo "deb-src $mirror $suite main" >"$apt_dir/sources.list"
+sources="deb-src $mirror $suite main"
+if [ "$suite" = bookworm ]; then
+	sources="$sources
+deb-src $mirror bookworm-backports main"
+fi
+if [ "$(cat "$apt_dir/sources.list" 2>/dev/null)" != "$sources" ]; then
+	printf '%s\n' "$sources" >"$apt_dir/sources.list"
+	rm -f "$apt_dir/.updated"
+fi
 cat >"$apt_dir/apt.conf" <<CONF
 Dir::Etc::sourcelist "$apt_dir/sources.list";
 Dir::Etc::sourceparts "$apt_dir/sources.list.d";
@@ -31,7 +42,12 @@ CONF
 export APT_CONFIG=$apt_dir/apt.conf
 
 updated=0
-for pkg in "$@"; do
+for arg in "$@"; do
+	pkg=${arg%%/*}
+	spec=$pkg
+	if [ "$arg" != "$pkg" ] && [ "${arg#*/}" = "$suite-backports" ] && [ "$suite" = bookworm ]; then
+		spec=$arg
+	fi
 	[ -e "$src_dir/$pkg/.unpacked" ] && continue
 	if [ $updated -eq 0 ] && [ ! -e "$apt_dir/.updated" ]; then
 		echo "sources: apt-get update (deb-src $suite, private config $apt_dir/apt.conf)"
@@ -39,9 +55,9 @@ for pkg in "$@"; do
 		touch "$apt_dir/.updated"
 		updated=1
 	fi
-	echo "sources: apt-get source $pkg"
+	echo "sources: apt-get source $spec"
 	work=$(mktemp -d "$src_dir/.fetch.XXXXXX")
-	if ! (cd "$work" && apt-get -q source "$pkg" >/dev/null 2>"$work/log"); then
+	if ! (cd "$work" && apt-get -q source "$spec" >/dev/null 2>"$work/log"); then
 		cat "$work/log" >&2
 		rm -rf "$work"
 		echo "sources: error: apt-get source $pkg failed" >&2
