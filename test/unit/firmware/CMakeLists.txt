@@ -10,3 +10,7 @@ lodestone_cmocka_test(NAME test_twr_frame SOURCES twr/test_twr_frame.c LIBS lode
 lodestone_cmocka_test(NAME test_twr SOURCES twr/test_twr.c LIBS lodestone_twr LABELS firmware)
 lodestone_cmocka_test(NAME test_config SOURCES app/test_config.c LIBS lodestone_node
   ARGS ${CMAKE_SOURCE_DIR}/hw/config LABELS firmware)
+lodestone_cmocka_test(NAME test_relay_socket SOURCES app/test_relay_socket.c LIBS lodestone_app
+  LABELS firmware)
+lodestone_cmocka_test(NAME test_sdnotify SOURCES app/test_sdnotify.c LIBS lodestone_app
+  LABELS firmware)
