@@ -142,7 +142,9 @@ struct dw1000_tx {
  * @brief Full bring-up: hard reset (RSTn low, then released), device id at <= 3 MHz, clocks
  *        forced to XTI, LDOTUNE and crystal trim from OTP (defaults when blank), LDE microcode
  *        load, PLL lock, device id again at the fast clock, radio tuning, antenna delays,
- *        interrupt mask. May sleep (~7 ms). Re-entrant: call again to recover.
+ *        interrupt mask. May sleep (~7 ms). Call again to recover after a reset.
+ *        @p d must be zeroed before its first dw1000_init(); its statistics survive later
+ *        calls.
  * @retval 0 success
  * @retval -EINVAL bad configuration
  * @retval -EIO SPI failure

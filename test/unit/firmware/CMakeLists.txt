@@ -14,3 +14,19 @@ lodestone_cmocka_test(NAME test_relay_socket SOURCES app/test_relay_socket.c LIB
   LABELS firmware)
 lodestone_cmocka_test(NAME test_sdnotify SOURCES app/test_sdnotify.c LIBS lodestone_app
   LABELS firmware)
+
+# The Linux HAL through spidev and the GPIO character device, faked in-process by umockdev
+# (native only: umockdev is an x86 Debian library). Runs under umockdev's preload library.
+if(NOT LODESTONE_PORTABLE_ONLY)
+  find_package(PkgConfig REQUIRED)
+  find_package(Threads REQUIRED)
+  pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
+  find_library(UMOCKDEV_PRELOAD NAMES libumockdev-preload.so.0 libumockdev-preload.so REQUIRED)
+  lodestone_cmocka_test(NAME test_hal_linux SOURCES hal/linux/test_hal_linux.c
+    LIBS lodestone_hal_linux lodestone_sim PkgConfig::UMOCKDEV Threads::Threads
+    LABELS firmware umockdev)
+  # ASan must not insist on being first in the library list (the preload is); glib's
+  # one-time allocations are not leaks of ours.
+  set_tests_properties(test_hal_linux PROPERTIES TIMEOUT 60 ENVIRONMENT
+    "LD_PRELOAD=${UMOCKDEV_PRELOAD};ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=0")
+endif()

@@ -1,0 +1,495 @@
+/* SPDX-License-Identifier: BSD-3-Clause */
+/*
+ * The Linux HAL through the real kernel interfaces, faked by umockdev in this process:
+ * /dev/spidev0.0 answers SPI_IOC_MESSAGE with the simulated DW1000, /dev/gpiochip0 answers the
+ * libgpiod v2 ioctls (the IRQ line request is a pipe the simulated chip's IRQ edges are written
+ * into; the RSTn request is a second fake node whose SET_VALUES drives the chip's reset). The
+ * real driver brings the chip up over that path.
+ *
+ * Must run under umockdev's preload library (ctest sets LD_PRELOAD); skipped otherwise.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <pthread.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+#include <linux/gpio.h>
+#include <linux/spi/spidev.h>
+#include <umockdev.h>
+
+#include "dw1000.h"
+#include "dw1000_model.h"
+#include "hal_linux.h"
+#include "sim_sched.h"
+
+struct fake {
+	pthread_mutex_t lock;
+	struct sim_sched sched;
+	struct dw1000_model chip;
+	int64_t t0_ns;
+	bool irq_prev;
+	int irq_pipe[2];
+	int reset_fd;        /* pre-opened fake node handed out for the RSTn request */
+	uint64_t reset_flags; /* flags of the RSTn request */
+	uint64_t irq_flags;
+	unsigned reset_sets[2]; /* SET_VALUES with 0 / 1 */
+	uint8_t mode;
+	uint8_t bits;
+	uint32_t max_hz;
+	uint64_t transfers;
+	uint64_t slow, fast;
+	uint64_t fail_at;    /* make that transfer fail with EIO */
+	volatile bool stop;
+	pthread_t pump;
+};
+
+static struct fake F;
+
+static int64_t now_ps(void)
+{
+	struct timespec ts;
+
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ((int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec - F.t0_ns) * 1000;
+}
+
+/* Bring the model up to now and turn an IRQ rising edge into a v2 line event on the pipe. */
+static void pump_locked(void)
+{
+	sim_sched_run_until(&F.sched, now_ps());
+	bool irq = dw1000_model_irq(&F.chip);
+
+	if (irq && !F.irq_prev) {
+		struct gpio_v2_line_event e;
+
+		memset(&e, 0, sizeof(e));
+		e.timestamp_ns = (uint64_t)now_ps() / 1000;
+		e.id = GPIO_V2_LINE_EVENT_RISING_EDGE;
+		e.offset = 25;
+		if (F.irq_pipe[1] >= 0) {
+			ssize_t w = write(F.irq_pipe[1], &e, sizeof(e));
+
+			(void)w;
+		}
+	}
+	F.irq_prev = irq;
+}
+
+static void *pump(void *arg)
+{
+	(void)arg;
+	while (!F.stop) {
+		struct timespec ts = {0, 50000};
+
+		pthread_mutex_lock(&F.lock);
+		pump_locked();
+		pthread_mutex_unlock(&F.lock);
+		nanosleep(&ts, NULL);
+	}
+	return NULL;
+}
+
+static gboolean spi_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, gpointer user)
+{
+	(void)base;
+	(void)user;
+	unsigned long req = umockdev_ioctl_client_get_request(client);
+	GError *err = NULL;
+	/* The argument is the client's pointer; the struct behind it has _IOC_SIZE bytes. */
+	UMockdevIoctlData *arg =
+		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+
+	if (arg == NULL) {
+		umockdev_ioctl_client_complete(client, -1, EFAULT);
+		return TRUE;
+	}
+	if (req == SPI_IOC_WR_MODE) {
+		F.mode = arg->data[0];
+	} else if (req == SPI_IOC_WR_BITS_PER_WORD) {
+		F.bits = arg->data[0];
+	} else if (req == SPI_IOC_WR_MAX_SPEED_HZ) {
+		memcpy(&F.max_hz, arg->data, 4);
+	} else if (req == SPI_IOC_MESSAGE(2)) {
+		struct spi_ioc_transfer x[2];
+		uint8_t hdr[4], buf[1024];
+
+		memcpy(x, arg->data, sizeof(x));
+		assert_true(x[0].len <= sizeof(hdr) && x[1].len <= sizeof(buf));
+		UMockdevIoctlData *h = umockdev_ioctl_data_resolve(arg, offsetof(struct spi_ioc_transfer,
+										  tx_buf),
+								   x[0].len, &err);
+
+		memcpy(hdr, h->data, x[0].len);
+		F.transfers++;
+		if (x[0].speed_hz <= 3000000) {
+			F.slow++;
+		} else {
+			F.fast++;
+		}
+		if (F.transfers == F.fail_at) {
+			umockdev_ioctl_client_complete(client, -1, EIO);
+			return TRUE;
+		}
+		pthread_mutex_lock(&F.lock);
+		pump_locked();
+		if (x[1].tx_buf != 0) {
+			UMockdevIoctlData *t = umockdev_ioctl_data_resolve(
+				arg, sizeof(struct spi_ioc_transfer) + offsetof(struct spi_ioc_transfer,
+										tx_buf),
+				x[1].len, &err);
+
+			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len, t->data,
+					       NULL, x[1].len);
+		} else {
+			UMockdevIoctlData *r = umockdev_ioctl_data_resolve(
+				arg, sizeof(struct spi_ioc_transfer) + offsetof(struct spi_ioc_transfer,
+										rx_buf),
+				x[1].len, &err);
+
+			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len, NULL, buf,
+					       x[1].len);
+			umockdev_ioctl_data_update(r, 0, buf, (gint)x[1].len);
+		}
+		pump_locked();
+		pthread_mutex_unlock(&F.lock);
+		umockdev_ioctl_client_complete(client, (glong)(x[0].len + x[1].len), 0);
+		return TRUE;
+	} else {
+		umockdev_ioctl_client_complete(client, -1, ENOTTY);
+		return TRUE;
+	}
+	umockdev_ioctl_client_complete(client, 0, 0);
+	return TRUE;
+}
+
+static gboolean chip_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, gpointer user)
+{
+	(void)base;
+	(void)user;
+	unsigned long req = umockdev_ioctl_client_get_request(client);
+	GError *err = NULL;
+	UMockdevIoctlData *arg =
+		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+
+	if (arg == NULL) {
+		umockdev_ioctl_client_complete(client, -1, EFAULT);
+		return TRUE;
+	}
+	if (req == GPIO_GET_CHIPINFO_IOCTL) {
+		struct gpiochip_info ci;
+
+		memset(&ci, 0, sizeof(ci));
+		snprintf(ci.name, sizeof(ci.name), "gpiochip0");
+		snprintf(ci.label, sizeof(ci.label), "pinctrl-bcm2835");
+		ci.lines = 54;
+		umockdev_ioctl_data_update(arg, 0, (guint8 *)&ci, sizeof(ci));
+	} else if (req == GPIO_V2_GET_LINE_IOCTL) {
+		struct gpio_v2_line_request r;
+
+		memcpy(&r, arg->data, sizeof(r));
+		if (r.num_lines != 1 || (r.offsets[0] != 24 && r.offsets[0] != 25)) {
+			umockdev_ioctl_client_complete(client, -1, EINVAL);
+			return TRUE;
+		}
+		if (r.offsets[0] == 25) {
+			F.irq_flags = r.config.flags;
+			r.fd = F.irq_pipe[0];
+		} else {
+			F.reset_flags = r.config.flags;
+			r.fd = F.reset_fd;
+			/* The initial output value: attrs carry it; ACTIVE = released. */
+			pthread_mutex_lock(&F.lock);
+			dw1000_model_reset_line(&F.chip, now_ps(), false);
+			pthread_mutex_unlock(&F.lock);
+		}
+		umockdev_ioctl_data_update(arg, 0, (guint8 *)&r, sizeof(r));
+	} else {
+		umockdev_ioctl_client_complete(client, -1, ENOTTY);
+		return TRUE;
+	}
+	umockdev_ioctl_client_complete(client, 0, 0);
+	return TRUE;
+}
+
+static gboolean reset_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, gpointer user)
+{
+	(void)base;
+	(void)user;
+	unsigned long req = umockdev_ioctl_client_get_request(client);
+	GError *err = NULL;
+	UMockdevIoctlData *arg =
+		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+
+	if (arg == NULL) {
+		umockdev_ioctl_client_complete(client, -1, EFAULT);
+		return TRUE;
+	}
+	if (req == GPIO_V2_LINE_SET_VALUES_IOCTL) {
+		struct gpio_v2_line_values v;
+
+		memcpy(&v, arg->data, sizeof(v));
+		bool high = (v.bits & 1) != 0;
+
+		F.reset_sets[high]++;
+		pthread_mutex_lock(&F.lock);
+		dw1000_model_reset_line(&F.chip, now_ps(), !high);
+		pthread_mutex_unlock(&F.lock);
+		umockdev_ioctl_client_complete(client, 0, 0);
+	} else {
+		umockdev_ioctl_client_complete(client, -1, ENOTTY);
+	}
+	return TRUE;
+}
+
+static UMockdevTestbed *tb;
+
+/* umockdev_in_mock_environment() looks at /sys and caches the answer, so it is false when asked
+ * before the test bed exists; what matters is whether the preload library is loaded. */
+static bool preloaded(void)
+{
+	const char *p = getenv("LD_PRELOAD");
+
+	return p != NULL && strstr(p, "libumockdev-preload") != NULL;
+}
+
+static int setup(void **state)
+{
+	(void)state;
+	GError *err = NULL;
+	struct dw1000_model_params p;
+	struct timespec ts;
+
+	if (!preloaded()) {
+		return 0;
+	}
+	memset(&F, 0, sizeof(F));
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	F.t0_ns = (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+	pthread_mutex_init(&F.lock, NULL);
+	assert_int_equal(sim_sched_init(&F.sched), 0);
+	dw1000_model_params_default(&p);
+	assert_int_equal(dw1000_model_init(&F.chip, &p, &F.sched, NULL, 0), 0);
+	tb = umockdev_testbed_new();
+	assert_true(umockdev_testbed_add_from_string(
+		tb,
+		"P: /devices/platform/soc/20204000.spi/spi_master/spi0/spi0.0/spidev/spidev0.0\n"
+		"N: spidev0.0\nE: DEVNAME=/dev/spidev0.0\nE: SUBSYSTEM=spidev\nA: dev=153:0\\n\n",
+		&err));
+	assert_true(umockdev_testbed_add_from_string(
+		tb,
+		"P: /devices/platform/soc/20200000.gpio/gpiochip0\nN: gpiochip0\n"
+		"E: DEVNAME=/dev/gpiochip0\nE: SUBSYSTEM=gpio\nA: dev=254:0\\n\n",
+		&err));
+	assert_true(umockdev_testbed_add_from_string(
+		tb,
+		"P: /devices/virtual/misc/lodestone-reset-line\nN: lodestone-reset-line\n"
+		"E: DEVNAME=/dev/lodestone-reset-line\nE: SUBSYSTEM=misc\nA: dev=10:200\\n\n",
+		&err));
+	UMockdevIoctlBase *spi = umockdev_ioctl_base_new();
+	UMockdevIoctlBase *chip = umockdev_ioctl_base_new();
+	UMockdevIoctlBase *rst = umockdev_ioctl_base_new();
+
+	g_signal_connect(spi, "handle-ioctl", G_CALLBACK(spi_ioctl), NULL);
+	g_signal_connect(chip, "handle-ioctl", G_CALLBACK(chip_ioctl), NULL);
+	g_signal_connect(rst, "handle-ioctl", G_CALLBACK(reset_ioctl), NULL);
+	assert_true(umockdev_testbed_attach_ioctl(tb, "/dev/spidev0.0", spi, &err));
+	assert_true(umockdev_testbed_attach_ioctl(tb, "/dev/gpiochip0", chip, &err));
+	assert_true(umockdev_testbed_attach_ioctl(tb, "/dev/lodestone-reset-line", rst, &err));
+	F.irq_pipe[0] = F.irq_pipe[1] = -1;
+	assert_int_equal(pthread_create(&F.pump, NULL, pump, NULL), 0);
+	return 0;
+}
+
+static int teardown(void **state)
+{
+	(void)state;
+	if (!preloaded()) {
+		return 0;
+	}
+	F.stop = true;
+	pthread_join(F.pump, NULL);
+	g_object_unref(tb);
+	dw1000_model_free(&F.chip);
+	sim_sched_free(&F.sched);
+	if (F.irq_pipe[1] >= 0) {
+		close(F.irq_pipe[1]);
+	}
+	return 0;
+}
+
+/* Each line request hands out a fresh pipe (IRQ) and fake node (RSTn); the HAL closes both
+ * when it releases the requests. */
+static void prepare(void)
+{
+	pthread_mutex_lock(&F.lock);
+	if (F.irq_pipe[1] >= 0) {
+		close(F.irq_pipe[1]);
+	}
+	assert_int_equal(pipe2(F.irq_pipe, O_CLOEXEC), 0);
+	F.irq_prev = dw1000_model_irq(&F.chip);
+	pthread_mutex_unlock(&F.lock);
+	F.reset_fd = open("/dev/lodestone-reset-line", O_RDWR | O_CLOEXEC);
+	assert_true(F.reset_fd >= 0);
+	memset(F.reset_sets, 0, sizeof(F.reset_sets));
+}
+
+static int open_hal(struct hal_linux *h, const struct hal_linux_config *c)
+{
+	prepare();
+	return hal_linux_open(h, c);
+}
+
+static const struct hal_linux_config hc = {
+	.spi_device = "/dev/spidev0.0",
+	.gpio_chip = "/dev/gpiochip0",
+	.irq_line = 25,
+	.reset_line = 24,
+	.consumer = "test",
+};
+
+static void config(struct dw1000_config *c)
+{
+	memset(c, 0, sizeof(*c));
+	dw1000_radio_default(&c->radio);
+	c->pan_id = 0xDECA;
+	c->short_addr = 1;
+	c->tx_antenna_delay = 16436;
+	c->rx_antenna_delay = 16436;
+}
+
+static void test_driver_brings_the_chip_up_over_spidev_and_gpio(void **state)
+{
+	(void)state;
+	struct hal_linux h;
+	struct dw1000 d;
+	struct dw1000_config c;
+
+	if (!preloaded()) {
+		skip();
+	}
+	assert_int_equal(open_hal(&h, &hc), 0);
+	/* spidev set up as the DW1000 needs it. */
+	assert_int_equal(F.mode, SPI_MODE_0);
+	assert_int_equal(F.bits, 8);
+	assert_int_equal(F.max_hz, 20000000);
+	/* RSTn: open-drain output; IRQ: input with rising edges. */
+	assert_true(F.reset_flags & GPIO_V2_LINE_FLAG_OUTPUT);
+	assert_true(F.reset_flags & GPIO_V2_LINE_FLAG_OPEN_DRAIN);
+	assert_true(F.irq_flags & GPIO_V2_LINE_FLAG_INPUT);
+	assert_true(F.irq_flags & GPIO_V2_LINE_FLAG_EDGE_RISING);
+	config(&c);
+	memset(&d, 0, sizeof(d));
+	assert_int_equal(dw1000_init(&d, &hal_linux_ops, &h, &c), 0);
+	assert_true(d.up);
+	/* Reset pulled low once, released (high impedance) at request and after the pulse. */
+	assert_int_equal(F.reset_sets[0], 1);
+	assert_int_equal(F.reset_sets[1], 1);
+	/* Slow clock until the PLL locked, fast afterwards. */
+	assert_true(F.slow >= 10);
+	assert_true(F.fast >= 20);
+	assert_true(F.chip.lde_loaded);
+	assert_int_equal(F.chip.stats.violations, 0);
+	assert_int_equal(F.chip.stats.garbage_reads, 0);
+	uint64_t pan;
+
+	assert_int_equal(dw1000_read_reg(&d, DW1000_PANADR, &pan), 0);
+	assert_int_equal(pan, 0xDECA0001u);
+	hal_linux_close(&h);
+}
+
+static void test_irq_edge_wakes_the_wait_and_the_event_drains(void **state)
+{
+	(void)state;
+	struct hal_linux h;
+	struct dw1000 d;
+	struct dw1000_config c;
+	struct dw1000_event ev;
+	const uint8_t frame[12] = {0x41, 0x88};
+
+	if (!preloaded()) {
+		skip();
+	}
+	assert_int_equal(open_hal(&h, &hc), 0);
+	config(&c);
+	memset(&d, 0, sizeof(d));
+	assert_int_equal(dw1000_init(&d, &hal_linux_ops, &h, &c), 0);
+	assert_int_equal(hal_linux_irq_ack(&h), 0);
+	assert_int_equal(hal_linux_ops.irq_wait(&h, 2000), -ETIMEDOUT);
+	struct dw1000_tx tx = {.frame = frame, .len = sizeof(frame)};
+
+	assert_int_equal(dw1000_tx(&d, &tx, NULL), 0);
+	/* The frame takes ~170 us on air; the pump turns TXFRS into an edge on the pipe. */
+	assert_int_equal(hal_linux_ops.irq_wait(&h, 500000), 0);
+	assert_true(h.edges >= 1);
+	assert_int_equal(dw1000_poll(&d, &ev), 0);
+	assert_int_equal(ev.type, DW1000_EV_TX_DONE);
+	assert_int_equal(dw1000_poll(&d, &ev), 0);
+	assert_int_equal(ev.type, DW1000_EV_NONE);
+	hal_linux_close(&h);
+}
+
+static void test_spidev_error_is_eio_from_the_driver(void **state)
+{
+	(void)state;
+	struct hal_linux h;
+	struct dw1000 d;
+	struct dw1000_config c;
+	uint64_t v;
+
+	if (!preloaded()) {
+		skip();
+	}
+	assert_int_equal(open_hal(&h, &hc), 0);
+	config(&c);
+	memset(&d, 0, sizeof(d));
+	assert_int_equal(dw1000_init(&d, &hal_linux_ops, &h, &c), 0);
+	F.fail_at = F.transfers + 1;
+	assert_int_equal(dw1000_read_reg(&d, DW1000_SYS_STATUS, &v), -EIO);
+	assert_int_equal(d.stats.spi_errors, 1);
+	assert_int_equal(dw1000_read_reg(&d, DW1000_DEV_ID, &v), 0);
+	assert_int_equal(v, DW1000_DEVICE_ID);
+	hal_linux_close(&h);
+}
+
+static void test_missing_devices_are_errno(void **state)
+{
+	(void)state;
+	struct hal_linux h;
+	struct hal_linux_config bad = hc;
+
+	if (!preloaded()) {
+		skip();
+	}
+	bad.spi_device = "/dev/spidev9.9";
+	assert_int_equal(open_hal(&h, &bad), -ENOENT);
+	close(F.reset_fd);
+	bad = hc;
+	bad.irq_line = 40; /* the fake chip refuses other lines */
+	assert_int_equal(open_hal(&h, &bad), -EINVAL);
+	close(F.irq_pipe[0]);
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_driver_brings_the_chip_up_over_spidev_and_gpio),
+		cmocka_unit_test(test_irq_edge_wakes_the_wait_and_the_event_drains),
+		cmocka_unit_test(test_spidev_error_is_eio_from_the_driver),
+		cmocka_unit_test(test_missing_devices_are_errno),
+	};
+
+	if (!preloaded()) {
+		fprintf(stderr, "test_hal_linux: not under umockdev's preload library; skipping\n");
+	}
+	return cmocka_run_group_tests(tests, setup, teardown);
+}
