@@ -73,6 +73,7 @@ cross: deps
 	@scripts/debian-source.sh $(TOOLS) nanopb cmocka
 	@scripts/zig-toolchain.sh $(TOOLS)
 	@scripts/armv6-cmocka.sh $(TOOLS) $(ARMV6_ROOT)
+	@scripts/armv6-libgpiod.sh $(TOOLS) $(ARMV6_ROOT)
 	@mkdir -p $(ARMV6)
 	$(call configure,$(ARMV6),-DCMAKE_TOOLCHAIN_FILE=$(abspath cmake/armv6-zig.cmake) \
 		-DLODESTONE_ZIG_BIN=$(ZIG_BIN) -DLODESTONE_CMOCKA_ROOT=$(ARMV6_ROOT) \
