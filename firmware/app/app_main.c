@@ -97,7 +97,8 @@ static void log_stats(const struct node *n, const struct lg *log, uint64_t now)
 		const struct twr_beacon_stats *b = &t->beacon[i];
 
 		lg_printf(log, LG_INFO,
-			  "beacon %u: %u attempts, %u ranges, %u timeouts, %u rx errors, %.1f ranges/s",
+			  "beacon %u: %u attempts, %u ranges, %u timeouts, %u rx errors, %.1f "
+			  "ranges/s",
 			  b->addr, b->attempts, b->successes, b->timeouts, b->rx_errors,
 			  twr_beacon_rate(t, i, now));
 	}
@@ -166,14 +167,15 @@ int app_main(enum node_role role, int argc, char **argv)
 		int lv = lg_level_parse(level);
 
 		if (lv < 0) {
-			fprintf(stderr, "%s: --log-level: '%s' is not err, warn, info or debug\n", prog,
-				level);
+			fprintf(stderr, "%s: --log-level: '%s' is not err, warn, info or debug\n",
+				prog, level);
 			return 2;
 		}
 		cfg.log_level = lv;
 	}
 	if (check_only) {
-		printf("%s: ok: %s id %u, channel %u, %u MHz PRF, %u symbols, %u kb/s, reply %u us, "
+		printf("%s: ok: %s id %u, channel %u, %u MHz PRF, %u symbols, %u kb/s, reply %u "
+		       "us, "
 		       "slot %u of %u\n",
 		       path, role == NODE_TAG ? "tag" : "beacon", cfg.id, cfg.dw.radio.channel,
 		       cfg.dw.radio.prf_mhz, cfg.dw.radio.preamble_len, cfg.dw.radio.data_rate_kbps,
@@ -262,13 +264,15 @@ int app_main(enum node_role role, int argc, char **argv)
 		}
 		/* Level-held IRQ still high: service again without sleeping (unless the chip is
 		 * failing, when the node's retry time paces us). */
-		if (node.dev.up && node.spi_error_run == 0 && hal_linux_ops.irq_wait(&hal, 0) == 0) {
+		if (node.dev.up && node.spi_error_run == 0 &&
+		    hal_linux_ops.irq_wait(&hal, 0) == 0) {
 			continue;
 		}
 		p[np++] = (struct pollfd){.fd = sfd, .events = POLLIN};
 		p[np++] = (struct pollfd){.fd = hal_linux_irq_fd(&hal), .events = POLLIN};
 		if (relay_open) {
-			np += relay_socket_pollfds(&rs, &p[np], (int)(sizeof(p) / sizeof(p[0])) - np);
+			np += relay_socket_pollfds(&rs, &p[np],
+						   (int)(sizeof(p) / sizeof(p[0])) - np);
 		}
 		int timeout_ms = -1;
 

@@ -35,7 +35,17 @@ void node_config_default(struct node_config *c, enum node_role role)
 /* ---------------------------------------------------------------------------------------- */
 /* Keys                                                                                      */
 
-enum kind { K_ROLE, K_U8, K_U16, K_U32, K_BOOL, K_STR, K_LIST, K_LOG, K_RELAY };
+enum kind {
+	K_ROLE,
+	K_U8,
+	K_U16,
+	K_U32,
+	K_BOOL,
+	K_STR,
+	K_LIST,
+	K_LOG,
+	K_RELAY
+};
 
 struct key {
 	const char *name;
@@ -197,8 +207,8 @@ static int set_value(struct node_config *c, const struct key *k, const char *v, 
 	case K_U32:
 		ret = parse_u32(v, &u);
 		if (ret != 0) {
-			return fail(e, file, line, k->name, "'%s' is not a number (decimal or 0x hex)",
-				    v);
+			return fail(e, file, line, k->name,
+				    "'%s' is not a number (decimal or 0x hex)", v);
 		}
 		if (u < k->min || u > k->max) {
 			char range[48];
@@ -244,7 +254,8 @@ static int set_value(struct node_config *c, const struct key *k, const char *v, 
 		int lv = lg_level_parse(v);
 
 		if (lv < 0) {
-			return fail(e, file, line, k->name, "'%s' is not err, warn, info or debug", v);
+			return fail(e, file, line, k->name, "'%s' is not err, warn, info or debug",
+				    v);
 		}
 		c->log_level = lv;
 		return 0;
@@ -264,8 +275,8 @@ static int set_value(struct node_config *c, const struct key *k, const char *v, 
 				n++;
 			}
 			if (n == 0 || n >= sizeof(item)) {
-				return fail(e, file, line, k->name, "bad list '%s' (ids, comma separated)",
-					    v);
+				return fail(e, file, line, k->name,
+					    "bad list '%s' (ids, comma separated)", v);
 			}
 			memcpy(item, s, n);
 			item[n] = '\0';
@@ -276,23 +287,24 @@ static int set_value(struct node_config *c, const struct key *k, const char *v, 
 			if (*s == ',') {
 				s++;
 				if (*s == '\0') {
-					return fail(e, file, line, k->name, "trailing comma in '%s'", v);
+					return fail(e, file, line, k->name,
+						    "trailing comma in '%s'", v);
 				}
 			} else if (*s != '\0') {
-				return fail(e, file, line, k->name, "bad list '%s' (ids, comma separated)",
-					    v);
+				return fail(e, file, line, k->name,
+					    "bad list '%s' (ids, comma separated)", v);
 			}
 			if (parse_u32(item, &u) != 0 || u < k->min || u > k->max) {
-				return fail(e, file, line, k->name, "'%s' is not a beacon id (1 .. 65533)",
-					    item);
+				return fail(e, file, line, k->name,
+					    "'%s' is not a beacon id (1 .. 65533)", item);
 			}
 			if (c->n_beacons >= TWR_MAX_BEACONS) {
 				return fail(e, file, line, k->name, "more than 16 beacons%s", "");
 			}
 			for (unsigned i = 0; i < c->n_beacons; i++) {
 				if (c->beacons[i] == u) {
-					return fail(e, file, line, k->name, "beacon %s listed twice",
-						    item);
+					return fail(e, file, line, k->name,
+						    "beacon %s listed twice", item);
 				}
 			}
 			c->beacons[c->n_beacons++] = (uint16_t)u;
@@ -351,8 +363,8 @@ int node_config_check(const struct node_config *c, struct config_error *e)
 				    "");
 		}
 		if (c->slot_index >= c->slot_count) {
-			return fail(e, NULL, 0, "tdma.slot_index", "must be below tdma.slot_count%s",
-				    "");
+			return fail(e, NULL, 0, "tdma.slot_index",
+				    "must be below tdma.slot_count%s", "");
 		}
 		struct twr_config t;
 		struct twr probe;
@@ -486,7 +498,8 @@ int node_config_parse(const char *text, size_t len, const char *file, struct nod
 	}
 	c.dw.short_addr = c.id;
 	if (c.name[0] == '\0') {
-		snprintf(c.name, sizeof(c.name), "%s-%u", c.role == NODE_TAG ? "tag" : "beacon", c.id);
+		snprintf(c.name, sizeof(c.name), "%s-%u", c.role == NODE_TAG ? "tag" : "beacon",
+			 c.id);
 	}
 	*out = c;
 	return 0;

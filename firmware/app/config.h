@@ -41,8 +41,8 @@ enum node_role {
 /** Everything a beacon or tag program needs, parsed once and then const. */
 struct node_config {
 	enum node_role role;
-	uint16_t id;            /**< short address; RangeReport tag_id / beacon_id */
-	char name[33];          /**< for logs; default "beacon-<id>" / "tag-<id>" */
+	uint16_t id;             /**< short address; RangeReport tag_id / beacon_id */
+	char name[33];           /**< for logs; default "beacon-<id>" / "tag-<id>" */
 	struct dw1000_config dw; /**< radio, PAN id, address, antenna delays, SPI clocks */
 	/* board wiring */
 	char spi_device[64];
@@ -50,7 +50,7 @@ struct node_config {
 	uint32_t irq_line;
 	uint32_t reset_line;
 	/* ranging */
-	uint32_t reply_us;      /**< 0 = the shortest the radio settings allow, node_reply_us() */
+	uint32_t reply_us; /**< 0 = the shortest the radio settings allow, node_reply_us() */
 	uint32_t gap_us;
 	bool bias_correction;
 	uint16_t beacons[TWR_MAX_BEACONS];
@@ -60,9 +60,9 @@ struct node_config {
 	uint32_t slot_us;
 	uint16_t sync_beacon;
 	/* operation */
-	uint32_t health_ms;     /**< chip health check period */
-	char relay[128];        /**< "unix:/path", "tcp:host:port" or "none" */
-	int log_level;          /**< enum lg_level */
+	uint32_t health_ms; /**< chip health check period */
+	char relay[128];    /**< "unix:/path", "tcp:host:port" or "none" */
+	int log_level;      /**< enum lg_level */
 };
 
 struct config_error {
@@ -82,8 +82,7 @@ void node_config_default(struct node_config *c, enum node_role role);
  * @retval -EINVAL refused; @p err says where and why
  */
 __attribute__((warn_unused_result)) int node_config_parse(const char *text, size_t len,
-							  const char *file,
-							  struct node_config *out,
+							  const char *file, struct node_config *out,
 							  struct config_error *err);
 
 /**

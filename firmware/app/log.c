@@ -1,6 +1,5 @@
 /* SPDX-License-Identifier: BSD-3-Clause */
 #define _POSIX_C_SOURCE 200809L /* write */
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -22,8 +21,8 @@ int lg_level_parse(const char *s)
 	static const struct {
 		const char *name;
 		int level;
-	} names[] = {{"err", LG_ERR}, {"error", LG_ERR}, {"warn", LG_WARN}, {"warning", LG_WARN},
-		     {"info", LG_INFO}, {"debug", LG_DEBUG}};
+	} names[] = {{"err", LG_ERR},      {"error", LG_ERR}, {"warn", LG_WARN},
+		     {"warning", LG_WARN}, {"info", LG_INFO}, {"debug", LG_DEBUG}};
 
 	for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++) {
 		if (strcmp(s, names[i].name) == 0) {
@@ -47,40 +46,34 @@ static const char *level_name(int level)
 	}
 }
 
-void lg_printf(const struct lg *l, int level, const char *fmt, ...)
+bool lg_enabled(const struct lg *l, int level)
+{
+	return l != NULL && l->fd >= 0 && level <= l->level;
+}
+
+void lg_write(const struct lg *l, int level, const char *msg)
 {
 	char line[512];
 	char stamp[40] = "";
 	int n;
-	va_list ap;
 
-	if (l == NULL || l->fd < 0 || level > l->level) {
+	if (!lg_enabled(l, level)) {
 		return;
 	}
 	if (l->journal) {
-		n = snprintf(line, sizeof(line), "<%d>%s: ", level, l->name);
+		n = snprintf(line, sizeof(line), "<%d>%s: %s", level, l->name, msg);
 	} else {
 		if (l->stamp != NULL) {
 			l->stamp(l->stamp_ctx, stamp, sizeof(stamp));
 		}
-		n = snprintf(line, sizeof(line), "%s%s%s %s: ", stamp, stamp[0] ? " " : "", l->name,
-			     level_name(level));
+		n = snprintf(line, sizeof(line), "%s%s%s %s: %s", stamp, stamp[0] ? " " : "",
+			     l->name, level_name(level), msg);
 	}
-	if (n < 0 || (size_t)n >= sizeof(line)) {
+	if (n < 0) {
 		return;
 	}
-	va_start(ap, fmt);
-	int m = vsnprintf(line + n, sizeof(line) - (size_t)n, fmt, ap);
+	size_t len = (size_t)n < sizeof(line) - 1 ? (size_t)n : sizeof(line) - 2;
 
-	va_end(ap);
-	if (m < 0) {
-		return;
-	}
-	size_t len = (size_t)n + (size_t)m;
-
-	if (len > sizeof(line) - 2) {
-		len = sizeof(line) - 2;
-	}
 	line[len++] = '\n';
 	/* One write per line so lines from several processes do not interleave. */
 	ssize_t w = write(l->fd, line, len);

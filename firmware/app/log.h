@@ -13,6 +13,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdio.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -26,10 +27,10 @@ enum lg_level {
 };
 
 struct lg {
-	int level;      /**< lines above this level are dropped */
-	int fd;         /**< -1: discard everything */
-	bool journal;   /**< "<N>" prefixes for journald */
-	char name[24];  /**< e.g. "tag-1" */
+	int level;                                       /**< lines above this level are dropped */
+	int fd;                                          /**< -1: discard everything */
+	bool journal;                                    /**< "<N>" prefixes for journald */
+	char name[24];                                   /**< e.g. "tag-1" */
 	void (*stamp)(void *ctx, char *buf, size_t cap); /**< writes a time, NUL-terminated */
 	void *stamp_ctx;
 };
@@ -40,9 +41,25 @@ void lg_init(struct lg *l, int fd, int level, const char *name);
 /** @brief Parse "err", "warn", "info", "debug"; -1 when unknown. */
 int lg_level_parse(const char *s);
 
-/** @brief Log one line (a newline is added). Never fails; a short write is dropped. */
-void lg_printf(const struct lg *l, int level, const char *fmt, ...)
-	__attribute__((format(printf, 3, 4)));
+/** @brief Whether a line at @p level would be written. */
+bool lg_enabled(const struct lg *l, int level);
+
+/** @brief Write one preformatted line (a newline is added). Never fails; errors are dropped. */
+void lg_write(const struct lg *l, int level, const char *msg);
+
+/**
+ * @brief Log one printf-style line. A macro (not a varargs function) so the arguments are not
+ *        even evaluated when the level is off, and the format is checked by snprintf's own
+ *        attribute.
+ */
+#define lg_printf(l, level, ...)                                                 \
+	do {                                                                     \
+		if (lg_enabled((l), (level))) {                                  \
+			char lg_line_[400];                                      \
+			(void)snprintf(lg_line_, sizeof(lg_line_), __VA_ARGS__); \
+			lg_write((l), (level), lg_line_);                        \
+		}                                                                \
+	} while (0)
 
 #ifdef __cplusplus
 }

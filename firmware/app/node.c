@@ -4,11 +4,11 @@
 
 #include "node.h"
 
-#define SPI_RETRY_US     1000u
-#define REINIT_RETRY_US  100000u
+#define SPI_RETRY_US      1000u
+#define REINIT_RETRY_US   100000u
 #define SPI_ERRORS_REINIT 3u
-#define MAX_EVENTS       32
-#define MAX_CHAIN        6
+#define MAX_EVENTS        32
+#define MAX_CHAIN         6
 
 static uint64_t now_us(struct node *n)
 {
@@ -203,7 +203,8 @@ static void health(struct node *n, uint64_t t)
 	if (reset_seen) {
 		n->stats.resets_detected++;
 		n->stats.last_reset_detected_us = t;
-		lg_printf(n->log, LG_WARN, "DW1000 lost its configuration (brownout?): re-initializing");
+		lg_printf(n->log, LG_WARN,
+			  "DW1000 lost its configuration (brownout?): re-initializing");
 		(void)bring_up(n, false);
 	}
 }

@@ -31,11 +31,11 @@ extern "C" {
 #endif
 
 struct node_stats {
-	uint32_t spi_errors;       /**< driver calls that failed with -EIO */
-	uint32_t reinits;          /**< successful bring-ups after the first */
+	uint32_t spi_errors; /**< driver calls that failed with -EIO */
+	uint32_t reinits;    /**< successful bring-ups after the first */
 	uint32_t reinit_failures;
-	uint32_t resets_detected;  /**< health checks that found the chip reset */
-	uint32_t ranges;           /**< ranges published */
+	uint32_t resets_detected; /**< health checks that found the chip reset */
+	uint32_t ranges;          /**< ranges published */
 	uint32_t relay_errors;
 	uint64_t last_reset_detected_us;
 	uint64_t last_reinit_us;

@@ -129,6 +129,7 @@ int relay_socket_port(const struct relay_socket *r)
 	struct sockaddr_storage a;
 	socklen_t n = sizeof(a);
 
+	memset(&a, 0, sizeof(a));
 	if (r->unix_path || getsockname(r->listen_fd, (struct sockaddr *)&a, &n) != 0) {
 		return 0;
 	}

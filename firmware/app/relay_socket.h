@@ -41,9 +41,9 @@ struct relay_client {
 
 struct relay_socket_stats {
 	uint64_t accepted;
-	uint64_t refused;  /**< connections beyond RELAY_MAX_CLIENTS */
-	uint64_t sent;     /**< envelopes queued */
-	uint64_t dropped;  /**< envelopes dropped on a full queue */
+	uint64_t refused; /**< connections beyond RELAY_MAX_CLIENTS */
+	uint64_t sent;    /**< envelopes queued */
+	uint64_t dropped; /**< envelopes dropped on a full queue */
 	uint64_t closed;
 };
 

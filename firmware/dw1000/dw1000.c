@@ -15,11 +15,11 @@
 
 /* Bring-up timing. RSTn needs >= 10 ns low (DW1000 Datasheet); we hold it 1 ms. After release
  * the chip leaves INIT once its crystal runs (Datasheet: ~1.5 ms start-up); we allow 5 ms. */
-#define RESET_HOLD_US    1000u
-#define RESET_SETTLE_US  5000u
-#define LDE_LOAD_US      150u  /* User Manual §2.5.5.10 */
-#define PLL_LOCK_MAX_US  5000u
-#define PLL_POLL_US      50u
+#define RESET_HOLD_US   1000u
+#define RESET_SETTLE_US 5000u
+#define LDE_LOAD_US     150u /* User Manual §2.5.5.10 */
+#define PLL_LOCK_MAX_US 5000u
+#define PLL_POLL_US     50u
 
 /* ---------------------------------------------------------------------------------------- */
 /* Little-endian helpers                                                                     */
@@ -251,17 +251,19 @@ static int load_otp_calibration(struct dw1000 *d)
 
 static int load_lde(struct dw1000 *d)
 {
-	int ret;
-
 	/* §2.5.5.10: PMSC_CTRL0 = 0x0301, OTP_CTRL = LDELOAD, wait 150 us, PMSC_CTRL0 = 0x0200. */
-	if ((ret = write_u16(d, DW1000_PMSC_CTRL0, 0, 0x0301u)) != 0 ||
-	    (ret = write_u16(d, DW1000_OTP_CTRL, 0, DW1000_OTP_CTRL_LDELOAD)) != 0) {
-		return ret;
+	int ret = write_u16(d, DW1000_PMSC_CTRL0, 0, 0x0301u);
+
+	if (ret == 0) {
+		ret = write_u16(d, DW1000_OTP_CTRL, 0, DW1000_OTP_CTRL_LDELOAD);
 	}
-	if ((ret = sleep_us(d, LDE_LOAD_US)) != 0) {
-		return -EIO;
+	if (ret == 0 && sleep_us(d, LDE_LOAD_US) != 0) {
+		ret = -EIO;
 	}
-	return write_u16(d, DW1000_PMSC_CTRL0, 0, 0x0200u);
+	if (ret == 0) {
+		ret = write_u16(d, DW1000_PMSC_CTRL0, 0, 0x0200u);
+	}
+	return ret;
 }
 
 static int wait_pll_lock(struct dw1000 *d)
@@ -366,7 +368,8 @@ int dw1000_init(struct dw1000 *d, const struct dw1000_hal_ops *ops, void *ctx,
 		return ret;
 	}
 	/* §2.3: in INIT the system clock is the 19.2 MHz XTI; SPI must stay <= 3 MHz. */
-	if ((ret = check_dev_id(d)) != 0 || (ret = set_sysclks(d, DW1000_PMSC_CTRL0_SYSCLKS_XTI)) != 0 ||
+	if ((ret = check_dev_id(d)) != 0 ||
+	    (ret = set_sysclks(d, DW1000_PMSC_CTRL0_SYSCLKS_XTI)) != 0 ||
 	    (ret = load_otp_calibration(d)) != 0 || (ret = load_lde(d)) != 0 ||
 	    (ret = wait_pll_lock(d)) != 0) {
 		return ret;
@@ -395,8 +398,8 @@ static uint16_t fwto_units(uint32_t us)
 static int set_rx_timeout(struct dw1000 *d, uint32_t timeout_us)
 {
 	uint16_t units = timeout_us == 0 ? 0 : fwto_units(timeout_us);
-	uint32_t cfg = units ? (d->sys_cfg | DW1000_SYS_CFG_RXWTOE) :
-			       (d->sys_cfg & ~DW1000_SYS_CFG_RXWTOE);
+	uint32_t cfg = units ? (d->sys_cfg | DW1000_SYS_CFG_RXWTOE)
+			     : (d->sys_cfg & ~DW1000_SYS_CFG_RXWTOE);
 	int ret;
 
 	if (units != 0 && units != d->rx_fwto) {
@@ -424,9 +427,10 @@ int dw1000_trx_off(struct dw1000 *d)
 		return ret;
 	}
 	/* Clear whatever TX/RX event the aborted operation left (reference driver does the same). */
-	le_put(st, DW1000_SYS_STATUS_ALL_TX | DW1000_SYS_STATUS_ALL_RX_GOOD |
-			   DW1000_SYS_STATUS_ALL_RX_ERR | DW1000_SYS_STATUS_ALL_RX_TO |
-			   DW1000_SYS_STATUS_HPDWARN | DW1000_SYS_STATUS_TXPUTE,
+	le_put(st,
+	       DW1000_SYS_STATUS_ALL_TX | DW1000_SYS_STATUS_ALL_RX_GOOD |
+		       DW1000_SYS_STATUS_ALL_RX_ERR | DW1000_SYS_STATUS_ALL_RX_TO |
+		       DW1000_SYS_STATUS_HPDWARN | DW1000_SYS_STATUS_TXPUTE,
 	       5);
 	return dw1000_write(d, DW1000_SYS_STATUS, 0, st, 5);
 }
@@ -435,7 +439,8 @@ int dw1000_rx_reset(struct dw1000 *d)
 {
 	/* §7.2.50.1 PMSC_CTRL0 SOFTRESET (bits 31:28, active low): clear bit 28 to reset the
 	 * receiver, then set it again. Only octet 3 is written. */
-	int ret = write_u8(d, DW1000_PMSC_CTRL0, 3, (uint8_t)(DW1000_PMSC_CTRL0_SOFTRESET_RX >> 24));
+	int ret =
+		write_u8(d, DW1000_PMSC_CTRL0, 3, (uint8_t)(DW1000_PMSC_CTRL0_SOFTRESET_RX >> 24));
 
 	if (ret == 0) {
 		ret = write_u8(d, DW1000_PMSC_CTRL0, 3,
@@ -584,9 +589,10 @@ static int read_rx(struct dw1000 *d, struct dw1000_event *ev)
 
 	ev->rx.rx_ts = le_get(tm, 5);
 	ev->rx.rxpacc = (uint16_t)(finfo >> DW1000_RX_FINFO_RXPACC_SHIFT);
-	dw1000_rx_power(d->cfg.radio.prf_mhz, (uint16_t)le_get(q + 6, 2), (uint16_t)le_get(tm + 7, 2),
-			(uint16_t)le_get(q + 2, 2), (uint16_t)le_get(q + 4, 2), ev->rx.rxpacc,
-			&ev->rx.rx_power_dbm, &ev->rx.fp_power_dbm);
+	dw1000_rx_power(d->cfg.radio.prf_mhz, (uint16_t)le_get(q + 6, 2),
+			(uint16_t)le_get(tm + 7, 2), (uint16_t)le_get(q + 2, 2),
+			(uint16_t)le_get(q + 4, 2), ev->rx.rxpacc, &ev->rx.rx_power_dbm,
+			&ev->rx.fp_power_dbm);
 	ev->rx.clock_offset_ppm =
 		dw1000_car_int_ppm(car, d->cfg.radio.channel, d->cfg.radio.data_rate_kbps);
 	return 0;
@@ -664,7 +670,8 @@ int dw1000_poll(struct dw1000 *d, struct dw1000_event *ev)
 				d->stats.rx_errors++;
 				return 0;
 			}
-			if (ret != 0 || (ret = clear_status(d, DW1000_SYS_STATUS_ALL_RX_GOOD)) != 0) {
+			if (ret != 0 ||
+			    (ret = clear_status(d, DW1000_SYS_STATUS_ALL_RX_GOOD)) != 0) {
 				return ret;
 			}
 			ev->type = DW1000_EV_RX_FRAME;

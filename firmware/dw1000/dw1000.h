@@ -101,40 +101,40 @@ struct dw1000 {
 
 /** What dw1000_poll() found. */
 enum dw1000_event_type {
-	DW1000_EV_NONE = 0,    /**< IRQ line low: nothing pending */
-	DW1000_EV_TX_DONE,     /**< frame sent; tx_ts valid */
-	DW1000_EV_RX_FRAME,    /**< good frame; frame, len, rx valid */
-	DW1000_EV_RX_TIMEOUT,  /**< frame wait / preamble timeout; receiver reset and off */
-	DW1000_EV_RX_ERROR,    /**< PHE, FCE, RFSL, SFDTO, LDEERR; receiver reset and off */
+	DW1000_EV_NONE = 0,   /**< IRQ line low: nothing pending */
+	DW1000_EV_TX_DONE,    /**< frame sent; tx_ts valid */
+	DW1000_EV_RX_FRAME,   /**< good frame; frame, len, rx valid */
+	DW1000_EV_RX_TIMEOUT, /**< frame wait / preamble timeout; receiver reset and off */
+	DW1000_EV_RX_ERROR,   /**< PHE, FCE, RFSL, SFDTO, LDEERR; receiver reset and off */
 };
 
 /** Receive diagnostics of one frame (User Manual §4.7). */
 struct dw1000_rx_info {
-	uint64_t rx_ts;          /**< RX_STAMP: RMARKER at the antenna [ticks, 40-bit] */
-	float rx_power_dbm;      /**< §4.7.2 estimated receive level */
-	float fp_power_dbm;      /**< §4.7.1 first-path power */
-	float clock_offset_ppm;  /**< remote clock - local clock, from the carrier integrator */
-	uint16_t rxpacc;         /**< preamble accumulation count */
+	uint64_t rx_ts;         /**< RX_STAMP: RMARKER at the antenna [ticks, 40-bit] */
+	float rx_power_dbm;     /**< §4.7.2 estimated receive level */
+	float fp_power_dbm;     /**< §4.7.1 first-path power */
+	float clock_offset_ppm; /**< remote clock - local clock, from the carrier integrator */
+	uint16_t rxpacc;        /**< preamble accumulation count */
 };
 
 #define DW1000_MAX_FRAME 125u /**< payload octets of a standard frame (127 minus the FCS) */
 
 struct dw1000_event {
 	enum dw1000_event_type type;
-	uint64_t status;         /**< SYS_STATUS as read */
-	uint64_t tx_ts;          /**< DW1000_EV_TX_DONE: TX_STAMP [ticks] */
+	uint64_t status; /**< SYS_STATUS as read */
+	uint64_t tx_ts;  /**< DW1000_EV_TX_DONE: TX_STAMP [ticks] */
 	struct dw1000_rx_info rx;
-	uint16_t len;            /**< DW1000_EV_RX_FRAME: octets in frame, FCS excluded */
+	uint16_t len; /**< DW1000_EV_RX_FRAME: octets in frame, FCS excluded */
 	uint8_t frame[DW1000_MAX_FRAME];
 };
 
 /** A transmission request. */
 struct dw1000_tx {
-	const uint8_t *frame; /**< MAC frame without FCS (the chip appends it) */
-	size_t len;           /**< 1 .. DW1000_MAX_FRAME */
-	bool delayed;         /**< send at dx_time instead of now */
-	uint64_t dx_time;     /**< delayed: RMARKER time [ticks]; the low 9 bits are ignored */
-	bool wait_resp;       /**< turn the receiver on after the frame (WAIT4RESP) */
+	const uint8_t *frame;   /**< MAC frame without FCS (the chip appends it) */
+	size_t len;             /**< 1 .. DW1000_MAX_FRAME */
+	bool delayed;           /**< send at dx_time instead of now */
+	uint64_t dx_time;       /**< delayed: RMARKER time [ticks]; the low 9 bits are ignored */
+	bool wait_resp;         /**< turn the receiver on after the frame (WAIT4RESP) */
 	uint32_t rx_timeout_us; /**< with wait_resp: frame wait timeout, 0 = none */
 };
 

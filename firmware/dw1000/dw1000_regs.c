@@ -11,8 +11,8 @@
 
 #include "dw1000_regs.h"
 
-#define ROW(id, f, s, l, a, r) [id] = {.file = (f), .sub = (s), .len = (l), .access = (a),         \
-				       .reset = (r), .name = #id}
+#define ROW(id, f, s, l, a, r) \
+	[id] = {.file = (f), .sub = (s), .len = (l), .access = (a), .reset = (r), .name = #id}
 
 const struct dw1000_reg_desc dw1000_regs[DW1000_REG_COUNT] = {
 	ROW(DW1000_DEV_ID, 0x00, 0x00, 4, DW1000_RO, DW1000_DEVICE_ID),
@@ -92,7 +92,8 @@ int dw1000_reg_find(uint8_t file, uint16_t sub, uint16_t len)
 	for (int i = 0; i < DW1000_REG_COUNT; i++) {
 		const struct dw1000_reg_desc *d = &dw1000_regs[i];
 
-		if (d->file == file && sub >= d->sub && (uint32_t)sub + len <= (uint32_t)d->sub + d->len) {
+		if (d->file == file && sub >= d->sub &&
+		    (uint32_t)sub + len <= (uint32_t)d->sub + d->len) {
 			return i;
 		}
 	}

@@ -9,38 +9,87 @@
 #include "dw1000_regs.h"
 #include "dw1000_tune.h"
 
-/* Per-channel values, index 0..5 = channels 1, 2, 3, 4, 5, 7. */
+/* Per-channel values, one row per channel 1, 2, 3, 4, 5, 7. */
 struct chan_row {
-	uint8_t channel;
 	uint32_t centre_khz; /* channel centre frequency */
 	uint32_t rf_txctrl;  /* §2.5.5.7, §7.2.41 */
-	uint8_t tc_pgdelay;  /* §2.5.5.8, §7.2.43 */
 	uint32_t fs_pllcfg;  /* §7.2.44 */
-	uint8_t fs_plltune;  /* §2.5.5.9, §7.2.44 */
-	uint8_t rf_rxctrlh;  /* §7.2.41: 0xD8 narrow band, 0xBC wide (ch 4, 7) */
 	/* Table 20, TX_POWER reference values: {16 MHz, 64 MHz} manual and smart. */
 	uint32_t power_manual[2];
 	uint32_t power_smart[2];
-	/* preamble codes (IEEE 802.15.4-2011 §14; User Manual §10.5) allowed at {16 MHz, 64 MHz} PRF, as bit masks of code numbers */
+	/* Preamble codes allowed at {16 MHz, 64 MHz} PRF (IEEE 802.15.4-2011 §14), as bit masks
+	 * of code numbers. */
 	uint32_t codes[2];
+	uint8_t channel;
+	uint8_t tc_pgdelay; /* §2.5.5.8, §7.2.43 */
+	uint8_t fs_plltune; /* §2.5.5.9, §7.2.44 */
+	uint8_t rf_rxctrlh; /* §7.2.41: 0xD8 narrow band, 0xBC wide (ch 4, 7) */
 };
 
-#define BITS(a, b)       ((1u << (a)) | (1u << (b)))
+#define BITS(a, b)        ((1u << (a)) | (1u << (b)))
 #define BITS4(a, b, c, d) (BITS(a, b) | BITS(c, d))
 
 static const struct chan_row chan_rows[] = {
-	{1, 3494400, 0x00005C40u, 0xC9, 0x09000407u, 0x1E, 0xD8, {0x75757575u, 0x67676767u},
-	 {0x15355575u, 0x07274767u}, {BITS(1, 2), BITS4(9, 10, 11, 12)}},
-	{2, 3993600, 0x00045CA0u, 0xC2, 0x08400508u, 0x26, 0xD8, {0x75757575u, 0x67676767u},
-	 {0x15355575u, 0x07274767u}, {BITS(3, 4), BITS4(9, 10, 11, 12)}},
-	{3, 4492800, 0x00086CC0u, 0xC5, 0x08401009u, 0x56, 0xD8, {0x6F6F6F6Fu, 0x8B8B8B8Bu},
-	 {0x0F2F4F6Fu, 0x2B4B6B8Bu}, {BITS(5, 6), BITS4(9, 10, 11, 12)}},
-	{4, 3993600, 0x00045C80u, 0x95, 0x08400508u, 0x26, 0xBC, {0x5F5F5F5Fu, 0x9A9A9A9Au},
-	 {0x1F1F3F5Fu, 0x3A5A7A9Au}, {BITS(7, 8), BITS4(17, 18, 19, 20)}},
-	{5, 6489600, 0x001E3FE0u, 0xC0, 0x0800041Du, 0xBE, 0xD8, {0x48484848u, 0x85858585u},
-	 {0x0E082848u, 0x25456585u}, {BITS(3, 4), BITS4(9, 10, 11, 12)}},
-	{7, 6489600, 0x001E7DE0u, 0x93, 0x0800041Du, 0xBE, 0xBC, {0x92929292u, 0xD1D1D1D1u},
-	 {0x32527292u, 0x5171B1D1u}, {BITS(7, 8), BITS4(17, 18, 19, 20)}},
+	{.channel = 1,
+	 .centre_khz = 3494400,
+	 .rf_txctrl = 0x00005C40u,
+	 .tc_pgdelay = 0xC9,
+	 .fs_pllcfg = 0x09000407u,
+	 .fs_plltune = 0x1E,
+	 .rf_rxctrlh = 0xD8,
+	 .power_manual = {0x75757575u, 0x67676767u},
+	 .power_smart = {0x15355575u, 0x07274767u},
+	 .codes = {BITS(1, 2), BITS4(9, 10, 11, 12)}},
+	{.channel = 2,
+	 .centre_khz = 3993600,
+	 .rf_txctrl = 0x00045CA0u,
+	 .tc_pgdelay = 0xC2,
+	 .fs_pllcfg = 0x08400508u,
+	 .fs_plltune = 0x26,
+	 .rf_rxctrlh = 0xD8,
+	 .power_manual = {0x75757575u, 0x67676767u},
+	 .power_smart = {0x15355575u, 0x07274767u},
+	 .codes = {BITS(3, 4), BITS4(9, 10, 11, 12)}},
+	{.channel = 3,
+	 .centre_khz = 4492800,
+	 .rf_txctrl = 0x00086CC0u,
+	 .tc_pgdelay = 0xC5,
+	 .fs_pllcfg = 0x08401009u,
+	 .fs_plltune = 0x56,
+	 .rf_rxctrlh = 0xD8,
+	 .power_manual = {0x6F6F6F6Fu, 0x8B8B8B8Bu},
+	 .power_smart = {0x0F2F4F6Fu, 0x2B4B6B8Bu},
+	 .codes = {BITS(5, 6), BITS4(9, 10, 11, 12)}},
+	{.channel = 4,
+	 .centre_khz = 3993600,
+	 .rf_txctrl = 0x00045C80u,
+	 .tc_pgdelay = 0x95,
+	 .fs_pllcfg = 0x08400508u,
+	 .fs_plltune = 0x26,
+	 .rf_rxctrlh = 0xBC,
+	 .power_manual = {0x5F5F5F5Fu, 0x9A9A9A9Au},
+	 .power_smart = {0x1F1F3F5Fu, 0x3A5A7A9Au},
+	 .codes = {BITS(7, 8), BITS4(17, 18, 19, 20)}},
+	{.channel = 5,
+	 .centre_khz = 6489600,
+	 .rf_txctrl = 0x001E3FE0u,
+	 .tc_pgdelay = 0xC0,
+	 .fs_pllcfg = 0x0800041Du,
+	 .fs_plltune = 0xBE,
+	 .rf_rxctrlh = 0xD8,
+	 .power_manual = {0x48484848u, 0x85858585u},
+	 .power_smart = {0x0E082848u, 0x25456585u},
+	 .codes = {BITS(3, 4), BITS4(9, 10, 11, 12)}},
+	{.channel = 7,
+	 .centre_khz = 6489600,
+	 .rf_txctrl = 0x001E7DE0u,
+	 .tc_pgdelay = 0x93,
+	 .fs_pllcfg = 0x0800041Du,
+	 .fs_plltune = 0xBE,
+	 .rf_rxctrlh = 0xBC,
+	 .power_manual = {0x92929292u, 0xD1D1D1D1u},
+	 .power_smart = {0x32527292u, 0x5171B1D1u},
+	 .codes = {BITS(7, 8), BITS4(17, 18, 19, 20)}},
 };
 
 /* §7.2.47: LDE_REPC per preamble code 1..24 (divide by 8 at 110 kb/s). */
@@ -210,8 +259,8 @@ int dw1000_tuning_for(const struct dw1000_radio *r, struct dw1000_tuning *t)
 	t->rf_txctrl = c->rf_txctrl;   /* §2.5.5.7 */
 	t->tc_pgdelay = c->tc_pgdelay; /* §2.5.5.8 */
 	t->fs_pllcfg = c->fs_pllcfg;
-	t->fs_plltune = c->fs_plltune; /* §2.5.5.9 */
-	t->lde_cfg1 = 0x6Du;           /* §2.5.5.4: NTM 13, PMULT 3 */
+	t->fs_plltune = c->fs_plltune;           /* §2.5.5.9 */
+	t->lde_cfg1 = 0x6Du;                     /* §2.5.5.4: NTM 13, PMULT 3 */
 	t->lde_cfg2 = prf64 ? 0x0607u : 0x1607u; /* §2.5.5.5 */
 	t->lde_repc = lde_repc[r->preamble_code];
 	if (r->data_rate_kbps == 110) {

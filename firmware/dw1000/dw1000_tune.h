@@ -23,13 +23,13 @@ extern "C" {
 
 /** Radio settings of one device (both ends of a link must agree on all but tx_power). */
 struct dw1000_radio {
+	uint32_t tx_power;       /**< TX_POWER register value; 0 = the manual's reference value */
+	uint16_t preamble_len;   /**< 64, 128, 256, 512, 1024, 1536, 2048 or 4096 symbols */
+	uint16_t data_rate_kbps; /**< 110, 850 or 6800 */
 	uint8_t channel;         /**< 1, 2, 3, 4, 5 or 7 */
 	uint8_t prf_mhz;         /**< 16 or 64 */
-	uint16_t preamble_len;   /**< 64, 128, 256, 512, 1024, 1536, 2048 or 4096 symbols */
 	uint8_t preamble_code;   /**< valid for the channel and PRF (IEEE 802.15.4-2011 §14) */
-	uint16_t data_rate_kbps; /**< 110, 850 or 6800 */
 	bool smart_power;        /**< smart TX power (6.8 Mb/s short frames boosted) */
-	uint32_t tx_power;       /**< TX_POWER register value; 0 = the manual's reference value */
 };
 
 /** Register values a radio configuration requires. */

@@ -21,13 +21,13 @@
 #include "twr_bias.h"
 
 #define TICKS_PER_US      63897.6
-#define SLOT_GUARD_US     150u   /* start of slot: sync error + other tag's last frame */
+#define SLOT_GUARD_US     150u /* start of slot: sync error + other tag's last frame */
 #define SLOT_END_GUARD_US 150u
-#define SLOT_LEAD_US      3000u  /* wake this long before a slot to program the delayed POLL */
-#define SLOT_MIN_LEAD_US  400u   /* less than this and the delayed POLL could be late */
+#define SLOT_LEAD_US      3000u /* wake this long before a slot to program the delayed POLL */
+#define SLOT_MIN_LEAD_US  400u  /* less than this and the delayed POLL could be late */
 #define SYNC_MAX_AGE_US   4000000u
-#define BUSY_EXTEND_US    5000u  /* an unsynced tag that hears traffic waits this much more */
-#define PROC_ALLOWANCE_US 300u   /* chip time elapsed between an event and its handling */
+#define BUSY_EXTEND_US    5000u /* an unsynced tag that hears traffic waits this much more */
+#define PROC_ALLOWANCE_US 300u  /* chip time elapsed between an event and its handling */
 
 static uint64_t us_to_ticks(uint64_t us)
 {
@@ -68,13 +68,13 @@ int twr_init(struct twr *t, const struct twr_config *cfg)
 		return -EINVAL;
 	}
 	if (cfg->role == TWR_ROLE_TAG) {
-		if (cfg->n_beacons == 0 || cfg->n_beacons > TWR_MAX_BEACONS || cfg->slot_count == 0 ||
-		    cfg->slot_index >= cfg->slot_count) {
+		if (cfg->n_beacons == 0 || cfg->n_beacons > TWR_MAX_BEACONS ||
+		    cfg->slot_count == 0 || cfg->slot_index >= cfg->slot_count) {
 			return -EINVAL;
 		}
-		if (cfg->slot_count > 1 && (cfg->slot_us < 1000u ||
-					    cfg->slot_us < cfg->exchange_us + SLOT_GUARD_US +
-								   SLOT_END_GUARD_US)) {
+		if (cfg->slot_count > 1 &&
+		    (cfg->slot_us < 1000u ||
+		     cfg->slot_us < cfg->exchange_us + SLOT_GUARD_US + SLOT_END_GUARD_US)) {
 			return -EINVAL;
 		}
 	}
@@ -104,7 +104,8 @@ bool twr_wants_ticks(const struct twr *t)
 
 double twr_beacon_rate(const struct twr *t, unsigned i, uint64_t now_us)
 {
-	if (i >= t->cfg.n_beacons || t->beacon[i].attempts == 0 || now_us <= t->beacon[i].first_us) {
+	if (i >= t->cfg.n_beacons || t->beacon[i].attempts == 0 ||
+	    now_us <= t->beacon[i].first_us) {
 		return 0.0;
 	}
 	return (double)t->beacon[i].successes * 1e6 / (double)(now_us - t->beacon[i].first_us);
@@ -328,7 +329,8 @@ static void tag_next(struct twr *t, const struct twr_input *in, struct twr_outpu
 	if (j % n == k) {
 		uint64_t end = slot_boundary(t, j + 1) & TWR_TS_MASK;
 		int64_t left = twr_ts_diff(end, b_now);
-		int64_t need = (int64_t)us_to_ticks((uint64_t)t->cfg.exchange_us + SLOT_END_GUARD_US);
+		int64_t need =
+			(int64_t)us_to_ticks((uint64_t)t->cfg.exchange_us + SLOT_END_GUARD_US);
 
 		if (left >= need) {
 			tag_poll(t, in, out, false, 0);

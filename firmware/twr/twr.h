@@ -53,76 +53,76 @@ enum twr_role {
 struct twr_config {
 	enum twr_role role;
 	uint16_t pan_id;
-	uint16_t addr;             /**< this device's short address */
-	uint16_t tx_antenna_delay; /**< [ticks] beacon: to state resp_tx_sched */
-	uint32_t reply_us;         /**< RMARKER-to-RMARKER reply time of RESPONSE and FINAL */
-	uint32_t resp_timeout_us;  /**< tag: from POLL end to RESPONSE end, chip RX timeout */
-	uint32_t final_timeout_us; /**< beacon: from RESPONSE end to FINAL end */
+	uint16_t addr;              /**< this device's short address */
+	uint16_t tx_antenna_delay;  /**< [ticks] beacon: to state resp_tx_sched */
+	uint32_t reply_us;          /**< RMARKER-to-RMARKER reply time of RESPONSE and FINAL */
+	uint32_t resp_timeout_us;   /**< tag: from POLL end to RESPONSE end, chip RX timeout */
+	uint32_t final_timeout_us;  /**< beacon: from RESPONSE end to FINAL end */
 	uint32_t report_timeout_us; /**< tag: from FINAL end to REPORT end */
-	uint32_t exchange_us;      /**< tag: worst case from POLL preamble to REPORT handled */
-	uint32_t shr_us;           /**< preamble + SFD airtime (delayed POLL at a slot start) */
-	uint32_t frame_us;         /**< airtime of the longest ranging frame (host deadlines) */
-	uint32_t gap_us;           /**< tag: idle time between exchanges */
-	uint32_t backstop_us;      /**< host timeout added to every chip timeout */
-	uint8_t channel;           /**< for the bias table */
+	uint32_t exchange_us;       /**< tag: worst case from POLL preamble to REPORT handled */
+	uint32_t shr_us;            /**< preamble + SFD airtime (delayed POLL at a slot start) */
+	uint32_t frame_us;          /**< airtime of the longest ranging frame (host deadlines) */
+	uint32_t gap_us;            /**< tag: idle time between exchanges */
+	uint32_t backstop_us;       /**< host timeout added to every chip timeout */
+	uint8_t channel;            /**< for the bias table */
 	uint8_t prf_mhz;
 	bool bias_correction;
 	/* tag only */
 	uint16_t beacons[TWR_MAX_BEACONS];
 	uint8_t n_beacons;
-	uint8_t slot_index;  /**< 0 .. slot_count-1 */
-	uint8_t slot_count;  /**< 1 = no TDMA */
-	uint32_t slot_us;    /**< slot length (>= 1000) */
+	uint8_t slot_index;   /**< 0 .. slot_count-1 */
+	uint8_t slot_count;   /**< 1 = no TDMA */
+	uint32_t slot_us;     /**< slot length (>= 1000) */
 	uint16_t sync_beacon; /**< TDMA time reference (0 = first in beacons) */
 };
 
 /** Per-beacon statistics kept by a tag. */
 struct twr_beacon_stats {
 	uint16_t addr;
-	uint32_t attempts;  /**< POLLs started */
-	uint32_t successes; /**< ranges produced */
-	uint32_t timeouts;  /**< RESPONSE or REPORT never came */
-	uint32_t rx_errors; /**< receive errors while waiting */
-	uint32_t tx_failed; /**< delayed TX late, or radio error */
+	uint32_t attempts;        /**< POLLs started */
+	uint32_t successes;       /**< ranges produced */
+	uint32_t timeouts;        /**< RESPONSE or REPORT never came */
+	uint32_t rx_errors;       /**< receive errors while waiting */
+	uint32_t tx_failed;       /**< delayed TX late, or radio error */
 	uint32_t report_mismatch; /**< REPORT for another exchange */
-	uint64_t first_us;  /**< host time of the first attempt */
-	uint64_t last_us;   /**< host time of the last success */
+	uint64_t first_us;        /**< host time of the first attempt */
+	uint64_t last_us;         /**< host time of the last success */
 };
 
 /** Counters of everything received or refused. Never reset by the core. */
 struct twr_stats {
-	uint32_t frames;         /**< frames handed in */
-	uint32_t malformed;      /**< not our 802.15.4 shape, truncated or padded */
-	uint32_t unknown_type;   /**< right header, unknown function code */
-	uint32_t foreign_pan;    /**< another PAN id */
-	uint32_t not_for_us;     /**< addressed to another device */
-	uint32_t unexpected;     /**< valid but not what the state waits for */
+	uint32_t frames;          /**< frames handed in */
+	uint32_t malformed;       /**< not our 802.15.4 shape, truncated or padded */
+	uint32_t unknown_type;    /**< right header, unknown function code */
+	uint32_t foreign_pan;     /**< another PAN id */
+	uint32_t not_for_us;      /**< addressed to another device */
+	uint32_t unexpected;      /**< valid but not what the state waits for */
 	uint32_t report_mismatch; /**< REPORT whose exchange id or source is not ours */
-	uint32_t exchanges;      /**< beacon: exchanges completed (REPORT sent) */
-	uint32_t preempted;      /**< beacon: exchange abandoned for a new POLL */
+	uint32_t exchanges;       /**< beacon: exchanges completed (REPORT sent) */
+	uint32_t preempted;       /**< beacon: exchange abandoned for a new POLL */
 	uint32_t timeouts;
 	uint32_t rx_errors;
 	uint32_t tx_failed;
-	uint32_t resets;         /**< TWR_EV_RESET seen */
-	uint32_t syncs;          /**< TDMA sync updates */
+	uint32_t resets; /**< TWR_EV_RESET seen */
+	uint32_t syncs;  /**< TDMA sync updates */
 	uint32_t sync_lost;
-	uint32_t ranges;         /**< tag: ranges produced */
+	uint32_t ranges; /**< tag: ranges produced */
 };
 
 /** One range, as the tag measured it. */
 struct twr_range {
 	uint16_t beacon;
 	uint16_t xid;
-	uint32_t seq;            /**< per-tag range sequence, +1 per range */
-	uint64_t host_us;        /**< tag host time when computed */
-	double tof_ticks;        /**< DS-TWR time of flight before bias correction */
-	int32_t range_mm;        /**< corrected range */
-	int32_t raw_range_mm;    /**< before bias correction */
+	uint32_t seq;               /**< per-tag range sequence, +1 per range */
+	uint64_t host_us;           /**< tag host time when computed */
+	double tof_ticks;           /**< DS-TWR time of flight before bias correction */
+	int32_t range_mm;           /**< corrected range */
+	int32_t raw_range_mm;       /**< before bias correction */
 	int32_t bias_correction_mm; /**< added to raw (= -bias) */
-	float rx_power_dbm;      /**< of the RESPONSE */
+	float rx_power_dbm;         /**< of the RESPONSE */
 	float fp_power_dbm;
-	float clock_offset_ppm;  /**< beacon clock relative to tag */
-	float nlos;              /**< 0 .. 1 from the rx - fp power gap (APS006 part 2) */
+	float clock_offset_ppm; /**< beacon clock relative to tag */
+	float nlos;             /**< 0 .. 1 from the rx - fp power gap (APS006 part 2) */
 	struct twr_timestamps ts;
 };
 
@@ -139,11 +139,11 @@ enum twr_event {
 };
 
 struct twr_input {
-	uint64_t now_us;        /**< host monotonic time */
-	bool have_now_ticks;    /**< now_ticks is a fresh SYS_TIME */
+	uint64_t now_us;     /**< host monotonic time */
+	bool have_now_ticks; /**< now_ticks is a fresh SYS_TIME */
 	uint64_t now_ticks;
-	uint64_t ts;            /**< TX_DONE: TX_STAMP; RX_FRAME: RX_STAMP [ticks] */
-	const uint8_t *frame;   /**< RX_FRAME: MAC frame without FCS */
+	uint64_t ts;          /**< TX_DONE: TX_STAMP; RX_FRAME: RX_STAMP [ticks] */
+	const uint8_t *frame; /**< RX_FRAME: MAC frame without FCS */
 	size_t len;
 	float rx_power_dbm;
 	float fp_power_dbm;
@@ -151,17 +151,17 @@ struct twr_input {
 };
 
 struct twr_output {
-	bool trx_off;   /**< put the transceiver in idle first */
-	bool tx;        /**< transmit frame[0 .. len) */
+	bool trx_off; /**< put the transceiver in idle first */
+	bool tx;      /**< transmit frame[0 .. len) */
 	uint8_t frame[TWR_FRAME_MAX_LEN];
 	size_t len;
-	bool delayed;   /**< at dx (chip ticks, RMARKER time) */
+	bool delayed; /**< at dx (chip ticks, RMARKER time) */
 	uint64_t dx;
-	bool wait_resp; /**< receiver on after the frame */
-	uint32_t rx_timeout_us; /**< with wait_resp; 0 = none */
-	bool rx_on;     /**< (no tx) turn the receiver on */
+	bool wait_resp;            /**< receiver on after the frame */
+	uint32_t rx_timeout_us;    /**< with wait_resp; 0 = none */
+	bool rx_on;                /**< (no tx) turn the receiver on */
 	uint32_t rx_on_timeout_us; /**< 0 = none */
-	bool range;     /**< a range was produced: r */
+	bool range;                /**< a range was produced: r */
 	struct twr_range r;
 };
 
@@ -193,14 +193,14 @@ enum twr_state {
 struct twr {
 	struct twr_config cfg;
 	enum twr_state state;
-	uint64_t deadline_us;   /**< next TWR_EV_TIMEOUT, TWR_NO_TIMEOUT = none */
+	uint64_t deadline_us;    /**< next TWR_EV_TIMEOUT, TWR_NO_TIMEOUT = none */
 	uint64_t rx_deadline_us; /**< end of the current receive wait (re-arming after junk) */
-	bool rx_listening;      /**< tag: receiver left on to overhear sync */
+	bool rx_listening;       /**< tag: receiver left on to overhear sync */
 	uint8_t tx_seq;
 	uint16_t xid;
-	uint16_t peer;          /**< tag: current beacon; beacon: current tag */
-	uint8_t cur;            /**< tag: index of the current beacon */
-	uint8_t rr;             /**< tag: next index, round-robin */
+	uint16_t peer; /**< tag: current beacon; beacon: current tag */
+	uint8_t cur;   /**< tag: index of the current beacon */
+	uint8_t rr;    /**< tag: next index, round-robin */
 	uint32_t range_seq;
 	struct twr_timestamps ts;
 	float resp_rx_dbm, resp_fp_dbm, resp_ppm;

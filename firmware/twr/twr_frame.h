@@ -33,10 +33,10 @@
 extern "C" {
 #endif
 
-#define TWR_FRAME_FC         0x8841u
-#define TWR_FRAME_MHR_LEN    9u
-#define TWR_FRAME_MAX_LEN    (TWR_FRAME_MHR_LEN + 18u)
-#define TWR_ADDR_BROADCAST   0xFFFFu
+#define TWR_FRAME_FC       0x8841u
+#define TWR_FRAME_MHR_LEN  9u
+#define TWR_FRAME_MAX_LEN  (TWR_FRAME_MHR_LEN + 18u)
+#define TWR_ADDR_BROADCAST 0xFFFFu
 
 enum twr_msg {
 	TWR_MSG_POLL = 0xA1,
@@ -46,13 +46,13 @@ enum twr_msg {
 };
 
 struct twr_frame {
-	uint8_t seq;      /**< 802.15.4 sequence number (per sender) */
+	uint8_t seq; /**< 802.15.4 sequence number (per sender) */
 	uint16_t pan_id;
 	uint16_t dst;
 	uint16_t src;
-	uint8_t type;     /**< enum twr_msg */
-	uint16_t xid;     /**< exchange id, chosen by the tag, echoed by the beacon */
-	uint64_t ts[3];   /**< RESPONSE: ts[0] = resp_tx_sched; REPORT: poll_rx, resp_tx, final_rx */
+	uint8_t type;   /**< enum twr_msg */
+	uint16_t xid;   /**< exchange id, chosen by the tag, echoed by the beacon */
+	uint64_t ts[3]; /**< RESPONSE: ts[0] = resp_tx_sched; REPORT: poll_rx, resp_tx, final_rx */
 };
 
 /** @brief Length of a frame of @p type (without FCS), 0 for an unknown type. */

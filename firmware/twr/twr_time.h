@@ -22,16 +22,16 @@
 extern "C" {
 #endif
 
-#define TWR_TS_BITS 40
-#define TWR_TS_MASK ((UINT64_C(1) << TWR_TS_BITS) - 1)
+#define TWR_TS_BITS       40
+#define TWR_TS_MASK       ((UINT64_C(1) << TWR_TS_BITS) - 1)
 /** DX_TIME bits the chip honours (low 9 bits are ignored). */
-#define TWR_TS_DX_MASK (TWR_TS_MASK & ~UINT64_C(0x1FF))
+#define TWR_TS_DX_MASK    (TWR_TS_MASK & ~UINT64_C(0x1FF))
 /** Ticks per second: 128 * 499.2 MHz. */
-#define TWR_TICKS_PER_S INT64_C(63897600000)
+#define TWR_TICKS_PER_S   INT64_C(63897600000)
 /** Speed of radio waves in air (c / 1.000293) [m/s]; the same constant the simulator uses. */
 #define TWR_C_AIR_M_PER_S (299792458.0 / 1.000293)
 /** One tick of time of flight in metres (~4.690 mm). */
-#define TWR_TICK_M (TWR_C_AIR_M_PER_S / 63897600000.0)
+#define TWR_TICK_M        (TWR_C_AIR_M_PER_S / 63897600000.0)
 
 /** @brief (@p ts + @p delta_ticks) modulo 2^40. */
 uint64_t twr_ts_add(uint64_t ts, int64_t delta_ticks);

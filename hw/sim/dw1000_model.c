@@ -15,7 +15,7 @@
 #include "twr_bias.h"
 #include "twr_time.h"
 
-#define TICKS_PER_PS 0.0638976   /* 63.8976 GHz */
+#define TICKS_PER_PS 0.0638976 /* 63.8976 GHz */
 #define PS_PER_TICK  (1.0 / TICKS_PER_PS)
 #define TWO_PI       6.283185307179586
 #define SLOW_SPI_HZ  3000000u
@@ -86,7 +86,8 @@ double dw1000_model_ppm(const struct dw1000_model *m, int64_t t_ps)
 	if (m->p.drift_ppm == 0.0 || period_ps <= 0.0) {
 		return m->p.ppm;
 	}
-	return m->p.ppm + m->p.drift_ppm * sin(TWO_PI * (double)t_ps / period_ps + m->p.drift_phase);
+	return m->p.ppm +
+	       m->p.drift_ppm * sin(TWO_PI * (double)t_ps / period_ps + m->p.drift_phase);
 }
 
 /* Integral of the clock rate from 0 to t [ticks], with rate = nominal * (1 + ppm(t) 1e-6). */
@@ -184,13 +185,15 @@ static bool in_init(const struct dw1000_model *m, int64_t t_ps)
 static bool pll_locked(const struct dw1000_model *m, int64_t t_ps)
 {
 	return !m->reset_held &&
-	       t_ps >= m->t_release_ps + (int64_t)((m->p.init_us + m->p.pll_lock_us) * SIM_PS_PER_US);
+	       t_ps >= m->t_release_ps +
+			       (int64_t)((m->p.init_us + m->p.pll_lock_us) * SIM_PS_PER_US);
 }
 
 /* SPI above 3 MHz needs the 125 MHz system clock: not in INIT, not forced to XTI, PLL locked. */
 static bool fast_spi_ok(const struct dw1000_model *m, int64_t t_ps)
 {
-	return !in_init(m, t_ps) && sysclks(m) != DW1000_PMSC_CTRL0_SYSCLKS_XTI && pll_locked(m, t_ps);
+	return !in_init(m, t_ps) && sysclks(m) != DW1000_PMSC_CTRL0_SYSCLKS_XTI &&
+	       pll_locked(m, t_ps);
 }
 
 static void abort_activity(struct dw1000_model *m)
@@ -252,8 +255,8 @@ void dw1000_model_brownout(struct dw1000_model *m, int64_t t_ps)
 
 static uint16_t preamble_of(uint32_t psr_pe)
 {
-	static const uint16_t table[16] = {0,   64,   1024, 4096, 0, 128, 1536, 0,
-					   0,   256,  2048, 0,    0, 512, 0,    0};
+	static const uint16_t table[16] = {0, 64,  1024, 4096, 0, 128, 1536, 0,
+					   0, 256, 2048, 0,    0, 512, 0,    0};
 
 	return table[psr_pe & 0xFu];
 }
@@ -313,8 +316,8 @@ static double tx_dbm(const struct dw1000_model *m, const struct dw1000_radio *r,
 	       power_gain_db(power_octet(m, t.tx_power, frame_us));
 }
 
-static void radio_from_tx_regs(const struct dw1000_model *m, struct dw1000_radio *r,
-			       uint16_t *flen, bool *rng)
+static void radio_from_tx_regs(const struct dw1000_model *m, struct dw1000_radio *r, uint16_t *flen,
+			       bool *rng)
 {
 	uint64_t fc = reg_get(m, DW1000_TX_FCTRL);
 	uint32_t cc = (uint32_t)reg_get(m, DW1000_CHAN_CTRL);
@@ -371,7 +374,8 @@ static uint64_t rx_tuning_error(const struct dw1000_model *m, const struct dw100
 	    reg_get(m, DW1000_RF_RXCTRLH) != t.rf_rxctrlh ||
 	    reg_get(m, DW1000_FS_PLLCFG) != t.fs_pllcfg ||
 	    reg_get(m, DW1000_FS_PLLTUNE) != t.fs_plltune ||
-	    reg_get(m, DW1000_LDE_CFG1) != t.lde_cfg1 || reg_get(m, DW1000_LDE_CFG2) != t.lde_cfg2 ||
+	    reg_get(m, DW1000_LDE_CFG1) != t.lde_cfg1 ||
+	    reg_get(m, DW1000_LDE_CFG2) != t.lde_cfg2 ||
 	    reg_get(m, DW1000_LDE_REPC) != t.lde_repc) {
 		return DW1000_SYS_STATUS_RXSFDTO;
 	}
@@ -406,7 +410,13 @@ static uint16_t fcs16(const uint8_t *p, size_t n)
 /* ---------------------------------------------------------------------------------------- */
 /* Events on the scheduler                                                                   */
 
-enum { EV_TX_START, EV_TX_END, EV_RX_TIMEOUT, EV_RX_SPURIOUS, EV_RX_END };
+enum {
+	EV_TX_START,
+	EV_TX_END,
+	EV_RX_TIMEOUT,
+	EV_RX_SPURIOUS,
+	EV_RX_END
+};
 
 static uint64_t ev_arg(unsigned kind, uint64_t gen, unsigned idx)
 {
@@ -433,7 +443,8 @@ static void rx_start(struct dw1000_model *m, int64_t t_ps)
 
 	if ((cfg & DW1000_SYS_CFG_RXWTOE) && fwto != 0) {
 		/* §7.2.13: units of 512 / 499.2 MHz. */
-		schedule(m, t_ps + (int64_t)((double)fwto * 512.0 / 499.2e6 * 1e12), EV_RX_TIMEOUT, 0);
+		schedule(m, t_ps + (int64_t)((double)fwto * 512.0 / 499.2e6 * 1e12), EV_RX_TIMEOUT,
+			 0);
 	}
 	if (m->fault.rx_error_rate_hz > 0.0) {
 		double u = sim_rng_uniform(&m->rng);
@@ -495,9 +506,11 @@ static void rx_complete(struct dw1000_model *m, const struct sim_arrival *a, int
 	double adj = raw + bias_m / TWR_TICK_M - (double)reg_get(m, DW1000_LDE_RXANTD);
 
 	memcpy(m->mem[DW1000_RX_BUFFER], tx->bytes, tx->len);
-	uint32_t finfo = (uint32_t)(tx->len & 0x3FF) | ((uint32_t)(tx->rate_kbps == 110 ? 0 : (tx->rate_kbps == 850 ? 1 : 2)) << 13) |
-			 (tx->ranging_bit ? (1u << 15) : 0u) |
-			 ((uint32_t)(tx->prf_mhz == 64 ? 2 : 1) << 16) | ((uint32_t)n << 20);
+	uint32_t finfo =
+		(uint32_t)(tx->len & 0x3FF) |
+		((uint32_t)(tx->rate_kbps == 110 ? 0 : (tx->rate_kbps == 850 ? 1 : 2)) << 13) |
+		(tx->ranging_bit ? (1u << 15) : 0u) |
+		((uint32_t)(tx->prf_mhz == 64 ? 2 : 1) << 16) | ((uint32_t)n << 20);
 
 	reg_set(m, DW1000_RX_FINFO, finfo);
 	/* Power registers such that §4.7.2 / §4.7.1 give back rx_dbm and fp_dbm. */
@@ -808,7 +821,8 @@ static void tx_command(struct dw1000_model *m, int64_t t_ps, bool delayed, bool 
 		m->tx_raw = dx;
 	} else {
 		/* The transmitter runs on the 125 MHz clock: the RMARKER falls on a 512-tick edge. */
-		double earliest = now_ticks + (m->p.tx_startup_us * 1e6 + (double)ft.shr_ps) * TICKS_PER_PS;
+		double earliest =
+			now_ticks + (m->p.tx_startup_us * 1e6 + (double)ft.shr_ps) * TICKS_PER_PS;
 
 		rm_ticks = ceil(earliest / 512.0) * 512.0;
 		m->tx_raw = ticks40(rm_ticks);
@@ -822,7 +836,8 @@ static void tx_command(struct dw1000_model *m, int64_t t_ps, bool delayed, bool 
 	tx->t_end_ps = tx->t_start_ps + ft.total_ps;
 	tx->tx_dbm = tx_dbm(m, &r, (double)ft.total_ps / 1e6);
 	if (!tx->tuned) {
-		tx->tx_dbm -= 40.0; /* mistuned PLL / pulse generator: off-channel, almost nothing */
+		tx->tx_dbm -=
+			40.0; /* mistuned PLL / pulse generator: off-channel, almost nothing */
 	}
 	m->gen++;
 	m->act = DW1000_MODEL_TX_PENDING;
@@ -899,7 +914,8 @@ static void otp_ctrl_write(struct dw1000_model *m, int64_t t_ps)
 		}
 	}
 	/* OTPREAD and LDELOAD self-clear. */
-	reg_set(m, DW1000_OTP_CTRL, c & ~(uint16_t)(DW1000_OTP_CTRL_OTPREAD | DW1000_OTP_CTRL_LDELOAD));
+	reg_set(m, DW1000_OTP_CTRL,
+		c & ~(uint16_t)(DW1000_OTP_CTRL_OTPREAD | DW1000_OTP_CTRL_LDELOAD));
 }
 
 static void otp_sf_write(struct dw1000_model *m)
@@ -922,7 +938,8 @@ static void volatile_refresh(struct dw1000_model *m, int row, int64_t t_ps)
 	switch (row) {
 	case DW1000_SYS_TIME:
 		/* 40-bit counter, 512-tick steps (§7.2.6). */
-		reg_set(m, DW1000_SYS_TIME, ticks40(dw1000_model_ticks(m, t_ps)) & ~UINT64_C(0x1FF));
+		reg_set(m, DW1000_SYS_TIME,
+			ticks40(dw1000_model_ticks(m, t_ps)) & ~UINT64_C(0x1FF));
 		break;
 	case DW1000_RF_STATUS:
 		reg_set(m, DW1000_RF_STATUS, pll_locked(m, t_ps) ? 0xFu : 0u);
@@ -992,6 +1009,10 @@ int dw1000_model_spi(struct dw1000_model *m, int64_t t_ps, uint32_t speed_hz, co
 			return 0;
 		}
 		volatile_refresh(m, row, t_ps);
+		if (rx == NULL) {
+			violation(m, "read without a buffer:", row);
+			return 0;
+		}
 		memcpy(rx, m->mem[row] + off, len);
 		return 0;
 	}
@@ -1005,7 +1026,7 @@ int dw1000_model_spi(struct dw1000_model *m, int64_t t_ps, uint32_t speed_hz, co
 
 		put_le(ro, DW1000_SYS_STATUS_RO_MASK, 5);
 		for (size_t i = 0; i < len; i++) {
-			m->mem[row][off + i] &= (uint8_t)~(tx[i] & ~ro[off + i]);
+			m->mem[row][off + i] &= (uint8_t) ~(tx[i] & ~ro[off + i]);
 		}
 		irq_update(m, t_ps);
 		return 0;

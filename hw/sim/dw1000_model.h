@@ -51,18 +51,18 @@ struct sim_channel;
 
 /** Physical properties of one chip and its board. */
 struct dw1000_model_params {
-	double ppm;             /**< crystal offset, parts per million */
-	double drift_ppm;       /**< amplitude of the slow drift around it */
-	double drift_period_s;  /**< its period */
-	double drift_phase;     /**< its phase [rad] */
-	double tx_antenna_ps;   /**< true TX antenna delay */
-	double rx_antenna_ps;   /**< true RX antenna delay */
+	double ppm;                     /**< crystal offset, parts per million */
+	double drift_ppm;               /**< amplitude of the slow drift around it */
+	double drift_period_s;          /**< its period */
+	double drift_phase;             /**< its phase [rad] */
+	double tx_antenna_ps;           /**< true TX antenna delay */
+	double rx_antenna_ps;           /**< true RX antenna delay */
 	uint32_t otp[DW1000_OTP_WORDS]; /**< OTP contents (all zero = blank) */
-	double init_us;         /**< reset release -> IDLE */
-	double pll_lock_us;     /**< IDLE -> CPLOCK */
-	double tx_startup_us;   /**< TXSTRT -> first preamble symbol */
-	double min_acq_symbols; /**< preamble symbols needed to acquire */
-	double car_noise_ppm;   /**< carrier-integrator noise (0 = exact) */
+	double init_us;                 /**< reset release -> IDLE */
+	double pll_lock_us;             /**< IDLE -> CPLOCK */
+	double tx_startup_us;           /**< TXSTRT -> first preamble symbol */
+	double min_acq_symbols;         /**< preamble symbols needed to acquire */
+	double car_noise_ppm;           /**< carrier-integrator noise (0 = exact) */
 	uint64_t seed;
 };
 
@@ -75,18 +75,18 @@ struct dw1000_model_faults {
 
 struct dw1000_model_stats {
 	uint64_t spi_transfers;
-	uint64_t violations;     /**< RO/undocumented writes, undocumented reads, bad commands */
-	uint64_t garbage_reads;  /**< fast SPI before PLL lock */
+	uint64_t violations;    /**< RO/undocumented writes, undocumented reads, bad commands */
+	uint64_t garbage_reads; /**< fast SPI before PLL lock */
 	uint64_t tx_frames;
-	uint64_t tx_late;        /**< HPDWARN / TXPUTE */
+	uint64_t tx_late; /**< HPDWARN / TXPUTE */
 	uint64_t rx_good;
-	uint64_t rx_errors;      /**< errors reported (collision, injected, mistuned...) */
-	uint64_t rx_injected;    /**< of which injected */
+	uint64_t rx_errors;   /**< errors reported (collision, injected, mistuned...) */
+	uint64_t rx_injected; /**< of which injected */
 	uint64_t rx_timeouts;
 	uint64_t rx_missed_wedged; /**< frames not heard because the receiver was not reset */
-	uint64_t collisions;     /**< receptions corrupted by an overlapping frame */
+	uint64_t collisions;       /**< receptions corrupted by an overlapping frame */
 	uint64_t lde_loads;
-	uint64_t resets;         /**< hard resets, soft resets and brownouts */
+	uint64_t resets; /**< hard resets, soft resets and brownouts */
 };
 
 /** In-flight frames a receiver can hear at once. */
@@ -99,43 +99,49 @@ struct dw1000_model_inflight {
 	struct sim_arrival a;
 };
 
+/** Transceiver activity. */
+enum dw1000_model_act {
+	DW1000_MODEL_IDLE,
+	DW1000_MODEL_TX_PENDING,
+	DW1000_MODEL_TX,
+	DW1000_MODEL_RX,
+};
+
+/** One simulated chip. Fields ordered by size (no padding holes). */
 struct dw1000_model {
 	struct dw1000_model_params p;
 	struct sim_sched *sched;
 	struct sim_channel *air;
-	int node;
 	void (*irq_fn)(void *obj, bool level, int64_t t_ps);
 	void *irq_obj;
-
 	uint8_t *mem[DW1000_REG_COUNT];
 	uint8_t *mem_block;
-
-	/* power and clocks */
-	bool reset_held;
-	int64_t t_release_ps; /**< last reset release (or brownout) */
-	int64_t t_zero_ps;    /**< SYS_TIME counter was 0 here */
-	bool cplock_reported;
-	bool lde_loaded;
-	bool lde_loading;
-	int64_t lde_load_ps;
-
-	/* transceiver */
-	enum { DW1000_MODEL_IDLE, DW1000_MODEL_TX_PENDING, DW1000_MODEL_TX, DW1000_MODEL_RX } act;
-	uint64_t gen;         /**< bumps on every TRXOFF / state change: stale events drop */
 	struct sim_tx tx;
-	bool tx_wait4resp;
-	uint64_t tx_stamp;
-	uint64_t tx_raw;
-	bool rx_wedged;
-	int rx_locked;        /**< in-flight index being received, or -1 */
-	bool rx_corrupt;
 	struct dw1000_model_inflight inflight[DW1000_MODEL_INFLIGHT];
-	uint64_t frame_seq;
-
-	bool irq_level;
 	struct sim_rng rng;
 	struct dw1000_model_faults fault;
 	struct dw1000_model_stats stats;
+
+	/* power and clocks */
+	int64_t t_release_ps; /**< last reset release (or brownout) */
+	int64_t t_zero_ps;    /**< SYS_TIME counter was 0 here */
+	int64_t lde_load_ps;
+	/* transceiver */
+	uint64_t gen; /**< bumps on every TRXOFF / state change: stale events drop */
+	uint64_t tx_stamp;
+	uint64_t tx_raw;
+	uint64_t frame_seq;
+	enum dw1000_model_act act;
+	int node;
+	int rx_locked; /**< in-flight index being received, or -1 */
+	bool reset_held;
+	bool cplock_reported;
+	bool lde_loaded;
+	bool lde_loading;
+	bool tx_wait4resp;
+	bool rx_wedged;
+	bool rx_corrupt;
+	bool irq_level;
 	char last_violation[96];
 };
 

@@ -34,7 +34,8 @@ static void usage(FILE *f)
 		"  --los-std M           LOS range noise std [m] (default 0.05)\n"
 		"radio (both ends)\n"
 		"  --channel C  --prf MHZ  --preamble LEN  --code PCODE  --rate KBPS\n"
-		"  --reply-us US         reply time RMARKER to RMARKER (default: from the airtime)\n"
+		"  --reply-us US         reply time RMARKER to RMARKER (default: from the "
+		"airtime)\n"
 		"  --no-tdma             several tags without slots (they collide)\n"
 		"  --slot-us US          TDMA slot length (default 40000)\n"
 		"faults (NODE: beacons 0..N-1, tags N..N+M-1)\n"
@@ -79,7 +80,7 @@ static int fault_arg(const char *opt, const char *s, int *node, double *t, uint3
 {
 	char buf[64];
 	char *at, *x;
-	double v;
+	double v = 0.0;
 
 	if (s == NULL || strlen(s) >= sizeof(buf)) {
 		return bad(opt, "expected NODE@SECONDS");
@@ -111,7 +112,7 @@ int main(int argc, char **argv)
 	struct sim_ranging_result r;
 	const char *json = NULL;
 	bool quiet = false;
-	double v;
+	double v = 0.0;
 	int ret;
 
 	if (argc >= 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
@@ -243,7 +244,8 @@ int main(int argc, char **argv)
 	o.progress = !quiet && o.seconds > 3.0;
 	ret = sim_ranging_run(&o, &r);
 	if (ret == -EINVAL) {
-		return bad("options", "inconsistent radio or scenario settings (channel / PRF / code?)");
+		return bad("options",
+			   "inconsistent radio or scenario settings (channel / PRF / code?)");
 	}
 	if (ret != 0) {
 		fprintf(stderr, "lodestone-sim: run failed: %s\n", strerror(-ret));

@@ -48,10 +48,10 @@ struct sim_arrival {
 	int64_t t_start_ps;
 	int64_t t_rmarker_ps;
 	int64_t t_end_ps;
-	double rx_dbm;        /**< total received power */
-	double fp_dbm;        /**< first-path power */
-	double excess_m;      /**< excess path (LOS noise + NLOS bias) included in the times */
-	bool detectable;      /**< survives the SNR draw (packet loss vs SNR) */
+	double rx_dbm;   /**< total received power */
+	double fp_dbm;   /**< first-path power */
+	double excess_m; /**< excess path (LOS noise + NLOS bias) included in the times */
+	bool detectable; /**< survives the SNR draw (packet loss vs SNR) */
 };
 
 #ifdef __cplusplus

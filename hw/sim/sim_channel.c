@@ -8,10 +8,10 @@
 #include "dw1000_tune.h"
 #include "sim_channel.h"
 
-#define C_VACUUM     299792458.0
-#define N_AIR        1.000293
-#define PI           3.141592653589793
-#define RING_CAP     4096u
+#define C_VACUUM 299792458.0
+#define N_AIR    1.000293
+#define PI       3.141592653589793
+#define RING_CAP 4096u
 
 void sim_channel_params_default(struct sim_channel_params *p)
 {
@@ -74,7 +74,8 @@ int sim_channel_finalize(struct sim_channel *ch)
 		for (int b = a + 1; b < ch->n; b++) {
 			struct sim_link *l = &ch->links[a * ch->n + b];
 
-			sim_rng_seed(&l->rng, sim_seed_mix(ch->seed, (uint64_t)(a * 1000 + b)));
+			sim_rng_seed(&l->rng,
+				     sim_seed_mix(ch->seed, (uint64_t)a * 1000u + (uint64_t)b));
 			l->nlos_mean_m = ch->p.nlos_mean_m;
 			l->extra_loss_db = ch->p.nlos_loss_db;
 		}
@@ -137,8 +138,8 @@ static double ou_step(double z, double dt_s, double tau_s, struct sim_rng *r)
 }
 
 /* Excess path length of link l at time t [m]: LOS noise + (NLOS) positive heavy-tailed bias. */
-static double link_excess_m(struct sim_channel *ch, struct sim_link *l, const struct sim_link_view *v,
-			    int64_t t_ps)
+static double link_excess_m(struct sim_channel *ch, struct sim_link *l,
+			    const struct sim_link_view *v, int64_t t_ps)
 {
 	if (!ch->p.noise) {
 		/* Noise off: an NLOS link keeps its mean bias, nothing random. */
@@ -213,7 +214,8 @@ void sim_channel_transmit(struct sim_channel *ch, const struct sim_tx *tx)
 		double fspl = 20.0 * log10(4.0 * PI * dd / lambda);
 		double rx_dbm = tx->tx_dbm + 2.0 * ch->p.antenna_gain_dbi - fspl -
 				(v.nlos ? v.extra_loss_db : 0.0);
-		double fp_dbm = rx_dbm - (v.nlos ? ch->p.los_fp_db + ch->p.nlos_fp_db : ch->p.los_fp_db);
+		double fp_dbm =
+			rx_dbm - (v.nlos ? ch->p.los_fp_db + ch->p.nlos_fp_db : ch->p.los_fp_db);
 
 		if (ch->p.noise) {
 			rx_dbm += 0.5 * sim_rng_normal(&l->rng);

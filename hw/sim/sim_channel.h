@@ -39,19 +39,19 @@ struct sim_pos {
 };
 
 struct sim_channel_params {
-	bool noise;             /**< false: no random noise at all (LOS excess 0, no jitter) */
-	double los_std_m;       /**< LOS excess-delay std per link [m] */
-	double coherence_s;     /**< its correlation time */
-	double jitter_std_m;    /**< independent per-reception timing jitter [m] */
-	double nlos_mean_m;     /**< mean positive bias of an NLOS link [m] */
-	double nlos_sigma;      /**< lognormal shape of that bias */
-	double nlos_loss_db;    /**< extra attenuation through the obstruction */
-	double nlos_fp_db;      /**< first path attenuated this much more than the total */
-	double los_fp_db;       /**< LOS: first path below total by this much */
-	double antenna_gain_dbi; /**< each end */
-	double per_width_db;    /**< width of the loss-vs-power logistic */
+	bool noise;                /**< false: no random noise at all (LOS excess 0, no jitter) */
+	double los_std_m;          /**< LOS excess-delay std per link [m] */
+	double coherence_s;        /**< its correlation time */
+	double jitter_std_m;       /**< independent per-reception timing jitter [m] */
+	double nlos_mean_m;        /**< mean positive bias of an NLOS link [m] */
+	double nlos_sigma;         /**< lognormal shape of that bias */
+	double nlos_loss_db;       /**< extra attenuation through the obstruction */
+	double nlos_fp_db;         /**< first path attenuated this much more than the total */
+	double los_fp_db;          /**< LOS: first path below total by this much */
+	double antenna_gain_dbi;   /**< each end */
+	double per_width_db;       /**< width of the loss-vs-power logistic */
 	double sensitivity_dbm[3]; /**< 1 % PER level at 110k, 850k, 6.8M */
-	double capture_db;      /**< a frame this much stronger survives an overlap */
+	double capture_db;         /**< a frame this much stronger survives an overlap */
 };
 
 /** Per-link state and overrides. */
@@ -59,7 +59,7 @@ struct sim_link {
 	bool nlos;
 	double nlos_mean_m; /**< this link's NLOS bias mean */
 	double extra_loss_db;
-	double z_los;       /**< OU state, unit variance */
+	double z_los; /**< OU state, unit variance */
 	double z_nlos;
 	int64_t t_last_ps;
 	bool started;
@@ -90,7 +90,7 @@ struct sim_channel {
 	struct dw1000_model *node[SIM_CHANNEL_MAX_NODES];
 	struct sim_pos pos[SIM_CHANNEL_MAX_NODES];
 	int n;
-	struct sim_link *links; /**< n * n, used for a < b */
+	struct sim_link *links;   /**< n * n, used for a < b */
 	struct sim_arrival *ring; /**< arrivals waiting for their preamble-start event */
 	size_t ring_cap;
 	uint64_t ring_next;

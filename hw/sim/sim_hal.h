@@ -43,13 +43,13 @@ struct sim_host {
 	int64_t t_ps;          /**< host time inside a service call */
 	int64_t busy_until_ps; /**< end of the last service call */
 	uint64_t spi_calls;
-	uint64_t fail_from;    /**< first failing transfer (1-based), 0 = none */
+	uint64_t fail_from; /**< first failing transfer (1-based), 0 = none */
 	uint64_t fail_count;
 	uint64_t spi_failures;
 	/* waking the firmware */
 	void (*wake)(void *obj, int64_t t_ps);
 	void *wake_obj;
-	int64_t wake_at_ps;    /**< pending wake, INT64_MAX = none */
+	int64_t wake_at_ps; /**< pending wake, INT64_MAX = none */
 	uint64_t wake_gen;
 };
 

@@ -300,14 +300,15 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 		mp.car_noise_ppm = o->noise ? 0.02 : 0.0;
 		if (!tag) {
 			double d = o->beacons > 1 ? o->dmin_m + (o->dmax_m - o->dmin_m) * i /
-								(double)(o->beacons - 1)
+									(double)(o->beacons - 1)
 						  : o->dmin_m;
 			double th = TWO_PI * sim_rng_uniform(&rng);
 
 			pos.x = d * cos(th);
 			pos.y = d * sin(th);
 		} else if (i > (int)o->beacons) {
-			double th = TWO_PI * sim_rng_uniform(&rng), rr = 0.5 * sim_rng_uniform(&rng);
+			double th = TWO_PI * sim_rng_uniform(&rng),
+			       rr = 0.5 * sim_rng_uniform(&rng);
 
 			pos.x = rr * cos(th);
 			pos.y = rr * sin(th);
@@ -320,14 +321,15 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 		}
 		s->chip.fault.rx_error_rate_hz = o->rx_error_rate_hz;
 		s->chip.fault.rx_error_prob = o->rx_error_prob;
-		sim_host_init(&s->host, &s->chip, &w->sched, &hp, sim_seed_mix(o->seed, 200 + (uint64_t)i),
-			      node_wake, s);
+		sim_host_init(&s->host, &s->chip, &w->sched, &hp,
+			      sim_seed_mix(o->seed, 200 + (uint64_t)i), node_wake, s);
 		lg_init(&s->log, o->log_level > 0 ? STDERR_FILENO : -1, o->log_level, s->cfg.name);
 		s->log.journal = false;
 		s->log.stamp = stamp;
 		s->log.stamp_ctx = s;
 		/* Boot: beacons in the first 20 ms, tags 30-80 ms. */
-		double boot_ms = tag ? 30.0 + 50.0 * sim_rng_uniform(&rng) : 20.0 * sim_rng_uniform(&rng);
+		double boot_ms =
+			tag ? 30.0 + 50.0 * sim_rng_uniform(&rng) : 20.0 * sim_rng_uniform(&rng);
 
 		sim_host_wake_at(&s->host, (int64_t)(boot_ms * 1e9));
 	}
@@ -338,7 +340,8 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 	for (int t = (int)o->beacons; t < w->n; t++) {
 		for (int b = 0; b < (int)o->beacons; b++) {
 			if (sim_rng_uniform(&rng) < o->nlos_fraction) {
-				sim_channel_set_link(&w->ch, t, b, true, cp.nlos_mean_m, cp.nlos_loss_db);
+				sim_channel_set_link(&w->ch, t, b, true, cp.nlos_mean_m,
+						     cp.nlos_loss_db);
 			}
 		}
 	}
@@ -397,7 +400,8 @@ static void summarize(struct world *w, struct sim_ranging_result *r)
 		r->p95_abs_m = w->err[(size_t)floor(0.95 * (double)(w->n_err - 1))];
 		r->max_abs_m = w->err[w->n_err - 1];
 		for (size_t i = 0; i < w->n_err; i++) {
-			if (w->err[i] > 1.0 + 5.0 * w->ch.p.nlos_mean_m * (o->nlos_fraction > 0.0)) {
+			if (w->err[i] >
+			    1.0 + 5.0 * w->ch.p.nlos_mean_m * (o->nlos_fraction > 0.0)) {
 				r->bad_ranges++;
 			}
 		}
@@ -456,12 +460,13 @@ static void summarize(struct world *w, struct sim_ranging_result *r)
 		f->at_s = o->brownout_t;
 		f->resets_detected = s->fw.stats.resets_detected;
 		f->reinits = s->fw.stats.reinits;
-		f->detect_s = s->fw.stats.resets_detected
-				      ? (double)s->fw.stats.last_reset_detected_us * 1e-6 - o->brownout_t
+		f->detect_s =
+			s->fw.stats.resets_detected
+				? (double)s->fw.stats.last_reset_detected_us * 1e-6 - o->brownout_t
+				: -1.0;
+		f->reinit_s = s->fw.stats.reinits
+				      ? (double)s->fw.stats.last_reinit_us * 1e-6 - o->brownout_t
 				      : -1.0;
-		f->reinit_s = s->fw.stats.reinits ? (double)s->fw.stats.last_reinit_us * 1e-6 -
-							    o->brownout_t
-						  : -1.0;
 		if (f->ranges_after == 0) {
 			f->resume_s = -1.0;
 		}
@@ -500,7 +505,7 @@ int sim_ranging_run(const struct sim_ranging_opts *o, struct sim_ranging_result 
 	const int64_t end_ps = (int64_t)(o->seconds * 1e12);
 
 	for (int64_t t = 0; t < end_ps;) {
-		t += 100 * 1000 * SIM_PS_PER_US; /* 100 ms chunks */
+		t += INT64_C(100000) * SIM_PS_PER_US; /* 100 ms chunks */
 		if (t > end_ps) {
 			t = end_ps;
 		}
@@ -509,8 +514,11 @@ int sim_ranging_run(const struct sim_ranging_opts *o, struct sim_ranging_result 
 
 		if (o->progress && now - last_progress >= 1.0) {
 			last_progress = now;
-			fprintf(stderr, "lodestone-sim: %.1f / %.1f s virtual, %zu ranges, %.1fx real time\n",
-				(double)t * 1e-12, o->seconds, w->n_err, (double)t * 1e-12 / (now - t0));
+			fprintf(stderr,
+				"lodestone-sim: %.1f / %.1f s virtual, %zu ranges, %.1fx real "
+				"time\n",
+				(double)t * 1e-12, o->seconds, w->n_err,
+				(double)t * 1e-12 / (now - t0));
 		}
 	}
 	for (int i = 0; i < w->n; i++) {
@@ -534,13 +542,12 @@ static void json_fault(FILE *f, const char *name, const struct sim_ranging_fault
 		"  \"%s\": {\"applied\": %s, \"at_s\": %.6f, \"spi_errors\": %u, "
 		"\"resets_detected\": %u, \"reinits\": %u, \"detect_s\": %.6f, \"reinit_s\": %.6f, "
 		"\"resume_s\": %.6f, \"ranges_after\": %llu}%s\n",
-		name, x->applied ? "true" : "false", x->at_s, x->spi_errors_seen, x->resets_detected,
-		x->reinits, x->detect_s, x->reinit_s, x->resume_s, (unsigned long long)x->ranges_after,
-		last ? "" : ",");
+		name, x->applied ? "true" : "false", x->at_s, x->spi_errors_seen,
+		x->resets_detected, x->reinits, x->detect_s, x->reinit_s, x->resume_s,
+		(unsigned long long)x->ranges_after, last ? "" : ",");
 }
 
-int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_result *r,
-		     FILE *f)
+int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_result *r, FILE *f)
 {
 	fprintf(f, "{\n");
 	fprintf(f, "  \"ranges\": %llu,\n", (unsigned long long)r->ranges);
@@ -569,7 +576,9 @@ int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_
 	fprintf(f, "  \"model_violations\": %llu,\n", (unsigned long long)r->model_violations);
 	fprintf(f, "  \"per_tag\": [");
 	for (unsigned i = 0; i < r->n_tags; i++) {
-		fprintf(f, "%s{\"id\": %u, \"ranges\": %llu, \"attempts\": %llu, \"ranges_per_s\": %.3f}",
+		fprintf(f,
+			"%s{\"id\": %u, \"ranges\": %llu, \"attempts\": %llu, \"ranges_per_s\": "
+			"%.3f}",
 			i ? ", " : "", r->tag[i].id, (unsigned long long)r->tag[i].ranges,
 			(unsigned long long)r->tag[i].attempts, r->tag[i].ranges_per_s);
 	}
@@ -581,12 +590,14 @@ int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_
 		"  \"config\": {\"beacons\": %u, \"tags\": %u, \"distance_min_m\": %.3f, "
 		"\"distance_max_m\": %.3f, \"ppm\": %.3f, \"ppm_random\": %s, \"seconds\": %.3f, "
 		"\"seed\": %llu, \"noise\": %s, \"nlos_fraction\": %.3f, \"channel\": %u, "
-		"\"prf_mhz\": %u, \"preamble_length\": %u, \"data_rate_kbps\": %u, \"reply_us\": %u, "
+		"\"prf_mhz\": %u, \"preamble_length\": %u, \"data_rate_kbps\": %u, \"reply_us\": "
+		"%u, "
 		"\"tdma\": %s, \"slot_us\": %u},\n",
 		o->beacons, o->tags, o->dmin_m, o->dmax_m, o->ppm, o->ppm_random ? "true" : "false",
-		o->seconds, (unsigned long long)o->seed, o->noise ? "true" : "false", o->nlos_fraction,
-		o->radio.channel, o->radio.prf_mhz, o->radio.preamble_len, o->radio.data_rate_kbps,
-		o->reply_us, o->tdma && o->tags > 1 ? "true" : "false", o->slot_us);
+		o->seconds, (unsigned long long)o->seed, o->noise ? "true" : "false",
+		o->nlos_fraction, o->radio.channel, o->radio.prf_mhz, o->radio.preamble_len,
+		o->radio.data_rate_kbps, o->reply_us, o->tdma && o->tags > 1 ? "true" : "false",
+		o->slot_us);
 	fprintf(f, "  \"virtual_s\": %.3f,\n  \"wall_s\": %.3f,\n  \"events\": %llu\n}\n",
 		r->virtual_s, r->wall_s, (unsigned long long)r->events);
 	return ferror(f) ? -EIO : 0;

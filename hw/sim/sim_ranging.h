@@ -37,18 +37,18 @@ struct sim_ranging_opts {
 	double dmin_m, dmax_m;
 	double ppm;
 	bool ppm_random;
-	double seconds;       /**< virtual time */
+	double seconds; /**< virtual time */
 	uint64_t seed;
 	bool noise;
 	double nlos_fraction; /**< of tag-beacon links */
 	double los_std_m;
 	struct dw1000_radio radio;
 	uint32_t reply_us;
-	bool tdma;            /**< slots when tags > 1 */
+	bool tdma; /**< slots when tags > 1 */
 	uint32_t slot_us;
 	/* faults; node indices: beacons 0 .. N-1, tags N .. N+M-1; -1 = none */
 	int fail_spi_node;
-	double fail_spi_t;    /**< from this virtual time [s] ... */
+	double fail_spi_t;       /**< from this virtual time [s] ... */
 	uint32_t fail_spi_count; /**< ... this many transfers fail */
 	int brownout_node;
 	double brownout_t;
@@ -57,8 +57,8 @@ struct sim_ranging_opts {
 	uint32_t late_count;
 	double rx_error_rate_hz; /**< spurious RX errors on every chip */
 	double rx_error_prob;    /**< per good reception, every chip */
-	bool progress;        /**< progress lines on stderr for long runs */
-	int log_level;        /**< firmware logs to stderr (default warn) */
+	bool progress;           /**< progress lines on stderr for long runs */
+	int log_level;           /**< firmware logs to stderr (default warn) */
 };
 
 struct sim_ranging_tag {
@@ -71,12 +71,12 @@ struct sim_ranging_tag {
 struct sim_ranging_fault {
 	bool applied;
 	double at_s;
-	uint32_t spi_errors_seen;  /**< node's driver-level SPI errors */
+	uint32_t spi_errors_seen; /**< node's driver-level SPI errors */
 	uint32_t resets_detected;
 	uint32_t reinits;
-	double detect_s;      /**< brownout -> detected [virtual s], -1 if never */
-	double reinit_s;      /**< brownout -> re-initialized */
-	double resume_s;      /**< brownout -> first range to/from that node again */
+	double detect_s; /**< brownout -> detected [virtual s], -1 if never */
+	double reinit_s; /**< brownout -> re-initialized */
+	double resume_s; /**< brownout -> first range to/from that node again */
 	uint64_t ranges_after;
 };
 
@@ -113,8 +113,7 @@ __attribute__((warn_unused_result)) int sim_ranging_run(const struct sim_ranging
 							struct sim_ranging_result *r);
 
 /** @brief Write the result and the options as one JSON object. */
-int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_result *r,
-		     FILE *f);
+int sim_ranging_json(const struct sim_ranging_opts *o, const struct sim_ranging_result *r, FILE *f);
 
 #ifdef __cplusplus
 }

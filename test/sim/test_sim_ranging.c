@@ -32,7 +32,8 @@ static void base(struct sim_ranging_opts *o)
 
 static void show(const char *what, const struct sim_ranging_result *r)
 {
-	printf("%s: ranges %llu, %.1f /s per tag, bias %.4f m, std %.4f m (model %.4f), p95 %.4f m, "
+	printf("%s: ranges %llu, %.1f /s per tag, bias %.4f m, std %.4f m (model %.4f), p95 %.4f "
+	       "m, "
 	       "success %.4f, collisions %llu, sstwr bias %.3f m, bad %llu\n",
 	       what, (unsigned long long)r->ranges, r->ranges_per_s_per_tag, r->bias_m, r->std_m,
 	       r->model_std_m, r->p95_abs_m, r->success_rate, (unsigned long long)r->collisions,
@@ -158,8 +159,8 @@ static void test_brownout_is_detected_and_ranging_resumes_within_a_second(void *
 		show(i == 0 ? "beacon 3 browns out at 2 s" : "tag browns out at 2 s", &r);
 		printf("  detected after %.1f ms, re-initialized after %.1f ms, first range after "
 		       "%.1f ms, %llu ranges after\n",
-		       1e3 * r.brownout.detect_s, 1e3 * r.brownout.reinit_s, 1e3 * r.brownout.resume_s,
-		       (unsigned long long)r.brownout.ranges_after);
+		       1e3 * r.brownout.detect_s, 1e3 * r.brownout.reinit_s,
+		       1e3 * r.brownout.resume_s, (unsigned long long)r.brownout.ranges_after);
 		assert_int_equal(r.brownout.resets_detected, 1);
 		assert_true(r.brownout.reinit_s >= 0.0 && r.brownout.reinit_s < 1.0);
 		assert_true(r.brownout.resume_s >= 0.0 && r.brownout.resume_s < 1.0);

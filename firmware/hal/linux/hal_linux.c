@@ -27,7 +27,8 @@ static int spi_setup(int fd)
 	uint8_t bits = 8;
 	uint32_t hz = SPI_MAX_HZ;
 
-	if (ioctl(fd, SPI_IOC_WR_MODE, &mode) < 0 || ioctl(fd, SPI_IOC_WR_BITS_PER_WORD, &bits) < 0 ||
+	if (ioctl(fd, SPI_IOC_WR_MODE, &mode) < 0 ||
+	    ioctl(fd, SPI_IOC_WR_BITS_PER_WORD, &bits) < 0 ||
 	    ioctl(fd, SPI_IOC_WR_MAX_SPEED_HZ, &hz) < 0) {
 		return neg_errno();
 	}
@@ -166,8 +167,10 @@ int hal_linux_irq_ack(struct hal_linux *h)
 	return total;
 }
 
+/* rx is written by the kernel through the ioctl, invisible to the analyzer. */
 static int lx_spi(void *ctx, uint32_t speed_hz, const uint8_t *hdr, size_t hdr_len,
-		  const uint8_t *tx, uint8_t *rx, size_t len)
+		  const uint8_t *tx, uint8_t *rx, // NOLINT(readability-non-const-parameter)
+		  size_t len)
 {
 	struct hal_linux *h = ctx;
 	struct spi_ioc_transfer x[2];

@@ -42,7 +42,7 @@ struct hal_linux_config {
 	const char *gpio_chip;  /**< e.g. "/dev/gpiochip0" */
 	unsigned irq_line;      /**< line offset on the chip */
 	unsigned reset_line;
-	const char *consumer;   /**< label shown by gpioinfo, e.g. "lodestone-tag" */
+	const char *consumer; /**< label shown by gpioinfo, e.g. "lodestone-tag" */
 };
 
 struct hal_linux {

@@ -78,9 +78,9 @@ static void test_minimal_file_gets_the_defaults(void **state)
 	assert_int_equal(c.health_ms, 250);
 	assert_int_equal(c.log_level, LG_INFO);
 	/* No newline at the end, CRLF, comments, blank lines, tabs. */
-	assert_int_equal(parse("# x\r\n\r\n\trole=tag # y\r\nid= 0x101\r\n[twr]\r\nbeacons =1,2", &c,
-			       &e),
-			 0);
+	assert_int_equal(
+		parse("# x\r\n\r\n\trole=tag # y\r\nid= 0x101\r\n[twr]\r\nbeacons =1,2", &c, &e),
+		0);
 	assert_int_equal(c.id, 0x101);
 	assert_int_equal(c.n_beacons, 2);
 	/* 0 means "derived": 6.8 Mb/s with a 128-symbol preamble gives 550 us. */

@@ -81,6 +81,8 @@ static void test_unix_client_gets_hello_then_ranges_in_sequence(void **state)
 	char path[64];
 	static ls_envelope env[8];
 
+	memset(env, 0, sizeof(env));
+
 	snprintf(path, sizeof(path), "/tmp/lodestone-relay-test-%d.sock", (int)getpid());
 	assert_int_equal(relay_socket_open(&rs, "", 7, NULL), -EINVAL);
 	char spec[96];
@@ -147,6 +149,8 @@ static void test_slow_client_loses_reports_and_publish_never_blocks(void **state
 	assert_true(rs.stats.sent > 10);
 	/* What the client does read is intact and in order. */
 	static ls_envelope env[64];
+
+	memset(env, 0, sizeof(env));
 	int n = read_envelopes(fd, env, 64);
 
 	assert_true(n > 10);
@@ -164,6 +168,7 @@ static void test_tcp_on_an_ephemeral_port(void **state)
 	struct sockaddr_in a;
 	ls_envelope env[2];
 
+	memset(env, 0, sizeof(env));
 	assert_int_equal(relay_socket_open(&rs, "tcp:127.0.0.1:0", 9, NULL), 0);
 	int port = relay_socket_port(&rs);
 

@@ -83,10 +83,54 @@ static void test_bring_up_programs_every_tuning_register_for_channels_2_and_5(vo
 {
 	(void)state;
 	static const struct dw1000_radio radios[] = {
-		{2, 64, 128, 9, 6800, false, 0},   {5, 64, 128, 9, 6800, false, 0},
-		{2, 16, 1024, 3, 850, false, 0},   {5, 16, 256, 4, 850, false, 0},
-		{5, 64, 2048, 10, 110, false, 0},  {2, 64, 64, 12, 6800, true, 0},
-		{5, 16, 4096, 3, 110, false, 0},   {2, 16, 512, 4, 850, false, 0},
+		{.channel = 2,
+		 .prf_mhz = 64,
+		 .preamble_len = 128,
+		 .preamble_code = 9,
+		 .data_rate_kbps = 6800,
+		 .smart_power = false},
+		{.channel = 5,
+		 .prf_mhz = 64,
+		 .preamble_len = 128,
+		 .preamble_code = 9,
+		 .data_rate_kbps = 6800,
+		 .smart_power = false},
+		{.channel = 2,
+		 .prf_mhz = 16,
+		 .preamble_len = 1024,
+		 .preamble_code = 3,
+		 .data_rate_kbps = 850,
+		 .smart_power = false},
+		{.channel = 5,
+		 .prf_mhz = 16,
+		 .preamble_len = 256,
+		 .preamble_code = 4,
+		 .data_rate_kbps = 850,
+		 .smart_power = false},
+		{.channel = 5,
+		 .prf_mhz = 64,
+		 .preamble_len = 2048,
+		 .preamble_code = 10,
+		 .data_rate_kbps = 110,
+		 .smart_power = false},
+		{.channel = 2,
+		 .prf_mhz = 64,
+		 .preamble_len = 64,
+		 .preamble_code = 12,
+		 .data_rate_kbps = 6800,
+		 .smart_power = true},
+		{.channel = 5,
+		 .prf_mhz = 16,
+		 .preamble_len = 4096,
+		 .preamble_code = 3,
+		 .data_rate_kbps = 110,
+		 .smart_power = false},
+		{.channel = 2,
+		 .prf_mhz = 16,
+		 .preamble_len = 512,
+		 .preamble_code = 4,
+		 .data_rate_kbps = 850,
+		 .smart_power = false},
 	};
 
 	for (size_t i = 0; i < sizeof(radios) / sizeof(radios[0]); i++) {
@@ -262,7 +306,8 @@ static void test_delayed_tx_masks_low_9_bits_and_reports_what_the_chip_sends(voi
 	assert_int_equal(dw1000_sys_time(&b.dev, &now), 0);
 	assert_int_equal(now & 0x1FF, 0); /* SYS_TIME moves in 512-tick steps */
 	const uint64_t dx = twr_ts_add(now, twr_us_to_ticks(1000)) | 0x1ABu;
-	struct dw1000_tx tx = {.frame = frame, .len = sizeof(frame), .delayed = true, .dx_time = dx};
+	struct dw1000_tx tx = {
+		.frame = frame, .len = sizeof(frame), .delayed = true, .dx_time = dx};
 
 	assert_int_equal(dw1000_tx(&b.dev, &tx, &expected), 0);
 	assert_int_equal(expected, twr_ts_add(dx & ~UINT64_C(0x1FF), 16436));
@@ -450,7 +495,8 @@ int main(void)
 		cmocka_unit_test(test_every_failed_transfer_during_bring_up_is_eio),
 		cmocka_unit_test(test_bad_configuration_is_einval),
 		cmocka_unit_test(test_delayed_tx_masks_low_9_bits_and_reports_what_the_chip_sends),
-		cmocka_unit_test(test_delayed_tx_in_the_past_or_too_close_is_refused_and_nothing_is_sent),
+		cmocka_unit_test(
+			test_delayed_tx_in_the_past_or_too_close_is_refused_and_nothing_is_sent),
 		cmocka_unit_test(test_spi_error_while_draining_leaves_the_event_pending),
 		cmocka_unit_test(test_rx_timeout_and_rx_error_reset_the_receiver),
 		cmocka_unit_test(test_health_check_sees_a_brownout_and_init_recovers),

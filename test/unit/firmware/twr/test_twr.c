@@ -202,9 +202,14 @@ static void test_junk_before_the_report_is_counted_and_ignored(void **state)
 	struct world w;
 	struct twr_output out, last;
 	struct twr_input in = input(0.0);
-	struct twr_frame f = {.seq = 1, .pan_id = 0xBEEF, .dst = 0x100, .src = 1,
-			      .type = TWR_MSG_REPORT, .xid = 1};
-	uint8_t foreign[TWR_FRAME_MAX_LEN], other_xid[TWR_FRAME_MAX_LEN], other_dst[TWR_FRAME_MAX_LEN];
+	struct twr_frame f = {.seq = 1,
+			      .pan_id = 0xBEEF,
+			      .dst = 0x100,
+			      .src = 1,
+			      .type = TWR_MSG_REPORT,
+			      .xid = 1};
+	uint8_t foreign[TWR_FRAME_MAX_LEN], other_xid[TWR_FRAME_MAX_LEN],
+		other_dst[TWR_FRAME_MAX_LEN];
 	size_t lf, lx, ld;
 
 	start(&w, 5.0, 20.0, -20.0, 1e9, 2e9, 1);
@@ -270,8 +275,8 @@ static void test_beacon_abandons_an_exchange_for_a_new_poll(void **state)
 	struct world w;
 	struct twr_output out, bo;
 	struct twr_input in = input(0.0);
-	struct twr_frame p = {.seq = 1, .pan_id = 0xDECA, .dst = 1, .src = 0x100,
-			      .type = TWR_MSG_POLL, .xid = 5};
+	struct twr_frame p = {
+		.seq = 1, .pan_id = 0xDECA, .dst = 1, .src = 0x100, .type = TWR_MSG_POLL, .xid = 5};
 	uint8_t b[TWR_FRAME_MAX_LEN];
 	size_t len;
 
@@ -314,8 +319,12 @@ static void test_tdma_tag_syncs_from_an_overheard_response_and_polls_in_its_slot
 	assert_int_equal(tag.state, TWR_S_SYNC_LISTEN);
 	assert_true(out.rx_on && !out.tx);
 	/* Another tag's exchange: beacon 1's RESPONSE to tag 0x100. */
-	struct twr_frame f = {.seq = 3, .pan_id = 0xDECA, .dst = 0x100, .src = 1,
-			      .type = TWR_MSG_RESPONSE, .xid = 77};
+	struct twr_frame f = {.seq = 3,
+			      .pan_id = 0xDECA,
+			      .dst = 0x100,
+			      .src = 1,
+			      .type = TWR_MSG_RESPONSE,
+			      .xid = 77};
 	const double t_resp = 0.010;
 
 	f.ts[0] = at(&cb, t_resp);
@@ -388,7 +397,8 @@ int main(void)
 		cmocka_unit_test(test_junk_before_the_report_is_counted_and_ignored),
 		cmocka_unit_test(test_timeouts_and_errors_count_per_beacon_and_move_on),
 		cmocka_unit_test(test_beacon_abandons_an_exchange_for_a_new_poll),
-		cmocka_unit_test(test_tdma_tag_syncs_from_an_overheard_response_and_polls_in_its_slot),
+		cmocka_unit_test(
+			test_tdma_tag_syncs_from_an_overheard_response_and_polls_in_its_slot),
 		cmocka_unit_test(test_bad_configurations_are_refused),
 	};
 

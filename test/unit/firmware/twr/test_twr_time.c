@@ -111,7 +111,8 @@ static void test_ds_twr_gives_the_true_range_whatever_the_clocks_and_wraps(void 
 					struct twr_timestamps ts;
 					double tof;
 
-					exchange(dists[a], &tag, &bcn, replies[c][0], replies[c][1], &ts);
+					exchange(dists[a], &tag, &bcn, replies[c][0], replies[c][1],
+						 &ts);
 					assert_int_equal(twr_ds_tof(&ts, &tof), 0);
 					/* Integer timestamps: each rounded by half a tick at most. */
 					assert_float_equal(tof * TWR_TICK_M, dists[a], 0.005);

@@ -51,7 +51,8 @@ static void bench_open(struct radio_bench *b, const double ppm[NODES], const dou
 		p.ppm = ppm[i];
 		p.seed = (uint64_t)i + 1;
 		assert_int_equal(dw1000_model_init(&b->chip[i], &p, &b->sched, &b->ch, i), 0);
-		assert_int_equal(sim_channel_add(&b->ch, &b->chip[i], (struct sim_pos){x[i], 0, 1}), i);
+		assert_int_equal(sim_channel_add(&b->ch, &b->chip[i], (struct sim_pos){x[i], 0, 1}),
+				 i);
 		sim_host_init(&b->host[i], &b->chip[i], &b->sched, &hp, (uint64_t)i, NULL, NULL);
 	}
 	assert_int_equal(sim_channel_finalize(&b->ch), 0);
@@ -364,7 +365,8 @@ static void test_scheduler_runs_in_time_then_scheduling_order(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_rx_timestamp_is_tx_timestamp_plus_flight_time_plus_level_bias),
+		cmocka_unit_test(
+			test_rx_timestamp_is_tx_timestamp_plus_flight_time_plus_level_bias),
 		cmocka_unit_test(test_carrier_integrator_reports_the_crystal_offset),
 		cmocka_unit_test(test_overlapping_frames_collide_unless_one_is_much_stronger),
 		cmocka_unit_test(test_receiver_stays_deaf_after_an_error_until_it_is_reset),

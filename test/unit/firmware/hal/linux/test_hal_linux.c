@@ -39,7 +39,7 @@ struct fake {
 	int64_t t0_ns;
 	bool irq_prev;
 	int irq_pipe[2];
-	int reset_fd;        /* pre-opened fake node handed out for the RSTn request */
+	int reset_fd;         /* pre-opened fake node handed out for the RSTn request */
 	uint64_t reset_flags; /* flags of the RSTn request */
 	uint64_t irq_flags;
 	unsigned reset_sets[2]; /* SET_VALUES with 0 / 1 */
@@ -48,7 +48,7 @@ struct fake {
 	uint32_t max_hz;
 	uint64_t transfers;
 	uint64_t slow, fast;
-	uint64_t fail_at;    /* make that transfer fail with EIO */
+	uint64_t fail_at; /* make that transfer fail with EIO */
 	volatile bool stop;
 	pthread_t pump;
 };
@@ -106,8 +106,8 @@ static gboolean spi_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, 
 	unsigned long req = umockdev_ioctl_client_get_request(client);
 	GError *err = NULL;
 	/* The argument is the client's pointer; the struct behind it has _IOC_SIZE bytes. */
-	UMockdevIoctlData *arg =
-		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+	UMockdevIoctlData *arg = umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client),
+							     0, _IOC_SIZE(req), &err);
 
 	if (arg == NULL) {
 		umockdev_ioctl_client_complete(client, -1, EFAULT);
@@ -125,9 +125,8 @@ static gboolean spi_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, 
 
 		memcpy(x, arg->data, sizeof(x));
 		assert_true(x[0].len <= sizeof(hdr) && x[1].len <= sizeof(buf));
-		UMockdevIoctlData *h = umockdev_ioctl_data_resolve(arg, offsetof(struct spi_ioc_transfer,
-										  tx_buf),
-								   x[0].len, &err);
+		UMockdevIoctlData *h = umockdev_ioctl_data_resolve(
+			arg, offsetof(struct spi_ioc_transfer, tx_buf), x[0].len, &err);
 
 		memcpy(hdr, h->data, x[0].len);
 		F.transfers++;
@@ -144,25 +143,27 @@ static gboolean spi_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client, 
 		pump_locked();
 		if (x[1].tx_buf != 0) {
 			UMockdevIoctlData *t = umockdev_ioctl_data_resolve(
-				arg, sizeof(struct spi_ioc_transfer) + offsetof(struct spi_ioc_transfer,
-										tx_buf),
+				arg,
+				sizeof(struct spi_ioc_transfer) +
+					offsetof(struct spi_ioc_transfer, tx_buf),
 				x[1].len, &err);
 
-			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len, t->data,
-					       NULL, x[1].len);
+			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len,
+					       t->data, NULL, x[1].len);
 		} else {
 			UMockdevIoctlData *r = umockdev_ioctl_data_resolve(
-				arg, sizeof(struct spi_ioc_transfer) + offsetof(struct spi_ioc_transfer,
-										rx_buf),
+				arg,
+				sizeof(struct spi_ioc_transfer) +
+					offsetof(struct spi_ioc_transfer, rx_buf),
 				x[1].len, &err);
 
-			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len, NULL, buf,
-					       x[1].len);
+			(void)dw1000_model_spi(&F.chip, now_ps(), x[1].speed_hz, hdr, x[0].len,
+					       NULL, buf, x[1].len);
 			umockdev_ioctl_data_update(r, 0, buf, (gint)x[1].len);
 		}
 		pump_locked();
 		pthread_mutex_unlock(&F.lock);
-		umockdev_ioctl_client_complete(client, (glong)(x[0].len + x[1].len), 0);
+		umockdev_ioctl_client_complete(client, (glong)x[0].len + (glong)x[1].len, 0);
 		return TRUE;
 	} else {
 		umockdev_ioctl_client_complete(client, -1, ENOTTY);
@@ -178,8 +179,8 @@ static gboolean chip_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client,
 	(void)user;
 	unsigned long req = umockdev_ioctl_client_get_request(client);
 	GError *err = NULL;
-	UMockdevIoctlData *arg =
-		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+	UMockdevIoctlData *arg = umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client),
+							     0, _IOC_SIZE(req), &err);
 
 	if (arg == NULL) {
 		umockdev_ioctl_client_complete(client, -1, EFAULT);
@@ -227,8 +228,8 @@ static gboolean reset_ioctl(UMockdevIoctlBase *base, UMockdevIoctlClient *client
 	(void)user;
 	unsigned long req = umockdev_ioctl_client_get_request(client);
 	GError *err = NULL;
-	UMockdevIoctlData *arg =
-		umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client), 0, _IOC_SIZE(req), &err);
+	UMockdevIoctlData *arg = umockdev_ioctl_data_resolve(umockdev_ioctl_client_get_arg(client),
+							     0, _IOC_SIZE(req), &err);
 
 	if (arg == NULL) {
 		umockdev_ioctl_client_complete(client, -1, EFAULT);
