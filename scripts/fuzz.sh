@@ -22,6 +22,16 @@ for fuzzer in "$build"/fuzz/*; do
 		done
 		{ printf "\\x$chunk"; cat "$top"/proto/vectors/*.bin; } >"$corpus/seed-$chunk-stream"
 	done
+	# Firmware inputs: the sample configuration files and the golden ranging frames of
+	# proto/PROTOCOL.md ("UWB ranging frames").
+	for c in "$top"/hw/config/*.conf; do
+		[ -e "$c" ] && cp "$c" "$corpus/seed-$(basename "$c")"
+	done
+	printf '\x41\x88\x07\xca\xde\x01\x00\x00\x01\xa1\x34\x12' >"$corpus/seed-twr-poll"
+	printf '\x41\x88\x07\xca\xde\x00\x01\x01\x00\xa2\x34\x12\x05\x04\x03\x02\x01' \
+		>"$corpus/seed-twr-response"
+	printf '\x41\x88\x07\xca\xde\x01\x00\x00\x01\xa4\x34\x12\x05\x04\x03\x02\x01\xff\xff\xff\xff\xff\xff\x00\x00\x00\x00' \
+		>"$corpus/seed-twr-report"
 	echo "fuzz: $name for ${seconds}s"
 	if ! "$fuzzer" -max_total_time="$seconds" -print_final_stats=1 \
 		-artifact_prefix="$build/crashes/$name-" "$corpus" 2>"$build/$name.log"; then

@@ -9,3 +9,11 @@ endfunction()
 
 lodestone_fuzzer(fuzz_frame_decoder fuzz_frame_decoder.c)
 target_link_libraries(fuzz_frame_decoder PRIVATE lodestone_proto)
+
+# Firmware decoders of untrusted bytes: UWB frames from the air, configuration files.
+if(TARGET lodestone_twr)
+  lodestone_fuzzer(fuzz_twr_frame fuzz_twr_frame.c)
+  target_link_libraries(fuzz_twr_frame PRIVATE lodestone_twr)
+  lodestone_fuzzer(fuzz_config fuzz_config.c)
+  target_link_libraries(fuzz_config PRIVATE lodestone_node)
+endif()
