@@ -16,3 +16,7 @@ target_link_libraries(lodestone_sim_ranging PUBLIC lodestone_sim lodestone_node)
 add_executable(lodestone-sim sim/lodestone_sim.c)
 target_link_libraries(lodestone-sim PRIVATE lodestone_sim_ranging)
 install(TARGETS lodestone-sim)
+
+# Board files for deployment (see hw/README.md): sample configurations, systemd units, udev.
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)
+install(DIRECTORY config systemd udev DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)

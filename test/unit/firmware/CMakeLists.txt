@@ -30,3 +30,21 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   set_tests_properties(test_hal_linux PROPERTIES TIMEOUT 60 ENVIRONMENT
     "LD_PRELOAD=${UMOCKDEV_PRELOAD};ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=0")
 endif()
+
+# The programs refuse a bad configuration file naming file, line and key (exit 2), and accept
+# the samples in hw/config (--check-config touches no hardware). Under qemu in cross builds.
+add_test(NAME app_refuses_bad_config
+  COMMAND lodestone-tag --config ${CMAKE_CURRENT_SOURCE_DIR}/app/bad-channel.conf)
+set_tests_properties(app_refuses_bad_config PROPERTIES LABELS "firmware" TIMEOUT 30
+  PASS_REGULAR_EXPRESSION "bad-channel.conf:5: key 'radio.channel': 9 not in 1 \\.\\. 7")
+foreach(sample beacon tag tag-tdma-2of4)
+  if(sample STREQUAL "beacon")
+    set(prog lodestone-beacon)
+  else()
+    set(prog lodestone-tag)
+  endif()
+  add_test(NAME app_accepts_${sample}_conf
+    COMMAND ${prog} --config ${CMAKE_SOURCE_DIR}/hw/config/${sample}.conf --check-config)
+  set_tests_properties(app_accepts_${sample}_conf PROPERTIES LABELS "firmware" TIMEOUT 30
+    PASS_REGULAR_EXPRESSION "${sample}.conf: ok")
+endforeach()
