@@ -67,10 +67,10 @@ static void feed_core(enum twr_role role, const uint8_t *data, size_t size)
 		}
 	}
 	const struct twr_stats *s = &t.stats;
+	const uint32_t refused = s->malformed + s->unknown_type + s->foreign_pan + s->not_for_us;
 
-	if (s->frames != 3 || s->malformed + s->unknown_type + s->foreign_pan + s->not_for_us +
-					 s->unexpected + s->report_mismatch >
-				 s->frames + 3) {
+	/* Every frame handed in is counted once; refusals are a subset of them. */
+	if (s->frames != 3 || refused > s->frames) {
 		abort();
 	}
 }
