@@ -368,7 +368,14 @@ int node_config_check(const struct node_config *c, struct config_error *e)
 		}
 		struct twr_config t;
 		struct twr probe;
+		bool listed = c->sync_beacon == 0;
 
+		for (unsigned i = 0; i < c->n_beacons; i++) {
+			listed = listed || c->beacons[i] == c->sync_beacon;
+		}
+		if (!listed) {
+			return fail(e, NULL, 0, "tdma.sync_beacon", "not one of twr.beacons%s", "");
+		}
 		node_twr_config(c, &t);
 		if (twr_init(&probe, &t) != 0) {
 			return fail(e, NULL, 0, "tdma.slot_us",

@@ -82,6 +82,17 @@ int twr_init(struct twr *t, const struct twr_config *cfg)
 	if (t->cfg.role == TWR_ROLE_TAG && t->cfg.sync_beacon == 0) {
 		t->cfg.sync_beacon = cfg->beacons[0];
 	}
+	if (t->cfg.role == TWR_ROLE_TAG && t->cfg.slot_count > 1) {
+		bool listed = false;
+
+		for (unsigned i = 0; i < t->cfg.n_beacons; i++) {
+			listed = listed || t->cfg.beacons[i] == t->cfg.sync_beacon;
+		}
+		if (!listed) {
+			memset(t, 0, sizeof(*t));
+			return -EINVAL; /* the slots' time reference must be a beacon it ranges to */
+		}
+	}
 	for (unsigned i = 0; i < t->cfg.n_beacons; i++) {
 		t->beacon[i].addr = t->cfg.beacons[i];
 	}

@@ -124,6 +124,8 @@ static const struct bad bads[] = {
 	{"role = tag\nid = 300\n[twr]\nbeacons = 1\n[tdma]\nslot_count = 2\nslot_us = 1500\n", 0,
 	 "tdma.slot_us", "shorter than one exchange"},
 	{"role = beacon\nid = 1\n[twr]\nreply_us = 250\n", 0, "twr.reply_us", "shorter than"},
+	{"role = tag\nid = 300\n[twr]\nbeacons = 1, 2\n[tdma]\nslot_count = 2\nsync_beacon = 3\n",
+	 0, "tdma.sync_beacon", "not one of twr.beacons"},
 	{"role = beacon\nid = 1\n[radio]\npreamble_code = 3\n", 0, "radio", "preamble_code"},
 	{"role = beacon\nid = 1\n[board]\nspi_fast_hz = 40000000\n", 4, "board.spi_fast_hz",
 	 "not in"},

@@ -383,6 +383,11 @@ static void test_bad_configurations_are_refused(void **state)
 	c.slot_index = 1;
 	c.slot_us = 2000; /* shorter than one exchange */
 	assert_int_equal(twr_init(&t, &c), -EINVAL);
+	c.slot_us = 10000;
+	c.sync_beacon = 9; /* not in its beacon list */
+	assert_int_equal(twr_init(&t, &c), -EINVAL);
+	c.sync_beacon = 2;
+	assert_int_equal(twr_init(&t, &c), 0);
 	config(&c, TWR_ROLE_BEACON, 0xFFFF);
 	assert_int_equal(twr_init(&t, &c), -EINVAL);
 	config(&c, (enum twr_role)7, 1);

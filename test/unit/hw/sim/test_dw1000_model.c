@@ -315,6 +315,55 @@ static void test_otp_reads_need_the_xti_clock(void **state)
 	bench_close(&b);
 }
 
+static void nlos_hook(void *ctx, int a, int b, int64_t t_ps, struct sim_link_view *v)
+{
+	(void)t_ps;
+	if ((a == 0 && b == 1) || (a == 1 && b == 0)) {
+		v->nlos = true;
+		v->nlos_mean_m = *(const double *)ctx;
+		v->extra_loss_db = 0.0; /* keep the level, and so the level bias, the same */
+	}
+}
+
+/* What a world model does: move nodes, and say per frame which links are obstructed. */
+static void test_world_positions_and_nlos_hook_change_the_flight_time(void **state)
+{
+	(void)state;
+	const double ppm[NODES] = {0, 0, 0}, x[NODES] = {0, 6.0, 900.0};
+	const double bias_m = 1.0;
+	struct radio_bench b;
+	struct dw1000_event tev, rev;
+	double d[3];
+
+	bench_open(&b, ppm, x, true);
+	for (int k = 0; k < 3; k++) {
+		if (k == 1) {
+			sim_channel_set_pos(&b.ch, 1, (struct sim_pos){9.0, 0, 1});
+		}
+		if (k == 2) {
+			b.ch.p.los_fp_db = 0.0;
+			sim_channel_set_hook(&b.ch, nlos_hook, (void *)&bias_m);
+		}
+		assert_int_equal(dw1000_rx_enable(&b.dev[1], 0), 0);
+		send(&b, 0);
+		run_for(&b, 1000 * SIM_PS_PER_US);
+		assert_int_equal(next_event(&b, 0, &tev), DW1000_EV_TX_DONE);
+		assert_int_equal(next_event(&b, 1, &rev), DW1000_EV_RX_FRAME);
+		d[k] = (double)twr_ts_diff(rev.rx.rx_ts, tev.tx_ts) * TWR_TICK_M;
+	}
+	/* Moved 3 m away: 3 m more flight (minus the level bias change); NLOS: 1 m more. */
+	double bias6 =
+		twr_bias_mm(2, 64, (float)(-14.3 - 20 * log10(4 * 3.14159265 * 6.0 / 0.0750576))) /
+		1e3;
+	double bias9 =
+		twr_bias_mm(2, 64, (float)(-14.3 - 20 * log10(4 * 3.14159265 * 9.0 / 0.0750576))) /
+		1e3;
+
+	assert_float_equal(d[1] - d[0], 3.0 + bias9 - bias6, 0.02);
+	assert_float_equal(d[2] - d[1], bias_m, 0.02);
+	bench_close(&b);
+}
+
 static int order_log[8];
 static int order_n;
 
@@ -374,6 +423,7 @@ int main(void)
 		cmocka_unit_test(test_mistuned_receiver_loses_frames),
 		cmocka_unit_test(test_access_rules_time_wrap_and_brownout),
 		cmocka_unit_test(test_otp_reads_need_the_xti_clock),
+		cmocka_unit_test(test_world_positions_and_nlos_hook_change_the_flight_time),
 		cmocka_unit_test(test_scheduler_runs_in_time_then_scheduling_order),
 	};
 
