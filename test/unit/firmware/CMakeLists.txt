@@ -23,7 +23,7 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
   find_library(UMOCKDEV_PRELOAD NAMES libumockdev-preload.so.0 libumockdev-preload.so REQUIRED)
   lodestone_cmocka_test(NAME test_hal_linux SOURCES hal/linux/test_hal_linux.c
-    LIBS lodestone_hal_linux lodestone_sim PkgConfig::UMOCKDEV Threads::Threads
+    LIBS lodestone_app lodestone_sim PkgConfig::UMOCKDEV Threads::Threads
     LABELS firmware umockdev)
   # ASan must not insist on being first in the library list (the preload is); glib's
   # one-time allocations are not leaks of ours.

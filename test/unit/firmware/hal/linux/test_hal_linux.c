@@ -27,9 +27,16 @@
 #include <linux/spi/spidev.h>
 #include <umockdev.h>
 
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+
+#include "app_main.h"
 #include "dw1000.h"
 #include "dw1000_model.h"
 #include "hal_linux.h"
+#include "ls_frame.h"
+#include "ls_msg.h"
 #include "sim_sched.h"
 
 struct fake {
@@ -480,6 +487,119 @@ static void test_missing_devices_are_errno(void **state)
 	close(F.irq_pipe[0]);
 }
 
+struct app_run {
+	char *argv[4];
+	int status;
+};
+
+static void *run_app(void *arg)
+{
+	struct app_run *r = arg;
+
+	r->status = app_main(NODE_TAG, 3, r->argv);
+	return NULL;
+}
+
+/* Wait up to @p ms for a datagram containing @p what on the notify socket. */
+static bool notified(int fd, const char *what, int ms)
+{
+	for (int i = 0; i < ms / 10; i++) {
+		char buf[256];
+		ssize_t n = recv(fd, buf, sizeof(buf) - 1, MSG_DONTWAIT);
+
+		if (n > 0) {
+			buf[n] = '\0';
+			if (strstr(buf, what) != NULL) {
+				return true;
+			}
+			continue;
+		}
+		struct timespec ts = {0, 10000000};
+
+		nanosleep(&ts, NULL);
+	}
+	return false;
+}
+
+/* The real lodestone-tag event loop (app_main) on the faked devices: bring-up, READY=1,
+ * WATCHDOG=1 pings, the relay's Hello to a client, and a clean stop on SIGTERM. */
+static void test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm(void **state)
+{
+	(void)state;
+	char conf[64], sock[64], notify[64], text[512];
+	struct app_run run = {.status = -1};
+	pthread_t th;
+
+	if (!preloaded()) {
+		skip();
+	}
+	snprintf(conf, sizeof(conf), "/tmp/lodestone-tag-test-%d.conf", (int)getpid());
+	snprintf(sock, sizeof(sock), "/tmp/lodestone-tag-test-%d.sock", (int)getpid());
+	snprintf(notify, sizeof(notify), "/tmp/lodestone-tag-notify-%d", (int)getpid());
+	snprintf(text, sizeof(text),
+		 "role = tag\nid = 256\nrelay = unix:%s\n[board]\nspi_device = /dev/spidev0.0\n"
+		 "gpio_chip = /dev/gpiochip0\nirq_line = 25\nreset_line = 24\n[twr]\nbeacons = 1\n"
+		 "[log]\nlevel = warn\n",
+		 sock);
+	FILE *f = fopen(conf, "w");
+
+	assert_non_null(f);
+	fputs(text, f);
+	fclose(f);
+	struct sockaddr_un a;
+	int nfd = socket(AF_UNIX, SOCK_DGRAM, 0);
+
+	memset(&a, 0, sizeof(a));
+	a.sun_family = AF_UNIX;
+	snprintf(a.sun_path, sizeof(a.sun_path), "%s", notify);
+	unlink(notify);
+	assert_int_equal(bind(nfd, (struct sockaddr *)&a, sizeof(a)), 0);
+	setenv("NOTIFY_SOCKET", notify, 1);
+	setenv("WATCHDOG_USEC", "200000", 1);
+	unsetenv("WATCHDOG_PID");
+	prepare();
+	run.argv[0] = "lodestone-tag";
+	run.argv[1] = "--config";
+	run.argv[2] = conf;
+	assert_int_equal(pthread_create(&th, NULL, run_app, &run), 0);
+	assert_true(notified(nfd, "READY=1", 5000));
+	assert_true(notified(nfd, "WATCHDOG=1", 2000));
+	/* A relay client is greeted. */
+	int c = socket(AF_UNIX, SOCK_STREAM, 0);
+
+	snprintf(a.sun_path, sizeof(a.sun_path), "%s", sock);
+	assert_int_equal(connect(c, (struct sockaddr *)&a, sizeof(a)), 0);
+	uint8_t buf[256];
+	struct timeval tv = {2, 0};
+
+	setsockopt(c, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	ssize_t n = recv(c, buf, sizeof(buf), 0);
+	struct ls_frame_decoder *dec = calloc(1, sizeof(*dec));
+	struct ls_frame fr;
+	size_t used;
+	ls_envelope env;
+
+	assert_true(n > 0);
+	ls_frame_decoder_init(dec);
+	assert_int_equal(ls_frame_decoder_feed(dec, buf, (size_t)n, &used, &fr), LS_FRAME_OK);
+	assert_int_equal(ls_msg_decode(fr.payload, fr.len, &env), 0);
+	assert_int_equal(env.which_body, lodestone_v1_Envelope_hello_tag);
+	assert_string_equal(env.body.hello.device_id, "tag-256");
+	free(dec);
+	/* SIGTERM to the program's thread: STOPPING=1, exit status 0, socket file removed. */
+	assert_int_equal(pthread_kill(th, SIGTERM), 0);
+	assert_true(notified(nfd, "STOPPING=1", 5000));
+	assert_int_equal(pthread_join(th, NULL), 0);
+	assert_int_equal(run.status, 0);
+	assert_int_equal(access(sock, F_OK), -1);
+	close(c);
+	close(nfd);
+	unlink(notify);
+	unlink(conf);
+	unsetenv("NOTIFY_SOCKET");
+	unsetenv("WATCHDOG_USEC");
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -487,6 +607,7 @@ int main(void)
 		cmocka_unit_test(test_irq_edge_wakes_the_wait_and_the_event_drains),
 		cmocka_unit_test(test_spidev_error_is_eio_from_the_driver),
 		cmocka_unit_test(test_missing_devices_are_errno),
+		cmocka_unit_test(test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm),
 	};
 
 	if (!preloaded()) {
