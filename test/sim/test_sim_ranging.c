@@ -199,6 +199,60 @@ static void test_rx_errors_never_wedge_the_receiver(void **state)
 	assert_int_equal(r.bad_ranges, 0);
 }
 
+static void test_ranging_works_on_channels_2_and_5_at_every_data_rate(void **state)
+{
+	(void)state;
+	static const struct {
+		struct dw1000_radio r;
+		double seconds;
+	} cases[] = {
+		{{.channel = 5,
+		  .prf_mhz = 64,
+		  .preamble_len = 128,
+		  .preamble_code = 9,
+		  .data_rate_kbps = 6800},
+		 1.0},
+		{{.channel = 2,
+		  .prf_mhz = 64,
+		  .preamble_len = 64,
+		  .preamble_code = 10,
+		  .data_rate_kbps = 6800},
+		 1.0},
+		{{.channel = 5,
+		  .prf_mhz = 16,
+		  .preamble_len = 256,
+		  .preamble_code = 3,
+		  .data_rate_kbps = 850},
+		 1.0},
+		{{.channel = 2,
+		  .prf_mhz = 16,
+		  .preamble_len = 1024,
+		  .preamble_code = 4,
+		  .data_rate_kbps = 110},
+		 2.0},
+	};
+
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		struct sim_ranging_opts o;
+		struct sim_ranging_result r;
+		char what[96];
+
+		base(&o);
+		o.noise = false;
+		o.radio = cases[i].r;
+		o.seconds = cases[i].seconds;
+		assert_int_equal(sim_ranging_run(&o, &r), 0);
+		snprintf(what, sizeof(what), "channel %u, %u MHz, %u symbols, %u kb/s",
+			 o.radio.channel, o.radio.prf_mhz, o.radio.preamble_len,
+			 o.radio.data_rate_kbps);
+		show(what, &r);
+		assert_true(r.ranges > 50);
+		assert_true(fabs(r.bias_m) < 0.05);
+		assert_true(r.success_rate > 0.95);
+		assert_int_equal(r.model_violations, 0);
+	}
+}
+
 static void test_same_seed_same_run(void **state)
 {
 	(void)state;
@@ -230,6 +284,7 @@ int main(void)
 		cmocka_unit_test(test_spi_failure_is_an_error_never_a_wrong_range),
 		cmocka_unit_test(test_brownout_is_detected_and_ranging_resumes_within_a_second),
 		cmocka_unit_test(test_rx_errors_never_wedge_the_receiver),
+		cmocka_unit_test(test_ranging_works_on_channels_2_and_5_at_every_data_rate),
 		cmocka_unit_test(test_same_seed_same_run),
 	};
 
