@@ -587,6 +587,9 @@ static void test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm(void *
 	assert_string_equal(env.body.hello.device_id, "tag-256");
 	free(dec);
 	/* SIGTERM to the program's thread: STOPPING=1, exit status 0, socket file removed. */
+	/* The program's thread blocks SIGTERM and reads it from its signalfd, as the process
+	 * does under `systemctl stop`; nothing is terminated by the signal itself. */
+	// NOLINTNEXTLINE(bugprone-bad-signal-to-kill-thread)
 	assert_int_equal(pthread_kill(th, SIGTERM), 0);
 	assert_true(notified(nfd, "STOPPING=1", 5000));
 	assert_int_equal(pthread_join(th, NULL), 0);
