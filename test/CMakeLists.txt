@@ -29,3 +29,8 @@ if(CMAKE_CROSSCOMPILING AND LODESTONE_NATIVE_LODESTONE AND TARGET lodestone)
   set_tests_properties(estimator_fixed_identical_on_armv6 PROPERTIES LABELS "daemon;cross"
     TIMEOUT 900)
 endif()
+
+# End-to-end simulation: the firmware on simulated hardware.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/sim/CMakeLists.txt)
+  add_subdirectory(sim)
+endif()
