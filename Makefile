@@ -10,7 +10,7 @@
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
-#   make bench      benchmarks, results in build/bench/*.json
+#   make bench      benchmarks, results in build/bench/*.json (several minutes; not in make test)
 #   make install    PREFIX (default /usr/local) and DESTDIR honoured
 #   make clean      build outputs (keeps the downloaded toolchain); distclean: everything
 
@@ -113,8 +113,9 @@ fuzz: deps sources
 	@cmake --build $(FUZZ_DIR) -j $(JOBS)
 	@scripts/fuzz.sh $(FUZZ_DIR) $(FUZZ_SECONDS)
 
-bench: all
-	@scripts/bench.sh $(BUILD)
+# (the ARMv6 build too: its instruction counts come from qemu)
+bench: all cross
+	@scripts/bench.sh $(BUILD) $(ARMV6)
 
 # --- install / clean ---------------------------------------------------------------------------
 

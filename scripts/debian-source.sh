@@ -10,7 +10,9 @@
 # TOOLS_DIR/src/PACKAGE (a symlink to the versioned directory dpkg-source made). PACKAGE/SUITE
 # takes the package from another suite of the same release (e.g. libgpiod/bookworm-backports,
 # for libgpiod v2 on Debian 12); on a release other than the one SUITE belongs to, the package
-# comes from the release itself.
+# comes from the release itself. PACKAGE=VERSION takes exactly that source version (e.g. the one
+# an installed binary package was built from: `dpkg-query -W -f='${source:Version}' qemu-user`);
+# an unpacked tree of another version is replaced.
 set -euo pipefail
 tools=$(realpath -m "$1"); shift
 apt_dir=$tools/apt
@@ -43,12 +45,22 @@ export APT_CONFIG=$apt_dir/apt.conf
 
 updated=0
 for arg in "$@"; do
+	version=
+	if [ "${arg#*=}" != "$arg" ]; then
+		version=${arg#*=}
+		arg=${arg%%=*}
+	fi
 	pkg=${arg%%/*}
 	spec=$pkg
 	if [ "$arg" != "$pkg" ] && [ "${arg#*/}" = "$suite-backports" ] && [ "$suite" = bookworm ]; then
 		spec=$arg
 	fi
-	[ -e "$src_dir/$pkg/.unpacked" ] && continue
+	if [ -n "$version" ]; then
+		spec=$pkg=$version
+		[ "$(cat "$src_dir/$pkg/.unpacked" 2>/dev/null)" = "$version" ] && continue
+	else
+		[ -e "$src_dir/$pkg/.unpacked" ] && continue
+	fi
 	if [ $updated -eq 0 ] && [ ! -e "$apt_dir/.updated" ]; then
 		echo "sources: apt-get update (deb-src $suite, private config $apt_dir/apt.conf)"
 		apt-get -q update >/dev/null
@@ -68,6 +80,6 @@ for arg in "$@"; do
 	rm -rf "$src_dir/$(basename "$dir")"
 	mv "$dir" "$src_dir/"
 	ln -sfn "$(basename "$dir")" "$src_dir/$pkg"
-	touch "$src_dir/$pkg/.unpacked"
+	printf '%s' "$version" >"$src_dir/$pkg/.unpacked"
 	rm -rf "$work"
 done

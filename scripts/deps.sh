@@ -25,8 +25,9 @@ PACKAGES=(
 	# daemon
 	libeigen3-dev libsqlite3-dev sqlite3 libmosquitto-dev mosquitto libusb-1.0-0-dev libhidapi-dev
 	libssl-dev
-	# tests of hardware code paths without hardware; instruction counts
-	umockdev libumockdev-dev valgrind
+	# tests of hardware code paths without hardware; instruction counts (callgrind on x86, qemu's
+	# insn plugin on ARMv6, built against glib by make bench)
+	umockdev libumockdev-dev valgrind libglib2.0-dev
 	# evaluation scripts (the shared LOBO scorer) and plots
 	python3-numpy
 )
