@@ -100,10 +100,21 @@ build_plugin() {
 	mv "$plugin.tmp" "$plugin"
 	echo "$v" >"$plugin.version"
 }
+# check_plugin: qemu loads it and it counts (a short run of the ARMv6 binary's --help).
+check_plugin() {
+	local err
+	if ! err=$(qemu-arm -cpu arm1176 -plugin "$plugin,inline=on" -d plugin -D "$work/plugin-check" \
+		"$armv6/bin/lodestone" --help 2>&1 >/dev/null) ||
+		! grep -Eq '^(total )?insns: [1-9][0-9]*$' "$work/plugin-check"; then
+		armv6_reason="qemu-arm -cpu arm1176 does not run the insn plugin: ${err:-no count in its log}"
+		armv6_reason=${armv6_reason%%$'\n'*}
+	fi
+}
 if [ ! -x "$armv6/bin/lodestone" ]; then
 	armv6_reason="no ARMv6 binary $armv6/bin/lodestone (make cross builds it)"
 else
 	build_plugin
+	[ -n "$armv6_reason" ] || check_plugin
 fi
 [ -z "$armv6_reason" ] || say "ARMv6: no instruction counts: $armv6_reason"
 
@@ -209,6 +220,7 @@ args=(--work "$work" --out "$out/pf.json" --commit "$commit" --dirty "$dirty"
 	--build-type "$(sed -n 's/^CMAKE_BUILD_TYPE:[A-Z]*=//p' "$build/CMakeCache.txt")"
 	--cxx "$("$cxx" --version | head -n1)" --valgrind "$(valgrind --version)"
 	--qemu "$qemu_version" --cpu "$(sed -n 's/^model name[^:]*: //p' /proc/cpuinfo | head -n1)"
+	--x86-binary "${build#"$root/"}/bin/lodestone" --armv6-binary "${armv6#"$root/"}/bin/lodestone"
 	--armv6-reason "$armv6_reason")
 for t in "${traces[@]}"; do
 	args+=(--trace "$t")

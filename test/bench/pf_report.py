@@ -62,7 +62,7 @@ def same_file(a, b):
 def main():
     ap = argparse.ArgumentParser()
     for a in ("work", "out", "commit", "dirty", "data", "data-label", "build-type", "cxx",
-              "valgrind", "qemu", "cpu", "armv6-reason"):
+              "valgrind", "qemu", "cpu", "x86-binary", "armv6-binary", "armv6-reason"):
         ap.add_argument("--" + a, required=True)
     ap.add_argument("--particles", type=int, required=True)
     ap.add_argument("--trace", action="append", required=True)
@@ -116,13 +116,13 @@ def main():
         "ns_per_particle_per_update": timing,
         "x86_instructions_per_particle_per_range_update": {
             "tool": "valgrind --tool=callgrind, Ir of the whole process",
-            "binary": "build/bin/lodestone",
+            "binary": o.x86_binary,
             "traces": x86,
         },
         "armv6_instructions_per_particle_per_range_update": {
             "tool": "qemu-arm -cpu arm1176 -plugin libinsn.so,inline=on -d plugin "
                     "(qemu's tests/plugin/insn.c from the Debian source of the installed qemu)",
-            "binary": "build-armv6/bin/lodestone",
+            "binary": o.armv6_binary,
             "reason_null": o.armv6_reason or None,
             "traces": armv6,
         },
