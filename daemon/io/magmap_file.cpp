@@ -1,9 +1,12 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "io/magmap_file.hpp"
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <unistd.h>
+#include <utility>
 
 #include "io/error.hpp"
 
@@ -66,9 +69,15 @@ MagMap read_magmap(const std::string &path)
 	}
 	MagMap map(p);
 	std::vector<std::string_view> f;
+	std::set<std::pair<std::int32_t, std::int32_t>> listed;
 	unsigned long long seen = 0;
 	while (std::getline(in, line)) {
 		no++;
+		if (in.eof()) {
+			// write_magmap ends every line with a newline: a last line without one was cut
+			// short, and its last field may have lost digits that still parse
+			throw InputError(path, no, "no newline at the end of the line (truncated?)");
+		}
 		if (line.empty()) {
 			continue;
 		}
@@ -85,6 +94,23 @@ MagMap read_magmap(const std::string &path)
 							 ": not a number");
 			}
 		}
+		// Cell indices are integers in the grid's 32-bit coordinates (converting anything else
+		// to int32 would be undefined or silently move the cell).
+		for (int i = 0; i < 2; i++) {
+			if (!(v[i] == std::floor(v[i]) && v[i] >= -2147483648.0 &&
+			      v[i] <= 2147483647.0)) {
+				throw InputError(path, no,
+						 "column " + std::to_string(i + 1) +
+							 ": not a cell index");
+			}
+		}
+		const auto ix = static_cast<std::int32_t>(v[0]), iy = static_cast<std::int32_t>(v[1]);
+		if (!listed.emplace(ix, iy).second) {
+			// put() would replace the cell but add it to the coarse levels twice
+			throw InputError(path, no,
+					 "cell " + std::to_string(ix) + "," + std::to_string(iy) +
+						 " listed twice");
+		}
 		unsigned long long sec = 0, ses = 0;
 		if (!parse_uint(f[9], sec) || sec > 255 || !parse_uint(f[10], ses)) {
 			throw InputError(path, no, "sectors/sessions: not counts");
@@ -94,7 +120,7 @@ MagMap read_magmap(const std::string &path)
 		c.inc2 = v[8];
 		c.sectors = static_cast<std::uint8_t>(sec);
 		c.sessions = static_cast<std::uint32_t>(ses);
-		map.put(static_cast<std::int32_t>(v[0]), static_cast<std::int32_t>(v[1]), c);
+		map.put(ix, iy, c);
 		seen++;
 	}
 	if (seen != cells) {

@@ -1,0 +1,360 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The magnetic map's file format (io/magmap_file): a map reads back exactly, every kind of
+// damage is an InputError naming file and line, and a failed write leaves the old map in place.
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include "../../cmocka.hpp"
+#include "io/error.hpp"
+#include "io/magmap_file.hpp"
+#include "temp_dir.hpp"
+
+using namespace lodestone;
+using lodestone::test::read_text;
+using lodestone::test::TempDir;
+using lodestone::test::write_text;
+
+namespace
+{
+
+/// A map with awkward content: negative cells, fractional and tiny weights, every sector
+/// pattern, several sessions, values that need all 17 digits.
+MagMap sample_map(const MagMap::Params &p = {})
+{
+	MagMap m(p);
+	for (int i = 0; i < 400; i++) {
+		MagObservation o;
+		o.x = -3.1 + 0.0173 * i;
+		o.y = 2.2 - 0.0231 * i;
+		o.dir_rad = std::remainder(0.1 * i, 2 * M_PI);
+		o.magnitude_ut = 40 + std::sin(0.3 * i) * 7.123456789;
+		o.inclination_rad = 1.0 + 0.01 * std::cos(0.7 * i);
+		o.device_yaw_rad = 0.9 * i;
+		o.session = 1 + static_cast<std::uint32_t>(i / 150);
+		o.weight = (i % 7 == 0) ? 1.0 / 3.0 : 1.0;
+		m.add(o);
+	}
+	m.set_version(987654321012ull);
+	return m;
+}
+
+void expect_same_cells(const MagMap &a, const MagMap &b)
+{
+	const auto ea = a.entries(), eb = b.entries();
+	assert_int_equal(ea.size(), eb.size());
+	for (std::size_t i = 0; i < ea.size(); i++) {
+		assert_int_equal(ea[i].ix, eb[i].ix);
+		assert_int_equal(ea[i].iy, eb[i].iy);
+		const MagCell &x = ea[i].cell, &y = eb[i].cell;
+		// bit for bit: 17 significant digits are enough for any double
+		assert_true(x.n == y.n && x.c == y.c && x.s == y.s);
+		assert_true(x.mag == y.mag && x.mag2 == y.mag2);
+		assert_true(x.inc == y.inc && x.inc2 == y.inc2);
+		assert_int_equal(x.sectors, y.sectors);
+		assert_int_equal(x.sessions, y.sessions);
+	}
+}
+
+/// read_magmap(path) must throw an InputError naming @p path and @p line, whose message
+/// contains @p what.
+void expect_read_error(const std::string &path, std::size_t line, const char *what)
+{
+	try {
+		(void)io::read_magmap(path);
+	} catch (const io::InputError &e) {
+		const std::string msg = e.what();
+		const std::string where = path + (line ? ":" + std::to_string(line) : "") + ": ";
+		if (e.file() != path || e.line() != line || msg.rfind(where, 0) != 0 ||
+		    msg.find(what) == std::string::npos) {
+			fail_msg("expected '%s...%s', got '%s' (line %zu)", where.c_str(), what,
+				 msg.c_str(), e.line());
+		}
+		return;
+	}
+	fail_msg("%s: read without an error, expected line %zu: %s", path.c_str(), line, what);
+}
+
+/// A valid file of 3 cells (lines 7-9) as text, to damage.
+std::string valid_text(const TempDir &d)
+{
+	MagMap m;
+	for (int k = 0; k < 3; k++) {
+		MagObservation o;
+		o.x = 0.3 * k + 0.1, o.y = 0.1, o.dir_rad = 0.5, o.magnitude_ut = 45;
+		m.add(o);
+	}
+	io::write_magmap(m, d / "valid.map");
+	return read_text(d / "valid.map");
+}
+
+std::vector<std::string> lines_of(const std::string &text)
+{
+	std::vector<std::string> v;
+	std::size_t s = 0;
+	for (std::size_t i = 0; i < text.size(); i++) {
+		if (text[i] == '\n') {
+			v.push_back(text.substr(s, i - s));
+			s = i + 1;
+		}
+	}
+	return v;
+}
+
+std::string join(const std::vector<std::string> &v)
+{
+	std::string s;
+	for (const auto &l : v) {
+		s += l + "\n";
+	}
+	return s;
+}
+
+/// @p text with line @p no (1-based) replaced by @p repl.
+std::string with_line(const std::string &text, std::size_t no, const std::string &repl)
+{
+	auto v = lines_of(text);
+	v[no - 1] = repl;
+	return join(v);
+}
+
+/// Field @p col (0-based) of cell line @p no replaced by @p value.
+std::string with_field(const std::string &text, std::size_t no, std::size_t col,
+		       const std::string &value)
+{
+	const std::string l = lines_of(text)[no - 1];
+	std::vector<std::string> f;
+	std::size_t s = 0;
+	for (std::size_t i = 0; i <= l.size(); i++) {
+		if (i == l.size() || l[i] == ',') {
+			f.push_back(l.substr(s, i - s));
+			s = i + 1;
+		}
+	}
+	f[col] = value;
+	std::string r;
+	for (std::size_t i = 0; i < f.size(); i++) {
+		r += (i ? "," : "") + f[i];
+	}
+	return with_line(text, no, r);
+}
+
+} // namespace
+
+static void test_a_written_map_reads_back_bit_for_bit(void **)
+{
+	TempDir d;
+	for (const MagMap::Params &p : {MagMap::Params{}, MagMap::Params{0.25, 3}}) {
+		const MagMap m = sample_map(p);
+		const std::string path = d / "map.csv";
+		io::write_magmap(m, path);
+		const MagMap r = io::read_magmap(path);
+		assert_true(r.params().cell_m == p.cell_m);
+		assert_int_equal(r.params().levels, p.levels);
+		assert_true(r.version() == m.version());
+		expect_same_cells(m, r);
+		expect_near(r.total_weight(), m.total_weight(), 1e-9);
+		// the coarse levels are rebuilt from the finest one: every lookup, fall-backs
+		// included, answers as the original map does
+		for (double x = -4; x < 4; x += 0.11) {
+			for (double y = -8; y < 3; y += 0.13) {
+				const MagLookup a = m.lookup(x, y), b = r.lookup(x, y);
+				assert_true(a.ok == b.ok);
+				if (a.ok) {
+					assert_int_equal(a.level, b.level);
+					expect_near(std::remainder(a.mean_rad - b.mean_rad, 2 * M_PI),
+						    0, 1e-12);
+					expect_near(a.sigma_rad, b.sigma_rad, 1e-12);
+					expect_near(a.confidence, b.confidence, 1e-12);
+				}
+			}
+		}
+		// the format is a fixed point: writing what was read gives the same bytes
+		io::write_magmap(r, d / "again.csv");
+		assert_true(read_text(path) == read_text(d / "again.csv"));
+		// and the write left no temporary file behind
+		assert_false(std::filesystem::exists(path + ".tmp"));
+	}
+	// an empty map is a valid map
+	io::write_magmap(MagMap{}, d / "empty.csv");
+	assert_int_equal(io::read_magmap(d / "empty.csv").cells(), 0);
+}
+
+static void test_a_missing_file_is_an_error_naming_it(void **)
+{
+	TempDir d;
+	expect_read_error(d / "nope.csv", 0, "cannot open");
+}
+
+static void test_damaged_headers_are_errors_naming_file_and_line(void **)
+{
+	TempDir d;
+	const std::string ok = valid_text(d);
+	const std::string p = d / "bad.csv";
+	struct Case {
+		std::size_t line;
+		std::string repl;
+		const char *what;
+	};
+	const Case cases[] = {
+		{1, "lodestone-map 1", "expected 'lodestone-magmap ...'"},
+		{1, "lodestone-magmap", "expected 'lodestone-magmap ...'"},
+		{1, "lodestone-magmap 2", "version 2 is not supported"},
+		{1, "lodestone-magmap 1.0", "version 1.0 is not supported"},
+		{2, "cell_m abc", "cell_m: not a positive number"},
+		{2, "cell_m -0.3", "cell_m: not a positive number"},
+		{2, "cell_m 0", "cell_m: not a positive number"},
+		{2, "cell_m nan", "cell_m: not a positive number"},
+		{2, "cell 0.3", "expected 'cell_m ...'"},
+		{3, "levels 0", "levels: expected 1..12"},
+		{3, "levels 13", "levels: expected 1..12"},
+		{3, "levels -1", "levels: expected 1..12"},
+		{4, "version 1x", "version: not a number"},
+		{5, "cells three", "cells: not a number"},
+		{6, "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors", "expected the column line"},
+	};
+	for (const Case &c : cases) {
+		write_text(p, with_line(ok, c.line, c.repl));
+		expect_read_error(p, c.line, c.what);
+	}
+	write_text(p, "");
+	expect_read_error(p, 1, "missing 'lodestone-magmap' line");
+}
+
+static void test_garbage_in_a_cell_line_is_an_error_naming_file_and_line(void **)
+{
+	TempDir d;
+	const std::string ok = valid_text(d);
+	const std::string p = d / "bad.csv";
+	// every numeric column of the second cell (line 8), with text, two dots, an empty field,
+	// a non-finite or an overflowing value
+	for (std::size_t col = 0; col < 9; col++) {
+		for (const char *junk : {"abc", "1.2.3", "", "nan", "inf", "1e999", "4,"}) {
+			write_text(p, with_field(ok, 8, col, junk));
+			expect_read_error(p, 8, std::strchr(junk, ',') ? "expected 11 columns"
+								       : "not a number");
+		}
+	}
+	// a cell index must be an integer that fits the grid's 32-bit coordinates
+	for (const char *idx : {"1.5", "-0.25", "1e12", "-3000000000"}) {
+		for (std::size_t col : {0, 1}) {
+			write_text(p, with_field(ok, 8, col, idx));
+			expect_read_error(p, 8, "not a cell index");
+		}
+	}
+	// counts: sectors is an 8-bit mask, sessions a count
+	for (const char *v : {"256", "-1", "x", "1.5"}) {
+		write_text(p, with_field(ok, 8, 9, v));
+		expect_read_error(p, 8, "sectors/sessions: not counts");
+	}
+	for (const char *v : {"-1", "x", "1.5"}) {
+		write_text(p, with_field(ok, 8, 10, v));
+		expect_read_error(p, 8, "sectors/sessions: not counts");
+	}
+	// too few and too many columns
+	write_text(p, with_line(ok, 8, "1,2,3"));
+	expect_read_error(p, 8, "expected 11 columns, found 3");
+	write_text(p, with_line(ok, 8, lines_of(ok)[7] + ",0"));
+	expect_read_error(p, 8, "expected 11 columns, found 12");
+	// the same cell twice (the coarse levels would count it twice)
+	write_text(p, with_line(ok, 9, lines_of(ok)[6]));
+	expect_read_error(p, 9, "listed twice");
+}
+
+static void test_every_truncation_of_a_map_file_is_an_error(void **)
+{
+	TempDir d;
+	const std::string ok = valid_text(d);
+	const std::string p = d / "cut.csv";
+	const auto lines = lines_of(ok);
+	assert_int_equal(lines.size(), 9);
+	// cut after every byte: never a crash, never a map that silently lacks a cell or the
+	// digits of the last field
+	for (std::size_t n = 0; n < ok.size(); n++) {
+		write_text(p, ok.substr(0, n));
+		try {
+			(void)io::read_magmap(p);
+			fail_msg("a file cut to %zu of %zu bytes was read without an error", n,
+				 ok.size());
+		} catch (const io::InputError &e) {
+			assert_true(e.file() == p);
+			assert_true(e.line() >= 1 && e.line() <= lines.size());
+		}
+	}
+	// the header promises 3 cells: missing whole lines say so
+	write_text(p, join({lines.begin(), lines.end() - 1}));
+	expect_read_error(p, 8, "header says 3 cells, file has 2");
+	// and an extra cell line is as wrong as a missing one
+	std::vector<std::string> more(lines);
+	more.push_back("40,40," + lines[8].substr(lines[8].find(',', lines[8].find(',') + 1) + 1));
+	write_text(p, join(more));
+	expect_read_error(p, 10, "header says 3 cells, file has 4");
+}
+
+static void test_a_failed_write_leaves_the_old_map_in_place(void **)
+{
+	TempDir d;
+	const std::string path = d / "map.csv";
+	const MagMap old_map = sample_map();
+	io::write_magmap(old_map, path);
+	const std::string old_bytes = read_text(path);
+	MagMap new_map;
+	MagObservation o;
+	o.x = 9, o.y = 9;
+	new_map.add(o);
+
+	// 1. the temporary file cannot be created (a folder is in its way)
+	std::filesystem::create_directory(path + ".tmp");
+	try {
+		io::write_magmap(new_map, path);
+		fail_msg("write_magmap succeeded though %s.tmp is a folder", path.c_str());
+	} catch (const io::InputError &e) {
+		assert_true(e.file() == path + ".tmp");
+	}
+	assert_true(read_text(path) == old_bytes);
+	std::filesystem::remove(path + ".tmp");
+
+	// 2. the disk fills up while writing: the temporary file is /dev/full
+	if (std::filesystem::exists("/dev/full")) {
+		std::filesystem::create_symlink("/dev/full", path + ".tmp");
+		try {
+			io::write_magmap(new_map, path);
+			fail_msg("write_magmap succeeded on a full disk");
+		} catch (const io::InputError &e) {
+			assert_true(e.file() == path + ".tmp");
+			assert_non_null(std::strstr(e.what(), "write failed"));
+		}
+		assert_true(read_text(path) == old_bytes);
+		// the temporary is cleaned up
+		assert_false(std::filesystem::exists(std::filesystem::symlink_status(path + ".tmp")));
+	}
+	expect_same_cells(io::read_magmap(path), old_map);
+
+	// 3. the folder does not exist
+	try {
+		io::write_magmap(new_map, d / "no/such/folder/map.csv");
+		fail_msg("write_magmap succeeded into a missing folder");
+	} catch (const io::InputError &e) {
+		assert_true(e.file() == d / "no/such/folder/map.csv.tmp");
+	}
+
+	// and a successful write replaces the map
+	io::write_magmap(new_map, path);
+	expect_same_cells(io::read_magmap(path), new_map);
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_a_written_map_reads_back_bit_for_bit),
+		cmocka_unit_test(test_a_missing_file_is_an_error_naming_it),
+		cmocka_unit_test(test_damaged_headers_are_errors_naming_file_and_line),
+		cmocka_unit_test(test_garbage_in_a_cell_line_is_an_error_naming_file_and_line),
+		cmocka_unit_test(test_every_truncation_of_a_map_file_is_an_error),
+		cmocka_unit_test(test_a_failed_write_leaves_the_old_map_in_place),
+	};
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
+}
