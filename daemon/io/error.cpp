@@ -70,7 +70,9 @@ bool parse_double(std::string_view s, double &out)
 	char *end = nullptr;
 	errno = 0;
 	const double v = std::strtod(z.c_str(), &end);
-	if (end == z.c_str() || *end != '\0' || errno == ERANGE || !std::isfinite(v)) {
+	// the whole field: a NUL inside it would stop strtod early and hide what follows
+	if (end == z.c_str() || end != z.c_str() + z.size() || errno == ERANGE ||
+	    !std::isfinite(v)) {
 		return false;
 	}
 	out = v;

@@ -199,6 +199,7 @@ Trace read_slam3d(const std::string &dir)
 							 std::string(l.f[3]) + "'");
 			}
 			const std::size_t pos_line = l.no;
+			const std::string pos_time(l.f[0]);
 			if (!l.next()) {
 				throw InputError(l.path, pos_line,
 						 "position row without its orientation row");
@@ -207,7 +208,7 @@ Trace read_slam3d(const std::string &dir)
 			if (l.f[1] != "orientation" || l.num(0, "time") != t) {
 				throw InputError(l.path, l.no,
 						 "expected the 'orientation' row of time " +
-							 std::string(l.f[0]));
+							 pos_time);
 			}
 			VioInput v{};
 			v.t = t;

@@ -6,7 +6,7 @@ foreach(t fixed particle_filter magmap)
 endforeach()
 
 # The I/O shell: file formats, read back from files the tests write into a temporary folder.
-foreach(t magmap_file)
+foreach(t magmap_file slam3d)
   lodestone_cmocka_test(NAME test_daemon_io_${t} SOURCES io/test_${t}.cpp LIBS lodestone_io
     LABELS daemon)
 endforeach()

@@ -8,10 +8,12 @@
 #include <unistd.h>
 #include <vector>
 
-#include "../../cmocka.hpp"
 #include "io/error.hpp"
 #include "io/magmap_file.hpp"
 #include "temp_dir.hpp"
+
+// last: CMocka defines fail() and friends as macros
+#include "../../cmocka.hpp"
 
 using namespace lodestone;
 using lodestone::test::read_text;
