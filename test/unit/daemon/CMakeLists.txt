@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # daemon/ unit tests, mirroring the source folders. The core's run natively and as ARMv6 code.
-foreach(t fixed particle_filter magmap)
+foreach(t fixed particle_filter magmap estimator)
   lodestone_cmocka_test(NAME test_daemon_${t} SOURCES core/test_${t}.cpp LIBS lodestone_core
     LABELS daemon)
 endforeach()
