@@ -67,7 +67,7 @@ struct Scenario {
 	double bias = 0.20;        ///< added to every range (the estimator's range_bias_m)
 	double vio_hz = 30, mag_hz = 25, range_hz = 10;
 	bool mag = false;
-	double field_dir = 40 * kDeg; ///< horizontal field direction in F_BEAC
+	double field_dir = 130 * kDeg; ///< horizontal field direction in F_BEAC (90° from θ)
 	double field_ut = 45, field_inclination = 60 * kDeg;
 	std::uint64_t noise_seed = 1;
 };
