@@ -11,6 +11,38 @@ if(NOT LODESTONE_PORTABLE_ONLY)
             --proto-dir ${CMAKE_SOURCE_DIR}/proto --vectors ${CMAKE_SOURCE_DIR}/proto/vectors
             --work ${CMAKE_CURRENT_BINARY_DIR}/python)
   set_tests_properties(proto_python_interop PROPERTIES LABELS "proto;python" TIMEOUT 120)
+
+  # Data tests: the production estimator on the paper's two recordings (../shared/data/slam3d),
+  # scored ground-truth-free by the shared leave-one-beacon-out scorer (debiased), and the
+  # fixed-point filter against its double reference. The bounds are the project's goals for
+  # these sites: LOBO p80 0.188 m in the line-of-sight cafe, 0.421 m in the NLOS office, the
+  # hand-held phone inside the 0.7-1.8 m band ≥ 95 % of the time. Fixed vs double: under 3 cm
+  # p80 in the cafe; in the office, where two seeds of the fixed filter already differ by
+  # several cm, no more than 1.5 times that Monte-Carlo floor (both printed).
+  set(_slam3d_root ${CMAKE_SOURCE_DIR}/../shared/data/slam3d)
+  if(TARGET lodestone AND EXISTS ${_slam3d_root}/scott/0/uwb.csv
+     AND EXISTS ${_slam3d_root}/cic/0/uwb.csv)
+    file(REAL_PATH ${_slam3d_root} _slam3d_root)
+    set(_eval ${CMAKE_CURRENT_SOURCE_DIR}/eval)
+    set(_eval_out ${CMAKE_CURRENT_BINARY_DIR}/eval)
+    foreach(site scott:0.188 cic:0.421)
+      string(REPLACE ":" ";" _s ${site})
+      list(GET _s 0 _trace)
+      list(GET _s 1 _p80)
+      add_test(NAME eval_lobo_${_trace}
+        COMMAND ${LODESTONE_PYTHON} ${_eval}/lobo_eval.py --bin $<TARGET_FILE:lodestone>
+                --out ${_eval_out}/lobo_${_trace} --max-p80 ${_p80} --min-height-share 0.95
+                ${_slam3d_root}/${_trace}/0)
+    endforeach()
+    add_test(NAME eval_scalar_diff_scott
+      COMMAND ${LODESTONE_PYTHON} ${_eval}/scalar_diff.py --bin $<TARGET_FILE:lodestone>
+              --out ${_eval_out}/scalar_scott --max-p80 0.03 ${_slam3d_root}/scott/0)
+    add_test(NAME eval_scalar_diff_cic
+      COMMAND ${LODESTONE_PYTHON} ${_eval}/scalar_diff.py --bin $<TARGET_FILE:lodestone>
+              --out ${_eval_out}/scalar_cic --seed-floor --max-ratio 1.5 ${_slam3d_root}/cic/0)
+    set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
+      eval_scalar_diff_cic PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
+  endif()
 endif()
 
 # The committed vectors are exactly what this build generates (natively and on ARMv6).

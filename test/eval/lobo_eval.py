@@ -8,8 +8,13 @@ For every trace and every beacon k of its deploy.csv, runs
 trace: the debiased LOBO p80 and the share of estimate rows whose z lies in the height band.
 Writes a JSON summary.
 
+With --max-p80 M and/or --min-height-share F it is a check: it exits 1, naming what was missed,
+when a trace's debiased LOBO p80 is above M metres or its share of z inside the band is below F
+(the measured numbers are printed either way).
+
 usage: lobo_eval.py --bin build/bin/lodestone --out DIR [--json FILE] [--particles N]
-                    [--seed S] [--scalar fixed|double] [--set KEY=VALUE ...] TRACE_DIR ...
+                    [--seed S] [--scalar fixed|double] [--set KEY=VALUE ...]
+                    [--max-p80 M] [--min-height-share F] TRACE_DIR ...
 """
 import argparse
 import concurrent.futures as cf
@@ -62,6 +67,10 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="estimator setting passed to every replay")
+    ap.add_argument("--max-p80", type=float, metavar="M",
+                    help="fail when a trace's debiased LOBO p80 exceeds M metres")
+    ap.add_argument("--min-height-share", type=float, metavar="F",
+                    help="fail when less than this share of a trace's z lies in 0.7-1.8 m")
     ap.add_argument("traces", nargs="+")
     a = ap.parse_args()
 
@@ -86,7 +95,7 @@ def main():
                 print(f"\rlobo: {i + 1}/{len(runs)} replays", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
 
-    summary = {}
+    summary, missed = {}, []
     for tr in a.traces:
         name = tr.rstrip("/").replace("/", "_").strip("._")
         d = os.path.join(a.out, name)
@@ -101,12 +110,21 @@ def main():
         summary[tr] = {"lobo_p80_m": s["p80"], "lobo_median_m": s["median"],
                        "lobo_p95_m": s["p95"], "n": s["n"],
                        "height_in_band": sum(hs) / len(hs)}
+        share = sum(hs) / len(hs)
         print(f"{tr}: debiased LOBO p80 {s['p80']:.3f} m (median {s['median']:.3f}, "
-              f"p95 {s['p95']:.3f}, n {s['n']}); z in 0.7-1.8 m: {100 * sum(hs) / len(hs):.1f}%")
+              f"p95 {s['p95']:.3f}, n {s['n']}); z in 0.7-1.8 m: {100 * share:.1f}%")
+        if a.max_p80 is not None and not s["p80"] <= a.max_p80:
+            missed.append(f"{tr}: debiased LOBO p80 {s['p80']:.3f} m is above {a.max_p80} m")
+        if a.min_height_share is not None and not share >= a.min_height_share:
+            missed.append(f"{tr}: z inside 0.7-1.8 m {100 * share:.1f}% of the time, "
+                          f"below {100 * a.min_height_share:.1f}%")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(summary, f, indent=1)
+    for m in missed:
+        print(f"lobo_eval: FAIL {m}")
+    return 1 if missed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -6,8 +6,14 @@ Runs `lodestone replay --scalar fixed` and `--scalar double` on each trace (all 
 and reports, over the rows both emit at the same t, the p50/p80/max of the 3-D and horizontal
 position difference. With --max-p80 M it exits 1 when any trace's 3-D p80 reaches M metres.
 
+With --seed-floor it also runs the fixed-point filter with seed S+1 and reports the same
+statistics for fixed seed S against fixed seed S+1: the Monte-Carlo floor, the difference two
+equally valid runs of the production filter show. With --max-ratio R it exits 1 when a trace's
+fixed-vs-double p80 reaches R times that floor (where N particles cannot resolve a smaller
+difference, this is the bound that means something).
+
 usage: scalar_diff.py --bin build/bin/lodestone --out DIR [--seed S] [--particles N]
-                      [--max-p80 M] [--json FILE] TRACE_DIR ...
+                      [--max-p80 M] [--seed-floor [--max-ratio R]] [--json FILE] TRACE_DIR ...
 """
 import argparse
 import concurrent.futures as cf
@@ -34,6 +40,17 @@ def pct(v, q):
     return v[min(len(v) - 1, int(math.ceil(q * len(v))) - 1)] if v else float("nan")
 
 
+def compare(a, b):
+    """Position differences over the rows two runs emit at the same t."""
+    common = [t for t in a if t in b]
+    if not common:
+        sys.exit("scalar_diff: the two runs have no row time in common")
+    d3 = [math.dist(a[t], b[t]) for t in common]
+    d2 = [math.dist(a[t][:2], b[t][:2]) for t in common]
+    return {"rows": len(common), "p50_3d": pct(d3, .5), "p80_3d": pct(d3, .8), "max_3d": max(d3),
+            "p80_xy": pct(d2, .8)}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", required=True)
@@ -41,19 +58,28 @@ def main():
     ap.add_argument("--seed", default="1")
     ap.add_argument("--particles", default="10000")
     ap.add_argument("--max-p80", type=float)
+    ap.add_argument("--seed-floor", action="store_true",
+                    help="also compare fixed seed S with fixed seed S+1")
+    ap.add_argument("--max-ratio", type=float, metavar="R",
+                    help="fail when fixed-vs-double p80 reaches R times the seed floor's")
     ap.add_argument("--json")
     ap.add_argument("traces", nargs="+")
     a = ap.parse_args()
+    if a.max_ratio is not None and not a.seed_floor:
+        ap.error("--max-ratio needs --seed-floor")
     os.makedirs(a.out, exist_ok=True)
 
+    runs = [("fixed", a.seed, "fixed"), ("double", a.seed, "double")]
+    if a.seed_floor:
+        runs.append(("fixed_seed2", str(int(a.seed) + 1), "fixed"))
     jobs = []
     for tr in a.traces:
         name = os.path.basename(os.path.dirname(tr.rstrip("/"))) + "_" + os.path.basename(tr.rstrip("/"))
-        for sc in ("fixed", "double"):
-            out = os.path.join(a.out, f"{name}_{sc}.csv")
-            jobs.append((name, sc, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
-                                         "--particles", a.particles, "--seed", a.seed,
-                                         "--scalar", sc, "--out", out]))
+        for tag, seed, sc in runs:
+            out = os.path.join(a.out, f"{name}_{tag}.csv")
+            jobs.append((name, tag, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
+                                          "--particles", a.particles, "--seed", seed,
+                                          "--scalar", sc, "--out", out]))
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for (name, sc, out, cmd), r in zip(jobs, ex.map(
                 lambda j: subprocess.run(j[3], capture_output=True, text=True), jobs)):
@@ -65,17 +91,24 @@ def main():
         name = os.path.basename(os.path.dirname(tr.rstrip("/"))) + "_" + os.path.basename(tr.rstrip("/"))
         f = read(os.path.join(a.out, f"{name}_fixed.csv"))
         d = read(os.path.join(a.out, f"{name}_double.csv"))
-        common = [t for t in f if t in d]
-        d3 = [math.dist(f[t], d[t]) for t in common]
-        d2 = [math.dist(f[t][:2], d[t][:2]) for t in common]
-        s = {"rows": len(common), "p50_3d": pct(d3, .5), "p80_3d": pct(d3, .8), "max_3d": max(d3),
-             "p80_xy": pct(d2, .8)}
+        s = compare(f, d)
         summary[name] = s
-        print(f"{name}: rows {s['rows']}  3-D p50 {s['p50_3d']:.4f}  p80 {s['p80_3d']:.4f}  "
-              f"max {s['max_3d']:.3f} m   xy p80 {s['p80_xy']:.4f} m")
+        print(f"{name}: fixed vs double: rows {s['rows']}  3-D p50 {s['p50_3d']:.4f}  "
+              f"p80 {s['p80_3d']:.4f}  max {s['max_3d']:.3f} m   xy p80 {s['p80_xy']:.4f} m")
         if a.max_p80 is not None and not s["p80_3d"] < a.max_p80:
-            print(f"scalar_diff: {name} p80 {s['p80_3d']:.4f} m is not below {a.max_p80} m")
+            print(f"scalar_diff: FAIL {name} p80 {s['p80_3d']:.4f} m is not below {a.max_p80} m")
             ok = False
+        if a.seed_floor:
+            f2 = read(os.path.join(a.out, f"{name}_fixed_seed2.csv"))
+            fl = compare(f, f2)
+            s["seed_floor"] = fl
+            print(f"{name}: fixed seed {a.seed} vs seed {int(a.seed) + 1}: rows {fl['rows']}  "
+                  f"3-D p50 {fl['p50_3d']:.4f}  p80 {fl['p80_3d']:.4f}  max {fl['max_3d']:.3f} m"
+                  f"   (fixed vs double p80 = {s['p80_3d'] / fl['p80_3d']:.2f} x the floor)")
+            if a.max_ratio is not None and not s["p80_3d"] < a.max_ratio * fl["p80_3d"]:
+                print(f"scalar_diff: FAIL {name} fixed vs double p80 {s['p80_3d']:.4f} m is not "
+                      f"below {a.max_ratio} x the seed floor {fl['p80_3d']:.4f} m")
+                ok = False
     if a.json:
         with open(a.json, "w") as fj:
             json.dump(summary, fj, indent=1)
