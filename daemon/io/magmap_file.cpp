@@ -76,7 +76,8 @@ MagMap read_magmap(const std::string &path)
 		if (in.eof()) {
 			// write_magmap ends every line with a newline: a last line without one was cut
 			// short, and its last field may have lost digits that still parse
-			throw InputError(path, no, "no newline at the end of the line (truncated?)");
+			throw InputError(path, no,
+					 "no newline at the end of the line (truncated?)");
 		}
 		if (line.empty()) {
 			continue;
@@ -104,7 +105,8 @@ MagMap read_magmap(const std::string &path)
 							 ": not a cell index");
 			}
 		}
-		const auto ix = static_cast<std::int32_t>(v[0]), iy = static_cast<std::int32_t>(v[1]);
+		const auto ix = static_cast<std::int32_t>(v[0]),
+			   iy = static_cast<std::int32_t>(v[1]);
 		if (!listed.emplace(ix, iy).second) {
 			// put() would replace the cell but add it to the coarse levels twice
 			throw InputError(path, no,

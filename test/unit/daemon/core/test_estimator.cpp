@@ -240,7 +240,8 @@ Errors errors(const Scenario &sc, const std::vector<Row> &rows, double t0, doubl
 		const Truth p = sc.path(r.t);
 		e.xy = std::fmax(e.xy, std::hypot(r.p.x - p.x, r.p.y - p.y));
 		e.z = std::fmax(e.z, std::fabs(r.p.z - p.z));
-		e.theta = std::fmax(e.theta, std::fabs(wrap(r.p.theta - session_at(sc, r.t).theta)));
+		e.theta =
+			std::fmax(e.theta, std::fabs(wrap(r.p.theta - session_at(sc, r.t).theta)));
 		e.scale = std::fmax(e.scale, std::fabs(r.p.scale - sc.scale));
 		e.n++;
 	}
@@ -316,8 +317,7 @@ bool same_pose(const PoseOutput &a, const PoseOutput &b)
 	return a.t == b.t && a.x == b.x && a.y == b.y && a.z == b.z && a.theta == b.theta &&
 	       a.tx == b.tx && a.ty == b.ty && a.tz == b.tz && a.scale == b.scale &&
 	       a.sigma_xy == b.sigma_xy && a.sigma_z == b.sigma_z &&
-	       a.sigma_theta == b.sigma_theta && a.status == b.status &&
-	       a.range_seq == b.range_seq;
+	       a.sigma_theta == b.sigma_theta && a.status == b.status && a.range_seq == b.range_seq;
 }
 
 } // namespace
@@ -489,8 +489,8 @@ static void test_garbage_ranges_are_counted_and_change_nothing(void **state)
 	const auto clean = make_events(sc);
 	// slam3d's garbage (±6.1e6 m, negatives, beyond the area), NaN and ∞, a range that is
 	// below the bias, exactly the limit after the bias, and a beacon nobody deployed
-	const double junk[] = {-1.0, -6.1e6, 6.1e6, std::nan(""), INFINITY, -INFINITY,
-			       0.1,  35.0,   30.2};
+	const double junk[] = {-1.0,      -6.1e6, 6.1e6, std::nan(""), INFINITY,
+			       -INFINITY, 0.1,    35.0,  30.2};
 	const std::size_t nj = sizeof(junk) / sizeof(junk[0]);
 	std::vector<Event> dirty;
 	std::size_t bad = 0, unknown = 0;
@@ -618,7 +618,8 @@ static void test_status_goes_lost_when_ranges_stop_agreeing_and_recovers(void **
 	std::mt19937_64 rng(9);
 	for (auto &e : ev) {
 		if (e.kind == kRange && e.t >= 30 && e.t < 45) {
-			e.r.range_m = 0.5 + 11.5 * static_cast<double>(rng() >> 11) / 9007199254740992.0;
+			e.r.range_m =
+				0.5 + 11.5 * static_cast<double>(rng() >> 11) / 9007199254740992.0;
 		}
 	}
 	Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
@@ -767,8 +768,8 @@ static void test_map_concentrates_the_initial_heading_eq4(void **state)
 	const PoseOutput none = init_pose(nullptr, true);
 	const PoseOutput far = init_pose(&elsewhere, true);
 	const PoseOutput deaf = init_pose(&map, false);
-	print_message("without: %.3f, map elsewhere %.3f, no magnetometer %.3f\n",
-		      resultant(none), resultant(far), resultant(deaf));
+	print_message("without: %.3f, map elsewhere %.3f, no magnetometer %.3f\n", resultant(none),
+		      resultant(far), resultant(deaf));
 	assert_true(resultant(none) < 0.1);
 	assert_true(resultant(far) < 0.1);
 	assert_true(resultant(deaf) < 0.1);
@@ -872,7 +873,8 @@ static void test_disturbed_magnetometer_readings_are_rejected(void **state)
 	stream(2.0, true);
 	// windows of 0.25 s at 25 Hz close every 8th sample: 50 samples close 6 windows
 	assert_true(est.counters().mag_windows_disturbed >= 5);
-	assert_int_equal(est.counters().mag_rejected, 5); // disturbed samples are not rejected one by one
+	assert_int_equal(est.counters().mag_rejected,
+			 5); // disturbed samples are not rejected one by one
 }
 
 // ---- the two arithmetics ------------------------------------------------------------------------
@@ -880,10 +882,10 @@ static void test_disturbed_magnetometer_readings_are_rejected(void **state)
 static Scalar g_fixed = Scalar::fixed, g_double = Scalar::dbl;
 
 // Each test twice, named after its arithmetic; the scalar arrives as the test's state.
-#define BOTH(name)                                                                                 \
-	{#name "/fixed", name, nullptr, nullptr, &g_fixed},                                        \
-	{                                                                                          \
-		#name "/double", name, nullptr, nullptr, &g_double                                 \
+#define BOTH(name)                                                 \
+	{#name "/fixed", name, nullptr, nullptr, &g_fixed},        \
+	{                                                          \
+#name "/double", name, nullptr, nullptr, &g_double \
 	}
 
 int main(void)

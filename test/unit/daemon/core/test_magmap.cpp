@@ -54,7 +54,8 @@ void fill_cell(MagMap &m, int ix, int iy, double dir, int n = 20, std::uint32_t 
 {
 	const double c = m.cell_m();
 	for (int k = 0; k < n; k++) {
-		m.add(obs((ix + 0.5) * c, (iy + 0.5) * c, dir, (k & 1) ? 0.1 : M_PI + 0.1, session));
+		m.add(obs((ix + 0.5) * c, (iy + 0.5) * c, dir, (k & 1) ? 0.1 : M_PI + 0.1,
+			  session));
 	}
 }
 
@@ -153,7 +154,8 @@ static void test_counts_and_sums_are_the_observations_weights(void **)
 	const MagCell &z = e[1].cell;
 	expect_near(z.n, 3, 1e-12);
 	const double mm = (40 + 45 + 53) / 3.0;
-	const double mv = ((40 - mm) * (40 - mm) + (45 - mm) * (45 - mm) + (53 - mm) * (53 - mm)) / 3;
+	const double mv =
+		((40 - mm) * (40 - mm) + (45 - mm) * (45 - mm) + (53 - mm) * (53 - mm)) / 3;
 	expect_near(z.mag / z.n, mm, 1e-9);
 	expect_near(z.mag2 / z.n - (z.mag / z.n) * (z.mag / z.n), mv, 1e-9);
 	expect_near(z.inc / z.n, (incs[0] + incs[1] + incs[2]) / 3, 1e-12);

@@ -167,8 +167,9 @@ static void test_a_written_map_reads_back_bit_for_bit(void **)
 				assert_true(a.ok == b.ok);
 				if (a.ok) {
 					assert_int_equal(a.level, b.level);
-					expect_near(std::remainder(a.mean_rad - b.mean_rad, 2 * M_PI),
-						    0, 1e-12);
+					expect_near(
+						std::remainder(a.mean_rad - b.mean_rad, 2 * M_PI),
+						0, 1e-12);
 					expect_near(a.sigma_rad, b.sigma_rad, 1e-12);
 					expect_near(a.confidence, b.confidence, 1e-12);
 				}
@@ -236,8 +237,9 @@ static void test_garbage_in_a_cell_line_is_an_error_naming_file_and_line(void **
 	for (std::size_t col = 0; col < 9; col++) {
 		for (const char *junk : {"abc", "1.2.3", "", "nan", "inf", "1e999", "4,"}) {
 			write_text(p, with_field(ok, 8, col, junk));
-			expect_read_error(p, 8, std::strchr(junk, ',') ? "expected 11 columns"
-								       : "not a number");
+			expect_read_error(p, 8,
+					  std::strchr(junk, ',') ? "expected 11 columns"
+								 : "not a number");
 		}
 	}
 	// a cell index must be an integer that fits the grid's 32-bit coordinates
@@ -331,7 +333,8 @@ static void test_a_failed_write_leaves_the_old_map_in_place(void **)
 		}
 		assert_true(read_text(path) == old_bytes);
 		// the temporary is cleaned up
-		assert_false(std::filesystem::exists(std::filesystem::symlink_status(path + ".tmp")));
+		assert_false(
+			std::filesystem::exists(std::filesystem::symlink_status(path + ".tmp")));
 	}
 	expect_same_cells(io::read_magmap(path), old_map);
 

@@ -33,11 +33,11 @@ const char *kDeploy = "0,1.5,2.5,2.4\n"
 
 // Diagnostics of a row: unused, RXPACC, FP_AMPL1..3, CIR_PWR, then the rest the reader ignores.
 // FP power F² = 3·4000² = 4.8e7; CIR 3000: gap 10 log10(3000 · 2^17 / 4.8e7) = 9.134 dB.
-const char *kUwb =
-	"100.10,uwb_range,1,aesir.wv.cc.cmu.edu,2.50\n"
-	"100.20,uwb_range,1,bor.wv.cc.cmu.edu,-6100000.00\n"
-	"100.30,uwb_range,1,day.wv.cc.cmu.edu,3.75,1,100,4000,4000,4000,3000,7,8,9,10,11,12,13,0.00001\n"
-	"100.40,uwb_range,2,aesir,31.20\n";
+const char *kUwb = "100.10,uwb_range,1,aesir.wv.cc.cmu.edu,2.50\n"
+		   "100.20,uwb_range,1,bor.wv.cc.cmu.edu,-6100000.00\n"
+		   "100.30,uwb_range,1,day.wv.cc.cmu.edu,3.75,1,100,4000,4000,4000,3000,7,8,9,10,"
+		   "11,12,13,0.00001\n"
+		   "100.40,uwb_range,2,aesir,31.20\n";
 
 // Positions (a, b, c) in ARKit's y-up world; tracking 2, 2, 1, 0.
 const char *kVio = "100.00,position,1,2,0.1,1.2,-0.3\n"
@@ -287,7 +287,7 @@ static void test_time_going_backwards_is_counted_and_the_events_are_sorted(void 
 	expect_near(tr.t_first, 99.9, 0);
 	// each event points at the row of its time
 	for (const auto &e : tr.events) {
-		const double t = e.kind == io::TraceEvent::vio	 ? tr.vio[e.index].t
+		const double t = e.kind == io::TraceEvent::vio   ? tr.vio[e.index].t
 				 : e.kind == io::TraceEvent::mag ? tr.mag[e.index].t
 								 : tr.ranges[e.index].t;
 		assert_true(t == e.t);
@@ -308,14 +308,19 @@ static void test_structural_problems_name_file_and_line(void **)
 	};
 	const Case cases[] = {
 		// deploy.csv
-		{"deploy.csv", 2, &Files::deploy, "1,-3.25,0", "expected at least 4 columns, found 3"},
-		{"deploy.csv", 1, &Files::deploy, "a,1.5,2.5,2.4", "column 1 (beacon id): not an id"},
+		{"deploy.csv", 2, &Files::deploy, "1,-3.25,0",
+		 "expected at least 4 columns, found 3"},
+		{"deploy.csv", 1, &Files::deploy, "a,1.5,2.5,2.4",
+		 "column 1 (beacon id): not an id"},
 		{"deploy.csv", 1, &Files::deploy, "-1,1.5,2.5,2.4", "not an id"},
-		{"deploy.csv", 3, &Files::deploy, "3,4,-1.75,high", "column 4 (z): not a number: 'high'"},
-		{"deploy.csv", 2, &Files::deploy, "1,-3.25,1e999,2.5", "column 3 (y): not a number"},
+		{"deploy.csv", 3, &Files::deploy, "3,4,-1.75,high",
+		 "column 4 (z): not a number: 'high'"},
+		{"deploy.csv", 2, &Files::deploy, "1,-3.25,1e999,2.5",
+		 "column 3 (y): not a number"},
 		{"deploy.csv", 3, &Files::deploy, "0,4,-1.75,2.6", "beacon 0 listed twice"},
 		// uwb.csv
-		{"uwb.csv", 2, &Files::uwb, "100.20,uwb_range,1,bor", "expected at least 5 columns"},
+		{"uwb.csv", 2, &Files::uwb, "100.20,uwb_range,1,bor",
+		 "expected at least 5 columns"},
 		{"uwb.csv", 1, &Files::uwb, "100.10,uwb_rng,1,aesir,2.50", "expected 'uwb_range'"},
 		{"uwb.csv", 1, &Files::uwb, "1o0.10,uwb_range,1,aesir,2.50", "column 1 (time)"},
 		{"uwb.csv", 2, &Files::uwb, "100.20,uwb_range,1,bor,2.5m", "column 5 (range)"},
@@ -327,7 +332,8 @@ static void test_structural_problems_name_file_and_line(void **)
 		 "column 8 (fp1)"},
 		// vio.csv
 		{"vio.csv", 3, &Files::vio, "100.05,position,1,2,0.2,1.25", "expected at least 7"},
-		{"vio.csv", 1, &Files::vio, "100.00,orientation,1,2,0,0,0", "expected a 'position' row"},
+		{"vio.csv", 1, &Files::vio, "100.00,orientation,1,2,0,0,0",
+		 "expected a 'position' row"},
 		{"vio.csv", 3, &Files::vio, "100.05,position,1,two,0.2,1.25,-0.35",
 		 "column 4 (tracking)"},
 		{"vio.csv", 5, &Files::vio, "100.30,position,1,1,0.3,1.3,--0.4", "column 7 (z)"},
@@ -337,7 +343,8 @@ static void test_structural_problems_name_file_and_line(void **)
 		 "expected the 'orientation' row"},
 		{"vio.csv", 6, &Files::vio, "100.30,orientation,1,1,0,0.5,inf", "column 7 (roll)"},
 		// mag.csv
-		{"mag.csv", 7, &Files::mag, "100.30,calibrated,0,12.5,-20.25", "expected at least 6"},
+		{"mag.csv", 7, &Files::mag, "100.30,calibrated,0,12.5,-20.25",
+		 "expected at least 6"},
 		{"mag.csv", 7, &Files::mag, "100.30,calibrated,0,12.5,-20.25,z", "column 6 (z)"},
 		{"mag.csv", 8, &Files::mag, "100.30,heading,0", "expected at least 6"},
 	};
@@ -518,7 +525,8 @@ int main(void)
 		cmocka_unit_test(test_a_missing_file_is_named),
 		cmocka_unit_test(test_damaged_files_give_input_errors_never_a_crash),
 		cmocka_unit_test(test_attitude_follows_the_documented_arkit_conventions),
-		cmocka_unit_test(test_attitude_of_an_upright_phone_has_its_top_edge_up_whatever_the_yaw),
+		cmocka_unit_test(
+			test_attitude_of_an_upright_phone_has_its_top_edge_up_whatever_the_yaw),
 		cmocka_unit_test(test_nlos_hint_follows_the_first_path_power_gap),
 		cmocka_unit_test(test_beacon_ids_come_from_the_host_names_first_letter),
 	};
