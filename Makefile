@@ -4,8 +4,9 @@
 # packages depends on `deps`, so any target works on a fresh Debian machine.
 #
 #   make            native build: build/bin/
-#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), plus the ARMv6
-#                   unit tests under qemu
+#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), the data tests
+#                   (test-eval), plus the ARMv6 unit tests under qemu
+#   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
 #   make lint       clang-format check + clang-tidy, zero findings
@@ -45,7 +46,7 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
+.PHONY: all deps sources test test-native test-eval cross test-armv6 lint format fuzz bench install \
 	clean distclean
 
 all: deps sources
@@ -61,7 +62,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-armv6 lint-format
+test: test-native test-eval test-armv6 lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -69,6 +70,10 @@ test-native: deps sources
 	$(call configure,$(SAN),-DCMAKE_BUILD_TYPE=Debug -DLODESTONE_SANITIZE=ON)
 	@cmake --build $(SAN) -j $(JOBS)
 	@cd $(SAN) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# Data tests (ctest label eval) in the release tree: the sanitized one would take minutes.
+test-eval: all
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -L eval --timeout 300
 
 # --- ARMv6 (Pi Zero) ---------------------------------------------------------------------------
 

@@ -19,8 +19,11 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   # hand-held phone inside the 0.7-1.8 m band ≥ 95 % of the time. Fixed vs double: under 3 cm
   # p80 in the cafe; in the office, where two seeds of the fixed filter already differ by
   # several cm, no more than 1.5 times that Monte-Carlo floor (both printed).
+  # Not in sanitizer trees: ASan makes the 20 replays about 10 times slower (4 min instead of
+  # 15 s on 2 cores), and the unit tests run the same code under it; `make test-eval` runs
+  # these in the release tree.
   set(_slam3d_root ${CMAKE_SOURCE_DIR}/../shared/data/slam3d)
-  if(TARGET lodestone AND EXISTS ${_slam3d_root}/scott/0/uwb.csv
+  if(TARGET lodestone AND NOT LODESTONE_SANITIZE AND EXISTS ${_slam3d_root}/scott/0/uwb.csv
      AND EXISTS ${_slam3d_root}/cic/0/uwb.csv)
     file(REAL_PATH ${_slam3d_root} _slam3d_root)
     set(_eval ${CMAKE_CURRENT_SOURCE_DIR}/eval)
