@@ -355,7 +355,11 @@ static void test_converges_to_the_true_position_heading_and_scale(void **state)
 	// the output's transform maps the phone's VIO position onto its estimate (Eq. 1:
 	// X_BEAC = R(θ) X_AR + T)
 	const auto ev = make_events(sc);
-	const VioInput &v = ev.back().kind == kVio ? ev.back().v : ev[ev.size() - 2].v;
+	auto last_vio = ev.rbegin();
+	while (last_vio->kind != kVio) {
+		++last_vio;
+	}
+	const VioInput &v = last_vio->v;
 	const PoseOutput &p = rows.back().p;
 	expect_near(std::cos(p.theta) * v.px - std::sin(p.theta) * v.py + p.tx, p.x, 1e-9);
 	expect_near(std::sin(p.theta) * v.px + std::cos(p.theta) * v.py + p.ty, p.y, 1e-9);
