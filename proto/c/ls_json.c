@@ -323,6 +323,7 @@ static void body_pose(struct jw *w, const lodestone_v1_PoseEstimate *m)
 	jw_enum(w, "status", (int)m->status, lodestone_v1_PoseStatus_name(m->status));
 	jw_float(w, "scale", m->scale);
 	jw_u32(w, "range_seq", m->range_seq);
+	jw_u32(w, "input_seq", m->input_seq);
 }
 
 static void body_content(struct jw *w, const lodestone_v1_ContentAnchor *m)
