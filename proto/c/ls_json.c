@@ -392,6 +392,8 @@ static void body_stats(struct jw *w, const lodestone_v1_LinkStats *m)
 	jw_u64(w, "messages_dropped_queue", m->messages_dropped_queue);
 	jw_u64(w, "messages_dropped_rate", m->messages_dropped_rate);
 	jw_u64(w, "messages_lost", m->messages_lost);
+	jw_u64(w, "frames_truncated", m->frames_truncated);
+	jw_u64(w, "messages_unsupported", m->messages_unsupported);
 }
 
 int ls_msg_to_json(const ls_envelope *env, char *out, size_t cap)
