@@ -38,3 +38,17 @@ add_executable(lodestone
   cli/cmd_map.cpp)
 target_link_libraries(lodestone PRIVATE lodestone_io)
 install(TARGETS lodestone)
+
+# The session logic every path shares (daemon workers, replay of recordings, replay --wire):
+# pure, portable (ARMv6 too), on top of the estimator and the wire protocol.
+add_library(lodestone_session STATIC
+  session/wire.cpp
+  session/clock_align.cpp
+  session/session_core.cpp
+  session/link.cpp
+  session/content_book.cpp
+  session/crowd_map.cpp
+  session/recording.cpp
+  sim/scenario.cpp)
+target_link_libraries(lodestone_session PUBLIC lodestone_core lodestone_proto)
+target_compile_options(lodestone_session PRIVATE -Wshadow -Wconversion -Wno-sign-conversion)

@@ -1,0 +1,619 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "session/crowd_map.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/fixed.hpp"
+
+namespace lodestone::session
+{
+namespace det = fx::det;
+
+namespace
+{
+
+constexpr double kDeg = det::kPi / 180.0;
+
+double wrap_pi(double a)
+{
+	while (a > det::kPi) {
+		a -= 2 * det::kPi;
+	}
+	while (a <= -det::kPi) {
+		a += 2 * det::kPi;
+	}
+	return a;
+}
+
+int yaw_sector(double yaw)
+{
+	double u = yaw / (2 * det::kPi);
+	u -= std::floor(u);
+	const int s = static_cast<int>(u * 8.0);
+	return s < 0 ? 0 : (s > 7 ? 7 : s);
+}
+
+// Circular mean and standard deviation of a cell (as MagMap::cell_direction).
+bool direction(const CellSums &c, double &mean, double &sigma)
+{
+	if (!(c.n > 0)) {
+		return false;
+	}
+	const double R = det::sqrt(c.c * c.c + c.s * c.s) / c.n;
+	mean = det::atan2(c.s, c.c);
+	sigma = R >= 1 ? 0 : (R > 1e-12 ? det::sqrt(-2 * det::log(R)) : 3.0);
+	return true;
+}
+
+} // namespace
+
+void CellSums::add(const CellSums &o, double f) noexcept
+{
+	n += f * o.n;
+	c += f * o.c;
+	s += f * o.s;
+	mag += f * o.mag;
+	mag2 += f * o.mag2;
+	inc += f * o.inc;
+	inc2 += f * o.inc2;
+	for (int k = 0; k < 8; k++) {
+		sector[k] += f * o.sector[k];
+	}
+}
+
+void CellSums::scale(double f) noexcept
+{
+	n *= f;
+	c *= f;
+	s *= f;
+	mag *= f;
+	mag2 *= f;
+	inc *= f;
+	inc2 *= f;
+	for (double &v : sector) {
+		v *= f;
+	}
+}
+
+std::uint8_t CellSums::sector_bits() const noexcept
+{
+	unsigned b = 0;
+	for (int k = 0; k < 8; k++) {
+		if (sector[k] > 1e-3) {
+			b |= 1u << k;
+		}
+	}
+	return static_cast<std::uint8_t>(b);
+}
+
+CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept
+{
+	return static_cast<CellKey>((static_cast<std::uint64_t>(static_cast<std::uint32_t>(ix))
+				     << 32) |
+				    static_cast<std::uint32_t>(iy));
+}
+
+std::int32_t key_ix(CellKey k) noexcept
+{
+	return static_cast<std::int32_t>(static_cast<std::uint32_t>(static_cast<std::uint64_t>(k) >>
+								    32));
+}
+
+std::int32_t key_iy(CellKey k) noexcept
+{
+	return static_cast<std::int32_t>(
+		static_cast<std::uint32_t>(static_cast<std::uint64_t>(k) & 0xFFFFFFFFu));
+}
+
+// ---- ChunkBuilder ------------------------------------------------------------------------
+
+void ChunkBuilder::add(const MagObservation &o, double t)
+{
+	if (!std::isfinite(o.x) || !std::isfinite(o.y) || std::fabs(o.x) > 1e6 ||
+	    std::fabs(o.y) > 1e6) {
+		return;
+	}
+	if (cells_.empty()) {
+		t_start_ = t;
+	}
+	const CellKey k = cell_key(static_cast<std::int32_t>(std::floor(o.x / cell_m_)),
+				   static_cast<std::int32_t>(std::floor(o.y / cell_m_)));
+	CellSums *c = nullptr;
+	for (auto &e : cells_) {
+		if (e.first == k) {
+			c = &e.second;
+		}
+	}
+	if (!c) {
+		cells_.emplace_back(k, CellSums{});
+		c = &cells_.back().second;
+	}
+	double sn = 0, cs = 0;
+	det::sincos(o.dir_rad, sn, cs);
+	c->n += 1;
+	c->c += cs;
+	c->s += sn;
+	c->mag += o.magnitude_ut;
+	c->mag2 += o.magnitude_ut * o.magnitude_ut;
+	c->inc += o.inclination_rad;
+	c->inc2 += o.inclination_rad * o.inclination_rad;
+	c->sector[yaw_sector(o.device_yaw_rad)] += 1;
+	samples_++;
+}
+
+std::vector<std::pair<CellKey, CellSums>> ChunkBuilder::take()
+{
+	samples_ = 0;
+	return std::exchange(cells_, {});
+}
+
+// ---- CrowdMap ----------------------------------------------------------------------------
+
+CrowdMap::CrowdMap(const CrowdMapParams &p) : p_(p)
+{
+}
+
+double CrowdMap::weight_of(const std::string &device, double hint)
+{
+	auto it = weights_.find(device);
+	if (it != weights_.end()) {
+		return it->second;
+	}
+	const double w = hint >= 0 ? hint : p_.new_device_weight;
+	weights_[device] = w;
+	dirty_devs_.insert(device);
+	return w;
+}
+
+void CrowdMap::set_weight(const std::string &device, double w)
+{
+	w = std::clamp(w, p_.min_device_weight, p_.max_device_weight);
+	weights_[device] = w;
+	dirty_devs_.insert(device);
+}
+
+double CrowdMap::device_weight(const std::string &device) const
+{
+	auto it = weights_.find(device);
+	return it == weights_.end() ? p_.new_device_weight : it->second;
+}
+
+CellSums CrowdMap::session_sum(CellKey k, std::uint64_t session) const
+{
+	CellSums s;
+	auto it = entries_.find(k);
+	if (it == entries_.end()) {
+		return s;
+	}
+	for (const Entry &e : it->second) {
+		auto sg = segs_.find(e.segment);
+		if (sg != segs_.end() && sg->second.session == session) {
+			s.add(e.sums);
+		}
+	}
+	return s;
+}
+
+std::uint32_t CrowdMap::cell_sessions(CellKey k) const
+{
+	auto it = entries_.find(k);
+	if (it == entries_.end()) {
+		return 0;
+	}
+	std::vector<std::uint64_t> seen;
+	for (const Entry &e : it->second) {
+		auto sg = segs_.find(e.segment);
+		const std::uint64_t s = sg == segs_.end() ? 0 : sg->second.session;
+		if (std::find(seen.begin(), seen.end(), s) == seen.end()) {
+			seen.push_back(s);
+		}
+	}
+	return static_cast<std::uint32_t>(seen.size());
+}
+
+void CrowdMap::recompute_cell(CellKey k)
+{
+	auto it = entries_.find(k);
+	dirty_cells_.insert(k);
+	if (it == entries_.end() || it->second.empty()) {
+		if (it != entries_.end()) {
+			entries_.erase(it);
+		}
+		cells_.erase(k);
+		return;
+	}
+	CellSums s;
+	for (const Entry &e : it->second) {
+		s.add(e.sums);
+	}
+	cells_[k] = s;
+}
+
+CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now_us)
+{
+	Session &ss = sessions_[ch.session];
+	if (ss.device.empty()) {
+		ss.device = ch.device;
+	}
+	if (ss.bad || ch.cells.empty()) {
+		c_.chunks_ignored++;
+		return chunk_ignored;
+	}
+	c_.chunks++;
+	const double w = weight_of(ch.device, ch.device_weight);
+
+	// The session's open segment, or a new one every segment_s of session time.
+	Segment *seg = nullptr;
+	std::uint64_t seg_id = 0;
+	if (!ss.segments.empty()) {
+		auto it = segs_.find(ss.segments.back());
+		if (it != segs_.end() && it->second.state == 0 &&
+		    ch.t_start - it->second.t_start < p_.segment_s) {
+			seg = &it->second;
+			seg_id = it->first;
+		} else if (it != segs_.end() && it->second.state == 0) {
+			it->second.state = 1;
+			it->second.updated_us = now_us;
+			dirty_segs_.insert(it->first);
+		}
+	}
+	if (!seg) {
+		seg_id = next_segment_++;
+		Segment s{ch.session, ch.device, 0, 0, ch.t_start, w, now_us, now_us, {}};
+		seg = &segs_.emplace(seg_id, std::move(s)).first->second;
+		ss.segments.push_back(seg_id);
+	}
+
+	// Compare with what others put in the same cells (before this chunk goes in).
+	const double max_sigma = p_.compare_max_sigma_deg * kDeg;
+	std::vector<CellKey> heal;
+	for (const auto &[k, sums] : ch.cells) {
+		auto ci = cells_.find(k);
+		if (ci == cells_.end()) {
+			continue;
+		}
+		CellSums others = ci->second;
+		others.add(session_sum(k, ch.session), -1.0);
+		double om = 0, os = 0, mm = 0, ms = 0;
+		// a reference: compare_min_n observations' worth of weight, a clear direction
+		if (others.n < p_.compare_min_n * p_.new_device_weight ||
+		    !direction(others, om, os) || os > max_sigma || !direction(sums, mm, ms)) {
+			continue;
+		}
+		const double res = wrap_pi(mm - om);
+		double sn = 0, cs = 0;
+		det::sincos(res, sn, cs);
+		ss.C += sums.n * cs;
+		ss.S += sums.n * sn;
+		ss.N += sums.n;
+		ss.compared.insert(k);
+		if (std::fabs(res) > p_.change_deg * kDeg) {
+			heal.push_back(k);
+		}
+	}
+	if (ss.N >= p_.min_compare &&
+	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells) {
+		const double bias = det::atan2(ss.S, ss.C);
+		if (std::fabs(bias) > p_.inconsistent_deg * kDeg) {
+			ss.bad = true;
+			c_.sessions_inconsistent++;
+			for (std::uint64_t sg : ss.segments) {
+				rollback_segment(sg, now_us);
+			}
+			set_weight(ss.device, weight_of(ss.device, -1) * p_.penalty);
+			changes_++;
+			return session_inconsistent;
+		}
+		if (std::fabs(bias) < p_.consistent_deg * kDeg) {
+			// A consistent session that disagrees with a cell: the room changed there.
+			for (CellKey k : heal) {
+				auto it = entries_.find(k);
+				if (it == entries_.end()) {
+					continue;
+				}
+				for (Entry &e : it->second) {
+					auto sg = segs_.find(e.segment);
+					if (sg != segs_.end() && sg->second.session != ch.session) {
+						e.sums.scale(p_.change_decay);
+						dirty_rows_.insert({e.segment, k});
+					}
+				}
+				recompute_cell(k);
+				c_.cells_healed++;
+			}
+		}
+	}
+
+	// Apply, weighted and capped per session and cell.
+	for (const auto &[k, sums] : ch.cells) {
+		const double mine = session_sum(k, ch.session).n;
+		const double want = w * sums.n;
+		double f = w;
+		if (mine + want > p_.session_cell_cap) {
+			const double room = std::max(0.0, p_.session_cell_cap - mine);
+			f = sums.n > 0 ? room / sums.n : 0;
+			c_.capped++;
+		}
+		if (!(f > 0)) {
+			continue;
+		}
+		auto &vec = entries_[k];
+		Entry *e = nullptr;
+		for (Entry &x : vec) {
+			if (x.segment == seg_id) {
+				e = &x;
+			}
+		}
+		if (!e) {
+			vec.push_back({seg_id, CellSums{}});
+			e = &vec.back();
+			seg->keys.push_back(k);
+		}
+		e->sums.add(sums, f);
+		cells_[k].add(sums, f);
+		dirty_rows_.insert({seg_id, k});
+		dirty_cells_.insert(k);
+		c_.observations += static_cast<std::uint64_t>(sums.n);
+	}
+	seg->last_chunk = ch.seq;
+	seg->updated_us = now_us;
+	dirty_segs_.insert(seg_id);
+	changes_++;
+	return chunk_applied;
+}
+
+void CrowdMap::rollback_segment(std::uint64_t seg, std::uint64_t now_us)
+{
+	auto it = segs_.find(seg);
+	if (it == segs_.end() || it->second.state == 2) {
+		return;
+	}
+	for (CellKey k : it->second.keys) {
+		auto e = entries_.find(k);
+		if (e != entries_.end()) {
+			auto &v = e->second;
+			v.erase(std::remove_if(v.begin(), v.end(),
+					       [&](const Entry &x) { return x.segment == seg; }),
+				v.end());
+		}
+		dirty_rows_.insert({seg, k});
+		recompute_cell(k);
+	}
+	it->second.keys.clear();
+	it->second.state = 2;
+	it->second.updated_us = now_us;
+	dirty_segs_.insert(seg);
+	c_.segments_rolled_back++;
+	changes_++;
+}
+
+void CrowdMap::session_lost(std::uint64_t session, std::uint64_t now_us)
+{
+	auto it = sessions_.find(session);
+	if (it == sessions_.end()) {
+		return;
+	}
+	auto &segs = it->second.segments;
+	int n = 0;
+	for (auto s = segs.rbegin(); s != segs.rend() && n < p_.lost_rollback_segments; ++s, ++n) {
+		rollback_segment(*s, now_us);
+	}
+	c_.lost_rollbacks++;
+}
+
+void CrowdMap::session_end(std::uint64_t session, std::uint64_t now_us)
+{
+	auto it = sessions_.find(session);
+	if (it == sessions_.end()) {
+		return;
+	}
+	Session &ss = it->second;
+	for (std::uint64_t s : ss.segments) {
+		auto sg = segs_.find(s);
+		if (sg != segs_.end() && sg->second.state == 0) {
+			sg->second.state = 1;
+			sg->second.updated_us = now_us;
+			dirty_segs_.insert(s);
+		}
+	}
+	if (!ss.bad && ss.N >= p_.min_compare &&
+	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells &&
+	    std::fabs(det::atan2(ss.S, ss.C)) < p_.consistent_deg * kDeg) {
+		c_.sessions_consistent++;
+		set_weight(ss.device, weight_of(ss.device, -1) + p_.reward);
+	}
+	sessions_.erase(it);
+}
+
+void CrowdMap::revoke_device(const std::string &device, std::uint64_t now_us)
+{
+	std::vector<std::uint64_t> ids;
+	for (const auto &[id, s] : segs_) {
+		if (s.device == device && s.state != 2) {
+			ids.push_back(id);
+		}
+	}
+	std::sort(ids.begin(), ids.end());
+	for (std::uint64_t id : ids) {
+		rollback_segment(id, now_us);
+	}
+	for (auto &[id, s] : sessions_) {
+		if (s.device == device) {
+			s.bad = true;
+		}
+	}
+	c_.devices_revoked++;
+	changes_++;
+}
+
+void CrowdMap::decay(double factor)
+{
+	if (!(factor > 0) || factor >= 1) {
+		return;
+	}
+	for (auto it = entries_.begin(); it != entries_.end();) {
+		auto &v = it->second;
+		for (Entry &e : v) {
+			e.sums.scale(factor);
+		}
+		v.erase(std::remove_if(v.begin(), v.end(),
+				       [&](const Entry &x) {
+					       if (x.sums.n < p_.prune_n) {
+						       auto sg = segs_.find(x.segment);
+						       if (sg != segs_.end()) {
+							       auto &keys = sg->second.keys;
+							       keys.erase(std::remove(keys.begin(),
+										      keys.end(),
+										      it->first),
+									  keys.end());
+						       }
+						       return true;
+					       }
+					       return false;
+				       }),
+			v.end());
+		const CellKey k = it->first;
+		if (v.empty()) {
+			it = entries_.erase(it);
+			cells_.erase(k);
+		} else {
+			CellSums s;
+			for (const Entry &e : v) {
+				s.add(e.sums);
+			}
+			cells_[k] = s;
+			++it;
+		}
+	}
+	pending_decay_ *= factor;
+	c_.decays++;
+	changes_++;
+}
+
+double CrowdMap::total_weight() const noexcept
+{
+	double t = 0;
+	for (const auto &[k, c] : cells_) {
+		t += c.n;
+	}
+	return t;
+}
+
+MagMap CrowdMap::snapshot() const
+{
+	MagMap::Params mp;
+	mp.cell_m = p_.cell_m;
+	mp.levels = p_.levels;
+	MagMap m(mp);
+	std::vector<CellKey> keys;
+	keys.reserve(cells_.size());
+	for (const auto &[k, c] : cells_) {
+		keys.push_back(k);
+	}
+	std::sort(keys.begin(), keys.end()); // deterministic order of the coarse sums
+	for (CellKey k : keys) {
+		const CellSums &s = cells_.at(k);
+		if (!(s.n > 1e-9)) {
+			continue;
+		}
+		MagCell c;
+		c.n = s.n;
+		c.c = s.c;
+		c.s = s.s;
+		c.mag = s.mag;
+		c.mag2 = s.mag2;
+		c.inc = s.inc;
+		c.inc2 = s.inc2;
+		c.sectors = s.sector_bits();
+		c.sessions = cell_sessions(k);
+		m.put(key_ix(k), key_iy(k), c);
+	}
+	return m;
+}
+
+bool CrowdMap::session_bias(std::uint64_t session, double &bias_rad, double &n) const
+{
+	auto it = sessions_.find(session);
+	if (it == sessions_.end() || !(it->second.N > 0)) {
+		return false;
+	}
+	bias_rad = det::atan2(it->second.S, it->second.C);
+	n = it->second.N;
+	return true;
+}
+
+MapDelta CrowdMap::take_delta()
+{
+	MapDelta d;
+	d.decay = pending_decay_;
+	d.prune_n = p_.prune_n;
+	pending_decay_ = 1.0;
+	for (const auto &[seg, k] : dirty_rows_) {
+		MapDelta::Row r{seg, k, true, CellSums{}};
+		auto e = entries_.find(k);
+		if (e != entries_.end()) {
+			for (const Entry &x : e->second) {
+				if (x.segment == seg) {
+					r.erase = false;
+					r.sums = x.sums;
+				}
+			}
+		}
+		d.rows.push_back(r);
+	}
+	for (CellKey k : dirty_cells_) {
+		auto c = cells_.find(k);
+		if (c == cells_.end()) {
+			d.cells.push_back({k, true, CellSums{}, 0});
+		} else {
+			d.cells.push_back({k, false, c->second, cell_sessions(k)});
+		}
+	}
+	for (std::uint64_t id : dirty_segs_) {
+		auto s = segs_.find(id);
+		if (s != segs_.end()) {
+			const Segment &g = s->second;
+			d.segments.push_back({id, g.session, g.device, g.state, g.last_chunk, g.weight,
+					      g.created_us, g.updated_us});
+		}
+	}
+	for (const std::string &dev : dirty_devs_) {
+		d.devices.push_back({dev, device_weight(dev)});
+	}
+	dirty_rows_.clear();
+	dirty_cells_.clear();
+	dirty_segs_.clear();
+	dirty_devs_.clear();
+	return d;
+}
+
+void CrowdMap::load_segment(std::uint64_t id, std::uint64_t session, const std::string &device,
+			    int state, std::uint32_t last_chunk, std::uint64_t created_us)
+{
+	Segment s{session, device, state == 0 ? 1 : state, last_chunk, 0, 0, created_us,
+		  created_us, {}};
+	segs_[id] = std::move(s);
+	next_segment_ = std::max(next_segment_, id + 1);
+	if (state == 0) {
+		dirty_segs_.insert(id); // closed now: its session died with the last daemon
+	}
+}
+
+void CrowdMap::load_row(std::uint64_t segment, CellKey key, const CellSums &sums)
+{
+	auto sg = segs_.find(segment);
+	if (sg == segs_.end() || sg->second.state == 2) {
+		return;
+	}
+	entries_[key].push_back({segment, sums});
+	sg->second.keys.push_back(key);
+	cells_[key].add(sums);
+}
+
+void CrowdMap::load_device(const std::string &device, double weight)
+{
+	weights_[device] = weight;
+}
+
+} // namespace lodestone::session
