@@ -36,7 +36,7 @@ add_executable(lodestone
   cli/common.cpp
   cli/cmd_replay.cpp
   cli/cmd_map.cpp)
-target_link_libraries(lodestone PRIVATE lodestone_io)
+target_link_libraries(lodestone PRIVATE lodestone_io lodestone_session)
 install(TARGETS lodestone)
 
 # The session logic every path shares (daemon workers, replay of recordings, replay --wire):
@@ -52,3 +52,67 @@ add_library(lodestone_session STATIC
   sim/scenario.cpp)
 target_link_libraries(lodestone_session PUBLIC lodestone_core lodestone_proto)
 target_compile_options(lodestone_session PRIVATE -Wshadow -Wconversion -Wno-sign-conversion)
+
+# The service: store, daemon, client library, and the CLI commands that need them. Not in
+# cross (ARMv6) builds: they need SQLite, libmosquitto and OpenSSL.
+if(NOT LODESTONE_PORTABLE_ONLY)
+  find_package(SQLite3 REQUIRED)
+  find_package(OpenSSL REQUIRED)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
+  find_package(Threads REQUIRED)
+
+  add_library(lodestone_store STATIC store/store.cpp)
+  target_link_libraries(lodestone_store PUBLIC lodestone_session SQLite::SQLite3 OpenSSL::Crypto)
+endif()
+
+if(NOT LODESTONE_PORTABLE_ONLY)
+  add_library(lodestone_service STATIC
+    service/config.cpp
+    service/log.cpp
+    service/store_writer.cpp
+    service/map_service.cpp
+    service/worker.cpp
+    service/mqtt.cpp
+    service/tls.cpp
+    service/server.cpp)
+  target_link_libraries(lodestone_service PUBLIC lodestone_store lodestone_io OpenSSL::SSL
+                        PkgConfig::MOSQUITTO Threads::Threads)
+
+  add_executable(lodestoned app/lodestoned.cpp cli/args.cpp)
+  target_link_libraries(lodestoned PRIVATE lodestone_service)
+  install(TARGETS lodestoned)
+endif()
+
+if(NOT LODESTONE_PORTABLE_ONLY)
+  # liblodestone-client: the C library an app links (shared, only lsc_* exported), and the same
+  # code static for the `lodestone phone` simulator.
+  set(_client_flags -Wconversion -Wsign-conversion -Wshadow -Wstrict-prototypes
+                    -Wmissing-prototypes)
+  add_library(lodestone-client SHARED client/lodestone_client.c)
+  target_include_directories(lodestone-client PUBLIC client)
+  target_link_libraries(lodestone-client PRIVATE lodestone_proto OpenSSL::SSL)
+  target_compile_options(lodestone-client PRIVATE ${_client_flags})
+  target_link_options(lodestone-client PRIVATE
+                      -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/client/exports.map)
+  set_target_properties(lodestone-client PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0
+                        PUBLIC_HEADER client/lodestone_client.h)
+  add_library(lodestone_client_static STATIC client/lodestone_client.c)
+  target_include_directories(lodestone_client_static PUBLIC client)
+  target_link_libraries(lodestone_client_static PUBLIC lodestone_proto OpenSSL::SSL)
+  target_compile_options(lodestone_client_static PRIVATE ${_client_flags})
+  configure_file(client/lodestone-client.pc.in ${CMAKE_CURRENT_BINARY_DIR}/lodestone-client.pc
+                 @ONLY)
+  install(TARGETS lodestone-client
+          LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+          PUBLIC_HEADER DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lodestone)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lodestone-client.pc
+          DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+endif()
+
+if(NOT LODESTONE_PORTABLE_ONLY)
+  # the service's commands of the `lodestone` tool
+  target_sources(lodestone PRIVATE cli/cmd_device.cpp cli/cmd_phone.cpp cli/cmd_recording.cpp)
+  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static)
+  target_compile_definitions(lodestone PRIVATE LODESTONE_HAVE_STORE=1)
+endif()

@@ -2,26 +2,309 @@
 //
 // lodestone replay --format slam3d --trace DIR [--exclude-beacon ID] [--map FILE]
 //                  [--start-at T] [--particles N] [--seed S] [--scalar fixed|double]
-//                  --out FILE.csv
+//                  [--wire] --out FILE.csv
 // Localize a recorded trace offline with the production estimator; one CSV row per VIO sample
 // once initialized (columns in io/replay.hpp). Counters of skipped input go to stderr.
+//
+// --wire: what a phone streaming this trace into lodestoned receives — every input through
+// the wire messages (float positions, µs times, mm ranges; beacons in single precision as the
+// store keeps them), the daemon's session logic (session/session_core.hpp: ranges put on the
+// phone's clock, the same pose rule), and each pose through PoseEstimate. `lodestone phone
+// --format slam3d --trace DIR --out FILE.csv` against lodestoned (same seed and particles)
+// writes the same file byte for byte.
+//
+// lodestone replay --format lodestone (--trace FILE.lsr | --store FILE.db --session ID)
+//                  [--map FILE] [--particles N] [--seed S] [--scalar ...] [--set K=V ...]
+//                  [--wire] --out FILE.csv
+// Play back a session recording (session/recording.hpp) through the same SessionCore the
+// daemon ran: the same poses the daemon computed, one row per VIO input that was answered.
+// From a store, the estimator settings the daemon used and the map versions the session saw
+// come along; options given here override them.
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 #include <memory>
 
 #include "io/error.hpp"
 
 #include "cli/common.hpp"
+#include "core/config_keys.hpp"
 #include "io/magmap_file.hpp"
 #include "io/replay.hpp"
+#include "ls_frame.h"
+#include "session/recording.hpp"
+#include "session/session_core.hpp"
+#include "session/wire.hpp"
+#ifdef LODESTONE_HAVE_STORE
+#include "store/store.hpp"
+#endif
 
 namespace lodestone::cli
 {
+
+namespace
+{
+
+void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
+		    std::uint64_t unsorted)
+{
+	std::fprintf(stderr,
+		     "replay: %zu rows; ranges %llu (applied %llu, gated %llu, garbage %llu, "
+		     "unknown beacon %llu); vio jumps %llu, resets %llu; heading updates %llu; "
+		     "resamples %llu, re-initializations %llu; unsorted input rows %llu\n",
+		     rows, (unsigned long long)c.ranges, (unsigned long long)c.ranges_applied,
+		     (unsigned long long)c.ranges_gated, (unsigned long long)c.ranges_garbage,
+		     (unsigned long long)c.ranges_unknown_beacon, (unsigned long long)c.vio_jumps,
+		     (unsigned long long)c.vio_resets, (unsigned long long)c.heading_updates,
+		     (unsigned long long)c.resamples, (unsigned long long)c.reinits,
+		     (unsigned long long)unsorted);
+	std::fprintf(stderr,
+		     "replay: final VIO scale %.4f; magnetometer %llu samples (%llu "
+		     "rejected, %llu "
+		     "disturbed windows, %llu heading lookups off the map)\n",
+		     scale, (unsigned long long)c.mag, (unsigned long long)c.mag_rejected,
+		     (unsigned long long)c.mag_windows_disturbed, (unsigned long long)c.heading_no_map);
+}
+
+// Through the wire for real: encode to bytes and decode again (the path the daemon's inputs
+// take; it also keeps the compiler from folding float round trips away).
+void wire_round_trip(ls_envelope &env)
+{
+	std::uint8_t buf[LS_FRAME_MAX_PAYLOAD];
+	std::size_t n = 0;
+	if (ls_msg_encode(&env, buf, sizeof(buf), &n) != 0 || ls_msg_decode(buf, n, &env) != 0) {
+		throw std::runtime_error("wire round trip failed");
+	}
+}
+
+// Feed a SessionCore and write the rows the phone would write.
+struct WireRun {
+	session::SessionCore &core;
+	io::PoseCsv &csv;
+	bool wire_out;
+	std::size_t rows = 0;
+	PoseOutput last{};
+
+	void feed(ls_envelope &env)
+	{
+		lodestone_v1_PoseEstimate out{};
+		const unsigned r = core.feed(env, out);
+		if (r & session::reason_vio) {
+			if (wire_out) {
+				ls_envelope e{};
+				e.which_body = lodestone_v1_Envelope_pose_tag;
+				e.body.pose = out;
+				wire_round_trip(e);
+				last = session::pose_from_msg(e.body.pose);
+			} else {
+				last = core.pose();
+			}
+			csv.write(last);
+			rows++;
+		}
+	}
+};
+
+int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptions &opt,
+		       const EstimatorConfig &cfg, const MagMap *map, const std::string &out)
+{
+	std::vector<BeaconPos> beacons;
+	for (const auto &b : io::replay_beacons(tr, opt)) {
+		// single precision, as BeaconInfo and the store carry it
+		beacons.push_back({b.id, static_cast<float>(b.x), static_cast<float>(b.y),
+				   static_cast<float>(b.z)});
+	}
+	if (beacons.empty()) {
+		throw UsageError("lodestone replay: no beacons left after --exclude-beacon");
+	}
+	session::SessionCore core(cfg, beacons, map, session::SessionOptions{});
+	io::PoseCsv csv(out);
+	WireRun run{core, csv, true};
+	std::uint32_t seq = 0;
+	for (const auto &e : tr.events) {
+		if (e.t < opt.start_at || e.t > opt.stop_at) {
+			continue;
+		}
+		bool skip = false;
+		for (const auto &w : opt.exclude) {
+			skip = skip || (e.t >= w.first && e.t < w.second);
+		}
+		if (skip) {
+			continue;
+		}
+		ls_envelope env{};
+		env.seq = ++seq;
+		switch (e.kind) {
+		case io::TraceEvent::vio:
+			env.which_body = lodestone_v1_Envelope_vio_tag;
+			session::vio_to_msg(tr.vio[e.index], env.body.vio);
+			break;
+		case io::TraceEvent::mag:
+			env.which_body = lodestone_v1_Envelope_mag_tag;
+			session::mag_to_msg(tr.mag[e.index], env.body.mag);
+			break;
+		case io::TraceEvent::range: {
+			const RangeInput &r = tr.ranges[e.index];
+			if (opt.exclude_beacon && r.beacon == *opt.exclude_beacon) {
+				continue;
+			}
+			env.which_body = lodestone_v1_Envelope_range_tag;
+			session::range_to_msg(r, session::s_to_us(r.t), 1, env.body.range);
+			break;
+		}
+		}
+		wire_round_trip(env);
+		run.feed(env);
+	}
+	csv.close();
+	if (!a.has("quiet")) {
+		print_counters(core.estimator_counters(), run.rows, run.last.scale, tr.unsorted_rows);
+	}
+	return 0;
+}
+
+int replay_lodestone(const Args &a, const std::string &out)
+{
+	std::vector<std::uint8_t> data;
+	std::string config;
+	std::function<std::shared_ptr<MagMap>(std::uint32_t)> map_of;
+	std::shared_ptr<MagMap> file_map;
+	if (a.has("map")) {
+		file_map = std::make_shared<MagMap>(io::read_magmap(a.required("map")));
+	}
+	if (a.has("trace") == a.has("store")) {
+		throw UsageError("lodestone replay --format lodestone: give --trace FILE.lsr or "
+				 "--store FILE.db --session ID");
+	}
+	if (a.has("trace")) {
+		const std::string path = a.required("trace");
+		std::ifstream in(path, std::ios::binary);
+		if (!in) {
+			throw io::InputError(path, 0, "cannot open");
+		}
+		data.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+		map_of = [&](std::uint32_t) { return file_map; };
+	} else {
+#ifdef LODESTONE_HAVE_STORE
+		const std::string sid = a.required("session");
+		const std::string num = !sid.empty() && sid[0] == 's' ? sid.substr(1) : sid;
+		unsigned long long id = 0;
+		if (!io::parse_uint(num, id)) {
+			throw UsageError("lodestone replay: --session: expected a session id (s12 or 12)");
+		}
+		auto st = std::make_shared<store::Store>(a.required("store"),
+							 store::Store::Mode::read_only);
+		auto rec = st->recording(id);
+		if (!rec) {
+			throw io::InputError(a.required("store"), 0,
+					     "no recording of session s" + std::to_string(id) +
+						     " (lodestoned records with store.record = 1)");
+		}
+		data = std::move(rec->frames);
+		config = rec->config;
+		map_of = [st, file_map](std::uint32_t v) -> std::shared_ptr<MagMap> {
+			if (file_map) {
+				return file_map;
+			}
+			if (v == 0) {
+				return nullptr;
+			}
+			auto m = st->map_snapshot(v);
+			if (!m) {
+				std::fprintf(stderr,
+					     "replay: map version %u is not in the store any more: "
+					     "replaying without it (poses may differ)\n",
+					     v);
+				return nullptr;
+			}
+			return std::make_shared<MagMap>(std::move(*m));
+		};
+#else
+		throw UsageError("lodestone replay: --store needs a build with the service (SQLite); "
+				 "export the recording with `lodestone recording export`");
+#endif
+	}
+	// settings: the daemon's (recorded), then this command line's
+	EstimatorConfig cfg;
+	session::SessionOptions so;
+	std::size_t b = 0;
+	while (b < config.size()) {
+		auto e = config.find('\n', b);
+		if (e == std::string::npos) {
+			e = config.size();
+		}
+		const std::string line = config.substr(b, e - b);
+		b = e + 1;
+		const auto eq = line.find('=');
+		if (eq == std::string::npos) {
+			continue;
+		}
+		const std::string k = line.substr(0, eq), v = line.substr(eq + 1);
+		if (k == "session.relay_latency_us") {
+			so.relay_latency_us = std::atoll(v.c_str());
+		} else if (!set_estimator_config(cfg, k, v).empty()) {
+			std::fprintf(stderr, "replay: recorded setting %s ignored (unknown here)\n",
+				     line.c_str());
+		}
+	}
+	if (a.has("particles")) {
+		cfg.particles = static_cast<std::size_t>(a.integer("particles", 10000, 1, 1 << 17));
+	}
+	if (a.has("seed")) {
+		cfg.seed = static_cast<std::uint64_t>(a.integer("seed", 1, 0, (1ll << 62)));
+	}
+	if (a.has("scalar")) {
+		cfg.scalar = a.choice("scalar", {"fixed", "double"}, "fixed") == "fixed" ? Scalar::fixed
+											   : Scalar::dbl;
+	}
+	for (const auto &kv : a.all("set")) {
+		const auto eq = kv.find('=');
+		const std::string err = eq == std::string::npos
+						? "expected KEY=VALUE"
+						: set_estimator_config(cfg, kv.substr(0, eq), kv.substr(eq + 1));
+		if (!err.empty()) {
+			throw UsageError("lodestone replay: --set " + kv + ": " + err);
+		}
+	}
+
+	// First pass for the header (beacons, first map version), second for the inputs.
+	const auto info = session::read_recording(data.data(), data.size(), [](const ls_envelope &) {});
+	if (info.beacons.empty()) {
+		throw io::InputError(a.has("trace") ? a.required("trace") : a.required("store"), 0,
+				     "the recording has no beacon map");
+	}
+	std::shared_ptr<MagMap> map = map_of(info.map_version);
+	session::SessionCore core(cfg, info.beacons, map ? map.get() : nullptr, so);
+	io::PoseCsv csv(out);
+	WireRun run{core, csv, a.has("wire")};
+	(void)session::read_recording(data.data(), data.size(), [&](const ls_envelope &e) {
+		if (e.which_body == lodestone_v1_Envelope_welcome_tag) {
+			map = map_of(e.body.welcome.map_version); // the session switched maps here
+			core.set_map(map ? map.get() : nullptr);
+			return;
+		}
+		ls_envelope env = e;
+		run.feed(env);
+	});
+	csv.close();
+	if (!a.has("quiet")) {
+		std::fprintf(stderr, "replay: session %s, %llu inputs, %llu damaged frames skipped\n",
+			     info.session_id.c_str(), (unsigned long long)info.inputs,
+			     (unsigned long long)info.bad_frames);
+		print_counters(core.estimator_counters(), run.rows, run.last.scale, 0);
+	}
+	return 0;
+}
+
+} // namespace
 
 int cmd_replay(int argc, char **argv)
 {
 	const Args a("lodestone replay", argc, argv, 2,
 		     {{"format", true},
 		      {"trace", true},
+		      {"store", true},
+		      {"session", true},
 		      {"exclude-beacon", true},
 		      {"map", true},
 		      {"start-at", true},
@@ -31,11 +314,15 @@ int cmd_replay(int argc, char **argv)
 		      {"scalar", true},
 		      {"out", true},
 		      {"quiet", false},
+		      {"wire", false},
 		      {"set", true, true},
 		      {"diag", true}});
-	a.choice("format", {"slam3d"}, "slam3d");
-	const std::string dir = a.required("trace");
+	const std::string format = a.choice("format", {"slam3d", "lodestone"}, "slam3d");
 	const std::string out = a.required("out");
+	if (format == "lodestone") {
+		return replay_lodestone(a, out);
+	}
+	const std::string dir = a.required("trace");
 	EstimatorConfig cfg = estimator_config(a);
 	io::ReplayOptions opt;
 	if (a.has("exclude-beacon")) {
@@ -49,6 +336,9 @@ int cmd_replay(int argc, char **argv)
 		map = std::make_unique<MagMap>(io::read_magmap(a.required("map")));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
+	if (a.has("wire")) {
+		return replay_slam3d_wire(a, tr, opt, cfg, map.get(), out);
+	}
 	const auto beacons = io::replay_beacons(tr, opt);
 	if (beacons.empty()) {
 		throw UsageError("lodestone replay: no beacons left after --exclude-beacon");
@@ -86,26 +376,7 @@ int cmd_replay(int argc, char **argv)
 		std::fclose(diag);
 	}
 	if (!a.has("quiet")) {
-		const auto &c = est.counters();
-		std::fprintf(
-			stderr,
-			"replay: %zu rows; ranges %llu (applied %llu, gated %llu, garbage %llu, "
-			"unknown beacon %llu); vio jumps %llu, resets %llu; heading updates %llu; "
-			"resamples %llu, re-initializations %llu; unsorted input rows %llu\n",
-			rows, (unsigned long long)c.ranges, (unsigned long long)c.ranges_applied,
-			(unsigned long long)c.ranges_gated, (unsigned long long)c.ranges_garbage,
-			(unsigned long long)c.ranges_unknown_beacon,
-			(unsigned long long)c.vio_jumps, (unsigned long long)c.vio_resets,
-			(unsigned long long)c.heading_updates, (unsigned long long)c.resamples,
-			(unsigned long long)c.reinits, (unsigned long long)tr.unsorted_rows);
-		std::fprintf(stderr,
-			     "replay: final VIO scale %.4f; magnetometer %llu samples (%llu "
-			     "rejected, %llu "
-			     "disturbed windows, %llu heading lookups off the map)\n",
-			     last.scale, (unsigned long long)c.mag,
-			     (unsigned long long)c.mag_rejected,
-			     (unsigned long long)c.mag_windows_disturbed,
-			     (unsigned long long)c.heading_no_map);
+		print_counters(est.counters(), rows, last.scale, tr.unsorted_rows);
 	}
 	return 0;
 }

@@ -28,5 +28,11 @@ class Progress
 
 int cmd_replay(int argc, char **argv);
 int cmd_map(int argc, char **argv);
+#ifdef LODESTONE_HAVE_STORE
+int cmd_device(int argc, char **argv);
+int cmd_beacon(int argc, char **argv);
+int cmd_phone(int argc, char **argv);
+int cmd_recording(int argc, char **argv);
+#endif
 
 } // namespace lodestone::cli

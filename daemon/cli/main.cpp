@@ -18,7 +18,15 @@ int usage(FILE *f)
 		     "commands:\n"
 		     "  replay     localize a recorded trace: --format slam3d --trace DIR --out "
 		     "FILE.csv\n"
-		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n");
+		     "             or a session recording: --format lodestone --trace FILE.lsr\n"
+		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
+#ifdef LODESTONE_HAVE_STORE
+		     "  device     add | list | revoke devices and tokens: --store FILE.db\n"
+		     "  beacon     import | list the beacon map: --store FILE.db\n"
+		     "  phone      simulate phones against lodestoned: --connect HOST:PORT --token T\n"
+		     "  recording  list | export session recordings: --store FILE.db\n"
+#endif
+		);
 	return f == stderr ? 2 : 0;
 }
 
@@ -38,6 +46,20 @@ int main(int argc, char **argv)
 		if (std::strcmp(cmd, "map") == 0) {
 			return cmd_map(argc, argv);
 		}
+#ifdef LODESTONE_HAVE_STORE
+		if (std::strcmp(cmd, "device") == 0) {
+			return cmd_device(argc, argv);
+		}
+		if (std::strcmp(cmd, "beacon") == 0) {
+			return cmd_beacon(argc, argv);
+		}
+		if (std::strcmp(cmd, "phone") == 0) {
+			return cmd_phone(argc, argv);
+		}
+		if (std::strcmp(cmd, "recording") == 0) {
+			return cmd_recording(argc, argv);
+		}
+#endif
 		if (std::strcmp(cmd, "--help") == 0 || std::strcmp(cmd, "help") == 0) {
 			return usage(stdout);
 		}

@@ -454,6 +454,7 @@ void CrowdMap::decay(double factor)
 	}
 	for (auto it = entries_.begin(); it != entries_.end();) {
 		auto &v = it->second;
+		dirty_cells_.insert(it->first); // cells are rewritten; rows decay in the store
 		for (Entry &e : v) {
 			e.sums.scale(factor);
 		}

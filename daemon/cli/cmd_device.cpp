@@ -1,0 +1,142 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestone device add --store FILE.db --id NAME [--role phone|console|admin]
+//     Create a device; print its token on stdout and nothing else. The store keeps only the
+//     token's SHA-256. A missing store is created.
+// lodestone device list --store FILE.db
+// lodestone device revoke --store FILE.db --id NAME
+//     The token stops working; a running lodestoned closes the device's sessions and takes its
+//     map contributions out within a second or two.
+//
+// lodestone beacon import --store FILE.db (--deploy FILE.csv | --scenario NAME)
+//     Put beacons (id,x,y,z per line, as slam3d's deploy.csv) into the store; positions are
+//     kept in single precision, as BeaconInfo carries them.
+// lodestone beacon list --store FILE.db
+#include <cstdio>
+
+#include "cli/common.hpp"
+#include "io/error.hpp"
+#include "io/slam3d.hpp"
+#include "sim/scenario.hpp"
+#include "store/store.hpp"
+
+namespace lodestone::cli
+{
+
+int cmd_device(int argc, char **argv)
+{
+	const std::string sub = argc >= 3 ? argv[2] : "";
+	if (sub == "add") {
+		const Args a("lodestone device add", argc, argv, 3,
+			     {{"store", true}, {"id", true}, {"role", true}});
+		const std::string role = a.choice("role", {"phone", "console", "admin"}, "phone");
+		session::Role r = session::Role::phone;
+		session::parse_role(role, r);
+		store::Store st(a.required("store"), store::Store::Mode::create);
+		const std::string token = st.add_device(a.required("id"), r);
+		std::printf("%s\n", token.c_str());
+		return 0;
+	}
+	if (sub == "list") {
+		const Args a("lodestone device list", argc, argv, 3, {{"store", true}});
+		store::Store st(a.required("store"), store::Store::Mode::read_only);
+		std::printf("id,role,created_us,revoked_us,weight\n");
+		for (const auto &d : st.devices()) {
+			std::printf("%s,%s,%llu,%llu,%.4f\n", d.id.c_str(), session::role_name(d.role),
+				    static_cast<unsigned long long>(d.created_us),
+				    static_cast<unsigned long long>(d.revoked_us), d.weight);
+		}
+		return 0;
+	}
+	if (sub == "revoke") {
+		const Args a("lodestone device revoke", argc, argv, 3, {{"store", true}, {"id", true}});
+		store::Store st(a.required("store"), store::Store::Mode::existing);
+		if (!st.revoke_device(a.required("id"), store::now_us())) {
+			throw UsageError("lodestone device revoke: no such valid device '" +
+					 a.required("id") + "'");
+		}
+		return 0;
+	}
+	throw UsageError("usage: lodestone device add --store FILE.db --id NAME "
+			 "[--role phone|console|admin] | list --store FILE.db | "
+			 "revoke --store FILE.db --id NAME");
+}
+
+int cmd_beacon(int argc, char **argv)
+{
+	const std::string sub = argc >= 3 ? argv[2] : "";
+	if (sub == "import") {
+		const Args a("lodestone beacon import", argc, argv, 3,
+			     {{"store", true}, {"deploy", true}, {"scenario", true}});
+		std::vector<BeaconPos> b;
+		if (a.has("deploy") == a.has("scenario")) {
+			throw UsageError("lodestone beacon import: give --deploy FILE or --scenario NAME");
+		}
+		if (a.has("scenario")) {
+			try {
+				b = sim::Scenario(a.required("scenario"), 1).beacons();
+			} catch (const std::invalid_argument &e) {
+				throw UsageError(std::string("lodestone beacon import: ") + e.what());
+			}
+		} else {
+			// deploy.csv: the slam3d reader's own rules, without the rest of a trace
+			const std::string path = a.required("deploy");
+			FILE *f = std::fopen(path.c_str(), "r");
+			if (!f) {
+				throw io::InputError(path, 0, "cannot open");
+			}
+			char line[512];
+			std::size_t no = 0;
+			std::vector<std::string_view> fld;
+			while (std::fgets(line, sizeof(line), f)) {
+				no++;
+				std::string l(line);
+				while (!l.empty() && (l.back() == '\n' || l.back() == '\r')) {
+					l.pop_back();
+				}
+				if (l.empty()) {
+					continue;
+				}
+				io::split_csv(l, fld);
+				unsigned long long id = 0;
+				double x = 0, y = 0, z = 0;
+				if (fld.size() < 4 || !io::parse_uint(fld[0], id) ||
+				    !io::parse_double(fld[1], x) || !io::parse_double(fld[2], y) ||
+				    !io::parse_double(fld[3], z) || id > 0xFFFFFFFFull) {
+					std::fclose(f);
+					throw io::InputError(path, no, "expected id,x,y,z");
+				}
+				b.push_back({static_cast<std::uint32_t>(id), x, y, z});
+			}
+			std::fclose(f);
+		}
+		store::Store st(a.required("store"), store::Store::Mode::create);
+		st.begin();
+		for (const auto &x : b) {
+			lodestone_v1_BeaconInfo i{};
+			i.id = x.id;
+			i.has_position = true;
+			i.position.x = static_cast<float>(x.x);
+			i.position.y = static_cast<float>(x.y);
+			i.position.z = static_cast<float>(x.z);
+			st.put_beacon(i, store::now_us());
+		}
+		st.commit();
+		std::fprintf(stderr, "beacon import: %zu beacons\n", b.size());
+		return 0;
+	}
+	if (sub == "list") {
+		const Args a("lodestone beacon list", argc, argv, 3, {{"store", true}});
+		store::Store st(a.required("store"), store::Store::Mode::read_only);
+		std::printf("id,x,y,z,tx_antenna_delay,rx_antenna_delay,name\n");
+		for (const auto &b : st.beacons()) {
+			std::printf("%u,%.4f,%.4f,%.4f,%u,%u,%s\n", b.id, b.position.x, b.position.y,
+				    b.position.z, b.tx_antenna_delay, b.rx_antenna_delay, b.name);
+		}
+		return 0;
+	}
+	throw UsageError("usage: lodestone beacon import --store FILE.db (--deploy FILE.csv | "
+			 "--scenario NAME) | list --store FILE.db");
+}
+
+} // namespace lodestone::cli

@@ -1,0 +1,798 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestone phone --connect HOST:PORT --token TOKEN
+//                 (--format slam3d --trace DIR | --scenario NAME)
+//                 [--speed X] [--count N] [--out FILE.csv] [--duration S] [--seed S]
+//                 [--device-id NAME] [--tls] [--ca FILE] [--server-name NAME]
+//                 [--reconnect] [--stall] [--create-anchor ID,X,Y,Z[,PAYLOAD] ...]
+//                 [--wait-anchor ID ...] [--timeout S] [--quiet]
+//
+// A simulator of the phone app, built on liblodestone-client (what an iOS/Android app links):
+// connect, Hello with the token, stream VioPose, MagSample and the tag's relayed RangeReports
+// — from a recorded trace or the scenario walker (sim/scenario.hpp) — in real time
+// (--speed 1), faster (--speed 10) or as fast as the daemon takes them (--speed 0); receive
+// poses and content; convert each anchor from F_BEAC into the session's F_AR with the newest
+// pose and report where it would render it.
+//
+// --count N runs N phones in one process, each its own session (sub-device ":k" of the
+// token's device; scenario phones walk with seed S+k-1). --out FILE.csv gets the poses that
+// answered VIO samples, in `lodestone replay`'s columns; with N > 1 phone k >= 2 writes
+// FILE-k.csv. At exit one JSON line on stdout:
+//   sent, received            envelopes sent, poses received (all phones)
+//   lost                      messages lost either way: gaps in the daemon's seq, and what
+//                             the daemon reports it lost, dropped (queue, rate) of ours
+//   misordered                duplicates and out-of-order either way, and poses answering
+//                             an older input than the pose before
+//   latency_p50/p99/max_ms    from sending a range to receiving the pose it produced
+//   ... plus per-kind counts, reconnects, errors, anchors (with their F_AR position)
+// --stall: read nothing until everything is sent (a hung app): the daemon must drop its poses,
+// nobody else's. --reconnect: on a lost connection keep reconnecting and go on streaming.
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <poll.h>
+#include <sys/socket.h>
+#include <string>
+#include <thread>
+#include <time.h>
+#include <vector>
+
+#include "cli/common.hpp"
+#include "io/error.hpp"
+#include "io/replay.hpp"
+#include "io/slam3d.hpp"
+#include "lodestone_client.h"
+#include "session/wire.hpp"
+#include "sim/scenario.hpp"
+
+namespace lodestone::cli
+{
+
+namespace
+{
+
+std::int64_t mono_ns()
+{
+	timespec ts{};
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return static_cast<std::int64_t>(ts.tv_sec) * 1000000000ll + ts.tv_nsec;
+}
+
+// One event to send.
+struct Ev {
+	int kind = 0; // 1 vio, 2 mag, 3 range
+	double send_t = 0;
+	VioInput vio{};
+	MagInput mag{};
+	RangeInput range{};
+	std::uint64_t tag_us = 0;
+};
+
+class Source
+{
+      public:
+	virtual ~Source() = default;
+	/// @return false at the end
+	virtual bool next(Ev &e) = 0;
+};
+
+class TraceSource : public Source
+{
+      public:
+	TraceSource(std::shared_ptr<const io::Trace> tr) : tr_(std::move(tr))
+	{
+	}
+	bool next(Ev &e) override
+	{
+		if (k_ >= tr_->events.size()) {
+			return false;
+		}
+		const io::TraceEvent &t = tr_->events[k_++];
+		e = Ev{};
+		e.send_t = t.t;
+		switch (t.kind) {
+		case io::TraceEvent::vio:
+			e.kind = 1;
+			e.vio = tr_->vio[t.index];
+			break;
+		case io::TraceEvent::mag:
+			e.kind = 2;
+			e.mag = tr_->mag[t.index];
+			break;
+		case io::TraceEvent::range:
+			e.kind = 3;
+			e.range = tr_->ranges[t.index];
+			// the recording stamped ranges on the phone's clock: the tag clock is that one
+			e.tag_us = session::s_to_us(e.range.t);
+			break;
+		}
+		return true;
+	}
+
+      private:
+	std::shared_ptr<const io::Trace> tr_;
+	std::size_t k_ = 0;
+};
+
+class ScenarioSource : public Source
+{
+      public:
+	ScenarioSource(const std::string &name, std::uint64_t seed, double duration)
+	    : sc_(name, seed), end_(sc_.t0() + duration)
+	{
+	}
+	bool next(Ev &e) override
+	{
+		const sim::ScenarioEvent s = sc_.next();
+		if (s.send_t > end_) {
+			return false;
+		}
+		e = Ev{};
+		e.send_t = s.send_t;
+		switch (s.kind) {
+		case sim::ScenarioEvent::kVio:
+			e.kind = 1;
+			e.vio = s.vio;
+			break;
+		case sim::ScenarioEvent::kMag:
+			e.kind = 2;
+			e.mag = s.mag;
+			break;
+		case sim::ScenarioEvent::kRange:
+			e.kind = 3;
+			e.range = s.range;
+			e.tag_us = s.tag_time_us;
+			break;
+		}
+		return true;
+	}
+
+      private:
+	sim::Scenario sc_;
+	double end_;
+};
+
+struct Anchor {
+	lsc_anchor a{};
+	bool have_ar = false;
+	float ar[3] = {0, 0, 0};
+};
+
+struct Phone {
+	int index = 0;
+	std::string device;
+	lsc_client *c = nullptr;
+	std::unique_ptr<Source> src;
+	std::unique_ptr<io::PoseCsv> csv;
+	bool have_ev = false, ended = false, done = false, stats_asked = false, stats_got = false;
+	Ev ev;
+	double t0 = 0;
+	// per connection: kind and send time of each seq
+	std::vector<std::uint8_t> kind;
+	std::vector<std::int64_t> sent_ns;
+	std::uint32_t last_expect = 0; // seq of the last vio/range sent
+	std::uint32_t last_input_seq = 0;
+	std::int64_t last_pose_ns = 0, ended_ns = 0, stats_asked_ns = 0;
+	// counts
+	std::uint64_t sent = 0, sent_vio = 0, sent_mag = 0, sent_range = 0, received = 0,
+		      rows = 0, regressions = 0, errors = 0, reconnects = 0, content = 0;
+	lsc_link_stats server{}, down{};
+	std::vector<float> latency_ms;
+	lsc_pose pose{};
+	bool have_pose = false;
+	std::vector<Anchor> anchors;
+	std::string session;
+};
+
+void add(lsc_link_stats &a, const lsc_link_stats &b)
+{
+	a.frames_ok += b.frames_ok;
+	a.frames_bad_crc += b.frames_bad_crc;
+	a.frames_malformed += b.frames_malformed;
+	a.messages_duplicate += b.messages_duplicate;
+	a.messages_out_of_order += b.messages_out_of_order;
+	a.messages_dropped_queue += b.messages_dropped_queue;
+	a.messages_dropped_rate += b.messages_dropped_rate;
+	a.messages_lost += b.messages_lost;
+	a.messages_unsupported += b.messages_unsupported;
+}
+
+std::string json_str(const std::string &s)
+{
+	std::string o = "\"";
+	for (char ch : s) {
+		if (ch == '"' || ch == '\\') {
+			o += '\\';
+		}
+		if (static_cast<unsigned char>(ch) >= 0x20) {
+			o += ch;
+		}
+	}
+	return o + "\"";
+}
+
+struct AnchorSpec {
+	std::string id;
+	float x, y, z;
+	std::string payload;
+};
+
+AnchorSpec parse_anchor(const std::string &s)
+{
+	std::vector<std::string> f;
+	std::size_t b = 0;
+	for (;;) {
+		const auto comma = s.find(',', b);
+		f.push_back(s.substr(b, comma == std::string::npos ? std::string::npos : comma - b));
+		if (comma == std::string::npos || f.size() == 4) {
+			if (comma != std::string::npos) {
+				f.push_back(s.substr(comma + 1));
+			}
+			break;
+		}
+		b = comma + 1;
+	}
+	double v[3];
+	if (f.size() < 4 || f[0].size() > 36 || !io::parse_double(f[1], v[0]) ||
+	    !io::parse_double(f[2], v[1]) || !io::parse_double(f[3], v[2])) {
+		throw UsageError("lodestone phone: --create-anchor: expected ID,X,Y,Z[,PAYLOAD], got '" +
+				 s + "'");
+	}
+	return {f[0], static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2]),
+		f.size() > 4 ? f[4] : ""};
+}
+
+} // namespace
+
+int cmd_phone(int argc, char **argv)
+{
+	const Args a("lodestone phone", argc, argv, 2,
+		     {{"connect", true},
+		      {"token", true},
+		      {"format", true},
+		      {"trace", true},
+		      {"scenario", true},
+		      {"speed", true},
+		      {"count", true},
+		      {"out", true},
+		      {"duration", true},
+		      {"seed", true},
+		      {"device-id", true},
+		      {"tls", false},
+		      {"ca", true},
+		      {"server-name", true},
+		      {"reconnect", false},
+		      {"stall", false},
+		      {"create-anchor", true, true},
+		      {"wait-anchor", true, true},
+		      {"timeout", true},
+		      {"quiet", false}});
+	const std::string connect = a.required("connect");
+	const std::string token = a.required("token");
+	const auto colon = connect.rfind(':');
+	if (colon == std::string::npos || colon == 0 || colon + 1 >= connect.size()) {
+		throw UsageError("lodestone phone: --connect: expected HOST:PORT, got '" + connect +
+				 "'");
+	}
+	const std::string host = connect.substr(0, colon), port = connect.substr(colon + 1);
+	if (a.has("trace") == a.has("scenario")) {
+		throw UsageError("lodestone phone: give --format slam3d --trace DIR or --scenario NAME");
+	}
+	if (a.has("trace")) {
+		a.choice("format", {"slam3d"}, "slam3d");
+	} else if (a.has("format")) {
+		throw UsageError("lodestone phone: --format goes with --trace");
+	}
+	const double speed = a.number("speed", 1.0);
+	if (!(speed >= 0)) {
+		throw UsageError("lodestone phone: --speed: expected >= 0 (0: as fast as possible)");
+	}
+	const int count = static_cast<int>(a.integer("count", 1, 1, 4096));
+	const double duration = a.number("duration", 60.0);
+	const std::uint64_t seed = static_cast<std::uint64_t>(a.integer("seed", 1, 0, 1ll << 40));
+	const double timeout_s = a.number("timeout", 30.0);
+	const bool quiet = a.has("quiet"), stall = a.has("stall"), reconnect = a.has("reconnect");
+	std::vector<AnchorSpec> creates;
+	for (const auto &s : a.all("create-anchor")) {
+		creates.push_back(parse_anchor(s));
+	}
+	const std::vector<std::string> waits = a.all("wait-anchor");
+
+	std::shared_ptr<const io::Trace> trace;
+	if (a.has("trace")) {
+		trace = std::make_shared<const io::Trace>(io::read_slam3d(a.required("trace")));
+	}
+	const std::string scenario = a.get("scenario", "");
+	if (!scenario.empty()) {
+		try {
+			sim::Scenario probe(scenario, seed);
+		} catch (const std::invalid_argument &e) {
+			throw UsageError(std::string("lodestone phone: --scenario: ") + e.what());
+		}
+	}
+
+	lsc_options o{};
+	o.host = host.c_str();
+	o.port = port.c_str();
+	o.token = token.c_str();
+	o.software = "lodestone-phone/0.1.0";
+	o.tls = a.has("tls") ? 1 : 0;
+	const std::string ca = a.get("ca", ""), sni = a.get("server-name", "");
+	o.tls_ca_file = ca.empty() ? nullptr : ca.c_str();
+	o.tls_server_name = sni.empty() ? nullptr : sni.c_str();
+	o.timeout_ms = 10000;
+	o.max_pending = 1u << 20;
+
+	std::vector<Phone> phones(static_cast<std::size_t>(count));
+	const std::string base = a.get("device-id", "");
+	for (int k = 0; k < count; k++) {
+		Phone &p = phones[static_cast<std::size_t>(k)];
+		p.index = k + 1;
+		p.device = count == 1 ? base : base + ":" + std::to_string(k + 1);
+		if (trace) {
+			p.src = std::make_unique<TraceSource>(trace);
+		} else {
+			p.src = std::make_unique<ScenarioSource>(scenario, seed + static_cast<std::uint64_t>(k),
+								 duration);
+		}
+		if (a.has("out")) {
+			std::string path = a.required("out");
+			if (k > 0) {
+				const auto dot = path.rfind('.');
+				const std::string suffix = "-" + std::to_string(k + 1);
+				path = dot == std::string::npos || dot < path.rfind('/') + 1
+					       ? path + suffix
+					       : path.substr(0, dot) + suffix + path.substr(dot);
+			}
+			p.csv = std::make_unique<io::PoseCsv>(path);
+		}
+	}
+
+	auto open = [&](Phone &p) -> bool {
+		char err[256] = "";
+		lsc_options oo = o;
+		oo.device_id = p.device.c_str();
+		const int rc = lsc_connect(&oo, &p.c, err, sizeof(err));
+		if (rc < 0) {
+			if (!quiet) {
+				std::fprintf(stderr, "lodestone phone %d: %s\n", p.index, err);
+			}
+			return false;
+		}
+		p.session = lsc_session_id(p.c);
+		p.kind.assign(1, 0);
+		p.sent_ns.assign(1, 0);
+		p.last_input_seq = 0;
+		return true;
+	};
+	auto open_retry = [&](Phone &p) -> bool {
+		const std::int64_t until = mono_ns() + static_cast<std::int64_t>(timeout_s * 1e9);
+		while (!open(p)) {
+			if (!reconnect || mono_ns() > until) {
+				return false;
+			}
+			std::this_thread::sleep_for(std::chrono::milliseconds(100));
+		}
+		return true;
+	};
+	for (auto &p : phones) {
+		if (!open_retry(p)) {
+			throw io::InputError(connect, 0, "cannot connect (see above)");
+		}
+		if (stall) {
+			// keep the kernel from buffering megabytes for the hung app
+			const int small = 4096;
+			setsockopt(lsc_fd(p.c), SOL_SOCKET, SO_RCVBUF, &small, sizeof(small));
+		}
+		for (const auto &s : creates) {
+			lsc_anchor an{};
+			session::copy_str(an.id, sizeof(an.id), s.id.c_str());
+			an.position[0] = s.x, an.position[1] = s.y, an.position[2] = s.z;
+			an.orientation[0] = 1;
+			an.payload_len = std::min(s.payload.size(), sizeof(an.payload));
+			std::memcpy(an.payload, s.payload.data(), an.payload_len);
+			std::uint32_t seq = 0;
+			if (lsc_send_anchor(p.c, &an, &seq) == 0) {
+				p.kind.resize(seq + 1, 0);
+				p.kind[seq] = 4;
+				p.sent++;
+			}
+		}
+	}
+
+	const std::int64_t start_ns = mono_ns();
+	const std::int64_t deadline_ns =
+		start_ns + static_cast<std::int64_t>(((trace ? trace->t_last - trace->t_first
+							       : duration) /
+							      (speed > 0 ? speed : 1e9) +
+						      timeout_s) *
+						     1e9);
+	bool first = true;
+	for (auto &p : phones) {
+		p.have_ev = p.src->next(p.ev);
+		p.t0 = p.have_ev ? p.ev.send_t : 0;
+		p.ended = !p.have_ev;
+		if (p.ended) {
+			p.ended_ns = start_ns;
+		}
+		first = false;
+	}
+	(void)first;
+
+	auto anchors_done = [&](const Phone &p) {
+		for (const auto &id : waits) {
+			bool got = false;
+			for (const auto &x : p.anchors) {
+				got = got || (id == x.a.id && !x.a.deleted);
+			}
+			if (!got) {
+				return false;
+			}
+		}
+		return true;
+	};
+
+	auto on_event = [&](Phone &p, const lsc_event &e, std::int64_t now) {
+		switch (e.type) {
+		case LSC_EVENT_POSE: {
+			p.received++;
+			p.last_pose_ns = now;
+			const std::uint32_t s = e.u.pose.input_seq;
+			if (s != 0 && s <= p.last_input_seq) {
+				p.regressions++;
+			}
+			p.last_input_seq = std::max(p.last_input_seq, s);
+			p.pose = e.u.pose;
+			p.have_pose = true;
+			const int k = s < p.kind.size() ? p.kind[s] : 0;
+			if (k == 1) {
+				p.rows++;
+			}
+			if (k == 1 && p.csv) {
+				lodestone_v1_PoseEstimate m{};
+				m.time_us = e.u.pose.time_us;
+				m.position.x = e.u.pose.position[0];
+				m.position.y = e.u.pose.position[1];
+				m.position.z = e.u.pose.position[2];
+				m.theta = e.u.pose.theta;
+				m.translation.x = e.u.pose.translation[0];
+				m.translation.y = e.u.pose.translation[1];
+				m.translation.z = e.u.pose.translation[2];
+				m.sigma_xy = e.u.pose.sigma_xy;
+				m.sigma_z = e.u.pose.sigma_z;
+				m.sigma_theta = e.u.pose.sigma_theta;
+				m.status = static_cast<lodestone_v1_PoseStatus>(e.u.pose.status);
+				m.scale = e.u.pose.scale;
+				m.range_seq = e.u.pose.range_seq;
+				p.csv->write(session::pose_from_msg(m));
+			} else if (k == 3 && s < p.sent_ns.size()) {
+				p.latency_ms.push_back(
+					static_cast<float>(static_cast<double>(now - p.sent_ns[s]) / 1e6));
+			}
+			for (auto &x : p.anchors) {
+				lsc_beac_to_ar(&p.pose, x.a.position, x.ar);
+				x.have_ar = true;
+			}
+			break;
+		}
+		case LSC_EVENT_CONTENT: {
+			p.content++;
+			Anchor *x = nullptr;
+			for (auto &y : p.anchors) {
+				if (std::strcmp(y.a.id, e.u.anchor.id) == 0) {
+					x = &y;
+				}
+			}
+			if (!x) {
+				p.anchors.emplace_back();
+				x = &p.anchors.back();
+			}
+			x->a = e.u.anchor;
+			if (p.have_pose) {
+				lsc_beac_to_ar(&p.pose, x->a.position, x->ar);
+				x->have_ar = true;
+			}
+			if (!quiet) {
+				std::fprintf(stderr,
+					     "lodestone phone %d: anchor %s v%u%s at (%.3f, %.3f, %.3f) "
+					     "in the building\n",
+					     p.index, x->a.id, x->a.version, x->a.deleted ? " deleted" : "",
+					     x->a.position[0], x->a.position[1], x->a.position[2]);
+			}
+			break;
+		}
+		case LSC_EVENT_ERROR:
+			p.errors++;
+			if (!quiet) {
+				std::fprintf(stderr, "lodestone phone %d: server error %d: %s\n", p.index,
+					     e.u.error.code, e.u.error.text);
+			}
+			break;
+		case LSC_EVENT_STATS:
+			if (p.stats_asked) {
+				add(p.server, e.u.stats);
+				p.stats_got = true;
+			}
+			break;
+		}
+	};
+
+	std::vector<pollfd> pfds(phones.size());
+	for (;;) {
+		const std::int64_t now = mono_ns();
+		bool all_done = true;
+		std::int64_t next_due = now + 20000000; // poll at least every 20 ms
+		for (auto &p : phones) {
+			if (p.done) {
+				continue;
+			}
+			all_done = false;
+			if (!p.c) {
+				continue;
+			}
+			// send what is due
+			while (p.have_ev) {
+				const std::int64_t due =
+					speed > 0 ? start_ns + static_cast<std::int64_t>(
+								       (p.ev.send_t - p.t0) / speed * 1e9)
+						  : now;
+				if (due > now) {
+					next_due = std::min(next_due, due);
+					break;
+				}
+				if (lsc_pending(p.c) > 256 * 1024) {
+					break; // the daemon is pushing back: wait for the socket
+				}
+				std::uint32_t seq = 0;
+				int rc = 0;
+				switch (p.ev.kind) {
+				case 1: {
+					lsc_vio v{};
+					lodestone_v1_VioPose m{};
+					session::vio_to_msg(p.ev.vio, m);
+					v.time_us = m.time_us;
+					v.position[0] = m.position.x;
+					v.position[1] = m.position.y;
+					v.position[2] = m.position.z;
+					v.orientation[0] = m.orientation.w;
+					v.orientation[1] = m.orientation.x;
+					v.orientation[2] = m.orientation.y;
+					v.orientation[3] = m.orientation.z;
+					v.tracking = static_cast<int>(m.tracking);
+					rc = lsc_send_vio(p.c, &v, &seq);
+					break;
+				}
+				case 2: {
+					lsc_mag g{};
+					lodestone_v1_MagSample m{};
+					session::mag_to_msg(p.ev.mag, m);
+					g.time_us = m.time_us;
+					g.field_ut[0] = m.field_ut.x;
+					g.field_ut[1] = m.field_ut.y;
+					g.field_ut[2] = m.field_ut.z;
+					g.calibrated = m.calibrated ? 1 : 0;
+					rc = lsc_send_mag(p.c, &g, &seq);
+					break;
+				}
+				default: {
+					lsc_range r{};
+					lodestone_v1_RangeReport m{};
+					session::range_to_msg(p.ev.range, p.ev.tag_us, 1, m);
+					r.tag_id = m.tag_id;
+					r.beacon_id = m.beacon_id;
+					r.seq = m.seq;
+					r.range_mm = m.range_mm;
+					r.tag_time_us = m.tag_time_us;
+					r.nlos = m.quality.nlos;
+					rc = lsc_send_range(p.c, &r, &seq);
+					break;
+				}
+				}
+				if (rc == -ENOBUFS) {
+					break;
+				}
+				if (rc < 0) {
+					break; // closed: handled below
+				}
+				if (p.kind.size() <= seq) {
+					p.kind.resize(seq + 1024, 0);
+					p.sent_ns.resize(seq + 1024, 0);
+				}
+				p.kind[seq] = static_cast<std::uint8_t>(p.ev.kind);
+				p.sent_ns[seq] = now;
+				p.sent++;
+				if (p.ev.kind == 1) {
+					p.sent_vio++;
+					p.last_expect = seq;
+				} else if (p.ev.kind == 2) {
+					p.sent_mag++;
+				} else {
+					p.sent_range++;
+					p.last_expect = seq;
+				}
+				p.have_ev = p.src->next(p.ev);
+				if (!p.have_ev) {
+					p.ended = true;
+					p.ended_ns = now;
+				}
+			}
+			(void)lsc_flush(p.c);
+			// finished streaming: wait for the last answers, then ask for the counters
+			if (p.ended && !p.stats_asked) {
+				const bool answered = p.last_input_seq >= p.last_expect ||
+						      now - std::max(p.last_pose_ns, p.ended_ns) > 1000000000;
+				if (answered && (waits.empty() || anchors_done(p) || now > deadline_ns)) {
+					std::uint32_t seq = 0;
+					if (lsc_request_stats(p.c, &seq) == 0) {
+						p.stats_asked = true;
+						p.stats_asked_ns = now;
+						(void)lsc_flush(p.c);
+					}
+				}
+			}
+			if (p.stats_asked && (p.stats_got || now - p.stats_asked_ns > 3000000000ll)) {
+				lsc_link_stats d{};
+				lsc_get_link_stats(p.c, &d);
+				add(p.down, d);
+				lsc_close(p.c);
+				p.c = nullptr;
+				p.done = true;
+			}
+			if (now > deadline_ns && !p.done) {
+				if (!quiet) {
+					std::fprintf(stderr, "lodestone phone %d: timed out\n", p.index);
+				}
+				lsc_link_stats d{};
+				lsc_get_link_stats(p.c, &d);
+				add(p.down, d);
+				lsc_close(p.c);
+				p.c = nullptr;
+				p.done = true;
+			}
+		}
+		if (all_done) {
+			break;
+		}
+		// poll every open phone
+		std::size_t n = 0;
+		for (auto &p : phones) {
+			if (p.c && !p.done) {
+				short ev = stall && !p.ended ? 0 : POLLIN;
+				if (lsc_want_write(p.c)) {
+					ev = static_cast<short>(ev | POLLOUT);
+				}
+				pfds[n++] = {lsc_fd(p.c), ev, 0};
+			}
+		}
+		const std::int64_t wait_ns = std::max<std::int64_t>(0, next_due - mono_ns());
+		const int ms = static_cast<int>(wait_ns / 1000000);
+		if (n > 0) {
+			(void)::poll(pfds.data(), n, ms);
+		} else if (ms > 0) {
+			std::this_thread::sleep_for(std::chrono::milliseconds(std::min(ms, 100)));
+		}
+		const std::int64_t t = mono_ns();
+		for (auto &p : phones) {
+			if (!p.c || p.done) {
+				if (!p.done && !p.c && reconnect) {
+					p.reconnects++;
+					if (!open_retry(p)) {
+						p.done = true;
+					}
+				}
+				continue;
+			}
+			if (lsc_want_write(p.c)) {
+				(void)lsc_flush(p.c);
+			}
+			// --stall: a hung app reads nothing until it has sent everything
+			const bool reading = !(stall && !p.ended);
+			int rc = reading ? lsc_read(p.c) : 0;
+			lsc_event e;
+			while (reading && lsc_next_event(p.c, &e)) {
+				on_event(p, e, t);
+			}
+			if (rc == -EPIPE) {
+				lsc_link_stats d{};
+				lsc_get_link_stats(p.c, &d);
+				add(p.down, d);
+				lsc_close(p.c);
+				p.c = nullptr;
+				if (!reconnect) {
+					if (!quiet) {
+						std::fprintf(stderr,
+							     "lodestone phone %d: the server closed the "
+							     "connection\n",
+							     p.index);
+					}
+					p.done = true;
+				}
+			}
+		}
+	}
+	const double elapsed = static_cast<double>(mono_ns() - start_ns) / 1e9;
+
+	// summary
+	std::uint64_t sent = 0, received = 0, rows = 0, lost = 0, mis = 0, reconnects = 0,
+		      errors = 0, sv = 0, sm = 0, sr = 0, dq = 0, dr = 0, content = 0;
+	std::vector<float> lat;
+	for (auto &p : phones) {
+		if (p.csv) {
+			p.csv->close();
+		}
+		sent += p.sent;
+		received += p.received;
+		rows += p.rows;
+		sv += p.sent_vio;
+		sm += p.sent_mag;
+		sr += p.sent_range;
+		lost += p.down.messages_lost + p.server.messages_lost +
+			p.server.messages_dropped_queue + p.server.messages_dropped_rate;
+		dq += p.server.messages_dropped_queue;
+		dr += p.server.messages_dropped_rate;
+		mis += p.down.messages_duplicate + p.down.messages_out_of_order + p.regressions +
+		       p.server.messages_duplicate + p.server.messages_out_of_order;
+		reconnects += p.reconnects;
+		errors += p.errors;
+		content += p.content;
+		lat.insert(lat.end(), p.latency_ms.begin(), p.latency_ms.end());
+	}
+	std::sort(lat.begin(), lat.end());
+	auto pct = [&](double q) {
+		if (lat.empty()) {
+			return 0.0;
+		}
+		std::size_t i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(lat.size()))) - 1;
+		i = std::min(i, lat.size() - 1);
+		return static_cast<double>(lat[i]);
+	};
+	std::string anchors = "[";
+	{
+		const Phone &p = phones.front();
+		for (std::size_t i = 0; i < p.anchors.size(); i++) {
+			const Anchor &x = p.anchors[i];
+			char b[512];
+			std::snprintf(b, sizeof(b),
+				      "%s{\"id\":%s,\"version\":%u,\"owner\":%s,\"deleted\":%s,"
+				      "\"beacon\":[%.4f,%.4f,%.4f],\"ar\":",
+				      i ? "," : "", json_str(x.a.id).c_str(), x.a.version,
+				      json_str(x.a.owner).c_str(), x.a.deleted ? "true" : "false",
+				      x.a.position[0], x.a.position[1], x.a.position[2]);
+			anchors += b;
+			if (x.have_ar) {
+				std::snprintf(b, sizeof(b), "[%.4f,%.4f,%.4f]}", x.ar[0], x.ar[1], x.ar[2]);
+			} else {
+				std::snprintf(b, sizeof(b), "null}");
+			}
+			anchors += b;
+		}
+	}
+	anchors += "]";
+	std::printf("{\"phones\":%d,\"sent\":%llu,\"received\":%llu,\"lost\":%llu,"
+		    "\"misordered\":%llu,\"latency_p50_ms\":%.3f,\"latency_p99_ms\":%.3f,"
+		    "\"latency_max_ms\":%.3f,\"latency_samples\":%zu,\"sent_vio\":%llu,"
+		    "\"sent_mag\":%llu,\"sent_range\":%llu,\"rows\":%llu,\"server_dropped_queue\":%llu,"
+		    "\"server_dropped_rate\":%llu,\"content\":%llu,\"errors\":%llu,"
+		    "\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s}\n",
+		    count, static_cast<unsigned long long>(sent),
+		    static_cast<unsigned long long>(received), static_cast<unsigned long long>(lost),
+		    static_cast<unsigned long long>(mis), pct(0.50), pct(0.99),
+		    lat.empty() ? 0.0 : static_cast<double>(lat.back()), lat.size(),
+		    static_cast<unsigned long long>(sv), static_cast<unsigned long long>(sm),
+		    static_cast<unsigned long long>(sr), static_cast<unsigned long long>(rows),
+		    static_cast<unsigned long long>(dq), static_cast<unsigned long long>(dr),
+		    static_cast<unsigned long long>(content), static_cast<unsigned long long>(errors),
+		    static_cast<unsigned long long>(reconnects), elapsed,
+		    json_str(phones.front().session).c_str(), anchors.c_str());
+	std::fflush(stdout);
+	bool anchors_ok = true;
+	for (const auto &p : phones) {
+		anchors_ok = anchors_ok && anchors_done(p);
+	}
+	return anchors_ok ? 0 : 3;
+}
+
+} // namespace lodestone::cli

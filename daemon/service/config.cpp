@@ -1,0 +1,262 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "service/config.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <functional>
+
+#include "core/config_keys.hpp"
+
+namespace lodestone::service
+{
+
+namespace
+{
+
+struct Key {
+	ServiceKey key;
+	enum Kind {
+		num,
+		integer,
+		flag,
+		text
+	} kind;
+	double min, max;
+	std::function<void(ServiceConfig &, double, const std::string &)> set;
+};
+
+#define NUMK(name, lo, hi, field, help)                                                   \
+	Key                                                                               \
+	{                                                                                 \
+		{name, help}, Key::num, lo, hi,                                           \
+			[](ServiceConfig &c, double v, const std::string &) { c.field = v; } \
+	}
+#define INTK(name, lo, hi, field, help)                                              \
+	Key                                                                          \
+	{                                                                            \
+		{name, help}, Key::integer, lo, hi,                                  \
+			[](ServiceConfig &c, double v, const std::string &) {        \
+				c.field = static_cast<decltype(c.field)>(v);         \
+			}                                                            \
+	}
+#define FLAGK(name, field, help)                                                    \
+	Key                                                                         \
+	{                                                                           \
+		{name, help}, Key::flag, 0, 1,                                      \
+			[](ServiceConfig &c, double v, const std::string &) {       \
+				c.field = v != 0;                                   \
+			}                                                           \
+	}
+#define TEXTK(name, field, help)                                                             \
+	Key                                                                                  \
+	{                                                                                    \
+		{name, help}, Key::text, 0, 0,                                               \
+			[](ServiceConfig &c, double, const std::string &s) { c.field = s; } \
+	}
+
+const std::vector<Key> &table()
+{
+	static const std::vector<Key> t = {
+		INTK("workers", 0, 256, workers, "filter threads (0: one per CPU)"),
+		INTK("session.queue", 16, 1 << 20, session_queue,
+		     "inputs waiting per session before the connection is paused"),
+		INTK("connection.out_bytes", 4096, 1 << 26, conn_out_bytes,
+		     "bytes waiting to be sent per connection before poses are dropped"),
+		NUMK("rate.messages_per_s", 0, 1e7, rate_per_s,
+		     "messages per second per connection (0: no limit)"),
+		NUMK("rate.burst", 1, 1e8, rate_burst, "rate limit bucket size [messages]"),
+		NUMK("session.linger_s", 0, 86400, linger_s,
+		     "how long a disconnected session waits for its device [s]"),
+		NUMK("session.hello_timeout_s", 0.1, 3600, hello_timeout_s,
+		     "a connection must send Hello within this [s]"),
+		INTK("session.max_connections", 1, 1 << 20, max_connections, "open connections"),
+		INTK("session.max_per_token", 1, 1 << 16, max_sessions_per_token,
+		     "sub-devices (ID:N) one token may open"),
+		FLAGK("pose.every_vio", session.pose_every_vio,
+		      "answer every VioPose with a pose once initialized"),
+		FLAGK("pose.after_range", session.pose_after_range,
+		      "answer every RangeReport with a pose once initialized"),
+		NUMK("align.relay_latency_ms", 0, 10000, session.relay_latency_us,
+		     "tag -> phone relay latency for clock alignment [ms]"),
+		FLAGK("map.contribute", map_contribute, "converged sessions build the shared map"),
+		FLAGK("map.refresh_on_reinit", map_refresh_on_reinit,
+		      "a re-initializing session takes the newest map"),
+		NUMK("map.cell_m", 0.05, 10, map.cell_m, "finest map cell [m]"),
+		INTK("map.levels", 1, 8, map.levels, "map pyramid levels"),
+		NUMK("map.chunk_s", 0.05, 60, map_chunk_s, "contribution chunk length [s]"),
+		NUMK("map.publish_s", 0.05, 3600, map_publish_s, "new map version at most every [s]"),
+		NUMK("map.segment_s", 1, 3600, map.segment_s, "contribution segment length [s]"),
+		NUMK("map.decay_every_s", 1, 1e7, map_decay_every_s, "decay interval [s]"),
+		NUMK("map.half_life_days", 0.0001, 1e5, map_half_life_days,
+		     "half-life of a contribution [days]"),
+		NUMK("map.new_device_weight", 0, 1, map.new_device_weight,
+		     "weight of a device never judged"),
+		NUMK("map.reward", 0, 1, map.reward, "weight gained per consistent session"),
+		NUMK("map.penalty", 0, 1, map.penalty, "weight factor per inconsistent session"),
+		NUMK("map.session_cell_cap", 0.1, 1e6, map.session_cell_cap,
+		     "most weight one session adds to one cell"),
+		NUMK("map.inconsistent_deg", 1, 180, map.inconsistent_deg,
+		     "session bias that rolls it back [deg]"),
+		NUMK("map.consistent_deg", 0.1, 180, map.consistent_deg,
+		     "session bias below which it earns trust [deg]"),
+		NUMK("map.min_compare", 1, 1e9, map.min_compare,
+		     "compared observations before a session is judged"),
+		NUMK("map.change_deg", 1, 180, map.change_deg,
+		     "disagreement that marks a changed cell [deg]"),
+		NUMK("map.change_decay", 0, 1, map.change_decay, "factor on a changed cell's old data"),
+		INTK("map.lost_rollback_segments", 0, 1000, map.lost_rollback_segments,
+		     "segments rolled back when a session's estimator collapses"),
+		INTK("map.snapshots_keep", 1, 100000, map_snapshots_keep,
+		     "map versions kept as snapshots"),
+		INTK("store.flush_ms", 1, 60000, store_flush_ms, "store commit interval [ms]"),
+		FLAGK("store.synchronous_full", store_sync_full,
+		      "fsync every commit (survives power loss, slower)"),
+		FLAGK("store.record", store_record, "record every session"),
+		TEXTK("tls.cert", tls_cert, "PEM certificate: the listener speaks TLS"),
+		TEXTK("tls.key", tls_key, "PEM private key of tls.cert"),
+		TEXTK("mqtt.prefix", mqtt_prefix, "topic prefix"),
+		TEXTK("mqtt.gateway_id", gateway_id, "this gateway's name (default: host name)"),
+		NUMK("mqtt.pose_hz", 0, 1000, mqtt_pose_hz, "device poses per second on MQTT"),
+		NUMK("mqtt.stats_s", 0.1, 86400, mqtt_stats_s, "link statistics interval [s]"),
+		TEXTK("mqtt.ca", mqtt_ca, "CA file: connect to the broker with TLS"),
+		TEXTK("mqtt.cert", mqtt_cert, "client certificate (PEM) for the broker"),
+		TEXTK("mqtt.key", mqtt_key, "client key (PEM) for the broker"),
+		TEXTK("mqtt.username", mqtt_username, "broker user name"),
+		TEXTK("mqtt.password", mqtt_password, "broker password"),
+		FLAGK("mqtt.sync", mqtt_sync, "share content with other gateways over MQTT"),
+		TEXTK("beacons.file", beacons_file, "deploy.csv (id,x,y,z) imported at start"),
+		FLAGK("log.map_chunks", log_map_chunks, "log every map chunk committed (tests)"),
+		INTK("log.level", 0, 2, log_level, "0 errors, 1 info, 2 debug"),
+	};
+	return t;
+}
+
+std::string trim(const std::string &s)
+{
+	const auto b = s.find_first_not_of(" \t\r");
+	if (b == std::string::npos) {
+		return "";
+	}
+	const auto e = s.find_last_not_of(" \t\r");
+	return s.substr(b, e - b + 1);
+}
+
+std::string fmt(double v)
+{
+	char b[32];
+	std::snprintf(b, sizeof(b), "%g", v);
+	return b;
+}
+
+} // namespace
+
+const std::vector<ServiceKey> &service_config_keys()
+{
+	static const std::vector<ServiceKey> k = [] {
+		std::vector<ServiceKey> v;
+		for (const auto &e : table()) {
+			v.push_back(e.key);
+		}
+		return v;
+	}();
+	return k;
+}
+
+std::string set_config(ServiceConfig &c, const std::string &key, const std::string &value)
+{
+	if (key.rfind("estimator.", 0) == 0) {
+		const std::string k = key.substr(10);
+		const std::string err = set_estimator_config(c.estimator, k, value);
+		if (err.empty()) {
+			c.estimator_keys.emplace_back(k, value);
+		}
+		return err;
+	}
+	for (const auto &e : table()) {
+		if (key != e.key.name) {
+			continue;
+		}
+		if (e.kind == Key::text) {
+			e.set(c, 0, value);
+			return "";
+		}
+		char *end = nullptr;
+		errno = 0;
+		double v = std::strtod(value.c_str(), &end);
+		if (e.kind == Key::flag) {
+			if (value == "true" || value == "yes" || value == "on") {
+				v = 1;
+			} else if (value == "false" || value == "no" || value == "off") {
+				v = 0;
+			} else if (value.empty() || *end != '\0' || (v != 0 && v != 1)) {
+				return "expected 0 or 1 (true/false), got '" + value + "'";
+			}
+			e.set(c, v, value);
+			return "";
+		}
+		if (value.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v) ||
+		    v < e.min || v > e.max) {
+			return std::string("expected ") + (e.kind == Key::integer ? "an integer" : "a number") +
+			       " in [" + fmt(e.min) + ", " + fmt(e.max) + "], got '" + value + "'";
+		}
+		if (e.kind == Key::integer && v != std::floor(v)) {
+			return "expected an integer, got '" + value + "'";
+		}
+		if (std::string(e.key.name) == "align.relay_latency_ms") {
+			v *= 1000.0; // stored in µs
+		}
+		e.set(c, v, value);
+		return "";
+	}
+	return "unknown key";
+}
+
+ServiceConfig load_config(const std::string &path)
+{
+	std::ifstream in(path);
+	if (!in) {
+		throw ConfigError(path + ": cannot open");
+	}
+	ServiceConfig c;
+	std::vector<std::string> seen;
+	std::string line;
+	std::size_t no = 0;
+	while (std::getline(in, line)) {
+		no++;
+		const auto hash = line.find('#');
+		if (hash != std::string::npos) {
+			line = line.substr(0, hash);
+		}
+		line = trim(line);
+		if (line.empty()) {
+			continue;
+		}
+		const auto eq = line.find('=');
+		const std::string where = path + ":" + std::to_string(no) + ": ";
+		if (eq == std::string::npos) {
+			throw ConfigError(where + "expected 'key = value', found '" + line + "'");
+		}
+		const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+		if (key.empty()) {
+			throw ConfigError(where + "missing key before '='");
+		}
+		for (const auto &s : seen) {
+			if (s == key) {
+				throw ConfigError(where + "key '" + key + "': given twice");
+			}
+		}
+		seen.push_back(key);
+		const std::string err = set_config(c, key, value);
+		if (!err.empty()) {
+			throw ConfigError(where + "key '" + key + "': " + err);
+		}
+	}
+	if (c.tls_cert.empty() != c.tls_key.empty()) {
+		throw ConfigError(path + ": tls.cert and tls.key go together");
+	}
+	return c;
+}
+
+} // namespace lodestone::service

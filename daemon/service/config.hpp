@@ -1,0 +1,85 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestoned's configuration file: one `key = value` per line, `#` starts a comment. Keys
+// `estimator.NAME` are the estimator's tunables (core/config_keys.hpp — the same names the
+// CLI's --set takes); the others are the service's own, listed in config.cpp with their ranges
+// and in daemon/README.md. An unknown key, a bad value or a key given twice is an error naming
+// the file, the line and the key.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/estimator.hpp"
+#include "session/crowd_map.hpp"
+#include "session/session_core.hpp"
+
+namespace lodestone::service
+{
+
+class ConfigError : public std::runtime_error
+{
+      public:
+	using std::runtime_error::runtime_error;
+};
+
+struct ServiceConfig {
+	EstimatorConfig estimator;
+	/// estimator keys as given (recorded with each session recording)
+	std::vector<std::pair<std::string, std::string>> estimator_keys;
+	session::SessionOptions session;
+	session::CrowdMapParams map;
+
+	int workers = 0;                   ///< filter threads; 0: one per CPU
+	std::size_t session_queue = 1024;  ///< inputs waiting per session (then TCP backpressure)
+	std::size_t conn_out_bytes = 262144; ///< bytes waiting per connection (then drops)
+	double rate_per_s = 1000;          ///< messages per second per connection; 0: no limit
+	double rate_burst = 2000;
+	double linger_s = 300;      ///< a disconnected session waits this long for its device
+	double hello_timeout_s = 5; ///< a connection must say Hello within this
+	std::size_t max_connections = 1024;
+	std::size_t max_sessions_per_token = 64; ///< sub-devices "ID:N" under one token
+
+	bool map_contribute = true;
+	bool map_refresh_on_reinit = true; ///< a re-initializing session takes the newest map
+	double map_chunk_s = 0.5;          ///< contributions travel in chunks of this much time
+	double map_publish_s = 2;          ///< a new map version at most this often
+	double map_decay_every_s = 600;
+	double map_half_life_days = 30;
+	std::size_t map_snapshots_keep = 16;
+
+	int store_flush_ms = 200; ///< commit interval of the store writer
+	bool store_sync_full = false;
+	bool store_record = false; ///< record every session (replay with --format lodestone)
+
+	std::string tls_cert, tls_key; ///< PEM files: the TCP listener speaks TLS
+
+	std::string mqtt_prefix = "lodestone";
+	std::string gateway_id; ///< default: the host name
+	double mqtt_pose_hz = 2;
+	double mqtt_stats_s = 2;
+	std::string mqtt_ca, mqtt_cert, mqtt_key, mqtt_username, mqtt_password;
+	bool mqtt_sync = true; ///< share content (and map version) with other gateways
+
+	std::string beacons_file; ///< deploy.csv (id,x,y,z) imported into the store at start
+	bool log_map_chunks = false;
+	int log_level = 1; ///< 0 errors, 1 info, 2 debug
+};
+
+/// @throws ConfigError "FILE:LINE: key 'K': why"
+ServiceConfig load_config(const std::string &path);
+
+/// Apply one line's key and value (the file parser's core, for tests).
+/// @return empty on success, else why not
+std::string set_config(ServiceConfig &c, const std::string &key, const std::string &value);
+
+struct ServiceKey {
+	const char *name;
+	const char *help;
+};
+const std::vector<ServiceKey> &service_config_keys();
+
+} // namespace lodestone::service

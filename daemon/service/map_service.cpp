@@ -1,0 +1,241 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "service/map_service.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include "service/log.hpp"
+
+namespace lodestone::service
+{
+
+MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
+		       OnVersion on_version)
+    : cfg_(cfg), writer_(writer), on_version_(std::move(on_version)), map_(cfg.map)
+{
+	version_ = st.load_map(map_);
+	published_changes_ = map_.changes();
+	auto m = std::make_shared<MagMap>(map_.snapshot());
+	m->set_version(version_);
+	snap_version_ = static_cast<std::uint32_t>(version_);
+	snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
+	stats_ = {version_, map_.cells(), map_.total_weight(), map_.counters()};
+	// open segments of the previous run are closed now
+	const auto d = map_.take_delta();
+	if (!d.empty()) {
+		const std::size_t cells = map_.cells();
+		const double tw = map_.total_weight();
+		writer_.post([d, cells, tw](store::Store &s) {
+			s.apply_map_delta(d, 0, cells, tw, store::now_us());
+		});
+	}
+	log(Level::info, "map: version %llu, %zu cells, weight %.1f",
+	    static_cast<unsigned long long>(version_), map_.cells(), map_.total_weight());
+}
+
+MapService::~MapService()
+{
+	stop();
+}
+
+void MapService::start()
+{
+	thread_ = std::thread([this] { run(); });
+}
+
+void MapService::stop()
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		if (stop_ && !thread_.joinable()) {
+			return;
+		}
+		stop_ = true;
+	}
+	cv_.notify_one();
+	if (thread_.joinable()) {
+		thread_.join();
+	}
+}
+
+void MapService::post_chunk(session::MapChunk &&c)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(std::move(c));
+	}
+	cv_.notify_one();
+}
+
+void MapService::post_lost(std::uint64_t session)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(Lost{session});
+	}
+	cv_.notify_one();
+}
+
+void MapService::post_end(std::uint64_t session)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(End{session});
+	}
+	cv_.notify_one();
+}
+
+void MapService::post_revoke(const std::string &device)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(Revoke{device});
+	}
+	cv_.notify_one();
+}
+
+void MapService::post_keep_snapshot(std::uint64_t version)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(Keep{version});
+	}
+	cv_.notify_one();
+}
+
+std::shared_ptr<const MagMap> MapService::current(std::uint32_t &version) const
+{
+	std::lock_guard<std::mutex> lk(snap_mu_);
+	version = snap_version_;
+	return snap_;
+}
+
+MapService::Stats MapService::stats() const
+{
+	std::lock_guard<std::mutex> lk(snap_mu_);
+	return stats_;
+}
+
+void MapService::handle(Event &e, std::uint64_t now)
+{
+	if (auto *c = std::get_if<session::MapChunk>(&e)) {
+		const auto v = map_.add_chunk(*c, now);
+		if (v == session::CrowdMap::session_inconsistent) {
+			double bias = 0, n = 0;
+			(void)map_.session_bias(c->session, bias, n);
+			log(Level::info,
+			    "map: session s%llu of %s is inconsistent with the map: rolled back, "
+			    "device weight now %.3f",
+			    static_cast<unsigned long long>(c->session), c->device.c_str(),
+			    map_.device_weight(c->device));
+		}
+		if (cfg_.log_map_chunks && v == session::CrowdMap::chunk_applied) {
+			log(Level::info, "map: chunk applied session=%llu seq=%u",
+			    static_cast<unsigned long long>(c->session), c->seq);
+		}
+	} else if (auto *l = std::get_if<Lost>(&e)) {
+		map_.session_lost(l->session, now);
+	} else if (auto *en = std::get_if<End>(&e)) {
+		map_.session_end(en->session, now);
+	} else if (auto *r = std::get_if<Revoke>(&e)) {
+		map_.revoke_device(r->device, now);
+		log(Level::info, "map: contributions of revoked device %s rolled back",
+		    r->device.c_str());
+	} else if (auto *k = std::get_if<Keep>(&e)) {
+		std::shared_ptr<const MagMap> m;
+		{
+			std::lock_guard<std::mutex> lk(snap_mu_);
+			if (snap_version_ == k->version) {
+				m = snap_;
+			}
+		}
+		const std::uint64_t ver = k->version;
+		if (m) {
+			writer_.post([m, ver](store::Store &s) { s.put_map_snapshot(ver, *m); });
+		}
+	}
+}
+
+void MapService::commit_delta(std::uint64_t now, bool publish)
+{
+	const bool changed = map_.changes() != published_changes_;
+	if (publish && changed) {
+		version_++;
+		published_changes_ = map_.changes();
+	}
+	auto d = map_.take_delta();
+	if (d.empty() && !(publish && changed)) {
+		return;
+	}
+	const std::uint64_t v = publish && changed ? version_ : 0;
+	const std::size_t cells = map_.cells();
+	const double tw = map_.total_weight();
+	writer_.post([d = std::move(d), v, cells, tw, now](store::Store &s) {
+		s.apply_map_delta(d, v, cells, tw, now);
+	});
+	if (publish && changed) {
+		auto m = std::make_shared<MagMap>(map_.snapshot());
+		m->set_version(v);
+		if (cfg_.store_record) {
+			const std::size_t keep = cfg_.map_snapshots_keep;
+			writer_.post([m, v, keep](store::Store &s) {
+				s.put_map_snapshot(v, *m);
+				s.prune_map_snapshots(keep);
+			});
+		}
+		{
+			std::lock_guard<std::mutex> lk(snap_mu_);
+			snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
+			snap_version_ = static_cast<std::uint32_t>(v);
+			stats_ = {v, cells, tw, map_.counters()};
+		}
+		if (on_version_) {
+			on_version_(v, cells, tw);
+		}
+	} else {
+		std::lock_guard<std::mutex> lk(snap_mu_);
+		stats_.counters = map_.counters();
+	}
+}
+
+void MapService::run()
+{
+	using clock = std::chrono::steady_clock;
+	auto next_publish = clock::now();
+	auto next_decay = clock::now() + std::chrono::duration_cast<clock::duration>(
+						 std::chrono::duration<double>(cfg_.map_decay_every_s));
+	const double factor =
+		std::pow(0.5, cfg_.map_decay_every_s / (cfg_.map_half_life_days * 86400.0));
+	std::deque<Event> batch;
+	for (;;) {
+		{
+			std::unique_lock<std::mutex> lk(mu_);
+			cv_.wait_for(lk, std::chrono::milliseconds(100),
+				     [&] { return stop_ || !queue_.empty(); });
+			batch.swap(queue_);
+			if (stop_ && batch.empty()) {
+				break;
+			}
+		}
+		const std::uint64_t now = store::now_us();
+		for (auto &e : batch) {
+			handle(e, now);
+		}
+		batch.clear();
+		const auto t = clock::now();
+		if (t >= next_decay) {
+			map_.decay(factor);
+			next_decay = t + std::chrono::duration_cast<clock::duration>(
+						 std::chrono::duration<double>(cfg_.map_decay_every_s));
+		}
+		const bool publish = t >= next_publish;
+		if (publish) {
+			next_publish = t + std::chrono::duration_cast<clock::duration>(
+						   std::chrono::duration<double>(cfg_.map_publish_s));
+		}
+		commit_delta(now, publish);
+	}
+	commit_delta(store::now_us(), true);
+}
+
+} // namespace lodestone::service
