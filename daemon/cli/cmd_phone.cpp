@@ -383,9 +383,10 @@ int cmd_phone(int argc, char **argv)
 			throw io::InputError(connect, 0, "cannot connect (see above)");
 		}
 		if (stall) {
-			// keep the kernel from buffering megabytes for the hung app
-			const int small = 4096;
-			setsockopt(lsc_fd(p.c), SOL_SOCKET, SO_RCVBUF, &small, sizeof(small));
+			// a fixed receive buffer, as a phone's: Linux would otherwise keep growing it
+			// for a socket nobody reads
+			const int rb = 65536;
+			setsockopt(lsc_fd(p.c), SOL_SOCKET, SO_RCVBUF, &rb, sizeof(rb));
 		}
 		for (const auto &s : creates) {
 			lsc_anchor an{};
@@ -633,7 +634,7 @@ int cmd_phone(int argc, char **argv)
 					}
 				}
 			}
-			if (p.stats_asked && (p.stats_got || now - p.stats_asked_ns > 3000000000ll)) {
+			if (p.stats_asked && (p.stats_got || now - p.stats_asked_ns > 15000000000ll)) {
 				lsc_link_stats d{};
 				lsc_get_link_stats(p.c, &d);
 				add(p.down, d);

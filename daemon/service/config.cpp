@@ -64,6 +64,9 @@ const std::vector<Key> &table()
 		     "inputs waiting per session before the connection is paused"),
 		INTK("connection.out_bytes", 4096, 1 << 26, conn_out_bytes,
 		     "bytes waiting to be sent per connection before poses are dropped"),
+		INTK("connection.sndbuf", 0, 1 << 26, conn_sndbuf,
+		     "kernel send buffer per connection [bytes] (0: the kernel's default); small "
+		     "keeps a slow phone's poses from going stale in the kernel"),
 		NUMK("rate.messages_per_s", 0, 1e7, rate_per_s,
 		     "messages per second per connection (0: no limit)"),
 		NUMK("rate.burst", 1, 1e8, rate_burst, "rate limit bucket size [messages]"),

@@ -36,6 +36,7 @@ struct ServiceConfig {
 	int workers = 0;                   ///< filter threads; 0: one per CPU
 	std::size_t session_queue = 1024;  ///< inputs waiting per session (then TCP backpressure)
 	std::size_t conn_out_bytes = 262144; ///< bytes waiting per connection (then drops)
+	std::size_t conn_sndbuf = 65536;     ///< kernel send buffer per connection (0: default)
 	double rate_per_s = 1000;          ///< messages per second per connection; 0: no limit
 	double rate_burst = 2000;
 	double linger_s = 300;      ///< a disconnected session waits this long for its device

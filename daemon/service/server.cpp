@@ -30,6 +30,7 @@ namespace
 
 constexpr std::uint64_t kListenTag = 1, kSignalTag = 2, kWakeTag = 3, kConnBase = 16;
 constexpr const char *kServer = "lodestoned/0.1.0";
+constexpr std::uint64_t kSessionBlock = 10000;
 
 std::uint64_t mono_us()
 {
@@ -221,7 +222,15 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 			std::fclose(f);
 			log(Level::info, "beacons: %d imported from %s", n, cfg.beacons_file.c_str());
 		}
-		next_session_ = st.max_session_id() + 1;
+		// Session ids never repeat, even after a kill -9 before the sessions table got
+		// them: ids come from blocks reserved (and committed) before any is handed out.
+		std::uint64_t reserved = 0;
+		if (auto v = st.meta("session_reserved")) {
+			reserved = std::stoull(*v);
+		}
+		next_session_ = std::max(reserved, st.max_session_id()) + 1;
+		session_reserved_ = next_session_ + kSessionBlock - 1;
+		st.set_meta("session_reserved", std::to_string(session_reserved_));
 		for (const auto &a : st.anchors()) {
 			content_.load(a);
 		}
@@ -506,6 +515,10 @@ void Server::accept_all()
 		}
 		const int one = 1;
 		setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+		if (cfg_.conn_sndbuf > 0) {
+			const int sb = static_cast<int>(cfg_.conn_sndbuf);
+			setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sb, sizeof(sb));
+		}
 		auto c = std::make_unique<Conn>();
 		c->id = next_conn_++;
 		c->fd = fd;
@@ -888,6 +901,17 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 			close_after_flush(c);
 			return false;
 		}
+		if (next_session_ > session_reserved_) {
+			session_reserved_ += kSessionBlock;
+			try {
+				read_.reset(); // the reservation needs a writing connection, briefly
+				store::Store w(opt_.store, store::Store::Mode::existing);
+				w.set_meta("session_reserved", std::to_string(session_reserved_));
+			} catch (const store::StoreError &e) {
+				log(Level::error, "store: session id reservation: %s", e.what());
+			}
+			read_ = std::make_unique<store::Store>(opt_.store, store::Store::Mode::existing);
+		}
 		const std::uint64_t id = next_session_++;
 		s = std::make_shared<Session>(id, name, d->id, d->role, d->weight, beacons_,
 					      cfg_.session_queue, cfg_.store_record);
@@ -960,6 +984,8 @@ bool Server::on_input(Conn &c, const ls_envelope &env)
 		return true;
 	}
 	// The session's ring is full: pause this connection until its worker catches up.
+	log(Level::debug, "connection %llu paused: session %s has %zu inputs waiting",
+	    static_cast<unsigned long long>(c.id), c.session->name.c_str(), c.session->in.size());
 	c.stalled = true;
 	c.stalled_slot = in;
 	c.reading = false;
@@ -970,6 +996,7 @@ bool Server::on_input(Conn &c, const ls_envelope &env)
 
 void Server::resume(Conn &c)
 {
+	log(Level::debug, "connection %llu resumed", static_cast<unsigned long long>(c.id));
 	if (c.stalled) {
 		if (!c.session->in.push(c.stalled_slot)) {
 			c.session->want_resume = true;

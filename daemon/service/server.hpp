@@ -114,7 +114,7 @@ class Server
 	std::vector<BeaconPos> beacons_;
 
 	int listen_fd_ = -1, epoll_fd_ = -1, signal_fd_ = -1, wake_fd_ = -1;
-	std::uint64_t next_conn_ = 1, next_session_ = 1;
+	std::uint64_t next_conn_ = 1, next_session_ = 1, session_reserved_ = 0;
 	std::unordered_map<std::uint64_t, std::unique_ptr<Conn>> conns_;
 	std::unordered_map<std::string, std::shared_ptr<Session>> by_device_;
 	std::unordered_map<std::uint64_t, std::shared_ptr<Session>> by_id_;

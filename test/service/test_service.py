@@ -253,10 +253,14 @@ class Sessions(unittest.TestCase):
         self.assertEqual(a.expect("error").error.code, pb.ERROR_NOT_FOUND)
         for c in (a, b, k):
             c.close()
-        # it is in the store
-        db = sqlite3.connect(self.store)
-        row = db.execute("SELECT version, deleted FROM anchors WHERE id = 'lamp-1'").fetchone()
-        db.close()
+        # it is in the store (within a store flush)
+        end = time.time() + 5
+        row = None
+        while time.time() < end and row != (4, 1):
+            time.sleep(0.05)
+            db = sqlite3.connect(self.store, timeout=5)
+            row = db.execute("SELECT version, deleted FROM anchors WHERE id = 'lamp-1'").fetchone()
+            db.close()
         self.assertEqual(row, (4, 1))
 
     def test_the_rate_limit_drops_and_counts(self):
