@@ -634,7 +634,11 @@ int cmd_phone(int argc, char **argv)
 					}
 				}
 			}
-			if (p.stats_asked && (p.stats_got || now - p.stats_asked_ns > 15000000000ll)) {
+			// the stats answer can overtake poses still in the worker: wait for those too
+			const bool quiet = now - std::max(p.last_pose_ns, p.stats_asked_ns) > 1000000000;
+			if (p.stats_asked &&
+			    ((p.stats_got && (p.last_input_seq >= p.last_expect || quiet)) ||
+			     now - p.stats_asked_ns > 15000000000ll)) {
 				lsc_link_stats d{};
 				lsc_get_link_stats(p.c, &d);
 				add(p.down, d);

@@ -242,6 +242,10 @@ int replay_lodestone(const Args &a, const std::string &out)
 		const std::string k = line.substr(0, eq), v = line.substr(eq + 1);
 		if (k == "session.relay_latency_us") {
 			so.relay_latency_us = std::atoll(v.c_str());
+		} else if (k == "seed") {
+			cfg.seed = std::strtoull(v.c_str(), nullptr, 10);
+		} else if (k == "scalar") {
+			cfg.scalar = v == "double" ? Scalar::dbl : Scalar::fixed;
 		} else if (!set_estimator_config(cfg, k, v).empty()) {
 			std::fprintf(stderr, "replay: recorded setting %s ignored (unknown here)\n",
 				     line.c_str());

@@ -169,6 +169,26 @@ const std::vector<ServiceKey> &service_config_keys()
 
 std::string set_config(ServiceConfig &c, const std::string &key, const std::string &value)
 {
+	if (key == "estimator.seed" || key == "estimator.scalar") {
+		// the two the CLI takes as --seed and --scalar (not in core/config_keys)
+		if (key == "estimator.scalar") {
+			if (value != "fixed" && value != "double") {
+				return "expected fixed or double, got '" + value + "'";
+			}
+			c.estimator.scalar = value == "fixed" ? Scalar::fixed : Scalar::dbl;
+		} else {
+			char *end = nullptr;
+			errno = 0;
+			const unsigned long long v = std::strtoull(value.c_str(), &end, 10);
+			if (value.empty() || *end != '\0' || errno == ERANGE || value[0] == '-' ||
+			    v > (1ull << 62)) {
+				return "expected an integer in [0, 2^62], got '" + value + "'";
+			}
+			c.estimator.seed = v;
+		}
+		c.estimator_keys.emplace_back(key.substr(10), value);
+		return "";
+	}
 	if (key.rfind("estimator.", 0) == 0) {
 		const std::string k = key.substr(10);
 		const std::string err = set_estimator_config(c.estimator, k, value);

@@ -45,7 +45,7 @@ struct ServiceConfig {
 	std::size_t max_sessions_per_token = 64; ///< sub-devices "ID:N" under one token
 
 	bool map_contribute = true;
-	bool map_refresh_on_reinit = true; ///< a re-initializing session takes the newest map
+	bool map_refresh_on_reinit = false; ///< a re-initializing session takes the newest map
 	double map_chunk_s = 0.5;          ///< contributions travel in chunks of this much time
 	double map_publish_s = 2;          ///< a new map version at most this often
 	double map_decay_every_s = 600;

@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
+"""A recorded trace through `lodestone phone` into lodestoned gives the poses of `lodestone
+replay` on the same trace and seed.
+
+- byte for byte: the phone's CSV equals `lodestone replay --wire` (the trace through the same
+  wire messages and session logic) and the daemon's own session recording replayed with
+  `lodestone replay --format lodestone`;
+- against plain `lodestone replay` (full double precision inputs), the rows differ only where
+  the float quantization of the wire changed the filter's path: the test reports how much, and
+  checks the poses agree to within the estimator's own uncertainty for most rows.
+
+Usage: test_replay.py --build BUILD --source SRC --work DIR --trace DIR
+"""
+import argparse
+import csv
+import filecmp
+import math
+import os
+import sys
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import svc  # noqa: E402
+
+ENV = None
+TRACE = None
+
+
+def rows(path):
+    with open(path) as f:
+        r = list(csv.reader(f))
+    return r[0], r[1:]
+
+
+class Replay(unittest.TestCase):
+    def run_case(self, speed, particles=None, seed=None):
+        d = ENV.tmpdir("replay")
+        store = os.path.join(d, "s.db")
+        tok = ENV.device(store, "phone-1")
+        ENV.run("beacon", "import", "--store", store, "--deploy",
+                os.path.join(TRACE, "deploy.csv"))
+        conf = {"rate.messages_per_s": 0, "store.record": 1}
+        extra = []
+        if particles:
+            conf["estimator.particles"] = particles
+            extra += ["--particles", str(particles)]
+        if seed:
+            conf["estimator.seed"] = seed
+            extra += ["--seed", str(seed)]
+        dm = svc.Daemon(ENV, store, config=conf)
+        try:
+            phone_csv = os.path.join(d, "phone.csv")
+            r, _ = svc.phone(ENV, dm, tok, "--format", "slam3d", "--trace", TRACE, "--speed",
+                             str(speed), "--out", phone_csv)
+            self.assertEqual((r["lost"], r["misordered"]), (0, 0))
+        finally:
+            dm.stop()
+        wire_csv = os.path.join(d, "wire.csv")
+        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--wire", "--quiet",
+                "--out", wire_csv, *extra)
+        rec_csv = os.path.join(d, "recording.csv")
+        ENV.run("replay", "--format", "lodestone", "--store", store, "--session", r["session"],
+                "--wire", "--quiet", "--out", rec_csv)
+        lsr = os.path.join(d, "session.lsr")
+        ENV.run("recording", "export", "--store", store, "--session", r["session"], "--out", lsr)
+        lsr_csv = os.path.join(d, "lsr.csv")
+        ENV.run("replay", "--format", "lodestone", "--trace", lsr, "--wire", "--quiet",
+                "--out", lsr_csv, *extra)
+        plain_csv = os.path.join(d, "plain.csv")
+        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--quiet", "--out", plain_csv,
+                *extra)
+        return phone_csv, wire_csv, rec_csv, lsr_csv, plain_csv
+
+    def test_the_phone_gets_the_replay_poses_byte_for_byte(self):
+        phone_csv, wire_csv, rec_csv, lsr_csv, plain_csv = self.run_case(speed=0)
+        self.assertTrue(filecmp.cmp(phone_csv, wire_csv, shallow=False),
+                        "phone CSV differs from lodestone replay --wire")
+        self.assertTrue(filecmp.cmp(phone_csv, rec_csv, shallow=False),
+                        "phone CSV differs from the replayed session recording")
+        self.assertTrue(filecmp.cmp(phone_csv, lsr_csv, shallow=False),
+                        "phone CSV differs from the exported recording's replay")
+        head, a = rows(phone_csv)
+        head2, b = rows(plain_csv)
+        self.assertEqual(head, head2)
+        self.assertEqual(len(a), len(b))
+        self.assertEqual([r[0] for r in a], [r[0] for r in b])  # the same rows, same times
+        same = sum(1 for x, y in zip(a, b) if x == y)
+        dxy = sorted(math.hypot(float(x[1]) - float(y[1]), float(x[2]) - float(y[2]))
+                     for x, y in zip(a, b))
+        within = sum(1 for x, y in zip(a, b)
+                     if math.hypot(float(x[1]) - float(y[1]), float(x[2]) - float(y[2])) <=
+                     2 * max(float(x[6]), float(y[6])) + 0.02)
+        n = len(a)
+        print(f"\n  {n} rows: phone == replay --wire == recording replay, byte for byte; vs "
+              f"plain replay: {same} rows identical, position difference median "
+              f"{dxy[n // 2]:.4f} m, p99 {dxy[int(0.99 * n)]:.4f} m, max {dxy[-1]:.4f} m; "
+              f"{within} rows within 2 sigma_xy", file=sys.stderr)
+        self.assertGreater(within, 0.98 * n)
+
+    def test_real_time_pacing_changes_nothing(self):
+        # 20 % of the trace at 8x real time (the daemon sees realistic gaps between inputs)
+        phone_csv, wire_csv, _, _, _ = self.run_case(speed=8, particles=2000, seed=7)
+        self.assertTrue(filecmp.cmp(phone_csv, wire_csv, shallow=False))
+
+
+def main():
+    global ENV, TRACE
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--build", required=True)
+    ap.add_argument("--source", required=True)
+    ap.add_argument("--work", required=True)
+    ap.add_argument("--trace", required=True)
+    args, rest = ap.parse_known_args()
+    ENV = svc.Env(args.build, args.source, args.work)
+    TRACE = os.path.abspath(args.trace)
+    if not os.path.isdir(TRACE):
+        print(f"test_replay: no trace at {TRACE}", file=sys.stderr)
+        sys.exit(1)
+    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
+
+
+if __name__ == "__main__":
+    main()
