@@ -11,6 +11,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
             --proto-dir ${CMAKE_SOURCE_DIR}/proto --vectors ${CMAKE_SOURCE_DIR}/proto/vectors
             --work ${CMAKE_CURRENT_BINARY_DIR}/python)
   set_tests_properties(proto_python_interop PROPERTIES LABELS "proto;python" TIMEOUT 120)
+  # the gateway service, end to end (daemon/service, daemon/cli phone, daemon/client)
+  add_subdirectory(service)
 endif()
 
 # The committed vectors are exactly what this build generates (natively and on ARMv6).

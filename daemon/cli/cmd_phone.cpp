@@ -185,6 +185,7 @@ struct Phone {
 	bool have_pose = false;
 	std::vector<Anchor> anchors;
 	std::string session;
+	int pfd = -1; // index in this turn's poll set
 };
 
 void add(lsc_link_stats &a, const lsc_link_stats &b)
@@ -664,11 +665,13 @@ int cmd_phone(int argc, char **argv)
 		// poll every open phone
 		std::size_t n = 0;
 		for (auto &p : phones) {
+			p.pfd = -1;
 			if (p.c && !p.done) {
 				short ev = stall && !p.ended ? 0 : POLLIN;
 				if (lsc_want_write(p.c)) {
 					ev = static_cast<short>(ev | POLLOUT);
 				}
+				p.pfd = static_cast<int>(n);
 				pfds[n++] = {lsc_fd(p.c), ev, 0};
 			}
 		}
@@ -690,11 +693,12 @@ int cmd_phone(int argc, char **argv)
 				}
 				continue;
 			}
-			if (lsc_want_write(p.c)) {
+			const short rev = p.pfd >= 0 ? pfds[static_cast<std::size_t>(p.pfd)].revents : 0;
+			if (lsc_want_write(p.c) && (rev & POLLOUT)) {
 				(void)lsc_flush(p.c);
 			}
 			// --stall: a hung app reads nothing until it has sent everything
-			const bool reading = !(stall && !p.ended);
+			const bool reading = !(stall && !p.ended) && (rev & (POLLIN | POLLHUP | POLLERR));
 			int rc = reading ? lsc_read(p.c) : 0;
 			lsc_event e;
 			while (reading && lsc_next_event(p.c, &e)) {

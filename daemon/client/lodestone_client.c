@@ -5,6 +5,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
+#include <arpa/inet.h>
 #include <netdb.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -18,6 +19,7 @@
 
 #include <openssl/err.h>
 #include <openssl/ssl.h>
+#include <openssl/x509v3.h>
 
 #include "ls_frame.h"
 #include "ls_msg.h"
@@ -633,9 +635,15 @@ static int tls_handshake(lsc_client *c, const struct lsc_options *o, int64_t dea
 	}
 	{
 		const char *name = o->tls_server_name ? o->tls_server_name : o->host;
+		unsigned char ip[16];
 
-		SSL_set_tlsext_host_name(c->ssl, name);
-		SSL_set1_host(c->ssl, name);
+		if (inet_pton(AF_INET, name, ip) == 1 || inet_pton(AF_INET6, name, ip) == 1) {
+			/* an address: match the certificate's IP SANs, and send no SNI */
+			X509_VERIFY_PARAM_set1_ip_asc(SSL_get0_param(c->ssl), name);
+		} else {
+			SSL_set_tlsext_host_name(c->ssl, name);
+			SSL_set1_host(c->ssl, name);
+		}
 	}
 	SSL_set_fd(c->ssl, c->fd);
 	for (;;) {

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "service/server.hpp"
 
+#include <algorithm>
 #include <arpa/inet.h>
 #include <cerrno>
 #include <csignal>
@@ -477,9 +478,10 @@ int Server::run()
 		}
 		dirty_.clear();
 		// wake the workers that got input
-		for (auto &w : workers_) {
+		for (Worker *w : woken_) {
 			w->wake();
 		}
+		woken_.clear();
 		const std::uint64_t now = mono_us();
 		if (now - last_tick_us_ >= 100000) {
 			last_tick_us_ = now;
@@ -930,6 +932,7 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 				best = w.get();
 			}
 		}
+		s->worker = best;
 		best->add(s);
 		log(Level::info, "session %s for %s (%s)", s->name.c_str(), name.c_str(),
 		    session::role_name(d->role));
@@ -981,6 +984,10 @@ bool Server::on_input(Conn &c, const ls_envelope &env)
 	}
 	inputs_++;
 	if (c.session->in.push(in)) {
+		Worker *w = c.session->worker;
+		if (std::find(woken_.begin(), woken_.end(), w) == woken_.end()) {
+			woken_.push_back(w);
+		}
 		return true;
 	}
 	// The session's ring is full: pause this connection until its worker catches up.
@@ -1003,6 +1010,9 @@ void Server::resume(Conn &c)
 			return;
 		}
 		c.stalled = false;
+		if (std::find(woken_.begin(), woken_.end(), c.session->worker) == woken_.end()) {
+			woken_.push_back(c.session->worker);
+		}
 	}
 	if (!c.pending.empty()) {
 		std::vector<std::uint8_t> p;

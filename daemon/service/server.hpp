@@ -121,6 +121,7 @@ class Server
 	std::unordered_map<std::uint64_t, std::uint64_t> mqtt_pose_us_; // session -> last publish
 	std::unordered_map<std::uint64_t, std::uint64_t> idle_since_;   // session -> disconnected
 	std::vector<Conn *> dirty_;
+	std::vector<Worker *> woken_; ///< workers with new input this turn
 	std::vector<std::uint64_t> to_close_;
 
 	std::mutex task_mu_;

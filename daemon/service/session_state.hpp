@@ -70,6 +70,7 @@ struct Session {
 	const bool record;
 
 	SpscRing<InputSlot> in;
+	class Worker *worker = nullptr;           ///< set once, by the I/O thread
 	std::atomic<std::uint64_t> conn{0};       ///< current connection id, 0 if none
 	std::atomic<bool> want_resume{false};     ///< the I/O thread paused reading
 	std::atomic<bool> ending{false};          ///< finish after the queued inputs

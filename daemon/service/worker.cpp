@@ -85,11 +85,16 @@ double Worker::cpu_s() const noexcept
 
 void Worker::put_out(const OutSlot &o, Session &s)
 {
+	// The I/O thread drains the ring completely once woken: wake it only when the ring was
+	// empty (a push onto a non-empty ring is found by the drain already under way).
+	const bool was_empty = out_.size() == 0;
 	if (!out_.push(o)) {
 		s.out_dropped++;
 		return;
 	}
-	signal_fd(io_wake_);
+	if (was_empty) {
+		signal_fd(io_wake_);
+	}
 }
 
 void Worker::record(Session &s, const ls_envelope &env)

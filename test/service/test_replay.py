@@ -115,8 +115,9 @@ def main():
     ENV = svc.Env(args.build, args.source, args.work)
     TRACE = os.path.abspath(args.trace)
     if not os.path.isdir(TRACE):
-        print(f"test_replay: no trace at {TRACE}", file=sys.stderr)
-        sys.exit(1)
+        print(f"test_replay: no trace at {TRACE} (../shared/data beside the checkout): skipped",
+              file=sys.stderr)
+        sys.exit(77)
     unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
 
 

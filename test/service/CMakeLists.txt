@@ -1,0 +1,24 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# lodestoned end to end: live daemons, mosquitto brokers on 127.0.0.1 random ports, phones.
+# Python stdlib plus the protobuf classes protoc generates (as the interop test). The long
+# load run is `make load` (test_load.py with --phones 50 --seconds 600), not a ctest.
+find_program(LODESTONE_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+set(_svc_args --build ${CMAKE_BINARY_DIR} --source ${CMAKE_SOURCE_DIR})
+set(_trace ${CMAKE_SOURCE_DIR}/../shared/data/slam3d/scott/0)
+
+function(lodestone_service_test name script timeout)
+  add_test(NAME ${name}
+    COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/${script} ${_svc_args}
+            --work ${CMAKE_CURRENT_BINARY_DIR}/${name} ${ARGN})
+  set_tests_properties(${name} PROPERTIES LABELS "service;integration" TIMEOUT ${timeout}
+                       SKIP_RETURN_CODE 77)
+endfunction()
+
+lodestone_service_test(service_contracts test_service.py 300)
+lodestone_service_test(service_bad_input test_bad_input.py 300)
+lodestone_service_test(service_kill9 test_kill9.py 600 --rounds 100)
+lodestone_service_test(service_bridge test_bridge.py 300)
+lodestone_service_test(service_tls test_tls.py 300)
+lodestone_service_test(service_map test_map.py 300)
+lodestone_service_test(service_replay test_replay.py 600 --trace ${_trace})
+lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds 10)
