@@ -469,7 +469,12 @@ int Server::run()
 		}
 		drain_workers();
 		drain_tasks();
-		// one write per connection per turn
+		const std::uint64_t now = mono_us();
+		if (now - last_tick_us_ >= 100000) {
+			last_tick_us_ = now;
+			tick();
+		}
+		// one write per connection per turn, after everything that sends
 		for (Conn *c : dirty_) {
 			c->dirty = false;
 			if (!c->dead) {
@@ -482,11 +487,6 @@ int Server::run()
 			w->wake();
 		}
 		woken_.clear();
-		const std::uint64_t now = mono_us();
-		if (now - last_tick_us_ >= 100000) {
-			last_tick_us_ = now;
-			tick();
-		}
 		for (std::uint64_t id : to_close_) {
 			auto it = conns_.find(id);
 			if (it != conns_.end() && it->second->dead) {
@@ -1014,16 +1014,16 @@ void Server::resume(Conn &c)
 			woken_.push_back(c.session->worker);
 		}
 	}
-	if (!c.pending.empty()) {
-		std::vector<std::uint8_t> p;
-		p.swap(c.pending);
-		c.reading = true;
-		if (!feed(c, p.data(), p.size())) {
-			if (!c.dead && !c.stalled) {
-				arm(c);
-			}
-			return;
+	// The bytes not taken, and the frames the decoder still holds (an empty feed drains it):
+	// the phone may be waiting for answers and send nothing more.
+	std::vector<std::uint8_t> p;
+	p.swap(c.pending);
+	c.reading = true;
+	if (!feed(c, p.data(), p.size())) {
+		if (!c.dead && !c.stalled && !c.closing) {
+			arm(c);
 		}
+		return;
 	}
 	if (!c.dead && !c.closing) {
 		c.reading = true;

@@ -267,35 +267,49 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 
 	// Compare with what others put in the same cells (before this chunk goes in).
 	const double max_sigma = p_.compare_max_sigma_deg * kDeg;
-	std::vector<CellKey> heal;
+	const double change = p_.change_deg * kDeg;
+	std::vector<std::pair<CellKey, double>> heal; // cells with entries that disagree
 	for (const auto &[k, sums] : ch.cells) {
 		auto ci = cells_.find(k);
-		if (ci == cells_.end()) {
+		double mm = 0, ms = 0;
+		if (ci == cells_.end() || !direction(sums, mm, ms)) {
 			continue;
 		}
 		CellSums others = ci->second;
 		others.add(session_sum(k, ch.session), -1.0);
-		double om = 0, os = 0, mm = 0, ms = 0;
+		// entries of other sessions that disagree with this chunk (candidates for healing)
+		for (const Entry &e : entries_.at(k)) {
+			auto sg = segs_.find(e.segment);
+			double em = 0, es = 0;
+			if (sg != segs_.end() && sg->second.session != ch.session &&
+			    direction(e.sums, em, es) && std::fabs(wrap_pi(mm - em)) > change) {
+				heal.emplace_back(k, mm);
+				break;
+			}
+		}
+		double om = 0, os = 0;
 		// a reference: compare_min_n observations' worth of weight, a clear direction
 		if (others.n < p_.compare_min_n * p_.new_device_weight ||
-		    !direction(others, om, os) || os > max_sigma || !direction(sums, mm, ms)) {
+		    !direction(others, om, os) || os > max_sigma) {
 			continue;
 		}
 		const double res = wrap_pi(mm - om);
+		ss.compared.insert(k);
+		if (std::fabs(res) > change) {
+			ss.Nd += sums.n;
+			continue;
+		}
 		double sn = 0, cs = 0;
 		det::sincos(res, sn, cs);
 		ss.C += sums.n * cs;
 		ss.S += sums.n * sn;
 		ss.N += sums.n;
-		ss.compared.insert(k);
-		if (std::fabs(res) > p_.change_deg * kDeg) {
-			heal.push_back(k);
-		}
 	}
-	if (ss.N >= p_.min_compare &&
-	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells) {
-		const double bias = det::atan2(ss.S, ss.C);
-		if (std::fabs(bias) > p_.inconsistent_deg * kDeg) {
+	const double total = ss.N + ss.Nd;
+	if (total >= p_.min_compare && static_cast<int>(ss.compared.size()) >= p_.min_compare_cells) {
+		const double bias = ss.N > 0 ? det::atan2(ss.S, ss.C) : 0.0;
+		const double disagree = ss.Nd / total;
+		if (disagree > 0.5 || std::fabs(bias) > p_.inconsistent_deg * kDeg) {
 			ss.bad = true;
 			c_.sessions_inconsistent++;
 			for (std::uint64_t sg : ss.segments) {
@@ -305,16 +319,19 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 			changes_++;
 			return session_inconsistent;
 		}
-		if (std::fabs(bias) < p_.consistent_deg * kDeg) {
-			// A consistent session that disagrees with a cell: the room changed there.
-			for (CellKey k : heal) {
+		if (std::fabs(bias) < p_.consistent_deg * kDeg && disagree < 0.3) {
+			// A consistent session that disagrees with what others put in a cell: the
+			// room changed there. The disagreeing entries age faster.
+			for (const auto &[k, mm] : heal) {
 				auto it = entries_.find(k);
 				if (it == entries_.end()) {
 					continue;
 				}
 				for (Entry &e : it->second) {
 					auto sg = segs_.find(e.segment);
-					if (sg != segs_.end() && sg->second.session != ch.session) {
+					double em = 0, es = 0;
+					if (sg != segs_.end() && sg->second.session != ch.session &&
+					    direction(e.sums, em, es) && std::fabs(wrap_pi(mm - em)) > change) {
 						e.sums.scale(p_.change_decay);
 						dirty_rows_.insert({e.segment, k});
 					}
@@ -417,9 +434,10 @@ void CrowdMap::session_end(std::uint64_t session, std::uint64_t now_us)
 			dirty_segs_.insert(s);
 		}
 	}
-	if (!ss.bad && ss.N >= p_.min_compare &&
-	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells &&
-	    std::fabs(det::atan2(ss.S, ss.C)) < p_.consistent_deg * kDeg) {
+	const double total = ss.N + ss.Nd;
+	if (!ss.bad && total >= p_.min_compare &&
+	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells && ss.N > 0 &&
+	    ss.Nd / total < 0.3 && std::fabs(det::atan2(ss.S, ss.C)) < p_.consistent_deg * kDeg) {
 		c_.sessions_consistent++;
 		set_weight(ss.device, weight_of(ss.device, -1) + p_.reward);
 	}
@@ -536,11 +554,11 @@ MagMap CrowdMap::snapshot() const
 bool CrowdMap::session_bias(std::uint64_t session, double &bias_rad, double &n) const
 {
 	auto it = sessions_.find(session);
-	if (it == sessions_.end() || !(it->second.N > 0)) {
+	if (it == sessions_.end() || !(it->second.N + it->second.Nd > 0)) {
 		return false;
 	}
-	bias_rad = det::atan2(it->second.S, it->second.C);
-	n = it->second.N;
+	bias_rad = it->second.N > 0 ? det::atan2(it->second.S, it->second.C) : 0.0;
+	n = it->second.N + it->second.Nd;
 	return true;
 }
 

@@ -13,17 +13,21 @@
 // `new_device_weight`), and one session adds at most `session_cell_cap` of weight to a cell
 // (standing still in one spot does not outvote everyone else). A session is compared, cell by
 // cell, with what *other* sessions put there; the weighted circular mean of the residuals is
-// its bias. A session whose bias exceeds `inconsistent_deg` (a phone with a bad magnetometer
-// calibration, a heading that locked on wrong) is rolled back completely, its device's weight
-// falls by `penalty`, and its further chunks are ignored; a session that ends consistent
-// raises its device's weight by `reward`. A session whose estimator collapsed (status lost)
+// its bias, taken over the residuals within `change_deg` (the others are cells that changed,
+// or a wholly wrong view). A session is inconsistent when more than half of its compared
+// observations disagree by more than `change_deg`, or its bias exceeds `inconsistent_deg` (a
+// phone with a bad magnetometer calibration, a heading that locked on wrong): it is rolled
+// back completely, its device's weight falls by `penalty`, and its further chunks are ignored.
+// A session is consistent when its bias is below `consistent_deg` and under 30 % of its
+// observations disagree; one that ends consistent raises its device's weight by `reward`. A session whose estimator collapsed (status lost)
 // loses its last `lost_rollback_segments` segments. A device can be revoked: all its
 // contributions leave the map.
 //
 // Healing. Old contributions decay (decay(): every row and cell times a factor, rows below
 // `prune_n` dropped), so a rearranged room heals; faster where it is visible: when a consistent
-// session disagrees with a cell by more than `change_deg`, the other contributions to that cell
-// are multiplied by `change_decay`.
+// session disagrees by more than `change_deg` with other sessions' contributions to a cell,
+// those contributions are multiplied by `change_decay`. (A room where more than half of what a walk sees changed
+// at once rejects new sessions until decay has aged the old map out.)
 //
 // Rollback is exact: a cell is recomputed as the sum of its remaining rows.
 //
@@ -236,7 +240,8 @@ class CrowdMap
 	};
 	struct Session {
 		std::string device;
-		double C = 0, S = 0, N = 0;
+		double C = 0, S = 0, N = 0; ///< residuals within change_deg (agreeing)
+		double Nd = 0;              ///< residuals beyond change_deg (disagreeing)
 		std::unordered_set<CellKey> compared;
 		bool bad = false;
 		std::vector<std::uint64_t> segments;

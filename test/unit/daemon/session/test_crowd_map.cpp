@@ -1,0 +1,298 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// CrowdMap: contributions add up, an inconsistent session is rolled back exactly, trust is
+// earned and lost, one session cannot dominate a cell, decay ages and prunes, a changed room
+// heals, and the store's view (deltas) stays the sum of its rows.
+#include <cmath>
+#include <map>
+#include <vector>
+
+#include "core/fixed.hpp"
+#include "session/crowd_map.hpp"
+#include "cmocka_cpp.hpp"
+
+using namespace lodestone;
+using namespace lodestone::session;
+
+namespace
+{
+
+constexpr double kPi = 3.14159265358979323846;
+
+// The room's field direction in F_BEAC, and a changed one (furniture moved) beyond x = 6 m.
+double field(double x, double y, bool changed = false)
+{
+	return 0.3 + 0.2 * std::sin(x) * std::cos(0.5 * y) + (changed && x > 6 ? 1.2 : 0.0);
+}
+
+// A walk along y = 1.5 from x = 0.1 to 7.9: `per_cell` observations in each 30 cm cell, the
+// session's view of the field rotated by `bias` (a wrong heading, a bad magnetometer).
+std::vector<MapChunk> walk(std::uint64_t session, const char *device, double bias,
+			   int per_cell = 10, bool changed = false, double t0 = 0)
+{
+	std::vector<MapChunk> out;
+	double t = t0;
+	for (double x = 0.15; x < 7.9; x += 0.3) {
+		ChunkBuilder b(0.30);
+		for (int k = 0; k < per_cell; k++) {
+			MagObservation o;
+			o.x = x + 0.01 * k;
+			o.y = 1.5;
+			o.dir_rad = field(o.x, o.y, changed) + bias + 0.02 * std::sin(7.0 * k);
+			o.magnitude_ut = 45;
+			o.inclination_rad = 1.1;
+			o.device_yaw_rad = 0.8 * k; // several headings
+			b.add(o, t);
+			t += 0.02;
+		}
+		MapChunk c;
+		c.session = session;
+		c.device = device;
+		c.t_start = b.t_start();
+		c.seq = static_cast<std::uint32_t>(out.size() + 1);
+		c.cells = b.take();
+		out.push_back(std::move(c));
+	}
+	return out;
+}
+
+CrowdMap::ChunkVerdict feed(CrowdMap &m, const std::vector<MapChunk> &w)
+{
+	CrowdMap::ChunkVerdict last = CrowdMap::chunk_applied;
+	for (const auto &c : w) {
+		const auto v = m.add_chunk(c, 1000);
+		if (v == CrowdMap::session_inconsistent) {
+			return v;
+		}
+		last = v;
+	}
+	return last;
+}
+
+std::map<std::pair<int, int>, MagCell> cells_of(const CrowdMap &m)
+{
+	std::map<std::pair<int, int>, MagCell> out;
+	for (const auto &e : m.snapshot().entries()) {
+		out[{e.ix, e.iy}] = e.cell;
+	}
+	return out;
+}
+
+void test_converged_sessions_build_a_map_of_the_field(void **)
+{
+	CrowdMap m;
+	assert_int_equal(feed(m, walk(1, "a", 0)), CrowdMap::chunk_applied);
+	assert_int_equal(feed(m, walk(2, "b", 0)), CrowdMap::chunk_applied);
+	const MagMap s = m.snapshot();
+	assert_true(s.cells() >= 25);
+	for (double x = 0.5; x < 7.5; x += 0.7) {
+		const MagLookup l = s.lookup(x, 1.5);
+		assert_true(l.ok);
+		assert_true(std::fabs(std::remainder(l.mean_rad - field(x, 1.5), 2 * kPi)) < 0.05);
+	}
+	// weights: two new devices at 0.5, ten observations each per cell
+	assert_true(std::fabs(m.total_weight() - 2 * 0.5 * 10 * 26) < 1e-9);
+}
+
+void test_an_inconsistent_session_is_rolled_back_exactly(void **)
+{
+	CrowdMap m;
+	(void)feed(m, walk(1, "a", 0));
+	(void)feed(m, walk(2, "b", 0));
+	m.session_end(1, 2000);
+	m.session_end(2, 2000);
+	const auto before = cells_of(m);
+	// b was compared with a (a had nobody to compare with while it walked alone)
+	assert_true(m.device_weight("b") > 0.5);
+	assert_true(m.device_weight("a") == 0.5);
+	// a phone whose magnetometer reads the field rotated by 60°
+	assert_int_equal(feed(m, walk(3, "bad", 60 * kPi / 180)), CrowdMap::session_inconsistent);
+	const auto after = cells_of(m);
+	assert_int_equal(after.size(), before.size());
+	for (const auto &[k, c] : before) {
+		const MagCell &d = after.at(k);
+		assert_true(c.n == d.n && c.c == d.c && c.s == d.s && c.mag == d.mag); // bit-exact
+	}
+	assert_true(m.device_weight("bad") < 0.5 * 0.3);
+	// its later chunks are ignored
+	assert_int_equal(m.add_chunk(walk(3, "bad", 60 * kPi / 180)[0], 3000),
+			 CrowdMap::chunk_ignored);
+	assert_int_equal(m.counters().sessions_inconsistent, 1);
+}
+
+void test_one_session_adds_at_most_its_cap_to_a_cell(void **)
+{
+	CrowdMapParams p;
+	p.session_cell_cap = 8;
+	CrowdMap m(p);
+	// standing still: 200 observations in one cell
+	ChunkBuilder b(0.3);
+	for (int k = 0; k < 200; k++) {
+		MagObservation o;
+		o.x = 1.0;
+		o.y = 1.0;
+		o.dir_rad = 0.5;
+		o.device_yaw_rad = 0.1 * k;
+		b.add(o, 0.01 * k);
+	}
+	MapChunk c;
+	c.session = 1;
+	c.device = "still";
+	c.cells = b.take();
+	(void)m.add_chunk(c, 1);
+	(void)m.add_chunk(c, 2);
+	assert_true(std::fabs(m.total_weight() - 8.0) < 1e-12);
+	assert_true(m.counters().capped >= 2);
+}
+
+void test_a_collapsed_session_loses_its_recent_segments(void **)
+{
+	CrowdMapParams p;
+	p.segment_s = 1.0;
+	p.lost_rollback_segments = 2;
+	CrowdMap m(p);
+	const auto w = walk(1, "a", 0, 10);
+	(void)feed(m, w); // 26 chunks of 0.2 s: 6 segments
+	const double full = m.total_weight();
+	m.session_lost(1, 5000);
+	const double left = m.total_weight();
+	assert_true(left < full && left > 0.4 * full);
+	assert_int_equal(m.counters().segments_rolled_back, 2);
+}
+
+void test_decay_ages_the_map_and_prunes_what_is_left(void **)
+{
+	CrowdMap m;
+	(void)feed(m, walk(1, "a", 0));
+	const double w0 = m.total_weight();
+	m.decay(0.5);
+	assert_true(std::fabs(m.total_weight() - 0.5 * w0) < 1e-9 * w0);
+	const auto d = m.take_delta();
+	assert_true(d.decay == 0.5);
+	assert_true(d.cells.size() >= 26); // cells are rewritten after a decay
+	for (int k = 0; k < 20; k++) {
+		m.decay(0.5);
+	}
+	assert_int_equal(m.cells(), 0); // everything below prune_n
+}
+
+void test_a_rearranged_room_heals(void **)
+{
+	CrowdMap m;
+	for (std::uint64_t s = 1; s <= 4; s++) {
+		(void)feed(m, walk(s, "old", 0, 10, false, 0));
+	}
+	const double x = 7.05;
+	const double old_dir = m.snapshot().lookup(x, 1.5).mean_rad;
+	assert_true(std::fabs(std::remainder(old_dir - field(x, 1.5, false), 2 * kPi)) < 0.05);
+	// the furniture moved: beyond x = 6 m the field turned by 1.2 rad. Sessions see it
+	// there, and agree with the map everywhere else (most of their walk).
+	for (std::uint64_t s = 10; s < 16; s++) {
+		assert_int_equal(feed(m, walk(s, "new", 0, 10, true, 0)), CrowdMap::chunk_applied);
+	}
+	const double now = m.snapshot().lookup(x, 1.5).mean_rad;
+	assert_true(std::fabs(std::remainder(now - field(x, 1.5, true), 2 * kPi)) < 0.15);
+	assert_true(m.counters().cells_healed > 0);
+	// cells where nothing changed keep their direction
+	const double same = m.snapshot().lookup(2.0, 1.5).mean_rad;
+	assert_true(std::fabs(std::remainder(same - field(2.0, 1.5), 2 * kPi)) < 0.05);
+}
+
+void test_revoking_a_device_takes_all_of_it_out(void **)
+{
+	CrowdMap m;
+	(void)feed(m, walk(1, "keep", 0));
+	const auto before = cells_of(m);
+	(void)feed(m, walk(2, "gone", 0));
+	(void)feed(m, walk(3, "gone", 0));
+	m.revoke_device("gone", 10);
+	const auto after = cells_of(m);
+	assert_int_equal(after.size(), before.size());
+	for (const auto &[k, c] : before) {
+		assert_true(after.at(k).n == c.n && after.at(k).c == c.c);
+	}
+}
+
+void test_the_stores_rows_sum_to_its_cells_and_load_back(void **)
+{
+	// Apply every delta to a model of the two tables, as Store::apply_map_delta does.
+	CrowdMap m;
+	std::map<std::pair<std::uint64_t, CellKey>, CellSums> rows;
+	std::map<CellKey, CellSums> cells;
+	std::map<std::uint64_t, MapDelta::Segment> segs;
+	auto apply = [&](const MapDelta &d) {
+		if (d.decay != 1.0) {
+			for (auto it = rows.begin(); it != rows.end();) {
+				it->second.scale(d.decay);
+				it = it->second.n < d.prune_n ? rows.erase(it) : std::next(it);
+			}
+		}
+		for (const auto &g : d.segments) {
+			segs[g.id] = g;
+		}
+		for (const auto &r : d.rows) {
+			if (r.erase) {
+				rows.erase({r.segment, r.key});
+			} else {
+				rows[{r.segment, r.key}] = r.sums;
+			}
+		}
+		for (const auto &c : d.cells) {
+			if (c.erase) {
+				cells.erase(c.key);
+			} else {
+				cells[c.key] = c.sums;
+			}
+		}
+	};
+	(void)feed(m, walk(1, "a", 0));
+	apply(m.take_delta());
+	(void)feed(m, walk(2, "b", 0));
+	(void)feed(m, walk(3, "bad", 1.0));
+	apply(m.take_delta());
+	m.decay(0.9);
+	(void)feed(m, walk(4, "c", 0, 5));
+	apply(m.take_delta());
+	m.session_lost(4, 99);
+	apply(m.take_delta());
+	std::map<CellKey, CellSums> sum;
+	for (const auto &[k, r] : rows) {
+		assert_true(segs.at(k.first).state != 2);
+		sum[k.second].add(r);
+	}
+	assert_int_equal(sum.size(), cells.size());
+	for (const auto &[k, c] : cells) {
+		assert_true(std::fabs(sum[k].n - c.n) <= 1e-9 * c.n);
+		assert_true(std::fabs(sum[k].c - c.c) <= 1e-9 * std::fabs(c.n));
+	}
+	// a new CrowdMap loaded from the rows is the same map
+	CrowdMap back;
+	for (const auto &[id, g] : segs) {
+		back.load_segment(id, g.session, g.device, g.state, g.last_chunk, g.created_us);
+	}
+	for (const auto &[k, r] : rows) {
+		back.load_row(k.first, k.second, r);
+	}
+	const auto a = cells_of(m), b = cells_of(back);
+	assert_int_equal(a.size(), b.size());
+	for (const auto &[k, c] : a) {
+		assert_true(std::fabs(b.at(k).n - c.n) <= 1e-9 * c.n);
+	}
+}
+
+} // namespace
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_converged_sessions_build_a_map_of_the_field),
+		cmocka_unit_test(test_an_inconsistent_session_is_rolled_back_exactly),
+		cmocka_unit_test(test_one_session_adds_at_most_its_cap_to_a_cell),
+		cmocka_unit_test(test_a_collapsed_session_loses_its_recent_segments),
+		cmocka_unit_test(test_decay_ages_the_map_and_prunes_what_is_left),
+		cmocka_unit_test(test_a_rearranged_room_heals),
+		cmocka_unit_test(test_revoking_a_device_takes_all_of_it_out),
+		cmocka_unit_test(test_the_stores_rows_sum_to_its_cells_and_load_back),
+	};
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
+}

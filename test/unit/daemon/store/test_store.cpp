@@ -1,0 +1,173 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// The SQLite store: devices and tokens (digests only), the map's rows and cells through a
+// delta and back, snapshots, recordings, and the errors a wrong file gives.
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <sqlite3.h>
+#include <string>
+#include <unistd.h>
+
+#include "store/store.hpp"
+#include "../session/cmocka_cpp.hpp"
+
+using namespace lodestone;
+using namespace lodestone::store;
+
+namespace
+{
+
+std::string temp_path()
+{
+	char dir[] = "/tmp/lodestone-store-XXXXXX";
+	assert_non_null(mkdtemp(dir));
+	return std::string(dir) + "/s.db";
+}
+
+void test_tokens_authenticate_their_device_and_are_stored_as_digests(void **)
+{
+	const std::string p = temp_path();
+	Store s(p, Store::Mode::create);
+	const std::string t = s.add_device("phone-1", session::Role::phone);
+	assert_int_equal(t.size(), 64);
+	const auto d = s.device_by_token(t);
+	assert_true(d.has_value());
+	assert_string_equal(d->id.c_str(), "phone-1");
+	assert_false(s.device_by_token(std::string(64, '0')).has_value());
+	// the token itself is nowhere in the file's devices table
+	sqlite3_stmt *q = nullptr;
+	sqlite3_prepare_v2(s.db(), "SELECT COUNT(*) FROM devices WHERE token_sha256 = ?", -1, &q,
+			   nullptr);
+	sqlite3_bind_text(q, 1, t.c_str(), -1, SQLITE_TRANSIENT);
+	assert_int_equal(sqlite3_step(q), SQLITE_ROW);
+	assert_int_equal(sqlite3_column_int(q, 0), 0);
+	sqlite3_finalize(q);
+	assert_string_equal(token_digest("abc").c_str(),
+			    "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+	// ids: taken, invalid
+	bool threw = false;
+	try {
+		(void)s.add_device("phone-1", session::Role::phone);
+	} catch (const StoreError &) {
+		threw = true;
+	}
+	assert_true(threw);
+	assert_false(valid_device_id("has space"));
+	assert_false(valid_device_id("a:b"));
+	assert_false(valid_device_id(std::string(25, 'a')));
+	// revoked tokens still resolve (so the daemon can say why) but carry the time
+	assert_true(s.revoke_device("phone-1", 123));
+	assert_int_equal(s.device_by_token(t)->revoked_us, 123);
+	assert_false(s.revoke_device("phone-1", 124));
+}
+
+void test_the_map_goes_through_a_delta_and_loads_back(void **)
+{
+	const std::string p = temp_path();
+	session::CrowdMap m;
+	for (std::uint64_t sess = 1; sess <= 2; sess++) {
+		session::ChunkBuilder b(0.3);
+		for (int k = 0; k < 40; k++) {
+			MagObservation o;
+			o.x = 0.1 * k;
+			o.y = 1.0;
+			o.dir_rad = 0.4;
+			o.magnitude_ut = 40;
+			o.device_yaw_rad = k;
+			b.add(o, 0.02 * k);
+		}
+		session::MapChunk c;
+		c.session = sess;
+		c.device = sess == 1 ? "a" : "b";
+		c.seq = 1;
+		c.cells = b.take();
+		(void)m.add_chunk(c, 5);
+	}
+	{
+		Store s(p, Store::Mode::create);
+		(void)s.add_device("a", session::Role::phone);
+		s.begin();
+		s.apply_map_delta(m.take_delta(), 7, m.cells(), m.total_weight(), 99);
+		s.put_map_snapshot(7, m.snapshot());
+		s.commit();
+		assert_string_equal(s.integrity_check().c_str(), "ok");
+	}
+	Store s(p, Store::Mode::existing);
+	session::CrowdMap back;
+	assert_int_equal(s.load_map(back), 7);
+	assert_int_equal(back.cells(), m.cells());
+	assert_true(std::fabs(back.total_weight() - m.total_weight()) < 1e-9);
+	const auto snap = s.map_snapshot(7);
+	assert_true(snap.has_value());
+	assert_int_equal(snap->cells(), m.snapshot().cells());
+	assert_int_equal(snap->version(), 0); // the snapshot blob keeps the MagMap's own counter
+	assert_false(s.map_snapshot(8).has_value());
+	// and the blob decoder refuses damage
+	bool threw = false;
+	try {
+		(void)decode_map({'L', 'S', 'M', '1', 1, 2});
+	} catch (const StoreError &) {
+		threw = true;
+	}
+	assert_true(threw);
+}
+
+void test_recordings_come_back_in_chunk_order(void **)
+{
+	const std::string p = temp_path();
+	Store s(p, Store::Mode::create);
+	s.put_session(3, "phone-1", 10, 0, true);
+	s.put_recording(3, "particles=500\n", 0, 10);
+	s.append_recording(3, 1, {4, 5});
+	s.append_recording(3, 0, {1, 2, 3});
+	const auto r = s.recording(3);
+	assert_true(r.has_value());
+	assert_string_equal(r->device.c_str(), "phone-1");
+	assert_int_equal(r->frames.size(), 5);
+	for (int i = 0; i < 5; i++) {
+		assert_int_equal(r->frames[i], i + 1);
+	}
+	assert_false(s.recording(4).has_value());
+}
+
+void test_a_file_that_is_not_a_store_is_refused_by_name(void **)
+{
+	const std::string p = temp_path();
+	FILE *f = std::fopen(p.c_str(), "w");
+	std::fputs("not sqlite at all, just text that is long enough to have a header........", f);
+	std::fclose(f);
+	std::string what;
+	try {
+		Store s(p, Store::Mode::existing);
+	} catch (const StoreError &e) {
+		what = e.what();
+	}
+	assert_true(what.find(p) != std::string::npos);
+	// an existing store of another schema version
+	const std::string q = temp_path();
+	{
+		Store s(q, Store::Mode::create);
+		s.set_meta("schema_version", "99");
+	}
+	what.clear();
+	try {
+		Store s(q, Store::Mode::existing);
+	} catch (const StoreError &e) {
+		what = e.what();
+	}
+	assert_true(what.find("schema version 99 is not supported") != std::string::npos);
+}
+
+} // namespace
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_tokens_authenticate_their_device_and_are_stored_as_digests),
+		cmocka_unit_test(test_the_map_goes_through_a_delta_and_loads_back),
+		cmocka_unit_test(test_recordings_come_back_in_chunk_order),
+		cmocka_unit_test(test_a_file_that_is_not_a_store_is_refused_by_name),
+	};
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
+}
