@@ -11,6 +11,7 @@
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
 #   make bench      benchmarks, results in build/bench/*.json
+#   make load       50 simulated phones against lodestoned for 10 minutes: build/load/load.json
 #   make install    PREFIX (default /usr/local) and DESTDIR honoured
 #   make clean      build outputs (keeps the downloaded toolchain); distclean: everything
 
@@ -26,6 +27,8 @@ TOOLS        := $(BUILD)/tools
 PREFIX       ?= /usr/local
 DESTDIR      ?=
 FUZZ_SECONDS ?= 60
+LOAD_PHONES  ?= 50
+LOAD_SECONDS ?= 600
 JOBS         ?= $(shell nproc)
 
 NANOPB_SRC   := $(abspath $(TOOLS)/src/nanopb)
@@ -42,8 +45,8 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
-	clean distclean
+.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench load \
+	install clean distclean
 
 all: deps sources
 	@mkdir -p $(BUILD)
@@ -109,6 +112,15 @@ fuzz: deps sources
 
 bench: all
 	@scripts/bench.sh $(BUILD)
+
+# LOAD_PHONES phones (60 Hz VIO, 50 Hz magnetometer, 50 ranges/s, 1,000 particles each) for
+# LOAD_SECONDS in real time on loopback: lost/misordered, latency, daemon CPU per phone.
+load: all
+	@mkdir -p $(BUILD)/load
+	@/usr/bin/python3 test/service/test_load.py --build $(BUILD) --source . \
+		--work $(BUILD)/load/work --phones $(LOAD_PHONES) --seconds $(LOAD_SECONDS) \
+		--json $(BUILD)/load/load.json
+	@cat $(BUILD)/load/load.json
 
 # --- install / clean ---------------------------------------------------------------------------
 

@@ -25,6 +25,8 @@ PACKAGES=(
 	# daemon
 	libeigen3-dev libsqlite3-dev sqlite3 libmosquitto-dev mosquitto libusb-1.0-0-dev libhidapi-dev
 	libssl-dev
+	# service tests: self-signed test certificates
+	openssl
 	# tests of hardware code paths without hardware; instruction counts
 	umockdev libumockdev-dev valgrind
 	# evaluation scripts (the shared LOBO scorer) and plots

@@ -36,6 +36,8 @@ int main(int argc, char **argv)
 		for (const auto &k : service::service_config_keys()) {
 			std::printf("%-28s %s\n", k.name, k.help);
 		}
+		std::printf("%-28s %s\n", "estimator.seed", "the filters' random seed (as --seed)");
+		std::printf("%-28s %s\n", "estimator.scalar", "fixed | double (as --scalar)");
 		for (const auto &k : estimator_config_keys()) {
 			std::printf("estimator.%-18s %s\n", k.name, k.help);
 		}

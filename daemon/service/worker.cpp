@@ -28,11 +28,11 @@ void signal_fd(int fd)
 
 Worker::Worker(int index, const ServiceConfig &cfg, MapService &map, StoreWriter &writer,
 	       int io_wake)
-    : index_(index), cfg_(cfg), map_(map), writer_(writer), io_wake_(io_wake), out_(16384)
+    : cfg_(cfg), map_(map), writer_(writer), io_wake_(io_wake), out_(16384)
 {
 	efd_ = eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK);
 	if (efd_ < 0) {
-		throw std::runtime_error("eventfd failed");
+		throw std::runtime_error("worker " + std::to_string(index) + ": eventfd failed");
 	}
 	for (const auto &[k, v] : cfg.estimator_keys) {
 		config_text_ += k + "=" + v + "\n";

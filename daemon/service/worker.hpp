@@ -65,7 +65,6 @@ class Worker
 	void put_out(const OutSlot &o, Session &s);
 	void record(Session &s, const ls_envelope &env);
 
-	int index_;
 	ServiceConfig cfg_;
 	MapService &map_;
 	StoreWriter &writer_;

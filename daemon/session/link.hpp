@@ -47,6 +47,12 @@ class LinkIn
 	 */
 	template <class H> std::size_t feed(const std::uint8_t *in, std::size_t len, H &&handler)
 	{
+		// never hand the decoder a null pointer (it would offset it, which is UB even by 0)
+		static const std::uint8_t none = 0;
+		if (!in) {
+			in = &none;
+			len = 0;
+		}
 		std::size_t done = 0;
 		for (;;) {
 			std::size_t used = 0;

@@ -21,6 +21,11 @@ RecordingInfo read_recording(const std::uint8_t *data, std::size_t len,
 			     const std::function<void(const ls_envelope &)> &on_env)
 {
 	RecordingInfo info;
+	static const std::uint8_t none = 0;
+	if (!data) {
+		data = &none; // the decoder must never offset a null pointer
+		len = 0;
+	}
 	ls_frame_decoder dec;
 	ls_frame_decoder_init(&dec);
 	ls_envelope env;

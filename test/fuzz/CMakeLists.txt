@@ -9,3 +9,7 @@ endfunction()
 
 lodestone_fuzzer(fuzz_frame_decoder fuzz_frame_decoder.c)
 target_link_libraries(fuzz_frame_decoder PRIVATE lodestone_proto)
+
+# lodestoned's session input path: link layer, session logic, content edits, recordings.
+lodestone_fuzzer(fuzz_session_input fuzz_session_input.cpp)
+target_link_libraries(fuzz_session_input PRIVATE lodestone_session)
