@@ -44,8 +44,9 @@ int main(int argc, char **argv)
 		return 0;
 	}
 	try {
-		const cli::Args a("lodestoned", argc, argv, 1,
-				  {{"listen", true}, {"store", true}, {"config", true}, {"mqtt", true}});
+		const cli::Args a(
+			"lodestoned", argc, argv, 1,
+			{{"listen", true}, {"store", true}, {"config", true}, {"mqtt", true}});
 		service::ServerOptions opt;
 		opt.listen = a.required("listen");
 		opt.store = a.required("store");

@@ -42,14 +42,16 @@ int cmd_device(int argc, char **argv)
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		std::printf("id,role,created_us,revoked_us,weight\n");
 		for (const auto &d : st.devices()) {
-			std::printf("%s,%s,%llu,%llu,%.4f\n", d.id.c_str(), session::role_name(d.role),
+			std::printf("%s,%s,%llu,%llu,%.4f\n", d.id.c_str(),
+				    session::role_name(d.role),
 				    static_cast<unsigned long long>(d.created_us),
 				    static_cast<unsigned long long>(d.revoked_us), d.weight);
 		}
 		return 0;
 	}
 	if (sub == "revoke") {
-		const Args a("lodestone device revoke", argc, argv, 3, {{"store", true}, {"id", true}});
+		const Args a("lodestone device revoke", argc, argv, 3,
+			     {{"store", true}, {"id", true}});
 		store::Store st(a.required("store"), store::Store::Mode::existing);
 		if (!st.revoke_device(a.required("id"), store::now_us())) {
 			throw UsageError("lodestone device revoke: no such valid device '" +
@@ -70,13 +72,15 @@ int cmd_beacon(int argc, char **argv)
 			     {{"store", true}, {"deploy", true}, {"scenario", true}});
 		std::vector<BeaconPos> b;
 		if (a.has("deploy") == a.has("scenario")) {
-			throw UsageError("lodestone beacon import: give --deploy FILE or --scenario NAME");
+			throw UsageError(
+				"lodestone beacon import: give --deploy FILE or --scenario NAME");
 		}
 		if (a.has("scenario")) {
 			try {
 				b = sim::Scenario(a.required("scenario"), 1).beacons();
 			} catch (const std::invalid_argument &e) {
-				throw UsageError(std::string("lodestone beacon import: ") + e.what());
+				throw UsageError(std::string("lodestone beacon import: ") +
+						 e.what());
 			}
 		} else {
 			// deploy.csv: the slam3d reader's own rules, without the rest of a trace
@@ -130,8 +134,9 @@ int cmd_beacon(int argc, char **argv)
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		std::printf("id,x,y,z,tx_antenna_delay,rx_antenna_delay,name\n");
 		for (const auto &b : st.beacons()) {
-			std::printf("%u,%.4f,%.4f,%.4f,%u,%u,%s\n", b.id, b.position.x, b.position.y,
-				    b.position.z, b.tx_antenna_delay, b.rx_antenna_delay, b.name);
+			std::printf("%u,%.4f,%.4f,%.4f,%u,%u,%s\n", b.id, b.position.x,
+				    b.position.y, b.position.z, b.tx_antenna_delay,
+				    b.rx_antenna_delay, b.name);
 		}
 		return 0;
 	}

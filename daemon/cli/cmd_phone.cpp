@@ -177,8 +177,8 @@ struct Phone {
 	std::uint32_t last_input_seq = 0;
 	std::int64_t last_pose_ns = 0, ended_ns = 0, stats_asked_ns = 0;
 	// counts
-	std::uint64_t sent = 0, sent_vio = 0, sent_mag = 0, sent_range = 0, received = 0,
-		      rows = 0, regressions = 0, errors = 0, reconnects = 0, content = 0;
+	std::uint64_t sent = 0, sent_vio = 0, sent_mag = 0, sent_range = 0, received = 0, rows = 0,
+		      regressions = 0, errors = 0, reconnects = 0, content = 0;
 	lsc_link_stats server{}, down{};
 	std::vector<float> latency_ms;
 	lsc_pose pose{};
@@ -227,7 +227,8 @@ AnchorSpec parse_anchor(const std::string &s)
 	std::size_t b = 0;
 	for (;;) {
 		const auto comma = s.find(',', b);
-		f.push_back(s.substr(b, comma == std::string::npos ? std::string::npos : comma - b));
+		f.push_back(
+			s.substr(b, comma == std::string::npos ? std::string::npos : comma - b));
 		if (comma == std::string::npos || f.size() == 4) {
 			if (comma != std::string::npos) {
 				f.push_back(s.substr(comma + 1));
@@ -239,8 +240,9 @@ AnchorSpec parse_anchor(const std::string &s)
 	double v[3];
 	if (f.size() < 4 || f[0].size() > 36 || !io::parse_double(f[1], v[0]) ||
 	    !io::parse_double(f[2], v[1]) || !io::parse_double(f[3], v[2])) {
-		throw UsageError("lodestone phone: --create-anchor: expected ID,X,Y,Z[,PAYLOAD], got '" +
-				 s + "'");
+		throw UsageError(
+			"lodestone phone: --create-anchor: expected ID,X,Y,Z[,PAYLOAD], got '" + s +
+			"'");
 	}
 	return {f[0], static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2]),
 		f.size() > 4 ? f[4] : ""};
@@ -280,7 +282,8 @@ int cmd_phone(int argc, char **argv)
 	}
 	const std::string host = connect.substr(0, colon), port = connect.substr(colon + 1);
 	if (a.has("trace") == a.has("scenario")) {
-		throw UsageError("lodestone phone: give --format slam3d --trace DIR or --scenario NAME");
+		throw UsageError(
+			"lodestone phone: give --format slam3d --trace DIR or --scenario NAME");
 	}
 	if (a.has("trace")) {
 		a.choice("format", {"slam3d"}, "slam3d");
@@ -289,7 +292,8 @@ int cmd_phone(int argc, char **argv)
 	}
 	const double speed = a.number("speed", 1.0);
 	if (!(speed >= 0)) {
-		throw UsageError("lodestone phone: --speed: expected >= 0 (0: as fast as possible)");
+		throw UsageError(
+			"lodestone phone: --speed: expected >= 0 (0: as fast as possible)");
 	}
 	const int count = static_cast<int>(a.integer("count", 1, 1, 4096));
 	const double duration = a.number("duration", 60.0);
@@ -336,17 +340,20 @@ int cmd_phone(int argc, char **argv)
 		if (trace) {
 			p.src = std::make_unique<TraceSource>(trace);
 		} else {
-			p.src = std::make_unique<ScenarioSource>(scenario, seed + static_cast<std::uint64_t>(k),
-								 duration);
+			p.src = std::make_unique<ScenarioSource>(
+				scenario, seed + static_cast<std::uint64_t>(k), duration);
 		}
 		if (a.has("out")) {
 			std::string path = a.required("out");
 			if (k > 0) {
 				const auto dot = path.rfind('.');
-				const std::string suffix = "-" + std::to_string(k + 1);
-				path = dot == std::string::npos || dot < path.rfind('/') + 1
-					       ? path + suffix
-					       : path.substr(0, dot) + suffix + path.substr(dot);
+				std::string suffix = "-";
+				suffix += std::to_string(k + 1);
+				if (dot == std::string::npos || dot < path.rfind('/') + 1) {
+					path += suffix;
+				} else {
+					path.insert(dot, suffix);
+				}
 			}
 			p.csv = std::make_unique<io::PoseCsv>(path);
 		}
@@ -407,11 +414,11 @@ int cmd_phone(int argc, char **argv)
 
 	const std::int64_t start_ns = mono_ns();
 	const std::int64_t deadline_ns =
-		start_ns + static_cast<std::int64_t>(((trace ? trace->t_last - trace->t_first
-							       : duration) /
-							      (speed > 0 ? speed : 1e9) +
-						      timeout_s) *
-						     1e9);
+		start_ns +
+		static_cast<std::int64_t>(((trace ? trace->t_last - trace->t_first : duration) /
+						   (speed > 0 ? speed : 1e9) +
+					   timeout_s) *
+					  1e9);
 	bool first = true;
 	for (auto &p : phones) {
 		p.have_ev = p.src->next(p.ev);
@@ -471,8 +478,8 @@ int cmd_phone(int argc, char **argv)
 				m.range_seq = e.u.pose.range_seq;
 				p.csv->write(session::pose_from_msg(m));
 			} else if (k == 3 && s < p.sent_ns.size()) {
-				p.latency_ms.push_back(
-					static_cast<float>(static_cast<double>(now - p.sent_ns[s]) / 1e6));
+				p.latency_ms.push_back(static_cast<float>(
+					static_cast<double>(now - p.sent_ns[s]) / 1e6));
 			}
 			for (auto &x : p.anchors) {
 				lsc_beac_to_ar(&p.pose, x.a.position, x.ar);
@@ -498,19 +505,21 @@ int cmd_phone(int argc, char **argv)
 				x->have_ar = true;
 			}
 			if (!quiet) {
-				std::fprintf(stderr,
-					     "lodestone phone %d: anchor %s v%u%s at (%.3f, %.3f, %.3f) "
-					     "in the building\n",
-					     p.index, x->a.id, x->a.version, x->a.deleted ? " deleted" : "",
-					     x->a.position[0], x->a.position[1], x->a.position[2]);
+				std::fprintf(
+					stderr,
+					"lodestone phone %d: anchor %s v%u%s at (%.3f, %.3f, %.3f) "
+					"in the building\n",
+					p.index, x->a.id, x->a.version,
+					x->a.deleted ? " deleted" : "", x->a.position[0],
+					x->a.position[1], x->a.position[2]);
 			}
 			break;
 		}
 		case LSC_EVENT_ERROR:
 			p.errors++;
 			if (!quiet) {
-				std::fprintf(stderr, "lodestone phone %d: server error %d: %s\n", p.index,
-					     e.u.error.code, e.u.error.text);
+				std::fprintf(stderr, "lodestone phone %d: server error %d: %s\n",
+					     p.index, e.u.error.code, e.u.error.text);
 			}
 			break;
 		case LSC_EVENT_STATS:
@@ -539,13 +548,14 @@ int cmd_phone(int argc, char **argv)
 			while (p.have_ev) {
 				const std::int64_t due =
 					speed > 0 ? start_ns + static_cast<std::int64_t>(
-								       (p.ev.send_t - p.t0) / speed * 1e9)
+								       (p.ev.send_t - p.t0) /
+								       speed * 1e9)
 						  : now;
 				if (due > now) {
 					next_due = std::min(next_due, due);
 					break;
 				}
-				if (lsc_pending(p.c) > 256 * 1024) {
+				if (lsc_pending(p.c) > std::size_t{256} * 1024) {
 					break; // the daemon is pushing back: wait for the socket
 				}
 				std::uint32_t seq = 0;
@@ -624,9 +634,11 @@ int cmd_phone(int argc, char **argv)
 			(void)lsc_flush(p.c);
 			// finished streaming: wait for the last answers, then ask for the counters
 			if (p.ended && !p.stats_asked) {
-				const bool answered = p.last_input_seq >= p.last_expect ||
-						      now - std::max(p.last_pose_ns, p.ended_ns) > 1000000000;
-				if (answered && (waits.empty() || anchors_done(p) || now > deadline_ns)) {
+				const bool answered =
+					p.last_input_seq >= p.last_expect ||
+					now - std::max(p.last_pose_ns, p.ended_ns) > 1000000000;
+				if (answered &&
+				    (waits.empty() || anchors_done(p) || now > deadline_ns)) {
 					std::uint32_t seq = 0;
 					if (lsc_request_stats(p.c, &seq) == 0) {
 						p.stats_asked = true;
@@ -636,7 +648,8 @@ int cmd_phone(int argc, char **argv)
 				}
 			}
 			// the stats answer can overtake poses still in the worker: wait for those too
-			const bool quiet = now - std::max(p.last_pose_ns, p.stats_asked_ns) > 1000000000;
+			const bool quiet =
+				now - std::max(p.last_pose_ns, p.stats_asked_ns) > 1000000000;
 			if (p.stats_asked &&
 			    ((p.stats_got && (p.last_input_seq >= p.last_expect || quiet)) ||
 			     now - p.stats_asked_ns > 15000000000ll)) {
@@ -649,7 +662,8 @@ int cmd_phone(int argc, char **argv)
 			}
 			if (now > deadline_ns && !p.done) {
 				if (!quiet) {
-					std::fprintf(stderr, "lodestone phone %d: timed out\n", p.index);
+					std::fprintf(stderr, "lodestone phone %d: timed out\n",
+						     p.index);
 				}
 				lsc_link_stats d{};
 				lsc_get_link_stats(p.c, &d);
@@ -693,12 +707,16 @@ int cmd_phone(int argc, char **argv)
 				}
 				continue;
 			}
-			const short rev = p.pfd >= 0 ? pfds[static_cast<std::size_t>(p.pfd)].revents : 0;
+			short rev = 0;
+			if (p.pfd >= 0) {
+				rev = pfds[static_cast<std::size_t>(p.pfd)].revents;
+			}
 			if (lsc_want_write(p.c) && (rev & POLLOUT)) {
 				(void)lsc_flush(p.c);
 			}
 			// --stall: a hung app reads nothing until it has sent everything
-			const bool reading = !(stall && !p.ended) && (rev & (POLLIN | POLLHUP | POLLERR));
+			const bool reading =
+				!(stall && !p.ended) && (rev & (POLLIN | POLLHUP | POLLERR));
 			int rc = reading ? lsc_read(p.c) : 0;
 			lsc_event e;
 			while (reading && lsc_next_event(p.c, &e)) {
@@ -712,10 +730,11 @@ int cmd_phone(int argc, char **argv)
 				p.c = nullptr;
 				if (!reconnect) {
 					if (!quiet) {
-						std::fprintf(stderr,
-							     "lodestone phone %d: the server closed the "
-							     "connection\n",
-							     p.index);
+						std::fprintf(
+							stderr,
+							"lodestone phone %d: the server closed the "
+							"connection\n",
+							p.index);
 					}
 					p.done = true;
 				}
@@ -754,7 +773,9 @@ int cmd_phone(int argc, char **argv)
 		if (lat.empty()) {
 			return 0.0;
 		}
-		std::size_t i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(lat.size()))) - 1;
+		std::size_t i =
+			static_cast<std::size_t>(std::ceil(q * static_cast<double>(lat.size()))) -
+			1;
 		i = std::min(i, lat.size() - 1);
 		return static_cast<double>(lat[i]);
 	};
@@ -772,7 +793,8 @@ int cmd_phone(int argc, char **argv)
 				      x.a.position[0], x.a.position[1], x.a.position[2]);
 			anchors += b;
 			if (x.have_ar) {
-				std::snprintf(b, sizeof(b), "[%.4f,%.4f,%.4f]}", x.ar[0], x.ar[1], x.ar[2]);
+				std::snprintf(b, sizeof(b), "[%.4f,%.4f,%.4f]}", x.ar[0], x.ar[1],
+					      x.ar[2]);
 			} else {
 				std::snprintf(b, sizeof(b), "null}");
 			}
@@ -780,22 +802,23 @@ int cmd_phone(int argc, char **argv)
 		}
 	}
 	anchors += "]";
-	std::printf("{\"phones\":%d,\"sent\":%llu,\"received\":%llu,\"lost\":%llu,"
-		    "\"misordered\":%llu,\"latency_p50_ms\":%.3f,\"latency_p99_ms\":%.3f,"
-		    "\"latency_max_ms\":%.3f,\"latency_samples\":%zu,\"sent_vio\":%llu,"
-		    "\"sent_mag\":%llu,\"sent_range\":%llu,\"rows\":%llu,\"server_dropped_queue\":%llu,"
-		    "\"server_dropped_rate\":%llu,\"content\":%llu,\"errors\":%llu,"
-		    "\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s}\n",
-		    count, static_cast<unsigned long long>(sent),
-		    static_cast<unsigned long long>(received), static_cast<unsigned long long>(lost),
-		    static_cast<unsigned long long>(mis), pct(0.50), pct(0.99),
-		    lat.empty() ? 0.0 : static_cast<double>(lat.back()), lat.size(),
-		    static_cast<unsigned long long>(sv), static_cast<unsigned long long>(sm),
-		    static_cast<unsigned long long>(sr), static_cast<unsigned long long>(rows),
-		    static_cast<unsigned long long>(dq), static_cast<unsigned long long>(dr),
-		    static_cast<unsigned long long>(content), static_cast<unsigned long long>(errors),
-		    static_cast<unsigned long long>(reconnects), elapsed,
-		    json_str(phones.front().session).c_str(), anchors.c_str());
+	std::printf(
+		"{\"phones\":%d,\"sent\":%llu,\"received\":%llu,\"lost\":%llu,"
+		"\"misordered\":%llu,\"latency_p50_ms\":%.3f,\"latency_p99_ms\":%.3f,"
+		"\"latency_max_ms\":%.3f,\"latency_samples\":%zu,\"sent_vio\":%llu,"
+		"\"sent_mag\":%llu,\"sent_range\":%llu,\"rows\":%llu,\"server_dropped_queue\":%llu,"
+		"\"server_dropped_rate\":%llu,\"content\":%llu,\"errors\":%llu,"
+		"\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s}\n",
+		count, static_cast<unsigned long long>(sent),
+		static_cast<unsigned long long>(received), static_cast<unsigned long long>(lost),
+		static_cast<unsigned long long>(mis), pct(0.50), pct(0.99),
+		lat.empty() ? 0.0 : static_cast<double>(lat.back()), lat.size(),
+		static_cast<unsigned long long>(sv), static_cast<unsigned long long>(sm),
+		static_cast<unsigned long long>(sr), static_cast<unsigned long long>(rows),
+		static_cast<unsigned long long>(dq), static_cast<unsigned long long>(dr),
+		static_cast<unsigned long long>(content), static_cast<unsigned long long>(errors),
+		static_cast<unsigned long long>(reconnects), elapsed,
+		json_str(phones.front().session).c_str(), anchors.c_str());
 	std::fflush(stdout);
 	bool anchors_ok = true;
 	for (const auto &p : phones) {

@@ -24,8 +24,8 @@ int cmd_recording(int argc, char **argv)
 		for (auto id : st.recorded_sessions()) {
 			const auto r = st.recording(id);
 			if (r) {
-				std::printf("s%llu,%s,%llu,%u,%zu\n", static_cast<unsigned long long>(id),
-					    r->device.c_str(),
+				std::printf("s%llu,%s,%llu,%u,%zu\n",
+					    static_cast<unsigned long long>(id), r->device.c_str(),
 					    static_cast<unsigned long long>(r->started_us),
 					    r->map_version, r->frames.size());
 			}
@@ -38,7 +38,8 @@ int cmd_recording(int argc, char **argv)
 		const std::string sid = a.required("session");
 		unsigned long long id = 0;
 		if (!io::parse_uint(!sid.empty() && sid[0] == 's' ? sid.substr(1) : sid, id)) {
-			throw UsageError("lodestone recording export: --session: expected s12 or 12");
+			throw UsageError(
+				"lodestone recording export: --session: expected s12 or 12");
 		}
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		const auto r = st.recording(id);
@@ -50,8 +51,8 @@ int cmd_recording(int argc, char **argv)
 		if (!f) {
 			throw io::InputError(a.required("out"), 0, "cannot create");
 		}
-		const bool ok = std::fwrite(r->frames.data(), 1, r->frames.size(), f) ==
-				r->frames.size();
+		const bool ok =
+			std::fwrite(r->frames.data(), 1, r->frames.size(), f) == r->frames.size();
 		if (std::fclose(f) != 0 || !ok) {
 			throw io::InputError(a.required("out"), 0, "write failed");
 		}

@@ -63,7 +63,8 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 		     "rejected, %llu "
 		     "disturbed windows, %llu heading lookups off the map)\n",
 		     scale, (unsigned long long)c.mag, (unsigned long long)c.mag_rejected,
-		     (unsigned long long)c.mag_windows_disturbed, (unsigned long long)c.heading_no_map);
+		     (unsigned long long)c.mag_windows_disturbed,
+		     (unsigned long long)c.heading_no_map);
 }
 
 // Through the wire for real: encode to bytes and decode again (the path the daemon's inputs
@@ -158,7 +159,8 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 	}
 	csv.close();
 	if (!a.has("quiet")) {
-		print_counters(core.estimator_counters(), run.rows, run.last.scale, tr.unsorted_rows);
+		print_counters(core.estimator_counters(), run.rows, run.last.scale,
+			       tr.unsorted_rows);
 	}
 	return 0;
 }
@@ -190,7 +192,8 @@ int replay_lodestone(const Args &a, const std::string &out)
 		const std::string num = !sid.empty() && sid[0] == 's' ? sid.substr(1) : sid;
 		unsigned long long id = 0;
 		if (!io::parse_uint(num, id)) {
-			throw UsageError("lodestone replay: --session: expected a session id (s12 or 12)");
+			throw UsageError(
+				"lodestone replay: --session: expected a session id (s12 or 12)");
 		}
 		auto st = std::make_shared<store::Store>(a.required("store"),
 							 store::Store::Mode::read_only);
@@ -220,8 +223,9 @@ int replay_lodestone(const Args &a, const std::string &out)
 			return std::make_shared<MagMap>(std::move(*m));
 		};
 #else
-		throw UsageError("lodestone replay: --store needs a build with the service (SQLite); "
-				 "export the recording with `lodestone recording export`");
+		throw UsageError(
+			"lodestone replay: --store needs a build with the service (SQLite); "
+			"export the recording with `lodestone recording export`");
 #endif
 	}
 	// settings: the daemon's (recorded), then this command line's
@@ -241,7 +245,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 		}
 		const std::string k = line.substr(0, eq), v = line.substr(eq + 1);
 		if (k == "session.relay_latency_us") {
-			so.relay_latency_us = std::atoll(v.c_str());
+			so.relay_latency_us = std::strtoll(v.c_str(), nullptr, 10);
 		} else if (k == "seed") {
 			cfg.seed = std::strtoull(v.c_str(), nullptr, 10);
 		} else if (k == "scalar") {
@@ -258,21 +262,28 @@ int replay_lodestone(const Args &a, const std::string &out)
 		cfg.seed = static_cast<std::uint64_t>(a.integer("seed", 1, 0, (1ll << 62)));
 	}
 	if (a.has("scalar")) {
-		cfg.scalar = a.choice("scalar", {"fixed", "double"}, "fixed") == "fixed" ? Scalar::fixed
-											   : Scalar::dbl;
+		cfg.scalar = a.choice("scalar", {"fixed", "double"}, "fixed") == "fixed"
+				     ? Scalar::fixed
+				     : Scalar::dbl;
 	}
 	for (const auto &kv : a.all("set")) {
 		const auto eq = kv.find('=');
-		const std::string err = eq == std::string::npos
-						? "expected KEY=VALUE"
-						: set_estimator_config(cfg, kv.substr(0, eq), kv.substr(eq + 1));
+		const std::string err =
+			eq == std::string::npos
+				? "expected KEY=VALUE"
+				: set_estimator_config(cfg, kv.substr(0, eq), kv.substr(eq + 1));
 		if (!err.empty()) {
-			throw UsageError("lodestone replay: --set " + kv + ": " + err);
+			std::string m = "lodestone replay: --set ";
+			m += kv;
+			m += ": ";
+			m += err;
+			throw UsageError(m);
 		}
 	}
 
 	// First pass for the header (beacons, first map version), second for the inputs.
-	const auto info = session::read_recording(data.data(), data.size(), [](const ls_envelope &) {});
+	const auto info =
+		session::read_recording(data.data(), data.size(), [](const ls_envelope &) {});
 	if (info.beacons.empty()) {
 		throw io::InputError(a.has("trace") ? a.required("trace") : a.required("store"), 0,
 				     "the recording has no beacon map");
@@ -292,7 +303,8 @@ int replay_lodestone(const Args &a, const std::string &out)
 	});
 	csv.close();
 	if (!a.has("quiet")) {
-		std::fprintf(stderr, "replay: session %s, %llu inputs, %llu damaged frames skipped\n",
+		std::fprintf(stderr,
+			     "replay: session %s, %llu inputs, %llu damaged frames skipped\n",
 			     info.session_id.c_str(), (unsigned long long)info.inputs,
 			     (unsigned long long)info.bad_frames);
 		print_counters(core.estimator_counters(), run.rows, run.last.scale, 0);

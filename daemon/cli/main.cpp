@@ -13,20 +13,21 @@ namespace
 
 int usage(FILE *f)
 {
-	std::fprintf(f,
-		     "usage: lodestone COMMAND [OPTIONS]\n"
-		     "commands:\n"
-		     "  replay     localize a recorded trace: --format slam3d --trace DIR --out "
-		     "FILE.csv\n"
-		     "             or a session recording: --format lodestone --trace FILE.lsr\n"
-		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
+	std::fprintf(
+		f,
+		"usage: lodestone COMMAND [OPTIONS]\n"
+		"commands:\n"
+		"  replay     localize a recorded trace: --format slam3d --trace DIR --out "
+		"FILE.csv\n"
+		"             or a session recording: --format lodestone --trace FILE.lsr\n"
+		"  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
 #ifdef LODESTONE_HAVE_STORE
-		     "  device     add | list | revoke devices and tokens: --store FILE.db\n"
-		     "  beacon     import | list the beacon map: --store FILE.db\n"
-		     "  phone      simulate phones against lodestoned: --connect HOST:PORT --token T\n"
-		     "  recording  list | export session recordings: --store FILE.db\n"
+		"  device     add | list | revoke devices and tokens: --store FILE.db\n"
+		"  beacon     import | list the beacon map: --store FILE.db\n"
+		"  phone      simulate phones against lodestoned: --connect HOST:PORT --token T\n"
+		"  recording  list | export session recordings: --store FILE.db\n"
 #endif
-		);
+	);
 	return f == stderr ? 2 : 0;
 }
 

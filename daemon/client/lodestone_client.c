@@ -242,7 +242,8 @@ static void stats_from(struct lsc_link_stats *s, const lodestone_v1_LinkStats *m
 static int accept_seq(lsc_client *c, uint32_t s, pb_size_t body)
 {
 	if (s == 0) {
-		if (body == lodestone_v1_Envelope_error_tag || body == lodestone_v1_Envelope_hello_tag) {
+		if (body == lodestone_v1_Envelope_error_tag ||
+		    body == lodestone_v1_Envelope_hello_tag) {
 			return 1;
 		}
 		c->stats.messages_unsupported++;
@@ -468,9 +469,10 @@ int lsc_send_vio(lsc_client *c, const struct lsc_vio *v, uint32_t *seq)
 	e->body.vio.orientation.x = v->orientation[1];
 	e->body.vio.orientation.y = v->orientation[2];
 	e->body.vio.orientation.z = v->orientation[3];
-	e->body.vio.tracking = v->tracking == 2   ? lodestone_v1_TrackingState_TRACKING_NORMAL
-			       : v->tracking == 1 ? lodestone_v1_TrackingState_TRACKING_LIMITED
-						  : lodestone_v1_TrackingState_TRACKING_NOT_AVAILABLE;
+	e->body.vio.tracking = v->tracking == 2 ? lodestone_v1_TrackingState_TRACKING_NORMAL
+			       : v->tracking == 1
+				       ? lodestone_v1_TrackingState_TRACKING_LIMITED
+				       : lodestone_v1_TrackingState_TRACKING_NOT_AVAILABLE;
 	return queue_env(c, e, seq);
 }
 
@@ -601,7 +603,8 @@ static int open_socket(const struct lsc_options *o, int64_t deadline, char *err,
 			continue;
 		}
 		rc = wait_fd(fd, POLLOUT, deadline);
-		if (rc == 0 && getsockopt(fd, SOL_SOCKET, SO_ERROR, &soerr, &sl) == 0 && soerr == 0) {
+		if (rc == 0 && getsockopt(fd, SOL_SOCKET, SO_ERROR, &soerr, &sl) == 0 &&
+		    soerr == 0) {
 			freeaddrinfo(res);
 			return fd;
 		}
@@ -622,7 +625,8 @@ static int tls_handshake(lsc_client *c, const struct lsc_options *o, int64_t dea
 		return -ENOMEM;
 	}
 	SSL_CTX_set_min_proto_version(c->ctx, TLS1_2_VERSION);
-	SSL_CTX_set_mode(c->ctx, SSL_MODE_ENABLE_PARTIAL_WRITE | SSL_MODE_ACCEPT_MOVING_WRITE_BUFFER);
+	SSL_CTX_set_mode(c->ctx,
+			 SSL_MODE_ENABLE_PARTIAL_WRITE | SSL_MODE_ACCEPT_MOVING_WRITE_BUFFER);
 	SSL_CTX_set_verify(c->ctx, SSL_VERIFY_PEER, NULL);
 	if (o->tls_ca_file ? SSL_CTX_load_verify_locations(c->ctx, o->tls_ca_file, NULL) != 1
 			   : SSL_CTX_set_default_verify_paths(c->ctx) != 1) {
@@ -718,10 +722,9 @@ int lsc_connect(const struct lsc_options *o, lsc_client **out, char *err, size_t
 	e->body.hello.protocol_version = 1;
 	copy_str(e->body.hello.device_id, sizeof(e->body.hello.device_id), o->device_id);
 	copy_str(e->body.hello.token, sizeof(e->body.hello.token), o->token);
-	e->body.hello.capabilities = o->capabilities
-					     ? o->capabilities
-					     : (LSC_CAP_VIO | LSC_CAP_MAG | LSC_CAP_RANGES |
-						LSC_CAP_CONTENT | LSC_CAP_POSE);
+	e->body.hello.capabilities = o->capabilities ? o->capabilities
+						     : (LSC_CAP_VIO | LSC_CAP_MAG | LSC_CAP_RANGES |
+							LSC_CAP_CONTENT | LSC_CAP_POSE);
 	copy_str(e->body.hello.software, sizeof(e->body.hello.software),
 		 o->software ? o->software : "liblodestone-client/" LSC_VERSION);
 	rc = queue_env(c, e, NULL);

@@ -55,10 +55,10 @@ struct lsc_options {
 };
 
 struct lsc_vio {
-	uint64_t time_us;       /**< phone clock */
-	float position[3];      /**< [m] F_AR, z up */
-	float orientation[4];   /**< w, x, y, z: rotation F_DEV -> F_AR */
-	int tracking;           /**< 0 not available, 1 limited, 2 normal */
+	uint64_t time_us;     /**< phone clock */
+	float position[3];    /**< [m] F_AR, z up */
+	float orientation[4]; /**< w, x, y, z: rotation F_DEV -> F_AR */
+	int tracking;         /**< 0 not available, 1 limited, 2 normal */
 };
 
 struct lsc_mag {
@@ -69,7 +69,7 @@ struct lsc_mag {
 
 struct lsc_range {
 	uint32_t tag_id, beacon_id;
-	uint32_t seq;         /**< the tag's exchange counter */
+	uint32_t seq; /**< the tag's exchange counter */
 	int32_t range_mm;
 	uint64_t tag_time_us; /**< the tag's clock */
 	float nlos;           /**< 0..1, < 0 unknown */
@@ -108,9 +108,10 @@ struct lsc_link_stats {
 
 enum lsc_event_type {
 	LSC_EVENT_POSE = 1,
-	LSC_EVENT_CONTENT = 2, /**< an anchor was created, changed or deleted (or sent at connect) */
-	LSC_EVENT_ERROR = 3,   /**< the server reports a problem (ERROR_CONFLICT, ...) */
-	LSC_EVENT_STATS = 4,   /**< the server's counters for this connection (lsc_request_stats) */
+	LSC_EVENT_CONTENT =
+		2,           /**< an anchor was created, changed or deleted (or sent at connect) */
+	LSC_EVENT_ERROR = 3, /**< the server reports a problem (ERROR_CONFLICT, ...) */
+	LSC_EVENT_STATS = 4, /**< the server's counters for this connection (lsc_request_stats) */
 };
 
 struct lsc_event {

@@ -27,32 +27,30 @@ struct Key {
 	std::function<void(ServiceConfig &, double, const std::string &)> set;
 };
 
-#define NUMK(name, lo, hi, field, help)                                                   \
-	Key                                                                               \
-	{                                                                                 \
-		{name, help}, Key::num, lo, hi,                                           \
-			[](ServiceConfig &c, double v, const std::string &) { c.field = v; } \
-	}
-#define INTK(name, lo, hi, field, help)                                              \
-	Key                                                                          \
-	{                                                                            \
-		{name, help}, Key::integer, lo, hi,                                  \
-			[](ServiceConfig &c, double v, const std::string &) {        \
-				c.field = static_cast<decltype(c.field)>(v);         \
-			}                                                            \
-	}
-#define FLAGK(name, field, help)                                                    \
-	Key                                                                         \
-	{                                                                           \
-		{name, help}, Key::flag, 0, 1,                                      \
-			[](ServiceConfig &c, double v, const std::string &) {       \
-				c.field = v != 0;                                   \
-			}                                                           \
-	}
-#define TEXTK(name, field, help)                                                             \
+#define NUMK(name, lo, hi, field, help)                                                      \
 	Key                                                                                  \
 	{                                                                                    \
-		{name, help}, Key::text, 0, 0,                                               \
+		{name, help}, Key::num, lo, hi,                                              \
+			[](ServiceConfig &c, double v, const std::string &) { c.field = v; } \
+	}
+#define INTK(name, lo, hi, field, help)                                       \
+	Key                                                                   \
+	{                                                                     \
+		{name, help}, Key::integer, lo, hi,                           \
+			[](ServiceConfig &c, double v, const std::string &) { \
+				c.field = static_cast<decltype(c.field)>(v);  \
+			}                                                     \
+	}
+#define FLAGK(name, field, help)                                                                  \
+	Key                                                                                       \
+	{                                                                                         \
+		{name, help}, Key::flag, 0, 1,                                                    \
+			[](ServiceConfig &c, double v, const std::string &) { c.field = v != 0; } \
+	}
+#define TEXTK(name, field, help)                                                            \
+	Key                                                                                 \
+	{                                                                                   \
+		{name, help}, Key::text, 0, 0,                                              \
 			[](ServiceConfig &c, double, const std::string &s) { c.field = s; } \
 	}
 
@@ -89,7 +87,8 @@ const std::vector<Key> &table()
 		NUMK("map.cell_m", 0.05, 10, map.cell_m, "finest map cell [m]"),
 		INTK("map.levels", 1, 8, map.levels, "map pyramid levels"),
 		NUMK("map.chunk_s", 0.05, 60, map_chunk_s, "contribution chunk length [s]"),
-		NUMK("map.publish_s", 0.05, 3600, map_publish_s, "new map version at most every [s]"),
+		NUMK("map.publish_s", 0.05, 3600, map_publish_s,
+		     "new map version at most every [s]"),
 		NUMK("map.segment_s", 1, 3600, map.segment_s, "contribution segment length [s]"),
 		NUMK("map.decay_every_s", 1, 1e7, map_decay_every_s, "decay interval [s]"),
 		NUMK("map.half_life_days", 0.0001, 1e5, map_half_life_days,
@@ -108,7 +107,8 @@ const std::vector<Key> &table()
 		     "compared observations before a session is judged"),
 		NUMK("map.change_deg", 1, 180, map.change_deg,
 		     "disagreement that marks a changed cell [deg]"),
-		NUMK("map.change_decay", 0, 1, map.change_decay, "factor on a changed cell's old data"),
+		NUMK("map.change_decay", 0, 1, map.change_decay,
+		     "factor on a changed cell's old data"),
 		INTK("map.lost_rollback_segments", 0, 1000, map.lost_rollback_segments,
 		     "segments rolled back when a session's estimator collapses"),
 		INTK("map.snapshots_keep", 1, 100000, map_snapshots_keep,
@@ -191,7 +191,7 @@ std::string set_config(ServiceConfig &c, const std::string &key, const std::stri
 	}
 	if (key.rfind("estimator.", 0) == 0) {
 		const std::string k = key.substr(10);
-		const std::string err = set_estimator_config(c.estimator, k, value);
+		std::string err = set_estimator_config(c.estimator, k, value);
 		if (err.empty()) {
 			c.estimator_keys.emplace_back(k, value);
 		}
@@ -221,8 +221,9 @@ std::string set_config(ServiceConfig &c, const std::string &key, const std::stri
 		}
 		if (value.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v) ||
 		    v < e.min || v > e.max) {
-			return std::string("expected ") + (e.kind == Key::integer ? "an integer" : "a number") +
-			       " in [" + fmt(e.min) + ", " + fmt(e.max) + "], got '" + value + "'";
+			return std::string("expected ") +
+			       (e.kind == Key::integer ? "an integer" : "a number") + " in [" +
+			       fmt(e.min) + ", " + fmt(e.max) + "], got '" + value + "'";
 		}
 		if (e.kind == Key::integer && v != std::floor(v)) {
 			return "expected an integer, got '" + value + "'";
@@ -257,23 +258,33 @@ ServiceConfig load_config(const std::string &path)
 			continue;
 		}
 		const auto eq = line.find('=');
-		const std::string where = path + ":" + std::to_string(no) + ": ";
+		// "FILE:LINE: " + what, built by appending (no temporaries in the loop)
+		auto fail = [&](std::initializer_list<std::string> parts) {
+			std::string m = path;
+			m += ':';
+			m += std::to_string(no);
+			m += ": ";
+			for (const auto &x : parts) {
+				m += x;
+			}
+			throw ConfigError(m);
+		};
 		if (eq == std::string::npos) {
-			throw ConfigError(where + "expected 'key = value', found '" + line + "'");
+			fail({"expected 'key = value', found '", line, "'"});
 		}
 		const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
 		if (key.empty()) {
-			throw ConfigError(where + "missing key before '='");
+			fail({"missing key before '='"});
 		}
 		for (const auto &s : seen) {
 			if (s == key) {
-				throw ConfigError(where + "key '" + key + "': given twice");
+				fail({"key '", key, "': given twice"});
 			}
 		}
 		seen.push_back(key);
 		const std::string err = set_config(c, key, value);
 		if (!err.empty()) {
-			throw ConfigError(where + "key '" + key + "': " + err);
+			fail({"key '", key, "': ", err});
 		}
 	}
 	if (c.tls_cert.empty() != c.tls_key.empty()) {

@@ -33,11 +33,11 @@ struct ServiceConfig {
 	session::SessionOptions session;
 	session::CrowdMapParams map;
 
-	int workers = 0;                   ///< filter threads; 0: one per CPU
-	std::size_t session_queue = 1024;  ///< inputs waiting per session (then TCP backpressure)
+	int workers = 0;                     ///< filter threads; 0: one per CPU
+	std::size_t session_queue = 1024;    ///< inputs waiting per session (then TCP backpressure)
 	std::size_t conn_out_bytes = 262144; ///< bytes waiting per connection (then drops)
 	std::size_t conn_sndbuf = 65536;     ///< kernel send buffer per connection (0: default)
-	double rate_per_s = 1000;          ///< messages per second per connection; 0: no limit
+	double rate_per_s = 1000;            ///< messages per second per connection; 0: no limit
 	double rate_burst = 2000;
 	double linger_s = 300;      ///< a disconnected session waits this long for its device
 	double hello_timeout_s = 5; ///< a connection must say Hello within this
@@ -46,8 +46,8 @@ struct ServiceConfig {
 
 	bool map_contribute = true;
 	bool map_refresh_on_reinit = false; ///< a re-initializing session takes the newest map
-	double map_chunk_s = 0.5;          ///< contributions travel in chunks of this much time
-	double map_publish_s = 2;          ///< a new map version at most this often
+	double map_chunk_s = 0.5;           ///< contributions travel in chunks of this much time
+	double map_publish_s = 2;           ///< a new map version at most this often
 	double map_decay_every_s = 600;
 	double map_half_life_days = 30;
 	std::size_t map_snapshots_keep = 16;

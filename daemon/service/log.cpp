@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "service/log.hpp"
 
+#include <atomic>
 #include <cstdio>
 
 namespace lodestone::service
@@ -22,18 +23,10 @@ bool log_enabled(Level l)
 	return static_cast<int>(l) <= g_level.load(std::memory_order_relaxed);
 }
 
-void log(Level l, const char *fmt, ...)
+void log_line(Level l, const char *text)
 {
-	if (!log_enabled(l)) {
-		return;
-	}
-	char line[1024];
-	va_list ap;
-	va_start(ap, fmt);
-	std::vsnprintf(line, sizeof(line), fmt, ap);
-	va_end(ap);
 	static const char *names[] = {"error", "info", "debug"};
-	std::fprintf(stderr, "lodestoned: %s: %s\n", names[static_cast<int>(l)], line);
+	std::fprintf(stderr, "lodestoned: %s: %s\n", names[static_cast<int>(l)], text);
 }
 
 } // namespace lodestone::service

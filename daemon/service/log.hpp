@@ -4,8 +4,7 @@
 // (one fprintf per line; stderr is unbuffered).
 #pragma once
 
-#include <atomic>
-#include <cstdarg>
+#include <cstdio>
 
 namespace lodestone::service
 {
@@ -19,6 +18,21 @@ enum class Level {
 /// The level lines must reach to be printed (process-wide: the log is the one shared sink).
 void set_log_level(int level);
 bool log_enabled(Level l);
-void log(Level l, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/// Print one formatted line (no varargs: a template over snprintf).
+void log_line(Level l, const char *text);
+
+template <class... A> void log(Level l, const char *fmt, A... args)
+{
+	if (!log_enabled(l)) {
+		return;
+	}
+	char line[1024];
+	if constexpr (sizeof...(A) == 0) {
+		std::snprintf(line, sizeof(line), "%s", fmt);
+	} else {
+		std::snprintf(line, sizeof(line), fmt, args...);
+	}
+	log_line(l, line);
+}
 
 } // namespace lodestone::service

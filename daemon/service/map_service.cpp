@@ -202,8 +202,9 @@ void MapService::run()
 {
 	using clock = std::chrono::steady_clock;
 	auto next_publish = clock::now();
-	auto next_decay = clock::now() + std::chrono::duration_cast<clock::duration>(
-						 std::chrono::duration<double>(cfg_.map_decay_every_s));
+	auto next_decay =
+		clock::now() + std::chrono::duration_cast<clock::duration>(
+				       std::chrono::duration<double>(cfg_.map_decay_every_s));
 	const double factor =
 		std::pow(0.5, cfg_.map_decay_every_s / (cfg_.map_half_life_days * 86400.0));
 	std::deque<Event> batch;
@@ -225,13 +226,15 @@ void MapService::run()
 		const auto t = clock::now();
 		if (t >= next_decay) {
 			map_.decay(factor);
-			next_decay = t + std::chrono::duration_cast<clock::duration>(
-						 std::chrono::duration<double>(cfg_.map_decay_every_s));
+			next_decay =
+				t + std::chrono::duration_cast<clock::duration>(
+					    std::chrono::duration<double>(cfg_.map_decay_every_s));
 		}
 		const bool publish = t >= next_publish;
 		if (publish) {
-			next_publish = t + std::chrono::duration_cast<clock::duration>(
-						   std::chrono::duration<double>(cfg_.map_publish_s));
+			next_publish =
+				t + std::chrono::duration_cast<clock::duration>(
+					    std::chrono::duration<double>(cfg_.map_publish_s));
 		}
 		commit_delta(now, publish);
 	}

@@ -29,8 +29,8 @@ class MapService
 {
       public:
 	/// Called on the map thread after a new version was committed to the writer.
-	using OnVersion = std::function<void(std::uint64_t version, std::size_t cells,
-					     double total_weight)>;
+	using OnVersion =
+		std::function<void(std::uint64_t version, std::size_t cells, double total_weight)>;
 
 	/// Loads the stored map through @p st (a connection of the caller's thread).
 	MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,

@@ -39,18 +39,19 @@ Mqtt::Mqtt(const MqttOptions &o, OnConnect on_connect, OnMessage on_message)
 		throw std::runtime_error("mqtt: bad username/password");
 	}
 	if (!o.ca_file.empty()) {
-		const int rc = mosquitto_tls_set(m_, o.ca_file.c_str(), nullptr,
-						 o.cert_file.empty() ? nullptr : o.cert_file.c_str(),
-						 o.key_file.empty() ? nullptr : o.key_file.c_str(),
-						 nullptr);
+		const int rc = mosquitto_tls_set(
+			m_, o.ca_file.c_str(), nullptr,
+			o.cert_file.empty() ? nullptr : o.cert_file.c_str(),
+			o.key_file.empty() ? nullptr : o.key_file.c_str(), nullptr);
 		if (rc != MOSQ_ERR_SUCCESS) {
 			throw std::runtime_error(std::string("mqtt: TLS set-up: ") +
 						 mosquitto_strerror(rc));
 		}
 	}
 	if (!o.will_topic.empty()) {
-		mosquitto_will_set(m_, o.will_topic.c_str(), static_cast<int>(o.will_payload.size()),
-				   o.will_payload.data(), 1, true);
+		mosquitto_will_set(m_, o.will_topic.c_str(),
+				   static_cast<int>(o.will_payload.size()), o.will_payload.data(),
+				   1, true);
 	}
 }
 

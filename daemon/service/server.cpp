@@ -125,10 +125,10 @@ struct Server::Conn {
 	std::vector<std::uint8_t> out;
 	std::size_t out_off = 0;
 	std::uint32_t out_seq = 0;
-	bool want_out = false;  ///< EPOLLOUT armed
-	bool reading = true;    ///< EPOLLIN armed
-	bool closing = false;   ///< close once the output is flushed
-	bool dirty = false;     ///< in dirty_
+	bool want_out = false; ///< EPOLLOUT armed
+	bool reading = true;   ///< EPOLLIN armed
+	bool closing = false;  ///< close once the output is flushed
+	bool dirty = false;    ///< in dirty_
 	bool dead = false;
 
 	// after Hello
@@ -202,7 +202,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 				unsigned long long id = 0;
 				double x = 0, y = 0, z = 0;
 				if (fields.size() < 4 || !io::parse_uint(fields[0], id) ||
-				    !io::parse_double(fields[1], x) || !io::parse_double(fields[2], y) ||
+				    !io::parse_double(fields[1], x) ||
+				    !io::parse_double(fields[2], y) ||
 				    !io::parse_double(fields[3], z) || id > 0xFFFFFFFFull) {
 					st.rollback();
 					std::fclose(f);
@@ -221,7 +222,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 			}
 			st.commit();
 			std::fclose(f);
-			log(Level::info, "beacons: %d imported from %s", n, cfg.beacons_file.c_str());
+			log(Level::info, "beacons: %d imported from %s", n,
+			    cfg.beacons_file.c_str());
 		}
 		// Session ids never repeat, even after a kill -9 before the sessions table got
 		// them: ids come from blocks reserved (and committed) before any is handed out.
@@ -260,7 +262,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 	hints.ai_family = AF_UNSPEC;
 	hints.ai_socktype = SOCK_STREAM;
 	hints.ai_flags = AI_PASSIVE;
-	const int gai = getaddrinfo(host.empty() ? nullptr : host.c_str(), port.c_str(), &hints, &res);
+	const int gai =
+		getaddrinfo(host.empty() ? nullptr : host.c_str(), port.c_str(), &hints, &res);
 	if (gai != 0) {
 		throw std::runtime_error("--listen " + opt.listen + ": " + gai_strerror(gai));
 	}
@@ -297,7 +300,12 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 		split_host_port(opt.mqtt, mh, mp);
 		MqttOptions mo;
 		mo.host = mh;
-		mo.port = std::atoi(mp.c_str());
+		char *end = nullptr;
+		const long port = std::strtol(mp.c_str(), &end, 10);
+		if (*end != '\0' || port <= 0 || port > 65535) {
+			throw std::runtime_error("--mqtt " + opt.mqtt + ": expected HOST:PORT");
+		}
+		mo.port = static_cast<int>(port);
 		mo.client_id = "lodestoned-" + gateway_ + "-" + std::to_string(getpid());
 		mo.ca_file = cfg.mqtt_ca;
 		mo.cert_file = cfg.mqtt_cert;
@@ -305,7 +313,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 		mo.username = cfg.mqtt_username;
 		mo.password = cfg.mqtt_password;
 		mo.will_topic = topic("gateway/" + gateway_ + "/status");
-		mo.will_payload = "{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"offline\"}";
+		mo.will_payload =
+			"{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"offline\"}";
 		mqtt_ = std::make_unique<Mqtt>(
 			mo,
 			[this] {
@@ -336,11 +345,12 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 		cfg, *read_, *writer_, [this](std::uint64_t v, std::size_t cells, double tw) {
 			if (mqtt_) {
 				char b[256];
-				std::snprintf(b, sizeof(b),
-					      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,"
-					      "\"gateway\":\"%s\"}",
-					      static_cast<unsigned long long>(v), cells, tw,
-					      json_escape(gateway_).c_str());
+				std::snprintf(
+					b, sizeof(b),
+					"{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,"
+					"\"gateway\":\"%s\"}",
+					static_cast<unsigned long long>(v), cells, tw,
+					json_escape(gateway_).c_str());
 				mqtt_->publish(topic("map/version"), b, 1, true);
 			}
 		});
@@ -388,7 +398,8 @@ Server::~Server()
 	}
 	if (mqtt_) {
 		mqtt_->publish(topic("gateway/" + gateway_ + "/status"),
-			       "{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"offline\"}",
+			       "{\"gateway\":\"" + json_escape(gateway_) +
+				       "\",\"state\":\"offline\"}",
 			       1, true);
 		mqtt_->stop();
 	}
@@ -531,7 +542,8 @@ void Server::accept_all()
 		if (tls_) {
 			c->tls = std::make_unique<TlsConn>(*tls_, fd);
 		}
-		c->hello_deadline_us = mono_us() + static_cast<std::uint64_t>(cfg_.hello_timeout_s * 1e6);
+		c->hello_deadline_us =
+			mono_us() + static_cast<std::uint64_t>(cfg_.hello_timeout_s * 1e6);
 		c->tokens = cfg_.rate_burst;
 		c->bucket_us = mono_us();
 		epoll_event ev{};
@@ -577,7 +589,8 @@ void Server::close_conn(Conn &c, const char *why)
 			ls_envelope e{};
 			e.which_body = lodestone_v1_Envelope_stats_tag;
 			e.body.stats = st;
-			mqtt_->publish(topic("device/" + c.device + "/stats"), body_json(e), 0, false);
+			mqtt_->publish(topic("device/" + c.device + "/stats"), body_json(e), 0,
+				       false);
 		}
 	}
 	session::add_link_stats(closed_stats_, st);
@@ -736,9 +749,10 @@ void Server::on_readable(Conn &c)
 // Feed bytes through the link layer; keep what is left when the connection pauses.
 bool Server::feed(Conn &c, const std::uint8_t *p, std::size_t n)
 {
-	const std::size_t used = c.link.feed(p, n, [&](session::LinkIn::Verdict v, const ls_envelope &e) {
-		return on_frame(c, v, e);
-	});
+	const std::size_t used =
+		c.link.feed(p, n, [&](session::LinkIn::Verdict v, const ls_envelope &e) {
+			return on_frame(c, v, e);
+		});
 	if (c.dead) {
 		return false;
 	}
@@ -792,7 +806,8 @@ bool Server::on_frame(Conn &c, int verdict, const ls_envelope &env)
 	if (!c.session) {
 		if (env.which_body != lodestone_v1_Envelope_hello_tag) {
 			auth_failures_++;
-			send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH, "send Hello first", env.seq);
+			send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH, "send Hello first",
+				   env.seq);
 			close_after_flush(c);
 			return false;
 		}
@@ -857,7 +872,8 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 	if (!d || d->revoked_us != 0) {
 		auth_failures_++;
 		log(Level::info, "connection from %s: unknown or revoked token", c.peer.c_str());
-		send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH, "unknown or revoked token", env.seq);
+		send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH, "unknown or revoked token",
+			   env.seq);
 		close_after_flush(c);
 		return false;
 	}
@@ -870,8 +886,8 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 		name = d->id + name;
 	}
 	const bool own = name == d->id ||
-			 (name.size() > d->id.size() + 1 && name.compare(0, d->id.size(), d->id) == 0 &&
-			  name[d->id.size()] == ':');
+			 (name.size() > d->id.size() + 1 &&
+			  name.compare(0, d->id.size(), d->id) == 0 && name[d->id.size()] == ':');
 	if (!own || name.size() > 32) {
 		auth_failures_++;
 		send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH,
@@ -912,7 +928,8 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 			} catch (const store::StoreError &e) {
 				log(Level::error, "store: session id reservation: %s", e.what());
 			}
-			read_ = std::make_unique<store::Store>(opt_.store, store::Store::Mode::existing);
+			read_ = std::make_unique<store::Store>(opt_.store,
+							       store::Store::Mode::existing);
 		}
 		const std::uint64_t id = next_session_++;
 		s = std::make_shared<Session>(id, name, d->id, d->role, d->weight, beacons_,
@@ -1033,7 +1050,8 @@ void Server::resume(Conn &c)
 
 void Server::on_content(Conn &c, const ls_envelope &env)
 {
-	auto r = content_.edit(env.body.content, c.device, c.dev.role, store::now_us(), random_id());
+	auto r =
+		content_.edit(env.body.content, c.device, c.dev.role, store::now_us(), random_id());
 	switch (r.code) {
 	case session::ContentBook::accepted: {
 		const auto a = r.state;
@@ -1156,8 +1174,9 @@ void Server::on_out(const OutSlot &o)
 				ls_envelope e{};
 				e.which_body = lodestone_v1_Envelope_pose_tag;
 				e.body.pose = o.pose;
-				mqtt_->publish(topic(std::string("device/") + o.pose.device_id + "/pose"),
-					       body_json(e), 0, false);
+				mqtt_->publish(
+					topic(std::string("device/") + o.pose.device_id + "/pose"),
+					body_json(e), 0, false);
 			}
 		}
 		break;
@@ -1212,7 +1231,8 @@ void Server::drain_tasks()
 void Server::on_mqtt_connected()
 {
 	mqtt_->publish(topic("gateway/" + gateway_ + "/status"),
-		       "{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"online\"}", 1, true);
+		       "{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"online\"}", 1,
+		       true);
 	const auto st = map_->stats();
 	char b[256];
 	std::snprintf(b, sizeof(b),
@@ -1364,7 +1384,8 @@ void Server::poll_revocations()
 		log(Level::info, "device %s revoked: closing its sessions", d.id.c_str());
 		for (auto &[id, c] : conns_) {
 			if (!c->dead && c->session && c->session->store_device == d.id) {
-				send_error(*c, lodestone_v1_ErrorCode_ERROR_AUTH, "token revoked", 0);
+				send_error(*c, lodestone_v1_ErrorCode_ERROR_AUTH, "token revoked",
+					   0);
 				close_after_flush(*c);
 			}
 		}

@@ -54,28 +54,28 @@ struct Session {
 	Session(std::uint64_t id_, std::string device_, std::string store_device_,
 		session::Role role_, double weight_, std::vector<BeaconPos> beacons_,
 		std::size_t queue, bool record_)
-	    : id(id_), name("s" + std::to_string(id_)), device(std::move(device_)),
-	      store_device(std::move(store_device_)), role(role_), device_weight(weight_),
-	      beacons(std::move(beacons_)), record(record_), in(queue)
+	    : in(queue), id(id_), device_weight(weight_), name("s" + std::to_string(id_)),
+	      device(std::move(device_)), store_device(std::move(store_device_)),
+	      beacons(std::move(beacons_)), role(role_), record(record_)
 	{
 	}
 
+	// (the cache-line-aligned ring first: the least padding)
+	SpscRing<InputSlot> in;
 	const std::uint64_t id;
+	const double device_weight;     ///< map trust when the session started (< 0: new)
 	const std::string name;         ///< Welcome.session_id
 	const std::string device;       ///< full device id (with ":N" for sub-devices)
 	const std::string store_device; ///< the store's device (trust, permissions)
-	const session::Role role;
-	const double device_weight; ///< map trust when the session started (< 0: new)
 	const std::vector<BeaconPos> beacons;
-	const bool record;
-
-	SpscRing<InputSlot> in;
-	class Worker *worker = nullptr;           ///< set once, by the I/O thread
-	std::atomic<std::uint64_t> conn{0};       ///< current connection id, 0 if none
-	std::atomic<bool> want_resume{false};     ///< the I/O thread paused reading
-	std::atomic<bool> ending{false};          ///< finish after the queued inputs
+	class Worker *worker = nullptr;            ///< set once, by the I/O thread
+	std::atomic<std::uint64_t> conn{0};        ///< current connection id, 0 if none
 	std::atomic<std::uint64_t> out_dropped{0}; ///< poses the worker could not hand over
-	std::atomic<int> status{0};               ///< PoseStatus, for stats
+	std::atomic<int> status{0};                ///< PoseStatus, for stats
+	std::atomic<bool> want_resume{false};      ///< the I/O thread paused reading
+	std::atomic<bool> ending{false};           ///< finish after the queued inputs
+	const session::Role role;
+	const bool record;
 
 	// ---- worker-owned
 	struct Work {

@@ -12,7 +12,9 @@
 namespace lodestone::service
 {
 
-template <class T> class SpscRing
+// The indices sit on cache lines of their own (no false sharing between the two threads); the
+// padding that costs is intended.
+template <class T> class SpscRing // NOLINT(clang-analyzer-optin.performance.Padding)
 {
       public:
 	explicit SpscRing(std::size_t capacity)
@@ -50,7 +52,8 @@ template <class T> class SpscRing
 	/// Either side; a snapshot.
 	std::size_t size() const
 	{
-		return head_.load(std::memory_order_acquire) - tail_.load(std::memory_order_acquire);
+		return head_.load(std::memory_order_acquire) -
+		       tail_.load(std::memory_order_acquire);
 	}
 	std::size_t capacity() const
 	{

@@ -62,7 +62,8 @@ void StoreWriter::flush(std::deque<Op> &batch)
 			break;
 		} catch (const store::StoreError &e) {
 			if (attempt >= 20) {
-				log(Level::error, "store: cannot begin a transaction: %s", e.what());
+				log(Level::error, "store: cannot begin a transaction: %s",
+				    e.what());
 				failures_ += batch.size();
 				batch.clear();
 				return;

@@ -28,17 +28,21 @@ void signal_fd(int fd)
 
 Worker::Worker(int index, const ServiceConfig &cfg, MapService &map, StoreWriter &writer,
 	       int io_wake)
-    : cfg_(cfg), map_(map), writer_(writer), io_wake_(io_wake), out_(16384)
+    : out_(16384), cfg_(cfg), map_(map), writer_(writer), io_wake_(io_wake)
 {
 	efd_ = eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK);
 	if (efd_ < 0) {
 		throw std::runtime_error("worker " + std::to_string(index) + ": eventfd failed");
 	}
 	for (const auto &[k, v] : cfg.estimator_keys) {
-		config_text_ += k + "=" + v + "\n";
+		config_text_ += k;
+		config_text_ += '=';
+		config_text_ += v;
+		config_text_ += '\n';
 	}
 	// the session options that change what the estimator sees
-	config_text_ += "session.relay_latency_us=" + std::to_string(cfg.session.relay_latency_us) + "\n";
+	config_text_ +=
+		"session.relay_latency_us=" + std::to_string(cfg.session.relay_latency_us) + "\n";
 }
 
 Worker::~Worker()
@@ -255,7 +259,8 @@ void Worker::process(Session &s, const InputSlot &in)
 				w.which_body = lodestone_v1_Envelope_welcome_tag;
 				w.body.welcome.protocol_version = 1;
 				session::copy_str(w.body.welcome.session_id,
-						  sizeof(w.body.welcome.session_id), s.name.c_str());
+						  sizeof(w.body.welcome.session_id),
+						  s.name.c_str());
 				w.body.welcome.map_version = v;
 				record(s, w);
 			}
@@ -332,9 +337,11 @@ void Worker::run()
 		const bool stopping = stop_.load();
 		if (now - last_tick >= 100000 || stopping) {
 			last_tick = now;
-			const std::uint64_t age = static_cast<std::uint64_t>(cfg_.map_chunk_s * 1e6);
+			const std::uint64_t age =
+				static_cast<std::uint64_t>(cfg_.map_chunk_s * 1e6);
 			for (auto &s : sessions_) {
-				if (s->w.chunk && !s->w.chunk->empty() && now - s->w.chunk_wall_us >= age) {
+				if (s->w.chunk && !s->w.chunk->empty() &&
+				    now - s->w.chunk_wall_us >= age) {
 					flush_chunk(*s);
 				}
 				flush_recording(*s, false);

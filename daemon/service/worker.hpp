@@ -65,20 +65,20 @@ class Worker
 	void put_out(const OutSlot &o, Session &s);
 	void record(Session &s, const ls_envelope &env);
 
+	SpscRing<OutSlot> out_; // (cache-line aligned: first, the least padding)
 	ServiceConfig cfg_;
 	MapService &map_;
 	StoreWriter &writer_;
-	int io_wake_;
-	int efd_ = -1;
-	SpscRing<OutSlot> out_;
 	std::mutex add_mu_;
 	std::vector<std::shared_ptr<Session>> added_;
 	std::vector<std::shared_ptr<Session>> sessions_;
 	std::atomic<std::size_t> load_{0};
-	std::atomic<bool> stop_{false};
 	std::atomic<long long> cpu_ns_{0};
 	std::thread thread_;
 	std::string config_text_;
+	int io_wake_;
+	int efd_ = -1;
+	std::atomic<bool> stop_{false};
 };
 
 } // namespace lodestone::service

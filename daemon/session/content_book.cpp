@@ -42,7 +42,7 @@ namespace
 
 bool finite_pose(const lodestone_v1_Pose &p)
 {
-	const float v[] = {p.position.x,    p.position.y,    p.position.z,    p.orientation.w,
+	const float v[] = {p.position.x,    p.position.y,    p.position.z,   p.orientation.w,
 			   p.orientation.x, p.orientation.y, p.orientation.z};
 	for (float x : v) {
 		if (!std::isfinite(x) || std::fabs(x) > 1e6f) {

@@ -89,15 +89,15 @@ std::uint8_t CellSums::sector_bits() const noexcept
 
 CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept
 {
-	return static_cast<CellKey>((static_cast<std::uint64_t>(static_cast<std::uint32_t>(ix))
-				     << 32) |
-				    static_cast<std::uint32_t>(iy));
+	return static_cast<CellKey>(
+		(static_cast<std::uint64_t>(static_cast<std::uint32_t>(ix)) << 32) |
+		static_cast<std::uint32_t>(iy));
 }
 
 std::int32_t key_ix(CellKey k) noexcept
 {
-	return static_cast<std::int32_t>(static_cast<std::uint32_t>(static_cast<std::uint64_t>(k) >>
-								    32));
+	return static_cast<std::int32_t>(
+		static_cast<std::uint32_t>(static_cast<std::uint64_t>(k) >> 32));
 }
 
 std::int32_t key_iy(CellKey k) noexcept
@@ -306,7 +306,8 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 		ss.N += sums.n;
 	}
 	const double total = ss.N + ss.Nd;
-	if (total >= p_.min_compare && static_cast<int>(ss.compared.size()) >= p_.min_compare_cells) {
+	if (total >= p_.min_compare &&
+	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells) {
 		const double bias = ss.N > 0 ? det::atan2(ss.S, ss.C) : 0.0;
 		const double disagree = ss.Nd / total;
 		if (disagree > 0.5 || std::fabs(bias) > p_.inconsistent_deg * kDeg) {
@@ -331,7 +332,8 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 					auto sg = segs_.find(e.segment);
 					double em = 0, es = 0;
 					if (sg != segs_.end() && sg->second.session != ch.session &&
-					    direction(e.sums, em, es) && std::fabs(wrap_pi(mm - em)) > change) {
+					    direction(e.sums, em, es) &&
+					    std::fabs(wrap_pi(mm - em)) > change) {
 						e.sums.scale(p_.change_decay);
 						dirty_rows_.insert({e.segment, k});
 					}
@@ -593,8 +595,8 @@ MapDelta CrowdMap::take_delta()
 		auto s = segs_.find(id);
 		if (s != segs_.end()) {
 			const Segment &g = s->second;
-			d.segments.push_back({id, g.session, g.device, g.state, g.last_chunk, g.weight,
-					      g.created_us, g.updated_us});
+			d.segments.push_back({id, g.session, g.device, g.state, g.last_chunk,
+					      g.weight, g.created_us, g.updated_us});
 		}
 	}
 	for (const std::string &dev : dirty_devs_) {
@@ -610,7 +612,7 @@ MapDelta CrowdMap::take_delta()
 void CrowdMap::load_segment(std::uint64_t id, std::uint64_t session, const std::string &device,
 			    int state, std::uint32_t last_chunk, std::uint64_t created_us)
 {
-	Segment s{session, device, state == 0 ? 1 : state, last_chunk, 0, 0, created_us,
+	Segment s{session,    device, state == 0 ? 1 : state, last_chunk, 0, 0, created_us,
 		  created_us, {}};
 	segs_[id] = std::move(s);
 	next_segment_ = std::max(next_segment_, id + 1);

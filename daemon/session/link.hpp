@@ -57,7 +57,8 @@ class LinkIn
 		for (;;) {
 			std::size_t used = 0;
 			ls_frame f{};
-			const int ev = ls_frame_decoder_feed(&dec_, in + done, len - done, &used, &f);
+			const int ev =
+				ls_frame_decoder_feed(&dec_, in + done, len - done, &used, &f);
 			done += used;
 			if (ev == LS_FRAME_NEED_MORE) {
 				break;

@@ -24,8 +24,8 @@ namespace lodestone::session
 {
 
 struct SessionOptions {
-	bool pose_every_vio = true;      ///< answer every VioPose once initialized
-	bool pose_after_range = true;    ///< answer every RangeReport once initialized
+	bool pose_every_vio = true;        ///< answer every VioPose once initialized
+	bool pose_after_range = true;      ///< answer every RangeReport once initialized
 	std::int64_t relay_latency_us = 0; ///< ClockAlign ℓ
 };
 

@@ -130,7 +130,8 @@ void Scenario::step_walker(double dt)
 	const double want = det::atan2(dy, dx);
 	const double turn = wrap_pi(want - heading_);
 	const double max_turn = 1.57 * dt;
-	heading_ = wrap_pi(heading_ + (turn > max_turn ? max_turn : (turn < -max_turn ? -max_turn : turn)));
+	heading_ = wrap_pi(heading_ +
+			   (turn > max_turn ? max_turn : (turn < -max_turn ? -max_turn : turn)));
 	const double step = d < dt ? d : 1.0 * dt;
 	double s = 0, c = 0;
 	det::sincos(heading_, s, c);

@@ -46,7 +46,7 @@ struct ScenarioEvent {
 	double send_t = 0; ///< phone time it is sent at [s] (ranges: exchange + relay delay)
 	VioInput vio{};
 	MagInput mag{};
-	RangeInput range{};          ///< range.t: the exchange on the phone's clock
+	RangeInput range{};            ///< range.t: the exchange on the phone's clock
 	std::uint64_t tag_time_us = 0; ///< the exchange on the tag's clock
 };
 

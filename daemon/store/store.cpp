@@ -197,7 +197,8 @@ class Store::Stmt
 	{
 		if (sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &s_, nullptr) !=
 		    SQLITE_OK) {
-			throw StoreError(std::string("sqlite: ") + sqlite3_errmsg(db) + " in: " + sql);
+			throw StoreError(std::string("sqlite: ") + sqlite3_errmsg(db) +
+					 " in: " + sql);
 		}
 	}
 	~Stmt()
@@ -413,7 +414,8 @@ Store::Store(const std::string &path, Mode mode, bool synchronous_full) : path_(
 	try {
 		if (mode != Mode::read_only) {
 			exec("PRAGMA journal_mode=WAL");
-			exec(synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL");
+			exec(synchronous_full ? "PRAGMA synchronous=FULL"
+					      : "PRAGMA synchronous=NORMAL");
 		}
 		exec("PRAGMA foreign_keys=ON");
 		if (mode == Mode::create) {
@@ -421,7 +423,8 @@ Store::Store(const std::string &path, Mode mode, bool synchronous_full) : path_(
 		} else {
 			const auto v = meta("schema_version");
 			if (!v) {
-				throw StoreError(path + ": not a lodestone store (no schema_version)");
+				throw StoreError(path +
+						 ": not a lodestone store (no schema_version)");
 			}
 			if (*v != std::to_string(kSchemaVersion)) {
 				throw StoreError(path + ": store schema version " + *v +
@@ -523,8 +526,9 @@ std::string Store::add_device(const std::string &id, session::Role role)
 	}
 	std::uint8_t raw[32];
 	random_bytes(raw, sizeof(raw));
-	const std::string token = hex(raw, sizeof(raw));
-	stmt(q_dev_add, "INSERT INTO devices(id, token_sha256, role, created_us) VALUES (?, ?, ?, ?)")
+	std::string token = hex(raw, sizeof(raw));
+	stmt(q_dev_add,
+	     "INSERT INTO devices(id, token_sha256, role, created_us) VALUES (?, ?, ?, ?)")
 		.bind(id)
 		.bind(token_digest(token))
 		.bind(std::string(session::role_name(role)))
@@ -549,8 +553,9 @@ template <class S> Device device_row(const S &s)
 
 std::optional<Device> Store::device_by_token(const std::string &token)
 {
-	auto &s = stmt(q_dev_by_token, "SELECT id, role, created_us, revoked_us, weight FROM devices "
-				       "WHERE token_sha256 = ?");
+	auto &s =
+		stmt(q_dev_by_token, "SELECT id, role, created_us, revoked_us, weight FROM devices "
+				     "WHERE token_sha256 = ?");
 	s.bind(token_digest(token));
 	std::optional<Device> d;
 	if (s.step()) {
@@ -660,9 +665,10 @@ void Store::put_beacon_health(const lodestone_v1_BeaconHealth &h, std::uint64_t 
 
 void Store::put_anchor(const lodestone_v1_ContentAnchor &a)
 {
-	stmt(q_anchor_put, "INSERT OR REPLACE INTO anchors(id, px, py, pz, qw, qx, qy, qz, payload, "
-			   "owner, version, deleted, updated_us) "
-			   "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+	stmt(q_anchor_put,
+	     "INSERT OR REPLACE INTO anchors(id, px, py, pz, qw, qx, qy, qz, payload, "
+	     "owner, version, deleted, updated_us) "
+	     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
 		.bind(std::string(a.id))
 		.bind(static_cast<double>(a.pose.position.x))
 		.bind(static_cast<double>(a.pose.position.y))
@@ -736,9 +742,10 @@ void Store::apply_map_delta(const session::MapDelta &d, std::uint64_t version, s
 	}
 	// segments first: rows refer to them
 	for (const auto &g : d.segments) {
-		stmt(q_seg_put, "INSERT OR REPLACE INTO map_segments(id, session_id, device_id, state, "
-				"last_chunk, weight, created_us, updated_us) "
-				"VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
+		stmt(q_seg_put,
+		     "INSERT OR REPLACE INTO map_segments(id, session_id, device_id, state, "
+		     "last_chunk, weight, created_us, updated_us) "
+		     "VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
 			.bind(static_cast<std::int64_t>(g.id))
 			.bind(static_cast<std::int64_t>(g.session))
 			.bind(g.device)
@@ -751,8 +758,8 @@ void Store::apply_map_delta(const session::MapDelta &d, std::uint64_t version, s
 	}
 	for (const auto &r : d.rows) {
 		if (r.erase) {
-			stmt(q_row_del,
-			     "DELETE FROM map_contributions WHERE segment_id = ? AND ix = ? AND iy = ?")
+			stmt(q_row_del, "DELETE FROM map_contributions WHERE segment_id = ? AND ix "
+					"= ? AND iy = ?")
 				.bind(static_cast<std::int64_t>(r.segment))
 				.bind(static_cast<std::int64_t>(session::key_ix(r.key)))
 				.bind(static_cast<std::int64_t>(session::key_iy(r.key)))
@@ -784,8 +791,9 @@ void Store::apply_map_delta(const session::MapDelta &d, std::uint64_t version, s
 				.run();
 			continue;
 		}
-		auto &s = stmt(q_cell_put, "INSERT OR REPLACE INTO map_cells VALUES "
-					   "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+		auto &s =
+			stmt(q_cell_put, "INSERT OR REPLACE INTO map_cells VALUES "
+					 "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
 		s.bind(static_cast<std::int64_t>(session::key_ix(c.key)))
 			.bind(static_cast<std::int64_t>(session::key_iy(c.key)))
 			.bind(c.sums.n)
@@ -836,8 +844,9 @@ std::uint64_t Store::load_map(session::CrowdMap &m)
 		}
 	}
 	{
-		Stmt s(db_, "SELECT segment_id, ix, iy, n, c, s, mag, mag2, inc, inc2, w0, w1, w2, "
-			    "w3, w4, w5, w6, w7 FROM map_contributions ORDER BY segment_id, ix, iy");
+		Stmt s(db_,
+		       "SELECT segment_id, ix, iy, n, c, s, mag, mag2, inc, inc2, w0, w1, w2, "
+		       "w3, w4, w5, w6, w7 FROM map_contributions ORDER BY segment_id, ix, iy");
 		while (s.step()) {
 			session::CellSums c;
 			c.n = s.dbl(3);

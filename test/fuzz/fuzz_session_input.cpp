@@ -85,7 +85,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t *data, std::size_t size
 					}
 					const PoseOutput p = core.pose();
 					if (p.status != PoseStatus::initializing &&
-					    !(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.theta))) {
+					    !(std::isfinite(p.x) && std::isfinite(p.y) &&
+					      std::isfinite(p.theta))) {
 						std::abort();
 					}
 				}
@@ -94,8 +95,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t *data, std::size_t size
 			case lodestone_v1_Envelope_content_tag: {
 				const auto *before = book.find(env.body.content.id);
 				const std::uint32_t v0 = before ? before->version : 0;
-				const auto r = book.edit(env.body.content, "fuzz", Role::phone, env.seq,
-							 "server-id");
+				const auto r = book.edit(env.body.content, "fuzz", Role::phone,
+							 env.seq, "server-id");
 				if (r.code == ContentBook::accepted &&
 				    (r.state.version < 1 || r.state.version != v0 + 1)) {
 					std::abort();

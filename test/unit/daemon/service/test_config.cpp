@@ -73,15 +73,16 @@ void test_mistakes_name_file_line_and_key(void **)
 {
 	assert_string_equal(error_of("workers = 2\nworkers = 3\n").c_str(),
 			    ":2: key 'workers': given twice");
-	assert_string_equal(error_of("\n\nno.such = 1\n").c_str(), ":3: key 'no.such': unknown key");
+	assert_string_equal(error_of("\n\nno.such = 1\n").c_str(),
+			    ":3: key 'no.such': unknown key");
 	assert_string_equal(error_of("rate.burst = 0\n").c_str(),
 			    ":1: key 'rate.burst': expected a number in [1, 1e+08], got '0'");
 	assert_string_equal(error_of("workers = 2.5\n").c_str(),
 			    ":1: key 'workers': expected an integer, got '2.5'");
 	assert_string_equal(error_of("store.record = maybe\n").c_str(),
 			    ":1: key 'store.record': expected 0 or 1 (true/false), got 'maybe'");
-	assert_int_equal(error_of("estimator.particles = 0\n").find(":1: key 'estimator.particles': "),
-			 0);
+	assert_int_equal(
+		error_of("estimator.particles = 0\n").find(":1: key 'estimator.particles': "), 0);
 	assert_string_equal(error_of("just words\n").c_str(),
 			    ":1: expected 'key = value', found 'just words'");
 	assert_string_equal(error_of("estimator.scalar = float\n").c_str(),

@@ -18,10 +18,12 @@ namespace
 // A phone streaming VIO at 60 Hz and relaying ranges at 50/s that were measured `latency_us`
 // before they reached it. Returns the worst |p̂ − p| after `warmup` ranges.
 std::int64_t run(ClockAlign &a, double offset_s, double drift, std::int64_t latency_us,
-		 double seconds, int warmup, std::int64_t *worst_early = nullptr, double start_s = 0)
+		 double seconds, int warmup, std::int64_t *worst_early = nullptr,
+		 double start_s = 0)
 {
 	std::int64_t worst = 0, early = 0;
-	const std::uint64_t t0 = 1'700'000'000'000'000ull + static_cast<std::uint64_t>(start_s * 1e6);
+	const std::uint64_t t0 =
+		1'700'000'000'000'000ull + static_cast<std::uint64_t>(start_s * 1e6);
 	std::uint64_t next_vio = t0, next_range = t0 + 3'000;
 	int n = 0;
 	while (next_range < t0 + static_cast<std::uint64_t>(seconds * 1e6)) {

@@ -32,7 +32,8 @@ std::vector<MapChunk> walk(std::uint64_t session, const char *device, double bia
 {
 	std::vector<MapChunk> out;
 	double t = t0;
-	for (double x = 0.15; x < 7.9; x += 0.3) {
+	for (int i = 0; i < 26; i++) {
+		const double x = 0.15 + 0.3 * i; // 0.15 .. 7.65
 		ChunkBuilder b(0.30);
 		for (int k = 0; k < per_cell; k++) {
 			MagObservation o;
@@ -85,7 +86,8 @@ void test_converged_sessions_build_a_map_of_the_field(void **)
 	assert_int_equal(feed(m, walk(2, "b", 0)), CrowdMap::chunk_applied);
 	const MagMap s = m.snapshot();
 	assert_true(s.cells() >= 25);
-	for (double x = 0.5; x < 7.5; x += 0.7) {
+	for (int i = 0; i < 10; i++) {
+		const double x = 0.5 + 0.7 * i;
 		const MagLookup l = s.lookup(x, 1.5);
 		assert_true(l.ok);
 		assert_true(std::fabs(std::remainder(l.mean_rad - field(x, 1.5), 2 * kPi)) < 0.05);

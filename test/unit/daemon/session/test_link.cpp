@@ -43,15 +43,16 @@ Seen feed(LinkIn &l, const std::vector<std::uint8_t> &bytes, std::size_t chunk =
 	Seen s;
 	std::size_t off = 0;
 	while (off < bytes.size()) {
-		const std::size_t n = chunk ? std::min(chunk, bytes.size() - off) : bytes.size() - off;
-		const std::size_t used = l.feed(bytes.data() + off, n, [&](LinkIn::Verdict v,
-									  const ls_envelope &e) {
-			s.verdicts[v]++;
-			if (v == LinkIn::deliver) {
-				s.seqs.push_back(e.seq);
-			}
-			return true;
-		});
+		const std::size_t n =
+			chunk ? std::min(chunk, bytes.size() - off) : bytes.size() - off;
+		const std::size_t used =
+			l.feed(bytes.data() + off, n, [&](LinkIn::Verdict v, const ls_envelope &e) {
+				s.verdicts[v]++;
+				if (v == LinkIn::deliver) {
+					s.seqs.push_back(e.seq);
+				}
+				return true;
+			});
 		assert_int_equal(used, n); // a handler that goes on takes everything
 		off += n;
 	}
@@ -70,7 +71,7 @@ void test_sequence_rules_count_each_class_and_deliver_once(void **)
 	for (std::uint32_t q : {1u, 2u, 2u, 6u, 4u, 7u, 3u}) {
 		append(s, frame(q));
 	}
-	append(s, frame(0));                                 // unnumbered mag: refused
+	append(s, frame(0));                                  // unnumbered mag: refused
 	append(s, frame(0, lodestone_v1_Envelope_hello_tag)); // hello may be unnumbered
 	const Seen r = feed(l, s, 5);
 	assert_int_equal(r.seqs.size(), 5);
@@ -80,7 +81,7 @@ void test_sequence_rules_count_each_class_and_deliver_once(void **)
 	}
 	const auto st = l.stats();
 	assert_int_equal(st.frames_ok, 9);
-	assert_int_equal(st.messages_duplicate, 1);   // the second 2
+	assert_int_equal(st.messages_duplicate, 1);    // the second 2
 	assert_int_equal(st.messages_out_of_order, 2); // 4 and 3 (never seen, older than 6)
 	assert_int_equal(st.messages_lost, 3);         // 3, 4, 5 were skipped when 6 came
 	assert_int_equal(st.messages_unsupported, 1);
@@ -139,17 +140,18 @@ void test_a_handler_that_stops_keeps_the_rest_for_the_next_feed(void **)
 	append(s, frame(2));
 	append(s, frame(3));
 	int calls = 0;
-	const std::size_t used = l.feed(s.data(), s.size(), [&](LinkIn::Verdict, const ls_envelope &) {
-		return ++calls < 2;
-	});
+	const std::size_t used =
+		l.feed(s.data(), s.size(),
+		       [&](LinkIn::Verdict, const ls_envelope &) { return ++calls < 2; });
 	assert_int_equal(calls, 2);
 	// what was not taken, and what the decoder holds, come out with the next feed (a
 	// feed of no new bytes drains the decoder)
 	int more = 0;
-	(void)l.feed(s.data() + used, s.size() - used, [&](LinkIn::Verdict v, const ls_envelope &e) {
-		more += v == LinkIn::deliver && e.seq == 3;
-		return true;
-	});
+	(void)l.feed(s.data() + used, s.size() - used,
+		     [&](LinkIn::Verdict v, const ls_envelope &e) {
+			     more += v == LinkIn::deliver && e.seq == 3;
+			     return true;
+		     });
 	assert_int_equal(more, 1);
 }
 

@@ -88,7 +88,8 @@ void test_poses_answer_vio_and_ranges_once_initialized(void **)
 				vio_before++;
 			} else {
 				assert_true(r & reason_vio);
-				assert_int_equal(out.time_us, env.body.vio.time_us); // newest input's time
+				assert_int_equal(out.time_us,
+						 env.body.vio.time_us); // newest input's time
 				vio_answered++;
 			}
 		} else if (e.kind == sim::ScenarioEvent::kRange && (r & reason_range)) {
