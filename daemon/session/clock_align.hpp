@@ -22,6 +22,7 @@
 // Pure: no clock of its own; all times are arguments. Allocation only at construction.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 

@@ -19,6 +19,7 @@
 // Pure: times are arguments; ids for server-named anchors are the caller's.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <map>

@@ -34,6 +34,7 @@
 // Pure: no I/O, no clock (times are arguments). Not thread-safe: one owner (the map thread).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <set>
 #include <string>

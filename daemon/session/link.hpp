@@ -17,6 +17,7 @@
 // Pure: no I/O, no clock.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "ls_frame.h"

@@ -13,6 +13,7 @@
 // Pure: no I/O, no clock, no threads; noexcept after construction.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 

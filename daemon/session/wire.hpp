@@ -11,6 +11,7 @@
 // reads back as the same double the text gave.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "core/estimator.hpp"

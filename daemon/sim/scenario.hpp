@@ -27,6 +27,7 @@
 // Pure and deterministic for (name, seed): no clock, no I/O.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>

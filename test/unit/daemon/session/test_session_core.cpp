@@ -99,6 +99,7 @@ void test_poses_answer_vio_and_ranges_once_initialized(void **)
 		}
 		tracking = tracking || out.status == lodestone_v1_PoseStatus_POSE_TRACKING;
 	}
+	assert_true(vio_before > 0); // the first VIO samples come before any range
 	assert_true(vio_answered > 900);
 	assert_true(ranges_answered > 800);
 	assert_true(status_changes >= 2); // initializing -> converging -> tracking
