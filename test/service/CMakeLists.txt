@@ -22,3 +22,8 @@ lodestone_service_test(service_tls test_tls.py 300)
 lodestone_service_test(service_map test_map.py 300)
 lodestone_service_test(service_replay test_replay.py 600 --trace ${_trace})
 lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds 10)
+
+add_test(NAME service_client_install
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_client_install.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/client_install)
+set_tests_properties(service_client_install PROPERTIES LABELS "service;client" TIMEOUT 120)
