@@ -25,5 +25,5 @@ lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds
 
 add_test(NAME service_client_install
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_client_install.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
-          ${CMAKE_CURRENT_BINARY_DIR}/client_install)
+          ${CMAKE_CURRENT_BINARY_DIR}/client_install $<BOOL:${LODESTONE_SANITIZE}>)
 set_tests_properties(service_client_install PROPERTIES LABELS "service;client" TIMEOUT 120)

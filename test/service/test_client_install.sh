@@ -3,16 +3,19 @@
 # liblodestone-client as an app sees it: `cmake --install` into a scratch prefix, then the
 # example app compiled with nothing but `pkg-config lodestone-client`, run against lodestoned,
 # and a refused token reported as such.
-#   test_client_install.sh BUILD SRC WORK
+#   test_client_install.sh BUILD SRC WORK [SANITIZED]
 set -euo pipefail
-build=$1 src=$2 work=$3
+build=$1 src=$2 work=$3 sanitized=${4:-0}
 rm -rf "$work" && mkdir -p "$work"
 cmake --install "$build" --prefix "$work/prefix" >/dev/null
 pc=$(find "$work/prefix" -name lodestone-client.pc)
 [ -n "$pc" ] || { echo "no lodestone-client.pc installed"; exit 1; }
 export PKG_CONFIG_PATH=$(dirname "$pc")
 flags=$(pkg-config --cflags --libs lodestone-client)
-cc -std=c11 -Wall -Wextra -Werror "$src/daemon/client/example.c" $flags -o "$work/example"
+san=()
+# a sanitized build installs an instrumented library: the app needs the same runtime
+[ "$sanitized" = 1 ] && san=(-fsanitize=address,undefined)
+cc -std=c11 -Wall -Wextra -Werror "${san[@]}" "$src/daemon/client/example.c" $flags -o "$work/example"
 nm -D --defined-only "$(find "$work/prefix" -name 'liblodestone-client.so.0*' | head -1)" |
 	awk '{print $3}' | grep -v '^lsc_' | grep -v '^$' && { echo "symbols other than lsc_* exported"; exit 1; }
 store=$work/s.db
