@@ -46,6 +46,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
       eval_scalar_diff_cic PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
   endif()
+  # the gateway service, end to end (daemon/service, daemon/cli phone, daemon/client)
+  add_subdirectory(service)
 endif()
 
 # The committed vectors are exactly what this build generates (natively and on ARMv6).
