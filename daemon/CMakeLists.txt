@@ -39,7 +39,7 @@ add_executable(lodestone
 target_link_libraries(lodestone PRIVATE lodestone_io lodestone_session)
 install(TARGETS lodestone)
 
-# The session logic every path shares (daemon workers, replay of recordings, replay --wire):
+# The session logic every path shares (daemon workers, replay of recordings, replay):
 # pure, portable (ARMv6 too), on top of the estimator and the wire protocol.
 add_library(lodestone_session STATIC
   session/wire.cpp

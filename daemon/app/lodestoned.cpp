@@ -69,6 +69,9 @@ int main(int argc, char **argv)
 		}
 		std::fprintf(stderr, "lodestoned: stopped\n");
 		return rc;
+	} catch (const cli::HelpRequested &h) {
+		std::fputs(h.what(), stdout);
+		return 0;
 	} catch (const cli::UsageError &e) {
 		std::fprintf(stderr, "%s\n", e.what());
 		return usage(stderr);

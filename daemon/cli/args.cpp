@@ -8,12 +8,81 @@
 namespace lodestone::cli
 {
 
+namespace
+{
+
+// What each command is for, shown above its option list by --help. The option list itself is
+// generated from the command's OptionSpec table, so it cannot drift from what is accepted.
+struct Synopsis {
+	const char *command;
+	const char *text;
+};
+
+constexpr Synopsis kSynopses[] = {
+	{"lodestone replay",
+	 "Localize a recorded trace offline with the production estimator.\n"
+	 "  lodestone replay --format slam3d --trace DIR [--exclude-beacon ID] [--map FILE]\n"
+	 "      [--start-at T] [--particles N] [--seed S] [--scalar fixed|double] --out FILE.csv\n"
+	 "  lodestone replay --format lodestone (--trace FILE.lsr | --store FILE.db --session ID)\n"
+	 "      [--map FILE] [--set KEY=VALUE ...] --out FILE.csv\n"
+	 "Rows: t,x,y,z,theta,status,sigma_xy,sigma_theta (status 0 initializing, 1 converging,\n"
+	 "2 tracking, 3 lost). --set takes the estimator keys `lodestoned --config-keys` lists."},
+	{"lodestone map build",
+	 "Localize each trace and build a magnetic map from the converged parts.\n"
+	 "  lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3] --out MAP"},
+	{"lodestone device add",
+	 "Register a device; prints its token on stdout and nothing else.\n"
+	 "  lodestone device add --store FILE.db --id NAME [--role phone|console|admin]"},
+	{"lodestone device list", "List devices: lodestone device list --store FILE.db"},
+	{"lodestone device revoke",
+	 "Revoke a device's token (its map contributions are rolled back)."},
+	{"lodestone beacon import", "Import the beacon map (id, position, antenna delays)."},
+	{"lodestone beacon list", "List the beacon map: lodestone beacon list --store FILE.db"},
+	{"lodestone phone",
+	 "Simulate phones against lodestoned.\n"
+	 "  lodestone phone --connect HOST:PORT --token TOKEN (--format slam3d --trace DIR |\n"
+	 "      --scenario NAME) [--speed X] [--count N] [--out FILE.csv]\n"
+	 "Prints one JSON line at exit: sent, received, lost, misordered, latency_p99_ms, ..."},
+	{"lodestone recording list", "List session recordings: --store FILE.db"},
+	{"lodestone recording export", "Write a session recording to a .lsr file."},
+	{"lodestoned",
+	 "The gateway service; serves until SIGTERM, a missing store is created.\n"
+	 "  lodestoned --listen HOST:PORT --store FILE.db [--config FILE] [--mqtt HOST:PORT]\n"
+	 "  lodestoned --config-keys    list the configuration file's keys"},
+};
+
+std::string help_text(const std::string &command, const std::vector<OptionSpec> &spec)
+{
+	std::string t;
+	for (const auto &s : kSynopses) {
+		if (command == s.command) {
+			t += s.text;
+			t += "\n";
+		}
+	}
+	if (t.empty()) {
+		t = "usage: " + command + " [OPTIONS]\n";
+	}
+	t += "options:\n";
+	for (const auto &o : spec) {
+		t += std::string("  --") + o.name + (o.takes_value ? " VALUE" : "") +
+		     (o.repeatable ? "  (repeatable)" : "") + "\n";
+	}
+	t += "  --help\n";
+	return t;
+}
+
+} // namespace
+
 Args::Args(const std::string &command, int argc, char **argv, int first,
 	   const std::vector<OptionSpec> &spec)
     : command_(command)
 {
 	for (int i = first; i < argc; i++) {
 		std::string a = argv[i];
+		if (a == "--help" || a == "-h") {
+			throw HelpRequested(help_text(command, spec));
+		}
 		if (a.rfind("--", 0) != 0 || a.size() < 3) {
 			throw UsageError(command + ": unexpected argument '" + a + "'");
 		}

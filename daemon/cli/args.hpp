@@ -18,6 +18,13 @@ class UsageError : public std::runtime_error
 	using std::runtime_error::runtime_error;
 };
 
+/// `--help` (or `-h`) anywhere among the options: the command's usage, for stdout, exit 0.
+class HelpRequested : public std::runtime_error
+{
+      public:
+	using std::runtime_error::runtime_error;
+};
+
 struct OptionSpec {
 	const char *name; // without the leading dashes
 	bool takes_value;
@@ -27,7 +34,7 @@ struct OptionSpec {
 class Args
 {
       public:
-	/// Parse argv[first..argc). @throws UsageError
+	/// Parse argv[first..argc). @throws UsageError, HelpRequested (with the usage text)
 	Args(const std::string &command, int argc, char **argv, int first,
 	     const std::vector<OptionSpec> &spec);
 

@@ -2,22 +2,27 @@
 //
 // lodestone replay --format slam3d --trace DIR [--exclude-beacon ID] [--map FILE]
 //                  [--start-at T] [--particles N] [--seed S] [--scalar fixed|double]
-//                  [--wire] --out FILE.csv
+//                  [--exact [--diag FILE]] --out FILE.csv
 // Localize a recorded trace offline with the production estimator; one CSV row per VIO sample
 // once initialized (columns in io/replay.hpp). Counters of skipped input go to stderr.
 //
-// --wire: what a phone streaming this trace into lodestoned receives — every input through
-// the wire messages (float positions, µs times, mm ranges; beacons in single precision as the
-// store keeps them), the daemon's session logic (session/session_core.hpp: ranges put on the
-// phone's clock, the same pose rule), and each pose through PoseEstimate. `lodestone phone
-// --format slam3d --trace DIR --out FILE.csv` against lodestoned (same seed and particles)
-// writes the same file byte for byte.
+// By default the trace takes the production path: what a phone streaming it into lodestoned
+// gives the daemon — every input through the wire messages (float positions, µs times, mm
+// ranges; beacons in single precision as the store keeps them), the daemon's session logic
+// (session/session_core.hpp: ranges put on the phone's clock, the same pose rule), and each
+// pose through PoseEstimate. So `lodestone phone --format slam3d --trace DIR --out FILE.csv`
+// against lodestoned (same seed and particles) writes the same file byte for byte.
+// --exact: the trace's text values in double precision straight into the estimator instead
+// (--diag FILE then writes its inner state per row). The particle filter's path depends on
+// the last bit of its inputs, so the two differ row by row, not in accuracy. --wire, the
+// default, is accepted for old scripts.
 //
 // lodestone replay --format lodestone (--trace FILE.lsr | --store FILE.db --session ID)
 //                  [--map FILE] [--particles N] [--seed S] [--scalar ...] [--set K=V ...]
-//                  [--wire] --out FILE.csv
+//                  [--exact] --out FILE.csv
 // Play back a session recording (session/recording.hpp) through the same SessionCore the
-// daemon ran: the same poses the daemon computed, one row per VIO input that was answered.
+// daemon ran: the same poses the daemon computed, one row per VIO input that was answered
+// (through PoseEstimate as the phone got them; --exact: the estimator's own double output).
 // From a store, the estimator settings the daemon used and the map versions the session saw
 // come along; options given here override them.
 #include <cstdio>
@@ -122,7 +127,13 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 	io::PoseCsv csv(out);
 	WireRun run{core, csv, true};
 	std::uint32_t seq = 0;
+	auto prog = std::make_unique<Progress>("replay");
+	const std::size_t n_events = tr.events.size();
+	std::size_t done = 0;
 	for (const auto &e : tr.events) {
+		if ((++done & 4095) == 0) {
+			(*prog)(static_cast<double>(done) / static_cast<double>(n_events));
+		}
 		if (e.t < opt.start_at || e.t > opt.stop_at) {
 			continue;
 		}
@@ -157,6 +168,7 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 		wire_round_trip(env);
 		run.feed(env);
 	}
+	prog.reset();
 	csv.close();
 	if (!a.has("quiet")) {
 		print_counters(core.estimator_counters(), run.rows, run.last.scale,
@@ -291,7 +303,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 	std::shared_ptr<MagMap> map = map_of(info.map_version);
 	session::SessionCore core(cfg, info.beacons, map ? map.get() : nullptr, so);
 	io::PoseCsv csv(out);
-	WireRun run{core, csv, a.has("wire")};
+	WireRun run{core, csv, !a.has("exact")};
 	(void)session::read_recording(data.data(), data.size(), [&](const ls_envelope &e) {
 		if (e.which_body == lodestone_v1_Envelope_welcome_tag) {
 			map = map_of(e.body.welcome.map_version); // the session switched maps here
@@ -331,6 +343,7 @@ int cmd_replay(int argc, char **argv)
 		      {"out", true},
 		      {"quiet", false},
 		      {"wire", false},
+		      {"exact", false},
 		      {"set", true, true},
 		      {"diag", true}});
 	const std::string format = a.choice("format", {"slam3d", "lodestone"}, "slam3d");
@@ -352,7 +365,13 @@ int cmd_replay(int argc, char **argv)
 		map = std::make_unique<MagMap>(io::read_magmap(a.required("map")));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
-	if (a.has("wire")) {
+	if (a.has("wire") && a.has("exact")) {
+		throw UsageError("lodestone replay: --wire (the default) and --exact exclude each other");
+	}
+	if (a.has("diag") && !a.has("exact")) {
+		throw UsageError("lodestone replay: --diag goes with --exact");
+	}
+	if (!a.has("exact")) {
 		return replay_slam3d_wire(a, tr, opt, cfg, map.get(), out);
 	}
 	const auto beacons = io::replay_beacons(tr, opt);

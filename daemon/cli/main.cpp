@@ -66,6 +66,9 @@ int main(int argc, char **argv)
 		}
 		std::fprintf(stderr, "lodestone: unknown command '%s'\n", cmd);
 		return usage(stderr);
+	} catch (const HelpRequested &h) {
+		std::fputs(h.what(), stdout);
+		return 0;
 	} catch (const UsageError &e) {
 		std::fprintf(stderr, "%s\n", e.what());
 		return 2;

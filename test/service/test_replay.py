@@ -3,10 +3,10 @@
 """A recorded trace through `lodestone phone` into lodestoned gives the poses of `lodestone
 replay` on the same trace and seed.
 
-- byte for byte: the phone's CSV equals `lodestone replay --wire` (the trace through the same
-  wire messages and session logic) and the daemon's own session recording replayed with
-  `lodestone replay --format lodestone`;
-- against plain `lodestone replay` (full double precision inputs), the rows differ only where
+- byte for byte: the phone's CSV equals `lodestone replay` (whose default is the production
+  path: the trace through the same wire messages and session logic) and the daemon's own
+  session recording replayed with `lodestone replay --format lodestone`;
+- against `lodestone replay --exact` (full double precision inputs), the rows differ only where
   the float quantization of the wire changed the filter's path: the test reports how much, and
   checks the poses agree to within the estimator's own uncertainty for most rows.
 
@@ -40,7 +40,12 @@ class Replay(unittest.TestCase):
         tok = ENV.device(store, "phone-1")
         ENV.run("beacon", "import", "--store", store, "--deploy",
                 os.path.join(TRACE, "deploy.csv"))
-        conf = {"rate.messages_per_s": 0, "store.record": 1}
+        # At --speed 0 the phone sends the whole trace as fast as the daemon takes it, far
+        # ahead of what it has read back: with the production per-connection output bound
+        # (256 KiB, then poses are dropped as for a phone that stopped reading), a phone
+        # process starved of CPU on a busy machine loses poses and the comparison fails for
+        # reasons that have nothing to do with equivalence. Room for every pose of the trace.
+        conf = {"rate.messages_per_s": 0, "store.record": 1, "connection.out_bytes": 1 << 26}
         extra = []
         if particles:
             conf["estimator.particles"] = particles
@@ -57,25 +62,26 @@ class Replay(unittest.TestCase):
         finally:
             dm.stop()
         wire_csv = os.path.join(d, "wire.csv")
-        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--wire", "--quiet",
+        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--quiet",
                 "--out", wire_csv, *extra)
         rec_csv = os.path.join(d, "recording.csv")
         ENV.run("replay", "--format", "lodestone", "--store", store, "--session", r["session"],
-                "--wire", "--quiet", "--out", rec_csv)
+                "--quiet", "--out", rec_csv)
         lsr = os.path.join(d, "session.lsr")
         ENV.run("recording", "export", "--store", store, "--session", r["session"], "--out", lsr)
         lsr_csv = os.path.join(d, "lsr.csv")
-        ENV.run("replay", "--format", "lodestone", "--trace", lsr, "--wire", "--quiet",
+        ENV.run("replay", "--format", "lodestone", "--trace", lsr, "--quiet",
                 "--out", lsr_csv, *extra)
         plain_csv = os.path.join(d, "plain.csv")
-        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--quiet", "--out", plain_csv,
+        ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--exact", "--quiet", "--out",
+                plain_csv,
                 *extra)
         return phone_csv, wire_csv, rec_csv, lsr_csv, plain_csv
 
     def test_the_phone_gets_the_replay_poses_byte_for_byte(self):
         phone_csv, wire_csv, rec_csv, lsr_csv, plain_csv = self.run_case(speed=0)
         self.assertTrue(filecmp.cmp(phone_csv, wire_csv, shallow=False),
-                        "phone CSV differs from lodestone replay --wire")
+                        "phone CSV differs from lodestone replay")
         self.assertTrue(filecmp.cmp(phone_csv, rec_csv, shallow=False),
                         "phone CSV differs from the replayed session recording")
         self.assertTrue(filecmp.cmp(phone_csv, lsr_csv, shallow=False),
@@ -92,8 +98,8 @@ class Replay(unittest.TestCase):
                      if math.hypot(float(x[1]) - float(y[1]), float(x[2]) - float(y[2])) <=
                      2 * max(float(x[6]), float(y[6])) + 0.02)
         n = len(a)
-        print(f"\n  {n} rows: phone == replay --wire == recording replay, byte for byte; vs "
-              f"plain replay: {same} rows identical, position difference median "
+        print(f"\n  {n} rows: phone == replay == recording replay, byte for byte; vs "
+              f"replay --exact: {same} rows identical, position difference median "
               f"{dxy[n // 2]:.4f} m, p99 {dxy[int(0.99 * n)]:.4f} m, max {dxy[-1]:.4f} m; "
               f"{within} rows within 2 sigma_xy", file=sys.stderr)
         self.assertGreater(within, 0.98 * n)
