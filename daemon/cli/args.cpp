@@ -29,7 +29,8 @@ constexpr Synopsis kSynopses[] = {
 	 "2 tracking, 3 lost). --set takes the estimator keys `lodestoned --config-keys` lists."},
 	{"lodestone map build",
 	 "Localize each trace and build a magnetic map from the converged parts.\n"
-	 "  lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3] --out MAP"},
+	 "  lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3] --out "
+	 "MAP"},
 	{"lodestone device add",
 	 "Register a device; prints its token on stdout and nothing else.\n"
 	 "  lodestone device add --store FILE.db --id NAME [--role phone|console|admin]"},

@@ -366,7 +366,8 @@ int cmd_replay(int argc, char **argv)
 	}
 	const io::Trace tr = io::read_slam3d(dir);
 	if (a.has("wire") && a.has("exact")) {
-		throw UsageError("lodestone replay: --wire (the default) and --exact exclude each other");
+		throw UsageError(
+			"lodestone replay: --wire (the default) and --exact exclude each other");
 	}
 	if (a.has("diag") && !a.has("exact")) {
 		throw UsageError("lodestone replay: --diag goes with --exact");
