@@ -137,8 +137,10 @@ class SlowPhone(unittest.TestCase):
                                             "connection.out_bytes": 8192,
                                             "estimator.particles": 1000})
         try:
+            # 20 s of stall: long enough, even for a sanitized daemon on a busy machine that
+            # takes seconds to initialize the session, to make far more poses than 8 KiB hold
             stalled = svc.Phone(ENV, dm, tok, "--scenario", "room", "--speed", "10",
-                                "--duration", "100", "--stall", "--device-id", ":stalled",
+                                "--duration", "200", "--stall", "--device-id", ":stalled",
                                 name="stalled")
             normal = svc.Phone(ENV, dm, tok, "--scenario", "room", "--speed", "1",
                                "--duration", "12", "--device-id", ":normal", name="normal")
