@@ -48,6 +48,7 @@ add_library(lodestone_session STATIC
   session/link.cpp
   session/content_book.cpp
   session/crowd_map.cpp
+  session/map_sync.cpp
   session/recording.cpp
   sim/scenario.cpp)
 target_link_libraries(lodestone_session PUBLIC lodestone_core lodestone_proto)

@@ -10,8 +10,9 @@ namespace lodestone::service
 {
 
 MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
-		       OnVersion on_version)
-    : cfg_(cfg), writer_(writer), on_version_(std::move(on_version)), map_(cfg.map)
+		       OnVersion on_version, OnContribution on_contribution)
+    : cfg_(cfg), writer_(writer), on_version_(std::move(on_version)),
+      on_contribution_(std::move(on_contribution)), map_(cfg.map)
 {
 	version_ = st.load_map(map_);
 	published_changes_ = map_.changes();
@@ -103,6 +104,24 @@ void MapService::post_keep_snapshot(std::uint64_t version)
 	cv_.notify_one();
 }
 
+void MapService::post_remote(session::SegmentState &&st)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(std::move(st));
+	}
+	cv_.notify_one();
+}
+
+void MapService::post_republish()
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(Republish{});
+	}
+	cv_.notify_one();
+}
+
 std::shared_ptr<const MagMap> MapService::current(std::uint32_t &version) const
 {
 	std::lock_guard<std::mutex> lk(snap_mu_);
@@ -141,6 +160,22 @@ void MapService::handle(Event &e, std::uint64_t now)
 		map_.revoke_device(r->device, now);
 		log(Level::info, "map: contributions of revoked device %s rolled back",
 		    r->device.c_str());
+	} else if (auto *st = std::get_if<session::SegmentState>(&e)) {
+		// the decay the origin would have applied since it took this state
+		const double age_s =
+			now > st->revision ? static_cast<double>(now - st->revision) * 1e-6 : 0.0;
+		const double factor = std::pow(0.5, age_s / (cfg_.map_half_life_days * 86400.0));
+		const auto v = map_.put_remote(*st, factor, now);
+		if (v == session::CrowdMap::remote_rejected) {
+			log(Level::error, "map: segment %llu from gateway %s rejected (malformed)",
+			    static_cast<unsigned long long>(st->segment), st->gateway.c_str());
+		} else if (cfg_.log_map_chunks && v == session::CrowdMap::remote_applied) {
+			log(Level::info, "map: remote segment applied gateway=%s segment=%llu state=%d",
+			    st->gateway.c_str(), static_cast<unsigned long long>(st->segment),
+			    st->state);
+		}
+	} else if (std::get_if<Republish>(&e)) {
+		republish_all_ = true;
 	} else if (auto *k = std::get_if<Keep>(&e)) {
 		std::shared_ptr<const MagMap> m;
 		{
@@ -164,6 +199,26 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 		published_changes_ = map_.changes();
 	}
 	auto d = map_.take_delta();
+	for (const auto &g : d.segments) {
+		if (g.origin.empty()) {
+			to_publish_.insert(g.id);
+		}
+	}
+	if (publish && on_contribution_) {
+		if (republish_all_) {
+			for (std::uint64_t id : map_.own_segments()) {
+				to_publish_.insert(id);
+			}
+			republish_all_ = false;
+		}
+		session::SegmentState st;
+		for (std::uint64_t id : to_publish_) {
+			if (map_.export_segment(id, st)) {
+				on_contribution_(st);
+			}
+		}
+		to_publish_.clear();
+	}
 	if (d.empty() && !(publish && changed)) {
 		return;
 	}

@@ -4,7 +4,9 @@
 // takes contribution chunks and session events from the workers, writes every change to the
 // store (one delta per batch, with the map version it makes), publishes a new map version —
 // an immutable MagMap the workers hand to sessions — at most every `map.publish_s`, and
-// decays the map every `map.decay_every_s`.
+// decays the map every `map.decay_every_s`. With other gateways (MQTT bridges) it hands the
+// states of its own changed segments to on_contribution at the same pace, and applies the
+// others' (post_remote) through the same CrowdMap and store path.
 #pragma once
 
 #include <condition_variable>
@@ -13,6 +15,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <variant>
@@ -33,8 +36,11 @@ class MapService
 		std::function<void(std::uint64_t version, std::size_t cells, double total_weight)>;
 
 	/// Loads the stored map through @p st (a connection of the caller's thread).
+	/// Called on the map thread with the state of one of this gateway's segments to publish.
+	using OnContribution = std::function<void(const session::SegmentState &)>;
+
 	MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
-		   OnVersion on_version);
+		   OnVersion on_version, OnContribution on_contribution = {});
 	~MapService();
 	MapService(const MapService &) = delete;
 	MapService &operator=(const MapService &) = delete;
@@ -49,6 +55,10 @@ class MapService
 	void post_revoke(const std::string &device);
 	/// Make sure the snapshot of @p version is in the store (recorded sessions need it).
 	void post_keep_snapshot(std::uint64_t version);
+	/// Another gateway's segment state (MapContribution).
+	void post_remote(session::SegmentState &&st);
+	/// Hand every own segment to on_contribution again (after an MQTT reconnect).
+	void post_republish();
 
 	/// The current map for new sessions (null while it has no cells) and its version.
 	std::shared_ptr<const MagMap> current(std::uint32_t &version) const;
@@ -74,7 +84,10 @@ class MapService
 	struct Keep {
 		std::uint64_t version;
 	};
-	using Event = std::variant<session::MapChunk, Lost, End, Revoke, Keep>;
+	struct Republish {
+	};
+	using Event = std::variant<session::MapChunk, Lost, End, Revoke, Keep,
+				   session::SegmentState, Republish>;
 
 	void run();
 	void handle(Event &e, std::uint64_t now);
@@ -83,6 +96,9 @@ class MapService
 	ServiceConfig cfg_;
 	StoreWriter &writer_;
 	OnVersion on_version_;
+	OnContribution on_contribution_;
+	std::set<std::uint64_t> to_publish_; ///< own segments changed since the last publish
+	bool republish_all_ = false;
 	session::CrowdMap map_;
 	std::uint64_t version_ = 0;
 	std::uint64_t published_changes_ = 0;

@@ -21,6 +21,7 @@
 
 #include "io/error.hpp"
 #include "service/log.hpp"
+#include "session/map_sync.hpp"
 #include "session/wire.hpp"
 
 namespace lodestone::service
@@ -337,6 +338,7 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 			});
 		if (cfg.mqtt_sync) {
 			mqtt_->subscribe(topic("sync/content/+"), 1);
+			mqtt_->subscribe(topic("sync/map/+/+"), 1);
 		}
 	}
 
@@ -353,6 +355,25 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 					json_escape(gateway_).c_str());
 				mqtt_->publish(topic("map/version"), b, 1, true);
 			}
+		},
+		[this](const session::SegmentState &own) {
+			// the state of one of our segments, for the other gateways: published (retained)
+			// only once the store has it, so no gateway learns what a crash here loses
+			if (!mqtt_ || !cfg_.mqtt_sync) {
+				return;
+			}
+			session::SegmentState st = own;
+			st.gateway = gateway_;
+			std::vector<std::uint8_t> bytes;
+			if (!session::encode_contribution(st, bytes)) {
+				log(Level::error, "map: segment %llu does not fit a MapContribution",
+				    static_cast<unsigned long long>(st.segment));
+				return;
+			}
+			std::string t = topic("sync/map/" + gateway_ + "/" + std::to_string(st.segment));
+			writer_->post_after_commit([this, t = std::move(t), bytes = std::move(bytes)] {
+				mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
+			});
 		});
 	int nw = cfg.workers > 0 ? cfg.workers
 				 : static_cast<int>(std::thread::hardware_concurrency());
@@ -1241,10 +1262,43 @@ void Server::on_mqtt_connected()
 		      json_escape(gateway_).c_str());
 	mqtt_->publish(topic("map/version"), b, 1, true);
 	content_.for_each([&](const lodestone_v1_ContentAnchor &a) { publish_content(a, true); });
+	if (cfg_.mqtt_sync) {
+		map_->post_republish(); // what was published while the broker was away was dropped
+	}
+}
+
+void Server::on_mqtt_map(const std::string &t, const std::vector<std::uint8_t> &p)
+{
+	// PREFIX/sync/map/GATEWAY/SEGMENT; an empty payload clears a retained message
+	if (p.empty()) {
+		return;
+	}
+	session::SegmentState st;
+	if (!session::decode_contribution(p.data(), p.size(), st)) {
+		map_sync_bad_++;
+		log(Level::error, "mqtt: %s: not a MapContribution", t.c_str());
+		return;
+	}
+	if (st.gateway == gateway_) {
+		map_sync_echoes_++; // our own, back through a bridge
+		return;
+	}
+	if (t != topic("sync/map/" + st.gateway + "/" + std::to_string(st.segment))) {
+		map_sync_bad_++;
+		log(Level::error, "mqtt: %s: MapContribution of gateway %s segment %llu", t.c_str(),
+		    st.gateway.c_str(), static_cast<unsigned long long>(st.segment));
+		return;
+	}
+	map_sync_in_++;
+	map_->post_remote(std::move(st));
 }
 
 void Server::on_mqtt_message(const std::string &t, const std::vector<std::uint8_t> &p)
 {
+	if (t.rfind(topic("sync/map/"), 0) == 0) {
+		on_mqtt_map(t, p);
+		return;
+	}
 	const std::string prefix = topic("sync/content/");
 	if (t.rfind(prefix, 0) != 0 || p.empty()) {
 		return;
@@ -1343,7 +1397,10 @@ void Server::publish_gateway_stats()
 		      "\"sessions\":%zu,\"inputs\":%llu,\"poses\":%llu,\"auth_failures\":%llu,"
 		      "\"worker_cpu_s\":%.3f,\"map_version\":%llu,\"map_cells\":%zu,"
 		      "\"sessions_inconsistent\":%llu,\"content_anchors\":%zu,"
-		      "\"content_conflicts\":%llu,\"content_remote_conflicts\":%llu,\"link\":",
+		      "\"content_conflicts\":%llu,\"content_remote_conflicts\":%llu,"
+		      "\"map_sync_in\":%llu,\"map_sync_echoes\":%llu,\"map_sync_bad\":%llu,"
+		      "\"map_remote_applied\":%llu,\"map_remote_stale\":%llu,"
+		      "\"map_remote_rejected\":%llu,\"link\":",
 		      json_escape(gateway_).c_str(),
 		      static_cast<double>(store::now_us() - started_us_) / 1e6, conns_.size(),
 		      authed, by_id_.size(), static_cast<unsigned long long>(inputs_),
@@ -1352,7 +1409,13 @@ void Server::publish_gateway_stats()
 		      static_cast<unsigned long long>(ms.version), ms.cells,
 		      static_cast<unsigned long long>(ms.counters.sessions_inconsistent),
 		      content_.size(), static_cast<unsigned long long>(cc.conflicts),
-		      static_cast<unsigned long long>(cc.remote_conflicts));
+		      static_cast<unsigned long long>(cc.remote_conflicts),
+		      static_cast<unsigned long long>(map_sync_in_),
+		      static_cast<unsigned long long>(map_sync_echoes_),
+		      static_cast<unsigned long long>(map_sync_bad_),
+		      static_cast<unsigned long long>(ms.counters.remote_applied),
+		      static_cast<unsigned long long>(ms.counters.remote_stale),
+		      static_cast<unsigned long long>(ms.counters.remote_rejected));
 	mqtt_->publish(topic("gateway/" + gateway_ + "/stats"), std::string(b) + body_json(e) + "}",
 		       0, false);
 }

@@ -96,6 +96,7 @@ class Server
 	void publish_session_state(const Session &s, const char *state);
 	void on_mqtt_connected();
 	void on_mqtt_message(const std::string &topic, const std::vector<std::uint8_t> &p);
+	void on_mqtt_map(const std::string &topic, const std::vector<std::uint8_t> &p);
 	void reload_beacons();
 	void poll_revocations();
 	void end_session(const std::shared_ptr<Session> &s);
@@ -127,6 +128,7 @@ class Server
 	std::mutex task_mu_;
 	std::deque<std::pair<std::string, std::vector<std::uint8_t>>> mqtt_in_;
 	bool mqtt_connected_event_ = false;
+	std::uint64_t map_sync_in_ = 0, map_sync_echoes_ = 0, map_sync_bad_ = 0;
 
 	std::uint64_t last_tick_us_ = 0, last_stats_us_ = 0, last_gw_stats_us_ = 0,
 		      last_beacons_us_ = 0, last_revoke_poll_us_ = 0, revoke_seen_us_ = 0;

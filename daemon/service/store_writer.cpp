@@ -33,6 +33,11 @@ void StoreWriter::post(Op op)
 	}
 }
 
+void StoreWriter::post_after_commit(std::function<void()> f)
+{
+	post([this, f = std::move(f)](store::Store &) { after_.push_back(f); });
+}
+
 void StoreWriter::stop()
 {
 	{
@@ -86,11 +91,15 @@ void StoreWriter::flush(std::deque<Op> &batch)
 	try {
 		store_.commit();
 		commits_++;
+		for (auto &f : after_) {
+			f();
+		}
 	} catch (const store::StoreError &e) {
 		store_.rollback();
 		failures_ += batch.size();
 		log(Level::error, "store: commit failed: %s", e.what());
 	}
+	after_.clear();
 	batch.clear();
 }
 

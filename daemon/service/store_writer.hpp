@@ -13,6 +13,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "store/store.hpp"
 
@@ -33,6 +34,10 @@ class StoreWriter
 	void start();
 	/// Any thread. Operations run in posting order.
 	void post(Op op);
+	/// Any thread. Run @p f on the writer thread once everything posted before it is
+	/// committed (not at all if that commit fails): what others may only learn of once it is
+	/// durable here.
+	void post_after_commit(std::function<void()> f);
 	/// Run everything queued, commit, stop the thread.
 	void stop();
 
@@ -54,6 +59,7 @@ class StoreWriter
 	std::mutex mu_;
 	std::condition_variable cv_;
 	std::deque<Op> queue_;
+	std::vector<std::function<void()>> after_; ///< writer thread only
 	bool stop_ = false;
 	std::thread thread_;
 	std::uint64_t commits_ = 0, failures_ = 0;

@@ -14,6 +14,8 @@ namespace
 {
 
 constexpr double kDeg = det::kPi / 180.0;
+// Stand-in session ids of other gateways' sessions start here (local ones count from 1).
+constexpr std::uint64_t kRemoteSession = std::uint64_t{1} << 62;
 
 double wrap_pi(double a)
 {
@@ -150,8 +152,15 @@ std::vector<std::pair<CellKey, CellSums>> ChunkBuilder::take()
 
 // ---- CrowdMap ----------------------------------------------------------------------------
 
-CrowdMap::CrowdMap(const CrowdMapParams &p) : p_(p)
+CrowdMap::CrowdMap(const CrowdMapParams &p) : p_(p), next_remote_session_(kRemoteSession)
 {
+}
+
+void CrowdMap::touch(std::uint64_t seg, Segment &g, std::uint64_t now_us)
+{
+	// the revision other gateways order this segment's states by: strictly increasing
+	g.updated_us = std::max(now_us, g.updated_us + 1);
+	dirty_segs_.insert(seg);
 }
 
 double CrowdMap::weight_of(const std::string &device, double hint)
@@ -243,24 +252,37 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 	c_.chunks++;
 	const double w = weight_of(ch.device, ch.device_weight);
 
-	// The session's open segment, or a new one every segment_s of session time.
+	if (ch.cells.size() > p_.segment_max_cells) {
+		c_.chunks_ignored++; // more cells than a segment holds: not a walking phone's
+		return chunk_ignored;
+	}
+
+	// The session's open segment, or a new one every segment_s of session time or when
+	// this chunk's new cells would not fit.
 	Segment *seg = nullptr;
 	std::uint64_t seg_id = 0;
 	if (!ss.segments.empty()) {
 		auto it = segs_.find(ss.segments.back());
+		std::size_t fresh = 0;
+		if (it != segs_.end()) {
+			const auto &keys = it->second.keys;
+			for (const auto &kc : ch.cells) {
+				fresh += std::find(keys.begin(), keys.end(), kc.first) == keys.end();
+			}
+		}
 		if (it != segs_.end() && it->second.state == 0 &&
-		    ch.t_start - it->second.t_start < p_.segment_s) {
+		    ch.t_start - it->second.t_start < p_.segment_s &&
+		    it->second.keys.size() + fresh <= p_.segment_max_cells) {
 			seg = &it->second;
 			seg_id = it->first;
 		} else if (it != segs_.end() && it->second.state == 0) {
 			it->second.state = 1;
-			it->second.updated_us = now_us;
-			dirty_segs_.insert(it->first);
+			touch(it->first, it->second, now_us);
 		}
 	}
 	if (!seg) {
 		seg_id = next_segment_++;
-		Segment s{ch.session, ch.device, 0, 0, ch.t_start, w, now_us, now_us, {}};
+		Segment s{ch.session, ch.device, 0, 0, ch.t_start, w, now_us, now_us, {}, {}, 0, 0, 0};
 		seg = &segs_.emplace(seg_id, std::move(s)).first->second;
 		ss.segments.push_back(seg_id);
 	}
@@ -331,11 +353,14 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 				for (Entry &e : it->second) {
 					auto sg = segs_.find(e.segment);
 					double em = 0, es = 0;
+					// only this gateway's own rows: they travel to the others
 					if (sg != segs_.end() && sg->second.session != ch.session &&
+					    sg->second.origin.empty() &&
 					    direction(e.sums, em, es) &&
 					    std::fabs(wrap_pi(mm - em)) > change) {
 						e.sums.scale(p_.change_decay);
 						dirty_rows_.insert({e.segment, k});
+						touch(sg->first, sg->second, now_us);
 					}
 				}
 				recompute_cell(k);
@@ -376,8 +401,7 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 		c_.observations += static_cast<std::uint64_t>(sums.n);
 	}
 	seg->last_chunk = ch.seq;
-	seg->updated_us = now_us;
-	dirty_segs_.insert(seg_id);
+	touch(seg_id, *seg, now_us);
 	changes_++;
 	return chunk_applied;
 }
@@ -401,8 +425,7 @@ void CrowdMap::rollback_segment(std::uint64_t seg, std::uint64_t now_us)
 	}
 	it->second.keys.clear();
 	it->second.state = 2;
-	it->second.updated_us = now_us;
-	dirty_segs_.insert(seg);
+	touch(seg, it->second, now_us);
 	c_.segments_rolled_back++;
 	changes_++;
 }
@@ -432,8 +455,7 @@ void CrowdMap::session_end(std::uint64_t session, std::uint64_t now_us)
 		auto sg = segs_.find(s);
 		if (sg != segs_.end() && sg->second.state == 0) {
 			sg->second.state = 1;
-			sg->second.updated_us = now_us;
-			dirty_segs_.insert(s);
+			touch(s, sg->second, now_us);
 		}
 	}
 	const double total = ss.N + ss.Nd;
@@ -450,7 +472,7 @@ void CrowdMap::revoke_device(const std::string &device, std::uint64_t now_us)
 {
 	std::vector<std::uint64_t> ids;
 	for (const auto &[id, s] : segs_) {
-		if (s.device == device && s.state != 2) {
+		if (s.device == device && s.state != 2 && s.origin.empty()) {
 			ids.push_back(id);
 		}
 	}
@@ -596,7 +618,8 @@ MapDelta CrowdMap::take_delta()
 		if (s != segs_.end()) {
 			const Segment &g = s->second;
 			d.segments.push_back({id, g.session, g.device, g.state, g.last_chunk,
-					      g.weight, g.created_us, g.updated_us});
+					      g.weight, g.created_us, g.updated_us, g.origin,
+					      g.origin_segment, g.origin_session, g.revision});
 		}
 	}
 	for (const std::string &dev : dirty_devs_) {
@@ -610,15 +633,188 @@ MapDelta CrowdMap::take_delta()
 }
 
 void CrowdMap::load_segment(std::uint64_t id, std::uint64_t session, const std::string &device,
-			    int state, std::uint32_t last_chunk, std::uint64_t created_us)
+			    int state, std::uint32_t last_chunk, std::uint64_t created_us,
+			    std::uint64_t updated_us)
 {
-	Segment s{session,    device, state == 0 ? 1 : state, last_chunk, 0, 0, created_us,
-		  created_us, {}};
+	Segment s{session,
+		  device,
+		  state == 0 ? 1 : state,
+		  last_chunk,
+		  0,
+		  0,
+		  created_us,
+		  std::max(created_us, updated_us),
+		  {},
+		  {},
+		  0,
+		  0,
+		  0};
 	segs_[id] = std::move(s);
 	next_segment_ = std::max(next_segment_, id + 1);
 	if (state == 0) {
-		dirty_segs_.insert(id); // closed now: its session died with the last daemon
+		auto &g = segs_.at(id);
+		touch(id, g, g.updated_us); // closed now: its session died with the last daemon
 	}
+}
+
+void CrowdMap::load_remote(std::uint64_t id, const std::string &origin,
+			   std::uint64_t origin_segment, std::uint64_t origin_session,
+			   std::uint64_t revision, int state)
+{
+	auto it = segs_.find(id);
+	if (it == segs_.end() || origin.empty()) {
+		return;
+	}
+	Segment &g = it->second;
+	g.origin = origin;
+	g.origin_segment = origin_segment;
+	g.origin_session = origin_session;
+	g.revision = revision;
+	g.state = state; // the origin's, not closed here
+	dirty_segs_.erase(id);
+	remote_segs_[{origin, origin_segment}] = id;
+	remote_sessions_[{origin, origin_session}] = g.session;
+	next_remote_session_ = std::max(next_remote_session_, g.session + 1);
+}
+
+bool CrowdMap::export_segment(std::uint64_t id, SegmentState &out) const
+{
+	auto it = segs_.find(id);
+	if (it == segs_.end() || !it->second.origin.empty()) {
+		return false;
+	}
+	const Segment &g = it->second;
+	out = SegmentState{};
+	out.segment = id;
+	out.session = g.session;
+	out.device = g.device;
+	out.state = g.state;
+	out.revision = g.updated_us;
+	out.weight = g.weight;
+	if (g.state != 2) {
+		for (CellKey k : g.keys) {
+			auto e = entries_.find(k);
+			if (e == entries_.end()) {
+				continue;
+			}
+			for (const Entry &x : e->second) {
+				if (x.segment == id) {
+					out.cells.emplace_back(k, x.sums);
+				}
+			}
+		}
+		std::sort(out.cells.begin(), out.cells.end(),
+			  [](const auto &a, const auto &b) { return a.first < b.first; });
+	}
+	return true;
+}
+
+std::vector<std::uint64_t> CrowdMap::own_segments() const
+{
+	std::vector<std::uint64_t> ids;
+	for (const auto &[id, g] : segs_) {
+		if (g.origin.empty()) {
+			ids.push_back(id);
+		}
+	}
+	std::sort(ids.begin(), ids.end());
+	return ids;
+}
+
+CrowdMap::RemoteVerdict CrowdMap::put_remote(const SegmentState &st, double factor,
+					     std::uint64_t now_us)
+{
+	bool ok = !st.gateway.empty() && st.state >= 0 && st.state <= 2 &&
+		  st.cells.size() <= p_.segment_max_cells && factor > 0 && factor <= 1 &&
+		  std::isfinite(st.weight) && (st.state != 2 || st.cells.empty());
+	for (std::size_t i = 1; i < st.cells.size(); i++) {
+		ok = ok && st.cells[i - 1].first < st.cells[i].first; // sorted, no key twice
+	}
+	for (const auto &[k, c] : st.cells) {
+		const double v[] = {c.n, c.c, c.s, c.mag, c.mag2, c.inc, c.inc2};
+		for (double x : v) {
+			ok = ok && std::isfinite(x);
+		}
+		for (double x : c.sector) {
+			ok = ok && std::isfinite(x);
+		}
+		ok = ok && c.n >= 0;
+	}
+	if (!ok) {
+		c_.remote_rejected++;
+		return remote_rejected;
+	}
+	const auto key = std::make_pair(st.gateway, st.segment);
+	auto r = remote_segs_.find(key);
+	std::uint64_t id = 0;
+	if (r != remote_segs_.end()) {
+		id = r->second;
+		if (st.revision <= segs_.at(id).revision) {
+			c_.remote_stale++;
+			return remote_stale;
+		}
+	} else {
+		auto &ses = remote_sessions_[{st.gateway, st.session}];
+		if (ses == 0) {
+			ses = next_remote_session_++;
+		}
+		id = next_segment_++;
+		Segment g{ses, st.device, st.state, 0, 0, st.weight, now_us, now_us, {}, st.gateway,
+			  st.segment, st.session, 0};
+		segs_.emplace(id, std::move(g));
+		remote_segs_[key] = id;
+	}
+	Segment &g = segs_.at(id);
+	// Replace the rows: out with the ones the new state no longer has, the others set.
+	std::vector<CellKey> keys;
+	keys.reserve(st.cells.size());
+	for (const auto &kc : st.cells) {
+		keys.push_back(kc.first);
+	}
+	for (CellKey k : g.keys) {
+		if (std::find(keys.begin(), keys.end(), k) != keys.end()) {
+			continue;
+		}
+		auto e = entries_.find(k);
+		if (e != entries_.end()) {
+			auto &v = e->second;
+			v.erase(std::remove_if(v.begin(), v.end(),
+					       [&](const Entry &x) { return x.segment == id; }),
+				v.end());
+		}
+		dirty_rows_.insert({id, k});
+		recompute_cell(k);
+	}
+	for (const auto &[k, c] : st.cells) {
+		CellSums sums;
+		sums.add(c, factor);
+		auto &vec = entries_[k];
+		Entry *e = nullptr;
+		for (Entry &x : vec) {
+			if (x.segment == id) {
+				e = &x;
+			}
+		}
+		if (e) {
+			e->sums = sums;
+		} else {
+			vec.push_back({id, sums});
+		}
+		dirty_rows_.insert({id, k});
+		recompute_cell(k);
+	}
+	if (st.state == 2 && g.state != 2) {
+		c_.segments_rolled_back++;
+	}
+	g.keys = std::move(keys);
+	g.state = st.state;
+	g.weight = st.weight;
+	g.revision = st.revision;
+	g.updated_us = now_us;
+	dirty_segs_.insert(id);
+	c_.remote_applied++;
+	changes_++;
+	return remote_applied;
 }
 
 void CrowdMap::load_row(std::uint64_t segment, CellKey key, const CellSums &sums)

@@ -31,11 +31,21 @@
 //
 // Rollback is exact: a cell is recomputed as the sum of its remaining rows.
 //
+// Other gateways. A building's gateways share one map: each publishes the whole current state
+// of every segment its own sessions changed (export_segment(): the weighted, capped rows as
+// they are here, or a tombstone once rolled back), and applies the others' (put_remote()) as
+// remote segments: rows like any other, which local sessions are compared with, decayed and
+// pruned the same, but judged, weighted, rolled back and revoked only by the gateway they came
+// from (its later states replace them; a rollback there is a tombstone here). Healing
+// (change_decay) touches only a gateway's own rows, which then travel as new states. A segment
+// holds at most `segment_max_cells` cells, so that one state fits one message.
+//
 // Pure: no I/O, no clock (times are arguments). Not thread-safe: one owner (the map thread).
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <set>
 #include <string>
 #include <unordered_map>
@@ -122,6 +132,7 @@ struct CrowdMapParams {
 	double change_deg = 45;
 	double change_decay = 0.5;
 	double prune_n = 1e-3;
+	std::size_t segment_max_cells = 256; ///< one MapContribution's capacity
 };
 
 struct CrowdCounters {
@@ -129,6 +140,19 @@ struct CrowdCounters {
 	std::uint64_t sessions_inconsistent = 0, sessions_consistent = 0, lost_rollbacks = 0;
 	std::uint64_t segments_rolled_back = 0, devices_revoked = 0, cells_healed = 0;
 	std::uint64_t decays = 0;
+	std::uint64_t remote_applied = 0, remote_stale = 0, remote_rejected = 0;
+};
+
+/// One segment's whole state as the gateway it belongs to publishes it (MapContribution).
+struct SegmentState {
+	std::string gateway;      ///< the origin (empty: this gateway, before publishing)
+	std::uint64_t segment = 0; ///< the origin's segment id
+	std::uint64_t session = 0; ///< the origin's session id
+	std::string device;        ///< the origin's device id
+	int state = 0;             ///< 0 open, 1 closed, 2 rolled back (no cells)
+	std::uint64_t revision = 0; ///< strictly increasing per segment (origin's clock [us])
+	double weight = 0;
+	std::vector<std::pair<CellKey, CellSums>> cells; ///< sorted by key
 };
 
 /// What changed since the last take_delta(), in absolute values (for the store).
@@ -152,6 +176,10 @@ struct MapDelta {
 		std::uint32_t last_chunk;
 		double weight;
 		std::uint64_t created_us, updated_us;
+		std::string origin;               ///< empty for this gateway's own segments
+		std::uint64_t origin_segment = 0; ///< remote: the origin's id
+		std::uint64_t origin_session = 0; ///< remote: the origin's session id
+		std::uint64_t revision = 0;       ///< remote: the origin's revision applied
 	};
 	struct Device {
 		std::string id;
@@ -215,9 +243,27 @@ class CrowdMap
 
 	MapDelta take_delta();
 
+	/// The current state of this gateway's own segment @p id (false: unknown or remote).
+	bool export_segment(std::uint64_t id, SegmentState &out) const;
+	/// Ids of this gateway's own segments (rolled back ones included), ascending.
+	std::vector<std::uint64_t> own_segments() const;
+	enum RemoteVerdict {
+		remote_applied,
+		remote_stale,    ///< not newer than what is here already
+		remote_rejected, ///< malformed (no gateway, bad state, too many cells, not finite)
+	};
+	/// Apply another gateway's segment state, its sums times @p factor (the decay since it
+	/// was taken, in (0, 1]).
+	RemoteVerdict put_remote(const SegmentState &st, double factor, std::uint64_t now_us);
+
 	// Startup: put stored rows back (segments first). Stored open segments are closed.
 	void load_segment(std::uint64_t id, std::uint64_t session, const std::string &device,
-			  int state, std::uint32_t last_chunk, std::uint64_t created_us);
+			  int state, std::uint32_t last_chunk, std::uint64_t created_us,
+			  std::uint64_t updated_us = 0);
+	/// After load_segment(): the segment is another gateway's (its stored state is kept).
+	void load_remote(std::uint64_t id, const std::string &origin,
+			 std::uint64_t origin_segment, std::uint64_t origin_session,
+			 std::uint64_t revision, int state);
 	void load_row(std::uint64_t segment, CellKey key, const CellSums &sums);
 	void load_device(const std::string &device, double weight);
 
@@ -238,6 +284,8 @@ class CrowdMap
 		double weight;
 		std::uint64_t created_us, updated_us;
 		std::vector<CellKey> keys;
+		std::string origin; ///< empty: this gateway's own
+		std::uint64_t origin_segment = 0, origin_session = 0, revision = 0;
 	};
 	struct Session {
 		std::string device;
@@ -249,6 +297,7 @@ class CrowdMap
 	};
 
 	void rollback_segment(std::uint64_t seg, std::uint64_t now_us);
+	void touch(std::uint64_t seg, Segment &g, std::uint64_t now_us);
 	void recompute_cell(CellKey k);
 	CellSums session_sum(CellKey k, std::uint64_t session) const;
 	double weight_of(const std::string &device, double hint);
@@ -262,6 +311,11 @@ class CrowdMap
 	std::unordered_map<std::uint64_t, Session> sessions_;
 	std::unordered_map<std::string, double> weights_;
 	std::uint64_t next_segment_ = 1;
+	// remote segments: (origin, origin's id) -> local id; (origin, origin's session) -> the
+	// local stand-in session id (from kRemoteSession up, never a local session's)
+	std::map<std::pair<std::string, std::uint64_t>, std::uint64_t> remote_segs_;
+	std::map<std::pair<std::string, std::uint64_t>, std::uint64_t> remote_sessions_;
+	std::uint64_t next_remote_session_;
 	std::uint64_t changes_ = 0;
 	CrowdCounters c_;
 

@@ -105,7 +105,20 @@ CREATE TABLE IF NOT EXISTS recording_chunks(
   PRIMARY KEY (session_id, chunk));
 )SQL";
 
-constexpr int kSchemaVersion = 1;
+// Schema version 2: segments of other gateways' sessions (map sharing over MQTT bridges).
+// A map_segments row with a map_remote row is another gateway's segment: origin is that
+// gateway, origin_segment/origin_session its ids, revision the newest state applied here.
+constexpr const char *kSchema2 = R"SQL(
+CREATE TABLE IF NOT EXISTS map_remote(
+  segment_id INTEGER PRIMARY KEY REFERENCES map_segments(id),
+  origin TEXT NOT NULL,
+  origin_segment INTEGER NOT NULL,
+  origin_session INTEGER NOT NULL,
+  revision INTEGER NOT NULL,
+  UNIQUE (origin, origin_segment));
+)SQL";
+
+constexpr int kSchemaVersion = 2;
 
 // ids of cached statements
 enum : int {
@@ -127,6 +140,7 @@ enum : int {
 	q_cell_put,
 	q_cell_del,
 	q_seg_put,
+	q_remote_put,
 	q_ver_put,
 	q_snap_put,
 	q_snap_get,
@@ -465,8 +479,12 @@ void Store::migrate()
 		exec(kSchema);
 		const auto v = meta("schema_version");
 		if (!v) {
+			exec(kSchema2);
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 			set_meta("map_version", "0");
+		} else if (*v == "1") {
+			exec(kSchema2); // 1 -> 2: a table added
+			set_meta("schema_version", std::to_string(kSchemaVersion));
 		} else if (*v != std::to_string(kSchemaVersion)) {
 			throw StoreError(path_ + ": store schema version " + *v +
 					 " is not supported (this build: " +
@@ -755,6 +773,17 @@ void Store::apply_map_delta(const session::MapDelta &d, std::uint64_t version, s
 			.bind(static_cast<std::int64_t>(g.created_us))
 			.bind(static_cast<std::int64_t>(g.updated_us))
 			.run();
+		if (!g.origin.empty()) {
+			stmt(q_remote_put, "INSERT OR REPLACE INTO map_remote(segment_id, origin, "
+					   "origin_segment, origin_session, revision) VALUES (?, ?, "
+					   "?, ?, ?)")
+				.bind(static_cast<std::int64_t>(g.id))
+				.bind(g.origin)
+				.bind(static_cast<std::int64_t>(g.origin_segment))
+				.bind(static_cast<std::int64_t>(g.origin_session))
+				.bind(static_cast<std::int64_t>(g.revision))
+				.run();
+		}
 	}
 	for (const auto &r : d.rows) {
 		if (r.erase) {
@@ -833,14 +862,23 @@ std::uint64_t Store::load_map(session::CrowdMap &m)
 		}
 	}
 	{
-		Stmt s(db_, "SELECT id, session_id, device_id, state, last_chunk, created_us "
-			    "FROM map_segments ORDER BY id");
+		Stmt s(db_, "SELECT g.id, g.session_id, g.device_id, g.state, g.last_chunk, "
+			    "g.created_us, g.updated_us, r.origin, r.origin_segment, "
+			    "r.origin_session, r.revision FROM map_segments g LEFT JOIN map_remote r "
+			    "ON r.segment_id = g.id ORDER BY g.id");
 		while (s.step()) {
-			m.load_segment(static_cast<std::uint64_t>(s.i64(0)),
-				       static_cast<std::uint64_t>(s.i64(1)), s.text(2),
-				       static_cast<int>(s.i64(3)),
+			const auto id = static_cast<std::uint64_t>(s.i64(0));
+			const int state = static_cast<int>(s.i64(3));
+			m.load_segment(id, static_cast<std::uint64_t>(s.i64(1)), s.text(2), state,
 				       static_cast<std::uint32_t>(s.i64(4)),
-				       static_cast<std::uint64_t>(s.i64(5)));
+				       static_cast<std::uint64_t>(s.i64(5)),
+				       static_cast<std::uint64_t>(s.i64(6)));
+			const std::string origin = s.text(7);
+			if (!origin.empty()) {
+				m.load_remote(id, origin, static_cast<std::uint64_t>(s.i64(8)),
+					      static_cast<std::uint64_t>(s.i64(9)),
+					      static_cast<std::uint64_t>(s.i64(10)), state);
+			}
 		}
 	}
 	{
