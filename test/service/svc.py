@@ -341,7 +341,8 @@ class Mqtt:
         for t in topics:
             tb = t.encode()
             payload += struct.pack(">H", len(tb)) + tb + b"\x01"
-        self._send(0x82, struct.pack(">H", 1) + payload)
+        if topics:  # a SUBSCRIBE without filters is a protocol error
+            self._send(0x82, struct.pack(">H", 1) + payload)
         self.stop = False
         self.t = threading.Thread(target=self._loop, daemon=True)
         self.t.start()
@@ -395,6 +396,11 @@ class Mqtt:
                         self.msgs.append((topic, body[off:], bool(h & 1)))
         except (EOFError, OSError):
             pass
+
+    def publish(self, topic, payload: bytes, retain=False):
+        """QoS 0."""
+        tb = topic.encode()
+        self._send(0x30 | (1 if retain else 0), struct.pack(">H", len(tb)) + tb + payload)
 
     def wait(self, pred, timeout=10.0):
         end = time.time() + timeout
