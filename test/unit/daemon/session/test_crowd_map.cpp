@@ -2,13 +2,17 @@
 //
 // CrowdMap: contributions add up, an inconsistent session is rolled back exactly, trust is
 // earned and lost, one session cannot dominate a cell, decay ages and prunes, a changed room
-// heals, and the store's view (deltas) stays the sum of its rows.
+// heals, and the store's view (deltas) stays the sum of its rows. Two gateways that exchange
+// their segments' states (as MapContribution bytes) hold the same map, and a rollback or a
+// revocation on one is one on the other.
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <vector>
 
 #include "core/fixed.hpp"
 #include "session/crowd_map.hpp"
+#include "session/map_sync.hpp"
 #include "cmocka_cpp.hpp"
 
 using namespace lodestone;
@@ -282,6 +286,183 @@ void test_the_stores_rows_sum_to_its_cells_and_load_back(void **)
 	}
 }
 
+// Every own segment of @p from that changed (all: ids empty) to @p to, through the wire bytes.
+int send_states(const CrowdMap &from, const char *gateway, CrowdMap &to, std::uint64_t now)
+{
+	int applied = 0;
+	for (std::uint64_t id : from.own_segments()) {
+		SegmentState st;
+		assert_true(from.export_segment(id, st));
+		st.gateway = gateway;
+		std::vector<std::uint8_t> bytes;
+		assert_true(encode_contribution(st, bytes));
+		SegmentState back;
+		assert_true(decode_contribution(bytes.data(), bytes.size(), back));
+		applied += to.put_remote(back, 1.0, now) == CrowdMap::remote_applied;
+	}
+	return applied;
+}
+
+void assert_same_map(const CrowdMap &a, const CrowdMap &b)
+{
+	const auto ca = cells_of(a), cb = cells_of(b);
+	assert_int_equal(ca.size(), cb.size());
+	for (const auto &[k, c] : ca) {
+		const MagCell &d = cb.at(k);
+		assert_true(std::fabs(c.n - d.n) <= 1e-12 * c.n);
+		assert_true(std::fabs(c.c - d.c) <= 1e-12 * c.n);
+		assert_true(std::fabs(c.s - d.s) <= 1e-12 * c.n);
+		assert_true(std::fabs(c.mag - d.mag) <= 1e-12 * c.mag);
+		assert_int_equal(c.sessions, d.sessions);
+		assert_int_equal(c.sectors, d.sectors);
+	}
+}
+
+void test_two_gateways_exchanging_states_hold_the_same_map(void **)
+{
+	CrowdMap a, b;
+	(void)feed(a, walk(1, "pa", 0));
+	(void)feed(b, walk(1, "pb", 0)); // the same session id on the other gateway
+	assert_true(send_states(a, "A", b, 5000) > 0);
+	assert_true(send_states(b, "B", a, 5000) > 0);
+	assert_same_map(a, b);
+	// two sessions in every cell: the other gateway's is a session of its own here
+	for (const auto &[k, c] : cells_of(a)) {
+		assert_int_equal(c.sessions, 2);
+	}
+	// the same states again, or each other's echoes, change nothing
+	assert_int_equal(send_states(a, "A", b, 6000), 0);
+	assert_int_equal(send_states(b, "B", a, 6000), 0);
+	assert_true(b.counters().remote_stale > 0);
+	assert_same_map(a, b);
+	// nobody's weight was applied twice, and remote devices get no weight here
+	assert_true(std::fabs(b.total_weight() - 2 * 0.5 * 10 * 26) < 1e-9);
+	assert_true(b.device_weight("pa") == 0.5);
+}
+
+void test_a_rollback_and_a_revocation_on_one_gateway_roll_back_on_the_other(void **)
+{
+	CrowdMap a, b;
+	(void)feed(a, walk(1, "good", 0));
+	(void)feed(a, walk(2, "good2", 0));
+	(void)send_states(a, "A", b, 2000);
+	const auto two = cells_of(b);
+	// a bad phone on A: compared with A's map, rolled back there; B follows
+	// (B gets every state as it goes, so it had the bad rows before A judged them)
+	bool judged = false, had_bad = false;
+	std::uint64_t t = 3000;
+	for (const auto &c : walk(3, "bad", 1.0)) {
+		judged = judged || a.add_chunk(c, t) == CrowdMap::session_inconsistent;
+		(void)send_states(a, "A", b, t++);
+		had_bad = had_bad || b.total_weight() > 2 * 0.5 * 10 * 26 + 1;
+	}
+	assert_true(judged && had_bad);
+	assert_same_map(a, b);
+	const auto now = cells_of(b);
+	assert_int_equal(now.size(), two.size());
+	for (const auto &[k, c] : two) {
+		assert_true(std::fabs(now.at(k).n - c.n) <= 1e-12 * c.n);
+	}
+	// revoking a device on A takes it out of B's map too
+	a.revoke_device("good2", 4000);
+	(void)send_states(a, "A", b, 5000);
+	assert_same_map(a, b);
+	assert_true(std::fabs(b.total_weight() - 0.5 * 10 * 26) < 1e-9);
+	// revoking a device of the same name on B leaves A's rows alone: A judges its own
+	b.revoke_device("good", 6000);
+	assert_same_map(a, b);
+}
+
+void test_states_out_of_order_and_malformed_ones_change_nothing(void **)
+{
+	CrowdMap a, b;
+	const auto w = walk(1, "pa", 0);
+	std::vector<SegmentState> states;
+	for (const auto &c : w) {
+		(void)a.add_chunk(c, 1000 + c.seq); // a new revision of the open segment each time
+		SegmentState st;
+		assert_true(a.export_segment(a.own_segments().back(), st));
+		st.gateway = "A";
+		states.push_back(st);
+	}
+	// the newest first, then all the older ones: the newest stays
+	for (auto it = states.rbegin(); it != states.rend(); ++it) {
+		(void)b.put_remote(*it, 1.0, 9000);
+	}
+	for (const auto &st : states) {
+		(void)b.put_remote(st, 1.0, 9000);
+	}
+	(void)send_states(a, "A", b, 9000);
+	assert_same_map(a, b);
+	SegmentState bad = states.back();
+	bad.revision += 1000;
+	bad.cells.front().second.n = std::nan("");
+	assert_int_equal(b.put_remote(bad, 1.0, 9100), CrowdMap::remote_rejected);
+	bad = states.back();
+	bad.revision += 1000;
+	bad.gateway.clear();
+	assert_int_equal(b.put_remote(bad, 1.0, 9100), CrowdMap::remote_rejected);
+	bad = states.back();
+	bad.revision += 1000;
+	bad.state = 2; // a tombstone with cells
+	assert_int_equal(b.put_remote(bad, 1.0, 9100), CrowdMap::remote_rejected);
+	assert_same_map(a, b);
+	const std::uint8_t junk[] = {0xff, 0xff, 0xff};
+	SegmentState j;
+	assert_false(decode_contribution(junk, sizeof(junk), j));
+}
+
+void test_a_segment_holds_at_most_one_message_of_cells(void **)
+{
+	CrowdMapParams p;
+	p.segment_max_cells = 4;
+	CrowdMap m(p);
+	(void)feed(m, walk(1, "a", 0)); // 26 cells in one segment_s
+	std::size_t most = 0;
+	for (std::uint64_t id : m.own_segments()) {
+		SegmentState st;
+		assert_true(m.export_segment(id, st));
+		most = std::max(most, st.cells.size());
+	}
+	assert_int_equal(most, 4);
+	assert_true(m.own_segments().size() >= 7);
+	MapChunk big = walk(2, "b", 0).front();
+	for (int i = 0; i < 5; i++) {
+		big.cells.emplace_back(cell_key(100 + i, 100), big.cells.front().second);
+	}
+	assert_int_equal(m.add_chunk(big, 2000), CrowdMap::chunk_ignored);
+}
+
+void test_remote_segments_load_back_from_the_store(void **)
+{
+	CrowdMap a, b;
+	(void)feed(a, walk(1, "pa", 0));
+	(void)send_states(a, "A", b, 2000);
+	// the store's view of B: its segments (remote ones with their origin) and rows
+	const MapDelta d = b.take_delta();
+	CrowdMap back;
+	for (const auto &g : d.segments) {
+		back.load_segment(g.id, g.session, g.device, g.state, g.last_chunk, g.created_us,
+				  g.updated_us);
+		assert_false(g.origin.empty());
+		back.load_remote(g.id, g.origin, g.origin_segment, g.origin_session, g.revision,
+				 g.state);
+	}
+	for (const auto &r : d.rows) {
+		if (!r.erase) {
+			back.load_row(r.segment, r.key, r.sums);
+		}
+	}
+	assert_same_map(b, back);
+	// the states that come again after a restart (retained) are not newer
+	assert_int_equal(send_states(a, "A", back, 3000), 0);
+	assert_same_map(b, back);
+	// a newer one is
+	a.revoke_device("pa", 4000);
+	assert_true(send_states(a, "A", back, 5000) > 0);
+	assert_int_equal(back.cells(), 0);
+}
+
 } // namespace
 
 int main(void)
@@ -295,6 +476,11 @@ int main(void)
 		cmocka_unit_test(test_a_rearranged_room_heals),
 		cmocka_unit_test(test_revoking_a_device_takes_all_of_it_out),
 		cmocka_unit_test(test_the_stores_rows_sum_to_its_cells_and_load_back),
+		cmocka_unit_test(test_two_gateways_exchanging_states_hold_the_same_map),
+		cmocka_unit_test(test_a_rollback_and_a_revocation_on_one_gateway_roll_back_on_the_other),
+		cmocka_unit_test(test_states_out_of_order_and_malformed_ones_change_nothing),
+		cmocka_unit_test(test_a_segment_holds_at_most_one_message_of_cells),
+		cmocka_unit_test(test_remote_segments_load_back_from_the_store),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
