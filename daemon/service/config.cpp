@@ -128,7 +128,7 @@ const std::vector<Key> &table()
 		TEXTK("mqtt.key", mqtt_key, "client key (PEM) for the broker"),
 		TEXTK("mqtt.username", mqtt_username, "broker user name"),
 		TEXTK("mqtt.password", mqtt_password, "broker password"),
-		FLAGK("mqtt.sync", mqtt_sync, "share content with other gateways over MQTT"),
+		FLAGK("mqtt.sync", mqtt_sync, "share content and the map with other gateways over MQTT"),
 		TEXTK("beacons.file", beacons_file, "deploy.csv (id,x,y,z) imported at start"),
 		FLAGK("log.map_chunks", log_map_chunks, "log every map chunk committed (tests)"),
 		INTK("log.level", 0, 2, log_level, "0 errors, 1 info, 2 debug"),

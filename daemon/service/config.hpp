@@ -63,7 +63,7 @@ struct ServiceConfig {
 	double mqtt_pose_hz = 2;
 	double mqtt_stats_s = 2;
 	std::string mqtt_ca, mqtt_cert, mqtt_key, mqtt_username, mqtt_password;
-	bool mqtt_sync = true; ///< share content (and map version) with other gateways
+	bool mqtt_sync = true; ///< share content and the map with other gateways
 
 	std::string beacons_file; ///< deploy.csv (id,x,y,z) imported into the store at start
 	bool log_map_chunks = false;

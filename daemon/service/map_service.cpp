@@ -170,7 +170,8 @@ void MapService::handle(Event &e, std::uint64_t now)
 			log(Level::error, "map: segment %llu from gateway %s rejected (malformed)",
 			    static_cast<unsigned long long>(st->segment), st->gateway.c_str());
 		} else if (cfg_.log_map_chunks && v == session::CrowdMap::remote_applied) {
-			log(Level::info, "map: remote segment applied gateway=%s segment=%llu state=%d",
+			log(Level::info,
+			    "map: remote segment applied gateway=%s segment=%llu state=%d",
 			    st->gateway.c_str(), static_cast<unsigned long long>(st->segment),
 			    st->state);
 		}

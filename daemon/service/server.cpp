@@ -344,7 +344,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 
 	// Threads.
 	map_ = std::make_unique<MapService>(
-		cfg, *read_, *writer_, [this](std::uint64_t v, std::size_t cells, double tw) {
+		cfg, *read_, *writer_,
+		[this](std::uint64_t v, std::size_t cells, double tw) {
 			if (mqtt_) {
 				char b[256];
 				std::snprintf(
@@ -366,14 +367,17 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 			st.gateway = gateway_;
 			std::vector<std::uint8_t> bytes;
 			if (!session::encode_contribution(st, bytes)) {
-				log(Level::error, "map: segment %llu does not fit a MapContribution",
+				log(Level::error,
+				    "map: segment %llu does not fit a MapContribution",
 				    static_cast<unsigned long long>(st.segment));
 				return;
 			}
-			std::string t = topic("sync/map/" + gateway_ + "/" + std::to_string(st.segment));
-			writer_->post_after_commit([this, t = std::move(t), bytes = std::move(bytes)] {
-				mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
-			});
+			std::string t =
+				topic("sync/map/" + gateway_ + "/" + std::to_string(st.segment));
+			writer_->post_after_commit(
+				[this, t = std::move(t), bytes = std::move(bytes)] {
+					mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
+				});
 		});
 	int nw = cfg.workers > 0 ? cfg.workers
 				 : static_cast<int>(std::thread::hardware_concurrency());

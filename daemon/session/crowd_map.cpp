@@ -267,7 +267,8 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 		if (it != segs_.end()) {
 			const auto &keys = it->second.keys;
 			for (const auto &kc : ch.cells) {
-				fresh += std::find(keys.begin(), keys.end(), kc.first) == keys.end();
+				fresh +=
+					std::find(keys.begin(), keys.end(), kc.first) == keys.end();
 			}
 		}
 		if (it != segs_.end() && it->second.state == 0 &&
@@ -282,7 +283,8 @@ CrowdMap::ChunkVerdict CrowdMap::add_chunk(const MapChunk &ch, std::uint64_t now
 	}
 	if (!seg) {
 		seg_id = next_segment_++;
-		Segment s{ch.session, ch.device, 0, 0, ch.t_start, w, now_us, now_us, {}, {}, 0, 0, 0};
+		Segment s{ch.session, ch.device, 0,  0, ch.t_start, w, now_us,
+			  now_us,     {},        {}, 0, 0,          0};
 		seg = &segs_.emplace(seg_id, std::move(s)).first->second;
 		ss.segments.push_back(seg_id);
 	}
@@ -759,8 +761,8 @@ CrowdMap::RemoteVerdict CrowdMap::put_remote(const SegmentState &st, double fact
 			ses = next_remote_session_++;
 		}
 		id = next_segment_++;
-		Segment g{ses, st.device, st.state, 0, 0, st.weight, now_us, now_us, {}, st.gateway,
-			  st.segment, st.session, 0};
+		Segment g{ses,    st.device, st.state,   0,          0,          st.weight, now_us,
+			  now_us, {},        st.gateway, st.segment, st.session, 0};
 		segs_.emplace(id, std::move(g));
 		remote_segs_[key] = id;
 	}

@@ -145,11 +145,11 @@ struct CrowdCounters {
 
 /// One segment's whole state as the gateway it belongs to publishes it (MapContribution).
 struct SegmentState {
-	std::string gateway;      ///< the origin (empty: this gateway, before publishing)
-	std::uint64_t segment = 0; ///< the origin's segment id
-	std::uint64_t session = 0; ///< the origin's session id
-	std::string device;        ///< the origin's device id
-	int state = 0;             ///< 0 open, 1 closed, 2 rolled back (no cells)
+	std::string gateway;        ///< the origin (empty: this gateway, before publishing)
+	std::uint64_t segment = 0;  ///< the origin's segment id
+	std::uint64_t session = 0;  ///< the origin's session id
+	std::string device;         ///< the origin's device id
+	int state = 0;              ///< 0 open, 1 closed, 2 rolled back (no cells)
 	std::uint64_t revision = 0; ///< strictly increasing per segment (origin's clock [us])
 	double weight = 0;
 	std::vector<std::pair<CellKey, CellSums>> cells; ///< sorted by key
@@ -261,9 +261,8 @@ class CrowdMap
 			  int state, std::uint32_t last_chunk, std::uint64_t created_us,
 			  std::uint64_t updated_us = 0);
 	/// After load_segment(): the segment is another gateway's (its stored state is kept).
-	void load_remote(std::uint64_t id, const std::string &origin,
-			 std::uint64_t origin_segment, std::uint64_t origin_session,
-			 std::uint64_t revision, int state);
+	void load_remote(std::uint64_t id, const std::string &origin, std::uint64_t origin_segment,
+			 std::uint64_t origin_session, std::uint64_t revision, int state);
 	void load_row(std::uint64_t segment, CellKey key, const CellSums &sums);
 	void load_device(const std::string &device, double weight);
 

@@ -774,9 +774,10 @@ void Store::apply_map_delta(const session::MapDelta &d, std::uint64_t version, s
 			.bind(static_cast<std::int64_t>(g.updated_us))
 			.run();
 		if (!g.origin.empty()) {
-			stmt(q_remote_put, "INSERT OR REPLACE INTO map_remote(segment_id, origin, "
-					   "origin_segment, origin_session, revision) VALUES (?, ?, "
-					   "?, ?, ?)")
+			stmt(q_remote_put,
+			     "INSERT OR REPLACE INTO map_remote(segment_id, origin, "
+			     "origin_segment, origin_session, revision) VALUES (?, ?, "
+			     "?, ?, ?)")
 				.bind(static_cast<std::int64_t>(g.id))
 				.bind(g.origin)
 				.bind(static_cast<std::int64_t>(g.origin_segment))
@@ -862,10 +863,11 @@ std::uint64_t Store::load_map(session::CrowdMap &m)
 		}
 	}
 	{
-		Stmt s(db_, "SELECT g.id, g.session_id, g.device_id, g.state, g.last_chunk, "
-			    "g.created_us, g.updated_us, r.origin, r.origin_segment, "
-			    "r.origin_session, r.revision FROM map_segments g LEFT JOIN map_remote r "
-			    "ON r.segment_id = g.id ORDER BY g.id");
+		Stmt s(db_,
+		       "SELECT g.id, g.session_id, g.device_id, g.state, g.last_chunk, "
+		       "g.created_us, g.updated_us, r.origin, r.origin_segment, "
+		       "r.origin_session, r.revision FROM map_segments g LEFT JOIN map_remote r "
+		       "ON r.segment_id = g.id ORDER BY g.id");
 		while (s.step()) {
 			const auto id = static_cast<std::uint64_t>(s.i64(0));
 			const int state = static_cast<int>(s.i64(3));

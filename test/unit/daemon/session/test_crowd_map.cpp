@@ -477,7 +477,8 @@ int main(void)
 		cmocka_unit_test(test_revoking_a_device_takes_all_of_it_out),
 		cmocka_unit_test(test_the_stores_rows_sum_to_its_cells_and_load_back),
 		cmocka_unit_test(test_two_gateways_exchanging_states_hold_the_same_map),
-		cmocka_unit_test(test_a_rollback_and_a_revocation_on_one_gateway_roll_back_on_the_other),
+		cmocka_unit_test(
+			test_a_rollback_and_a_revocation_on_one_gateway_roll_back_on_the_other),
 		cmocka_unit_test(test_states_out_of_order_and_malformed_ones_change_nothing),
 		cmocka_unit_test(test_a_segment_holds_at_most_one_message_of_cells),
 		cmocka_unit_test(test_remote_segments_load_back_from_the_store),
