@@ -113,6 +113,70 @@ void test_the_map_goes_through_a_delta_and_loads_back(void **)
 	assert_true(threw);
 }
 
+void test_another_gateways_segments_load_back_as_theirs(void **)
+{
+	const std::string p = temp_path();
+	session::SegmentState st;
+	st.gateway = "gw1";
+	st.segment = 42;
+	st.session = 7;
+	st.device = "phone-1";
+	st.state = 1;
+	st.revision = 1000;
+	st.weight = 0.5;
+	session::CellSums c;
+	c.n = 5;
+	c.c = 4;
+	c.s = 3;
+	c.sector[2] = 5;
+	st.cells = {{session::cell_key(1, 2), c}, {session::cell_key(3, -4), c}};
+	session::CrowdMap m;
+	assert_int_equal(m.put_remote(st, 1.0, 5), session::CrowdMap::remote_applied);
+	{
+		Store s(p, Store::Mode::create);
+		s.begin();
+		s.apply_map_delta(m.take_delta(), 1, m.cells(), m.total_weight(), 99);
+		s.commit();
+	}
+	Store s(p, Store::Mode::existing);
+	session::CrowdMap back;
+	(void)s.load_map(back);
+	assert_int_equal(back.cells(), 2);
+	assert_true(back.own_segments().empty()); // not this gateway's
+	// the same state again (a retained copy after a restart) is not newer
+	assert_int_equal(back.put_remote(st, 1.0, 6), session::CrowdMap::remote_stale);
+	st.state = 2;
+	st.cells.clear();
+	st.revision = 2000;
+	assert_int_equal(back.put_remote(st, 1.0, 7), session::CrowdMap::remote_applied);
+	assert_int_equal(back.cells(), 0);
+}
+
+void test_a_version_1_store_is_migrated(void **)
+{
+	const std::string p = temp_path();
+	{
+		Store s(p, Store::Mode::create);
+		assert_int_equal(sqlite3_exec(s.db(), "DROP TABLE map_remote", nullptr, nullptr, nullptr),
+				 SQLITE_OK);
+		s.set_meta("schema_version", "1");
+	}
+	bool threw = false;
+	try {
+		Store s(p, Store::Mode::existing);
+	} catch (const StoreError &) {
+		threw = true; // only a writer that creates migrates
+	}
+	assert_true(threw);
+	{
+		Store s(p, Store::Mode::create);
+		assert_string_equal(s.meta("schema_version")->c_str(), "2");
+	}
+	Store s(p, Store::Mode::existing);
+	session::CrowdMap m;
+	(void)s.load_map(m); // reads map_remote
+}
+
 void test_recordings_come_back_in_chunk_order(void **)
 {
 	const std::string p = temp_path();
@@ -166,6 +230,8 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_tokens_authenticate_their_device_and_are_stored_as_digests),
 		cmocka_unit_test(test_the_map_goes_through_a_delta_and_loads_back),
+		cmocka_unit_test(test_another_gateways_segments_load_back_as_theirs),
+		cmocka_unit_test(test_a_version_1_store_is_migrated),
 		cmocka_unit_test(test_recordings_come_back_in_chunk_order),
 		cmocka_unit_test(test_a_file_that_is_not_a_store_is_refused_by_name),
 	};
