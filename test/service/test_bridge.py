@@ -266,6 +266,9 @@ class Bridge(unittest.TestCase):
             self.assertIsNone(wait_same(stores[0], stores[1], rel))
             left = map_cells(stores[1])
             w_after = sum(v[0] for v in left.values())
+            other = map_cells(stores[0])
+            worst = max((abs(x - y) / max(1.0, abs(x), abs(y)) for k, v in left.items()
+                         for x, y in zip(v[:-1], other[k][:-1])), default=0.0)
             self.assertLess(w_after, w_before)
             if fresh_segs == 0:
                 self.assertEqual(left, {})
@@ -305,7 +308,8 @@ class Bridge(unittest.TestCase):
                   f"(rel {rel:g}); same walk on gw2 from the map: heading within 20 deg after {s_map:.2f} s "
                   f"(without a map {s_none:.2f} s); both phones {len(both)} cells, "
                   f"weight {w_before:.1f}; after revoking the walker {len(left)} cells, "
-                  f"weight {w_after:.1f} on both; map versions gw1 {v1}, gw2 {v2}",
+                  f"weight {w_after:.1f} on both (largest relative difference {worst:.1e}); "
+                  f"map versions gw1 {v1}, gw2 {v2}",
                   file=sys.stderr)
         finally:
             watch.close()
