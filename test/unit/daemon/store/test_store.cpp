@@ -157,8 +157,9 @@ void test_a_version_1_store_is_migrated(void **)
 	const std::string p = temp_path();
 	{
 		Store s(p, Store::Mode::create);
-		assert_int_equal(sqlite3_exec(s.db(), "DROP TABLE map_remote", nullptr, nullptr, nullptr),
-				 SQLITE_OK);
+		assert_int_equal(
+			sqlite3_exec(s.db(), "DROP TABLE map_remote", nullptr, nullptr, nullptr),
+			SQLITE_OK);
 		s.set_meta("schema_version", "1");
 	}
 	bool threw = false;
