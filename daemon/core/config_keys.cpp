@@ -96,6 +96,8 @@ const std::vector<Entry> &table()
 		NUM(map_min_confidence, 0, 1, "map cells below this are ignored"),
 		NUM(mag_period_s, 0.01, 60, "heading measurement window [s]"),
 		NUM(mag_move_m, 0, 100, "distance between heading measurements [m]"),
+		NUM(mag_each_sigma_xy, 0, 100,
+		    "per-particle map lookups while wider than this [m]"),
 		NUM(mag_sigma_deg, 0.1, 90, "magnetometer direction noise [deg]"),
 		NUM(mag_max_rotation_rad_s, 0.1, 100,
 		    "skip magnetometer samples while turning faster [rad/s]"),

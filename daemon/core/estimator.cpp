@@ -231,7 +231,7 @@ struct Estimator::Impl {
 			}
 			q.theta = rng.uniform() * kTwoPi - det::kPi;
 			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
-				const MagLookup l = map->lookup(q.x, q.y);
+				const MagLookup l = map->lookup(q.x, q.y, cfg.map_min_confidence);
 				if (l.ok && l.confidence >= cfg.map_min_confidence) {
 					const double sig =
 						det::sqrt(l.sigma_rad * l.sigma_rad +
@@ -253,7 +253,7 @@ struct Estimator::Impl {
 	{
 		double th = rng.uniform() * kTwoPi - det::kPi;
 		if (map && recent_phi()) {
-			const MagLookup l = map->lookup(x, y);
+			const MagLookup l = map->lookup(x, y, cfg.map_min_confidence);
 			if (l.ok && l.confidence >= cfg.map_min_confidence) {
 				th = wrap_pi(l.mean_rad - phi_ar + l.sigma_rad * rng.gauss());
 			}
@@ -294,7 +294,7 @@ struct Estimator::Impl {
 			pf::ParticleD q = p.get(i);
 			q.theta = rng.uniform() * kTwoPi - det::kPi;
 			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
-				const MagLookup l = map->lookup(q.x, q.y);
+				const MagLookup l = map->lookup(q.x, q.y, cfg.map_min_confidence);
 				if (l.ok && l.confidence >= cfg.map_min_confidence) {
 					q.theta = wrap_pi(l.mean_rad - phi_ar +
 							  l.sigma_rad * rng.gauss());
@@ -576,14 +576,14 @@ struct Estimator::Impl {
 		const double inflate = det::sqrt(1.0 + heading_repeats);
 		const double ms = cfg.mag_sigma_deg * kDeg;
 		double lik = 1;
-		if (sigma_xy > 1.0) {
+		if (sigma_xy > cfg.mag_each_sigma_xy) {
 			// Wide cloud: the map is read where each particle is.
 			const MagMap *mp = map;
 			const double phi = phi_ar, minc = cfg.map_min_confidence;
 			lik = with([&](auto &p) {
 				return p.update_heading_each(
 					[&](double px, double py, double &th, double &sg) {
-						const MagLookup l = mp->lookup(px, py);
+						const MagLookup l = mp->lookup(px, py, minc);
 						if (!l.ok || l.confidence < minc) {
 							return false;
 						}
@@ -594,7 +594,7 @@ struct Estimator::Impl {
 					});
 			});
 		} else {
-			const MagLookup l = map->lookup(x, y);
+			const MagLookup l = map->lookup(x, y, cfg.map_min_confidence);
 			if (!l.ok || l.confidence < cfg.map_min_confidence) {
 				counters.heading_no_map++;
 				return;

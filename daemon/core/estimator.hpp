@@ -121,7 +121,10 @@ struct EstimatorConfig {
 	double map_min_confidence = 0.15;
 	double mag_period_s = 0.25; ///< heading measurement cadence
 	double mag_move_m = 0.3;    ///< ... and only after moving this far (a new cell)
-	double mag_sigma_deg = 4;   ///< magnetometer direction noise in F_AR
+	/// While the cloud is wider than this, each particle reads the map where it is (the map at
+	/// the mean is not the map at the phone); narrower, one lookup at the mean serves all.
+	double mag_each_sigma_xy = 1.0;
+	double mag_sigma_deg = 4; ///< magnetometer direction noise in F_AR
 	/// Magnetometer samples taken while the phone turns faster than this are skipped: the
 	/// attitude they are rotated with is up to one VIO period old.
 	double mag_max_rotation_rad_s = 3.0;

@@ -157,19 +157,26 @@ bool MagMap::level_lookup(int level, double x, double y, MagLookup &out) const
 	out.level = level;
 	out.mean_rad = det::atan2(vs, vc);
 	out.sigma_rad = det::sqrt(var / bw + spread + lvl_sigma * lvl_sigma + floor * floor);
-	out.confidence = conf / bw * std::min(1.0, bw) / (1.0 + level);
+	// The level's coarser support is in σ (level_sigma and the coarse cell's own spread, which
+	// holds the field's variation across it); confidence is the support: samples and headings.
+	out.confidence = conf / bw * std::min(1.0, bw);
 	return true;
 }
 
-MagLookup MagMap::lookup(double x, double y) const
+MagLookup MagMap::lookup(double x, double y, double min_confidence) const
 {
-	MagLookup out;
+	MagLookup out, best;
 	for (int l = 0; l < static_cast<int>(level_.size()); l++) {
 		if (level_lookup(l, x, y, out)) {
-			return out;
+			if (out.confidence >= min_confidence) {
+				return out;
+			}
+			if (!best.ok || out.confidence > best.confidence) {
+				best = out;
+			}
 		}
 	}
-	return out;
+	return best;
 }
 
 std::vector<MagMap::Entry> MagMap::entries() const

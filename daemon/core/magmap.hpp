@@ -59,8 +59,9 @@ class MagMap
 		double cell_m = 0.30; ///< finest grid (paper: 30 cm)
 		int levels = 4;       ///< 30 cm, 60 cm, 1.2 m, 2.4 m
 		double min_n = 3;     ///< samples for a cell to count
-		double level_sigma_deg =
-			6; ///< added σ per coarser level (field varies with distance)
+		/// added σ per coarser level: what the coarse cell's own spread (which already holds
+		/// the field's variation across the cell) misses about the spot inside it
+		double level_sigma_deg = 3;
 		double one_sector_sigma_deg = 6; ///< added σ for a cell seen from one heading only
 		double sigma_floor_deg = 2;      ///< no cell is trusted beyond this
 		double full_confidence_n = 20;
@@ -86,8 +87,10 @@ class MagMap
 	/// Multiply every statistic by @p factor in (0, 1] (ageing of old contributions).
 	void decay(double factor);
 
-	/// Look up the direction at (x, y) in F_BEAC.
-	MagLookup lookup(double x, double y) const;
+	/// Look up the direction at (x, y) in F_BEAC: the finest level whose answer has at least
+	/// @p min_confidence (a fine cell seen a few times from one heading defers to the coarser
+	/// cell around it, which pools more passes); if none has, the most confident answer.
+	MagLookup lookup(double x, double y, double min_confidence = 0) const;
 
 	/// Number of populated cells of the finest level.
 	std::size_t cells() const noexcept

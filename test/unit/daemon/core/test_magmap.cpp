@@ -273,15 +273,16 @@ static void test_lookup_falls_back_to_coarser_levels_with_a_wider_sigma(void **)
 		// The centre of cell (0, 0) of this level is the corner shared by four cells of the
 		// level below, of which only (0, 0) holds data: bilinear weight 0.25, under the 0.35
 		// a lookup needs, and finer levels have no data around it at all. So this level
-		// answers, with the data's direction, σ grown by level × level_sigma and confidence
-		// divided by 1 + level.
+		// answers, with the data's direction and σ grown by level × level_sigma; its
+		// confidence is the support of its data (20 samples from two headings: full), the
+		// coarseness being in σ already.
 		const double x = cell * (1 << level) / 2;
 		const MagLookup l = m.lookup(x, x);
 		assert_true(l.ok);
 		assert_int_equal(l.level, level);
 		expect_near(wrap(l.mean_rad - dir), 0, 1e-9);
 		expect_near(l.sigma_rad, std::sqrt(level * lv * level * lv + floor * floor), 1e-9);
-		expect_near(l.confidence, 1.0 / (1 + level), 1e-9);
+		expect_near(l.confidence, 1.0, 1e-9);
 	}
 	// beyond the coarsest level's reach: nothing
 	const double far = cell * (1 << (p.levels - 1)) * 5;
@@ -304,6 +305,35 @@ static void test_lookup_fallback_is_used_only_where_the_fine_grid_is_empty(void 
 	assert_true(out.level > 0);
 	assert_true(out.sigma_rad > in.sigma_rad);
 	assert_true(out.confidence < in.confidence);
+}
+
+static void test_a_thin_fine_cell_defers_to_the_better_supported_coarse_cell(void **)
+{
+	const MagMap::Params p;
+	MagMap m(p);
+	const double cell = m.cell_m();
+	// fine cell (0, 0): 4 samples from one heading (confidence 4/20 * 1/2 = 0.1); its
+	// neighbours inside the same 60 cm cell: 20 samples each from two headings
+	for (int k = 0; k < 4; k++) {
+		m.add(obs(0.5 * cell, 0.5 * cell, 0.3, 0.2));
+	}
+	fill_cell(m, 1, 0, 0.3);
+	fill_cell(m, 0, 1, 0.3);
+	const double x = 0.25 * cell; // nearer the thin cell's centre than any other
+	const MagLookup any = m.lookup(x, x);
+	assert_true(any.ok);
+	assert_int_equal(any.level, 0);
+	// asking for more confidence than the fine level has: the coarse level answers
+	const MagLookup sure = m.lookup(x, x, 0.3);
+	assert_true(sure.ok);
+	assert_true(sure.level > 0);
+	assert_true(sure.confidence >= 0.3);
+	expect_near(wrap(sure.mean_rad - 0.3), 0, 1e-9);
+	// asking for more than any level has: the most confident answer, which the caller rejects
+	const MagLookup none = m.lookup(x, x, 1.01);
+	assert_true(none.ok);
+	assert_true(none.confidence < 1.01);
+	assert_true(none.confidence >= sure.confidence);
 }
 
 static void test_removing_a_session_restores_the_direction_statistics(void **)
@@ -434,6 +464,7 @@ int main(void)
 		cmocka_unit_test(test_confidence_grows_with_samples_and_heading_diversity),
 		cmocka_unit_test(test_lookup_falls_back_to_coarser_levels_with_a_wider_sigma),
 		cmocka_unit_test(test_lookup_fallback_is_used_only_where_the_fine_grid_is_empty),
+		cmocka_unit_test(test_a_thin_fine_cell_defers_to_the_better_supported_coarse_cell),
 		cmocka_unit_test(test_removing_a_session_restores_the_direction_statistics),
 		cmocka_unit_test(test_decay_keeps_directions_and_lets_new_observations_take_over),
 		cmocka_unit_test(test_put_rebuilds_the_coarse_levels_that_add_built),
