@@ -103,6 +103,9 @@ const std::vector<Entry> &table()
 		    "skip magnetometer samples while turning faster [rad/s]"),
 		NUM(contribute_sigma_theta_deg, 0.1, 90, "map contribution threshold [deg]"),
 		NUM(contribute_sigma_xy, 0.01, 10, "map contribution threshold [m]"),
+		NUM(contribute_theta_smooth_s, 0, 600, "θ averaging for map contributions [s]"),
+		NUM(contribute_theta_gap_s, 0, 600, "θ averaging restarts after this gap [s]"),
+		NUM(contribute_theta_jump_deg, 0, 180, "θ averaging restarts at this jump [deg]"),
 	};
 	return t;
 }

@@ -91,6 +91,8 @@ struct Estimator::Impl {
 	int win_n = 0;
 	double phi_ar = 0, phi_t = -1e300; // last window's mean direction in F_AR
 	double last_heading_x = 1e300, last_heading_y = 1e300, last_heading_t = -1e300;
+	// θ averaged over recent converged estimates, for map contributions
+	double smooth_c = 0, smooth_s = 0, smooth_t = -1e300;
 	int heading_repeats = 0;
 
 	// filter state
@@ -337,6 +339,7 @@ struct Estimator::Impl {
 		if (step > cfg.vio_jump_m && from_origin < 0.05) {
 			// The AR session restarted at its origin: a new F_AR, so θ is unknown again.
 			counters.vio_resets++;
+			smooth_t = -1e300;
 			if (initialized) {
 				with([&](auto &p) { respread_heading(p); });
 				refresh_stats(true);
@@ -393,6 +396,7 @@ struct Estimator::Impl {
 		const BeaconPos &b = beacons[static_cast<std::size_t>(bi)];
 		if (!initialized) {
 			with([&](auto &p) { init_from_range(p, b, rc); });
+			smooth_t = -1e300;
 			if (status == PoseStatus::lost) {
 				counters.reinits++;
 			}
@@ -509,10 +513,33 @@ struct Estimator::Impl {
 		}
 	}
 
+	// θ for map contributions: an exponential average of the converged estimates (unit
+	// vectors, so it is a circular mean), restarted after a gap or a jump and whenever the
+	// session's F_AR or fix starts over (smooth_t = -inf).
+	double smoothed_theta(double t)
+	{
+		const double th = theta_mean();
+		const double tau = cfg.contribute_theta_smooth_s;
+		const double dt = t - smooth_t;
+		double c = 0, s = 0;
+		det::sincos(th, s, c);
+		const double prev = det::atan2(smooth_s, smooth_c);
+		if (!(tau > 0) || !(dt >= 0) || dt > cfg.contribute_theta_gap_s ||
+		    std::fabs(wrap_pi(th - prev)) > cfg.contribute_theta_jump_deg * kDeg) {
+			smooth_c = c;
+			smooth_s = s;
+		} else {
+			const double a = dt / (tau + dt);
+			smooth_c += a * (c - smooth_c);
+			smooth_s += a * (s - smooth_s);
+		}
+		smooth_t = t;
+		return det::atan2(smooth_s, smooth_c);
+	}
+
 	// Step 4: map observations from converged sessions.
 	void contribute(double t, double phi, double norm, double inc)
 	{
-		(void)t;
 		if (!initialized || status != PoseStatus::tracking ||
 		    sigma_theta > cfg.contribute_sigma_theta_deg * kDeg ||
 		    sigma_xy > cfg.contribute_sigma_xy) {
@@ -520,7 +547,7 @@ struct Estimator::Impl {
 		}
 		double x, y, z;
 		mean_now(x, y, z);
-		const double th = theta_mean();
+		const double th = smoothed_theta(t);
 		// device pointing direction: its y axis (top edge) projected on the horizontal
 		const double yd[3] = {0, 1, 0};
 		double ya[3];

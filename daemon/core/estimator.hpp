@@ -130,6 +130,15 @@ struct EstimatorConfig {
 	double mag_max_rotation_rad_s = 3.0;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
+	/// Map contributions are rotated into F_BEAC with θ averaged over the last this many
+	/// seconds of converged estimates (an exponential average), not the instantaneous θ:
+	/// θ_AR→BEAC drifts only with VIO's yaw (σθ√t: ~1.5° in 10 s), while the estimate swings
+	/// by several degrees with NLOS ranges, and a cloud's σθ can collapse below those swings,
+	/// so the σθ gate alone lets them into the map. 0: instantaneous θ.
+	double contribute_theta_smooth_s = 10;
+	/// ... restarted after a gap in contributions this long [s] or a jump this large [deg]
+	double contribute_theta_gap_s = 2;
+	double contribute_theta_jump_deg = 15;
 };
 
 /// Counters of what the estimator saw and skipped (bad input is counted, never fatal).

@@ -822,6 +822,34 @@ static void test_only_a_converged_session_contributes_to_the_map(void **state)
 	}
 }
 
+static void test_map_contributions_after_an_ar_restart_use_the_new_heading_alone(void **state)
+{
+	// Contributions are rotated into F_BEAC with θ averaged over recent converged estimates.
+	// At an AR restart θ_AR→BEAC changes (here by 1.7 rad): the average must start over, or
+	// the old F_AR's θ would bend the new session's observations for tens of seconds.
+	Scenario sc;
+	sc.mag = true;
+	sc.t_end = 70;
+	sc.ar.push_back({30.0, sc.ar[0].theta + 1.7});
+	Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
+	const auto ev = make_events(sc);
+	std::size_t late = 0;
+	for (const auto &e : ev) {
+		feed(est, e);
+		if (e.kind != kMag) {
+			continue;
+		}
+		for (const auto &o : est.take_contributions()) {
+			// the field seen in F_BEAC is the field, whichever F_AR the phone was in
+			expect_near(wrap(o.dir_rad - sc.field_dir), 0, 3 * kDeg);
+			late += e.t > 30 ? 1 : 0;
+		}
+	}
+	assert_int_equal(est.counters().vio_resets, 1);
+	print_message("%zu contributions after the restart\n", late);
+	assert_true(late > 200);
+}
+
 static void test_disturbed_magnetometer_readings_are_rejected(void **state)
 {
 	const Scenario sc;
@@ -908,6 +936,7 @@ int main(void)
 		BOTH(test_outputs_up_to_t_do_not_depend_on_later_inputs),
 		BOTH(test_map_concentrates_the_initial_heading_eq4),
 		BOTH(test_only_a_converged_session_contributes_to_the_map),
+		BOTH(test_map_contributions_after_an_ar_restart_use_the_new_heading_alone),
 		BOTH(test_disturbed_magnetometer_readings_are_rejected),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);

@@ -297,7 +297,7 @@ static void test_time_going_backwards_is_counted_and_the_events_are_sorted(void 
 static void test_structural_problems_name_file_and_line(void **)
 {
 	TempDir d;
-	const std::string dir = d.path();
+	const std::string &dir = d.path();
 	const Files ok;
 	struct Case {
 		const char *file;
