@@ -96,11 +96,16 @@ const std::vector<Entry> &table()
 		NUM(map_min_confidence, 0, 1, "map cells below this are ignored"),
 		NUM(mag_period_s, 0.01, 60, "heading measurement window [s]"),
 		NUM(mag_move_m, 0, 100, "distance between heading measurements [m]"),
+		NUM(mag_each_sigma_xy, 0, 100,
+		    "per-particle map lookups while wider than this [m]"),
 		NUM(mag_sigma_deg, 0.1, 90, "magnetometer direction noise [deg]"),
 		NUM(mag_max_rotation_rad_s, 0.1, 100,
 		    "skip magnetometer samples while turning faster [rad/s]"),
 		NUM(contribute_sigma_theta_deg, 0.1, 90, "map contribution threshold [deg]"),
 		NUM(contribute_sigma_xy, 0.01, 10, "map contribution threshold [m]"),
+		NUM(contribute_theta_smooth_s, 0, 600, "θ averaging for map contributions [s]"),
+		NUM(contribute_theta_gap_s, 0, 600, "θ averaging restarts after this gap [s]"),
+		NUM(contribute_theta_jump_deg, 0, 180, "θ averaging restarts at this jump [deg]"),
 	};
 	return t;
 }

@@ -121,12 +121,24 @@ struct EstimatorConfig {
 	double map_min_confidence = 0.15;
 	double mag_period_s = 0.25; ///< heading measurement cadence
 	double mag_move_m = 0.3;    ///< ... and only after moving this far (a new cell)
-	double mag_sigma_deg = 4;   ///< magnetometer direction noise in F_AR
+	/// While the cloud is wider than this, each particle reads the map where it is (the map at
+	/// the mean is not the map at the phone); narrower, one lookup at the mean serves all.
+	double mag_each_sigma_xy = 1.0;
+	double mag_sigma_deg = 4; ///< magnetometer direction noise in F_AR
 	/// Magnetometer samples taken while the phone turns faster than this are skipped: the
 	/// attitude they are rotated with is up to one VIO period old.
 	double mag_max_rotation_rad_s = 3.0;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
+	/// Map contributions are rotated into F_BEAC with θ averaged over the last this many
+	/// seconds of converged estimates (an exponential average), not the instantaneous θ:
+	/// θ_AR→BEAC drifts only with VIO's yaw (σθ√t: ~1.5° in 10 s), while the estimate swings
+	/// by several degrees with NLOS ranges, and a cloud's σθ can collapse below those swings,
+	/// so the σθ gate alone lets them into the map. 0: instantaneous θ.
+	double contribute_theta_smooth_s = 10;
+	/// ... restarted after a gap in contributions this long [s] or a jump this large [deg]
+	double contribute_theta_gap_s = 2;
+	double contribute_theta_jump_deg = 15;
 };
 
 /// Counters of what the estimator saw and skipped (bad input is counted, never fatal).
