@@ -16,8 +16,13 @@ for f in "${files[@]}"; do
 done
 echo "clang-tidy: ${#abs[@]} files"
 log=$(mktemp)
-trap 'rm -f "$log"' EXIT
-printf '%s\n' "${abs[@]}" | xargs -P "$jobs" -n 4 clang-tidy -p "$build" --quiet >"$log" 2>&1 || true
+db=$(mktemp -d)
+trap 'rm -rf "$log" "$db"' EXIT
+# The tree is built by GCC: its constexpr limits for the compile-time tables (daemon/CMakeLists)
+# become clang's, which clang-tidy parses with.
+sed -e 's/-fconstexpr-ops-limit=[0-9]*/-fconstexpr-steps=2000000000/g' \
+	-e 's/-fconstexpr-loop-limit=[0-9]*//g' "$build/compile_commands.json" >"$db/compile_commands.json"
+printf '%s\n' "${abs[@]}" | xargs -P "$jobs" -n 4 clang-tidy -p "$db" --quiet >"$log" 2>&1 || true
 if grep -E '(warning|error):' "$log" | grep -v '^[0-9]* warnings? generated' >/dev/null; then
 	grep -E -A3 '(warning|error):' "$log"
 	echo "clang-tidy: findings above" >&2

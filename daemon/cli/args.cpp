@@ -52,6 +52,14 @@ constexpr Synopsis kSynopses[] = {
 	 "  lodestoned --config-keys    list the configuration file's keys"},
 };
 
+// One message from its pieces (one allocation, no temporaries).
+template <class... T> std::string cat(const T &...parts)
+{
+	std::string m;
+	(m.append(parts), ...);
+	return m;
+}
+
 std::string help_text(const std::string &command, const std::vector<OptionSpec> &spec)
 {
 	std::string t;
@@ -62,12 +70,12 @@ std::string help_text(const std::string &command, const std::vector<OptionSpec> 
 		}
 	}
 	if (t.empty()) {
-		t = "usage: " + command + " [OPTIONS]\n";
+		t = cat("usage: ", command, " [OPTIONS]\n");
 	}
 	t += "options:\n";
 	for (const auto &o : spec) {
-		t += std::string("  --") + o.name + (o.takes_value ? " VALUE" : "") +
-		     (o.repeatable ? "  (repeatable)" : "") + "\n";
+		t += cat("  --", o.name, o.takes_value ? " VALUE" : "",
+			 o.repeatable ? "  (repeatable)" : "", "\n");
 	}
 	t += "  --help\n";
 	return t;
@@ -85,7 +93,7 @@ Args::Args(const std::string &command, int argc, char **argv, int first,
 			throw HelpRequested(help_text(command, spec));
 		}
 		if (a.rfind("--", 0) != 0 || a.size() < 3) {
-			throw UsageError(command + ": unexpected argument '" + a + "'");
+			throw UsageError(cat(command, ": unexpected argument '", a, "'"));
 		}
 		std::string name = a.substr(2), value;
 		const auto eq = name.find('=');
@@ -101,18 +109,18 @@ Args::Args(const std::string &command, int argc, char **argv, int first,
 			}
 		}
 		if (!s) {
-			throw UsageError(command + ": unknown option --" + name);
+			throw UsageError(cat(command, ": unknown option --", name));
 		}
 		if (s->takes_value && !inline_value) {
 			if (i + 1 >= argc) {
-				throw UsageError(command + ": --" + name + " needs a value");
+				throw UsageError(cat(command, ": --", name, " needs a value"));
 			}
 			value = argv[++i];
 		} else if (!s->takes_value && inline_value) {
-			throw UsageError(command + ": --" + name + " takes no value");
+			throw UsageError(cat(command, ": --", name, " takes no value"));
 		}
 		if (!s->repeatable && values_.count(name)) {
-			throw UsageError(command + ": --" + name + " given twice");
+			throw UsageError(cat(command, ": --", name, " given twice"));
 		}
 		values_.emplace(name, value);
 	}
@@ -122,7 +130,7 @@ const std::string &Args::required(const std::string &name) const
 {
 	auto it = values_.find(name);
 	if (it == values_.end()) {
-		throw UsageError(command_ + ": --" + name + " is required");
+		throw UsageError(cat(command_, ": --", name, " is required"));
 	}
 	return it->second;
 }
@@ -153,8 +161,7 @@ double Args::number(const std::string &name, double dflt) const
 	errno = 0;
 	const double v = std::strtod(it->second.c_str(), &end);
 	if (it->second.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v)) {
-		throw UsageError(command_ + ": --" + name + ": expected a number, got '" +
-				 it->second + "'");
+		throw UsageError(cat(command_, ": --", name, ": expected a number, got '", it->second, "'"));
 	}
 	return v;
 }
@@ -169,9 +176,9 @@ long long Args::integer(const std::string &name, long long dflt, long long min, 
 	errno = 0;
 	const long long v = std::strtoll(it->second.c_str(), &end, 10);
 	if (it->second.empty() || *end != '\0' || errno == ERANGE || v < min || v > max) {
-		throw UsageError(command_ + ": --" + name + ": expected an integer in [" +
-				 std::to_string(min) + ", " + std::to_string(max) + "], got '" +
-				 it->second + "'");
+		throw UsageError(cat(command_, ": --", name, ": expected an integer in [",
+				     std::to_string(min), ", ", std::to_string(max), "], got '",
+				     it->second, "'"));
 	}
 	return v;
 }
@@ -179,7 +186,7 @@ long long Args::integer(const std::string &name, long long dflt, long long min, 
 std::string Args::choice(const std::string &name, const std::vector<std::string> &choices,
 			 const std::string &dflt) const
 {
-	const std::string v = get(name, dflt);
+	std::string v = get(name, dflt);
 	for (const auto &c : choices) {
 		if (v == c) {
 			return v;
@@ -189,7 +196,7 @@ std::string Args::choice(const std::string &name, const std::vector<std::string>
 	for (const auto &c : choices) {
 		all += (all.empty() ? "" : "|") + c;
 	}
-	throw UsageError(command_ + ": --" + name + ": expected " + all + ", got '" + v + "'");
+	throw UsageError(cat(command_, ": --", name, ": expected ", all, ", got '", v, "'"));
 }
 
 } // namespace lodestone::cli

@@ -44,6 +44,9 @@ constexpr std::int16_t bam_diff(bam16 a, bam16 b)
 /// Round a double to the nearest integer, halves away from zero (exact, no libm).
 constexpr std::int64_t round_to_i64(double v)
 {
+	// v + 0.5 is exact for |v| < 2^52, so truncation is the intended rounding here; std::lround
+	// is not constexpr (the tables are built at compile time).
+	// NOLINTNEXTLINE(bugprone-incorrect-roundings)
 	return v >= 0 ? static_cast<std::int64_t>(v + 0.5) : -static_cast<std::int64_t>(-v + 0.5);
 }
 

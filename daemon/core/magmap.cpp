@@ -71,8 +71,8 @@ void MagMap::add_to(int level, std::int32_t ix, std::int32_t iy, const MagObserv
 void MagMap::add(const MagObservation &o)
 {
 	const int sector = yaw_sector(o.device_yaw_rad);
-	double cell = p_.cell_m;
-	for (int l = 0; l < static_cast<int>(level_.size()); l++, cell *= 2) {
+	for (int l = 0; l < static_cast<int>(level_.size()); l++) {
+		const double cell = std::ldexp(p_.cell_m, l); // exact: each level doubles
 		add_to(l, cell_index(o.x, cell), cell_index(o.y, cell), o, sector);
 	}
 	total_ += o.weight;

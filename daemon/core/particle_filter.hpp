@@ -360,11 +360,12 @@ struct FixedTraits {
 		const double top = ru - kRangeMin * fx::kQ10One + 0.5;
 		double d2c = static_cast<double>(lo) + 0.5 * cell;
 		const std::uint16_t *lik = t.lik.data();
-		for (int k = 0; k < kD2Entries; k++, d2c += cell) {
+		for (int k = 0; k < kD2Entries; k++) {
 			// IEEE sqrt is correctly rounded on every platform: the same table everywhere
 			const double x = top - std::sqrt(d2c);
 			const std::int32_t i = x > 0 ? static_cast<std::int32_t>(x) : 0;
 			scratch[k] = lik[i < kRangeEntries ? i : kRangeEntries];
+			d2c += cell;
 		}
 		scratch[kD2Entries] = t.outside;
 		return {pos(bx), pos(by), pos(bz_rel), lo, sh, scratch};
@@ -377,7 +378,7 @@ struct FixedTraits {
 		const std::uint32_t ux = static_cast<std::uint32_t>(ex),
 				    uy = static_cast<std::uint32_t>(ey),
 				    uz = static_cast<std::uint32_t>(ez);
-		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + uz * uz;
+		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + std::uint64_t{uz * uz};
 		// below the first cell wraps to a huge index: both sides clamp to the outside cell
 		const std::uint64_t idx = (d2 - rs.lo) >> rs.sh;
 		return rs.lik[idx < std::uint64_t{kD2Entries} ? idx : std::uint64_t{kD2Entries}];
@@ -783,9 +784,9 @@ template <class T> class ParticleFilter
 	wt_t uniform_weight() const noexcept
 	{
 		if constexpr (kFixed) {
-			return static_cast<wt_t>(0xFFFFFFFFu / n_);
+			return n_ ? static_cast<wt_t>(0xFFFFFFFFu / n_) : wt_t{0}; // (n_ is never 0)
 		} else {
-			return 1.0 / static_cast<double>(n_);
+			return n_ ? 1.0 / static_cast<double>(n_) : 0.0;
 		}
 	}
 
