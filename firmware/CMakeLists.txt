@@ -25,6 +25,7 @@ lodestone_core(lodestone_dw1000)
 add_library(lodestone_node STATIC
   app/config.c
   app/log.c
+  app/relay.c
   app/node.c)
 target_include_directories(lodestone_node PUBLIC app)
 target_link_libraries(lodestone_node PUBLIC lodestone_dw1000 lodestone_twr lodestone_proto)
@@ -50,13 +51,30 @@ add_library(lodestone_hal_linux STATIC hal/linux/hal_linux.c)
 target_include_directories(lodestone_hal_linux PUBLIC hal/linux)
 target_link_libraries(lodestone_hal_linux PUBLIC lodestone_dw1000 lodestone::gpiod)
 
-# The programs' shell: socket relay, systemd notification, the event loop.
+# BLE: the GATT server as a pure ATT state machine, and the kernel's Bluetooth sockets
+# (management and L2CAP ATT) it runs on. The daemon's BLE central uses bt_link too.
+add_library(lodestone_gatt STATIC ble/gatt_server.c)
+target_include_directories(lodestone_gatt PUBLIC ble)
+target_link_libraries(lodestone_gatt PUBLIC lodestone_proto)
+lodestone_core(lodestone_gatt)
+add_library(lodestone_bt STATIC ble/bt_link.c)
+target_include_directories(lodestone_bt PUBLIC ble)
+target_link_libraries(lodestone_bt PUBLIC lodestone_proto)
+set_target_properties(lodestone_bt PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The programs' shell: relays (socket, USB HID gadget, BLE GATT), the CAN backbone, systemd
+# notification, the event loop.
 add_library(lodestone_app STATIC
   app/relay_socket.c
+  app/relay_hid.c
+  app/relay_ble.c
+  app/relay_any.c
+  app/can_backbone.c
   app/sdnotify.c
   app/app_main.c)
 target_include_directories(lodestone_app PUBLIC app)
-target_link_libraries(lodestone_app PUBLIC lodestone_node lodestone_hal_linux)
+target_link_libraries(lodestone_app PUBLIC lodestone_node lodestone_hal_linux lodestone_gatt
+                      lodestone_bt)
 
 add_executable(lodestone-beacon app/beacon_main.c)
 target_link_libraries(lodestone-beacon PRIVATE lodestone_app)

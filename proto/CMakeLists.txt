@@ -32,12 +32,13 @@ add_library(lodestone_proto STATIC
   c/ls_crc.c
   c/ls_frame.c
   c/ls_msg.c
+  c/ls_link.c
   c/ls_json.c)
 target_include_directories(lodestone_proto PUBLIC c ${_gen})
 target_link_libraries(lodestone_proto PUBLIC nanopb)
 set_target_properties(lodestone_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # The generated file is nanopb's; our own files get the core warnings.
-set_source_files_properties(c/ls_crc.c c/ls_frame.c c/ls_msg.c c/ls_json.c PROPERTIES
+set_source_files_properties(c/ls_crc.c c/ls_frame.c c/ls_msg.c c/ls_link.c c/ls_json.c PROPERTIES
   COMPILE_OPTIONS "-Wconversion;-Wsign-conversion;-Wshadow;-Wmissing-prototypes;-Wstrict-prototypes")
 
 add_library(lodestone_vectors STATIC tools/vectors.c)

@@ -5,6 +5,7 @@
 
 #include "config.h"
 #include "log.h"
+#include "relay.h"
 
 static uint32_t min_reply_us(const struct dw1000_radio *r, uint32_t host_us);
 
@@ -29,6 +30,8 @@ void node_config_default(struct node_config *c, enum node_role role)
 	c->slot_us = 40000;
 	c->health_ms = 250;
 	snprintf(c->relay, sizeof(c->relay), "none");
+	snprintf(c->can_interface, sizeof(c->can_interface), "none");
+	c->can_health_ms = 1000;
 	c->log_level = LG_INFO;
 }
 
@@ -90,6 +93,9 @@ static const struct key keys[] = {
 	{"health.interval_ms", K_U32, OFF(health_ms), 0, 10, 60000},
 	{"relay", K_RELAY, OFF(relay), sizeof(((struct node_config *)0)->relay), 0, 0},
 	{"log.level", K_LOG, OFF(log_level), 0, 0, 0},
+	{"can.interface", K_STR, OFF(can_interface),
+	 sizeof(((struct node_config *)0)->can_interface), 0, 0},
+	{"can.health_ms", K_U32, OFF(can_health_ms), 0, 100, 60000},
 };
 
 #define N_KEYS (sizeof(keys) / sizeof(keys[0]))
@@ -240,13 +246,14 @@ static int set_value(struct node_config *c, const struct key *k, const char *v, 
 		if (strlen(v) >= k->size) {
 			return fail(e, file, line, k->name, "value too long%s", "");
 		}
-		if (k->kind == K_RELAY && strcmp(v, "none") != 0 && strncmp(v, "unix:", 5) != 0 &&
-		    strncmp(v, "tcp:", 4) != 0) {
+		if (k->kind == K_RELAY && relay_kind_of(v) < 0) {
+			if (strcmp(v, "unix:") == 0) {
+				return fail(e, file, line, k->name, "empty UNIX socket path%s", "");
+			}
 			return fail(e, file, line, k->name,
-				    "'%s' is not 'none', 'unix:PATH' or 'tcp:HOST:PORT'", v);
-		}
-		if (k->kind == K_RELAY && strncmp(v, "unix:", 5) == 0 && v[5] == '\0') {
-			return fail(e, file, line, k->name, "empty UNIX socket path%s", "");
+				    "'%s' is not 'none', 'unix:PATH', 'tcp:HOST:PORT', "
+				    "'hid:/dev/hidgN' or 'ble:hciN'",
+				    v);
 		}
 		memcpy(p, v, strlen(v) + 1);
 		return 0;
@@ -383,6 +390,75 @@ int node_config_check(const struct node_config *c, struct config_error *e)
 		}
 	}
 	return 0;
+}
+
+/* A refusal naming the key; the message is formatted first (fail() takes one string). */
+#define REFUSE(key, ...) (snprintf(m_, sizeof(m_), __VA_ARGS__), fail(e, NULL, 0, (key), "%s", m_))
+
+int node_config_apply_remote(const struct node_config *now, const lodestone_v1_BeaconConfig *in,
+			     struct node_config *out, struct config_error *e)
+{
+	struct node_config c = *now;
+	char m_[96];
+
+	memset(e, 0, sizeof(*e));
+	if (in->id != 0 && in->id != now->id) {
+		return REFUSE("id", "%u is not this device's id", (unsigned)in->id);
+	}
+	if (in->channel != 0) {
+		if (in->channel > 7) {
+			return REFUSE("radio.channel", "%u not in 1 .. 7", (unsigned)in->channel);
+		}
+		c.dw.radio.channel = (uint8_t)in->channel;
+	}
+	if (in->tx_antenna_delay != 0) {
+		if (in->tx_antenna_delay > 0xFFFF) {
+			return REFUSE("antenna.tx_delay", "%u not in 0 .. 65535",
+				      (unsigned)in->tx_antenna_delay);
+		}
+		c.dw.tx_antenna_delay = (uint16_t)in->tx_antenna_delay;
+	}
+	if (in->rx_antenna_delay != 0) {
+		if (in->rx_antenna_delay > 0xFFFF) {
+			return REFUSE("antenna.rx_delay", "%u not in 0 .. 65535",
+				      (unsigned)in->rx_antenna_delay);
+		}
+		c.dw.rx_antenna_delay = (uint16_t)in->rx_antenna_delay;
+	}
+	if (in->tdma_slot_count != 0) {
+		if (in->tdma_slot_count > 64 || in->tdma_slot >= in->tdma_slot_count) {
+			return REFUSE("tdma.slot_index", "%u of %u slots", (unsigned)in->tdma_slot,
+				      (unsigned)in->tdma_slot_count);
+		}
+		c.slot_count = (uint8_t)in->tdma_slot_count;
+		c.slot_index = (uint8_t)in->tdma_slot;
+	}
+	if (in->tdma_slot_us != 0) {
+		if (in->tdma_slot_us < 1000 || in->tdma_slot_us > 1000000) {
+			return REFUSE("tdma.slot_us", "%u not in 1000 .. 1000000",
+				      (unsigned)in->tdma_slot_us);
+		}
+		c.slot_us = in->tdma_slot_us;
+	}
+	c.config_version = in->config_version;
+	if (node_config_check(&c, e) != 0) {
+		return -EINVAL;
+	}
+	*out = c;
+	return 0;
+}
+
+void node_config_to_remote(const struct node_config *c, lodestone_v1_BeaconConfig *out)
+{
+	memset(out, 0, sizeof(*out));
+	out->id = c->id;
+	out->tx_antenna_delay = c->dw.tx_antenna_delay;
+	out->rx_antenna_delay = c->dw.rx_antenna_delay;
+	out->tdma_slot = c->slot_index;
+	out->tdma_slot_count = c->slot_count;
+	out->tdma_slot_us = c->slot_us;
+	out->channel = c->dw.radio.channel;
+	out->config_version = c->config_version;
 }
 
 int node_config_parse(const char *text, size_t len, const char *file, struct node_config *out,

@@ -24,6 +24,7 @@
 #include <stdint.h>
 
 #include "dw1000.h"
+#include "lodestone.pb.h"
 #include "twr.h"
 
 #ifdef __cplusplus
@@ -61,7 +62,10 @@ struct node_config {
 	uint16_t sync_beacon;
 	/* operation */
 	uint32_t health_ms; /**< chip health check period */
-	char relay[128];    /**< "unix:/path", "tcp:host:port" or "none" */
+	char relay[128];    /**< "unix:/path", "tcp:host:port", "hid:/dev/hidgN", "ble:hciN", "none" */
+	char can_interface[16]; /**< beacon: CAN backbone interface, "none" for none */
+	uint32_t can_health_ms; /**< beacon: health message period on the backbone */
+	uint32_t config_version; /**< last configuration applied from the gateway (0: the file) */
 	int log_level;      /**< enum lg_level */
 };
 
@@ -91,6 +95,22 @@ __attribute__((warn_unused_result)) int node_config_parse(const char *text, size
  */
 __attribute__((warn_unused_result)) int node_config_check(const struct node_config *c,
 							  struct config_error *err);
+
+/**
+ * @brief Apply a configuration sent by the gateway (CAN) or the phone (BLE) to @p now.
+ *        proto3 zero means "keep": channel, antenna delays and slot length of 0 are kept; the
+ *        slot index is taken only with a non-zero slot count. The id must be 0 or this
+ *        device's (identity is the file's). The position is the gateway's business (its
+ *        store) and is not used on the device. The result passes node_config_check().
+ * @retval 0 @p out holds the new configuration (config_version set)
+ * @retval -EINVAL refused, @p err says why; @p out untouched
+ */
+__attribute__((warn_unused_result)) int node_config_apply_remote(
+	const struct node_config *now, const lodestone_v1_BeaconConfig *in,
+	struct node_config *out, struct config_error *err);
+
+/** @brief The configuration as the gateway and phone see it (BeaconConfig). */
+void node_config_to_remote(const struct node_config *c, lodestone_v1_BeaconConfig *out);
 
 /** @brief "file:line: key 'k': message" (or without line / key when 0 / empty). */
 int config_error_format(const struct config_error *e, char *buf, size_t cap);

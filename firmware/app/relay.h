@@ -5,8 +5,9 @@
  *
  * The tag's node publishes every range to a struct relay. Implementations: the socket relay
  * (relay_socket.h: UNIX or TCP stream server, one framed Envelope per range, see
- * proto/PROTOCOL.md "Tag relay socket"), and in the simulator an in-memory collector. BLE GATT
- * and USB HID arrive with the hardware-transports work and implement the same two functions.
+ * proto/PROTOCOL.md "Tag relay socket"), the USB HID gadget (relay_hid.h), the BLE GATT server
+ * (relay_ble.h), and in the simulator an in-memory collector. relay_any.h picks one from the
+ * configuration's `relay` value.
  *
  * publish() is called from the event loop and must not block: a transport that cannot take a
  * report now drops it and counts the drop.
@@ -16,7 +17,7 @@
 
 #include <stdint.h>
 
-#include "lodestone.pb.h"
+#include "ls_msg.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -31,6 +32,28 @@ struct relay {
 	const struct relay_ops *ops;
 	void *ctx;
 };
+
+enum relay_kind {
+	RELAY_NONE = 0, /**< "none" */
+	RELAY_SOCKET,   /**< "unix:/path", "tcp:HOST:PORT" */
+	RELAY_HID,      /**< "hid:/dev/hidgN" */
+	RELAY_BLE,      /**< "ble:hciN" */
+};
+
+/** @brief Which relay the configuration value @p spec names; -EINVAL when none. Pure. */
+int relay_kind_of(const char *spec);
+
+#define RELAY_SOFTWARE "lodestone-tag/0.1.0"
+
+/**
+ * @brief The first envelope of every stream a tag relays (PROTOCOL.md "Tag relay socket"):
+ *        hello with protocol version 1, device_id "tag-<id>", CAPABILITY_RANGES, software.
+ *        @p env->seq is left 0 for the caller to number.
+ */
+void relay_make_hello(ls_envelope *env, uint32_t tag_id, uint64_t now_us);
+
+/** @brief Envelope{sent_us: now_us, range: *rep}; seq left 0 for the caller. */
+void relay_make_range(ls_envelope *env, const lodestone_v1_RangeReport *rep, uint64_t now_us);
 
 #ifdef __cplusplus
 }

@@ -15,8 +15,6 @@
 #include "ls_msg.h"
 #include "relay_socket.h"
 
-#define SOFTWARE "lodestone-tag/0.1.0"
-
 static int relay_publish(void *ctx, const lodestone_v1_RangeReport *rep, uint64_t now_us);
 
 static const struct relay_ops socket_ops = {.publish = relay_publish};
@@ -187,15 +185,9 @@ static void flush(struct relay_socket *r, struct relay_client *c)
 
 static void greet(struct relay_socket *r, struct relay_client *c, uint64_t now_us)
 {
-	ls_envelope env = lodestone_v1_Envelope_init_zero;
+	ls_envelope env;
 
-	env.sent_us = now_us;
-	env.which_body = lodestone_v1_Envelope_hello_tag;
-	env.body.hello.protocol_version = lodestone_v1_ProtocolVersion_PROTOCOL_VERSION_1;
-	snprintf(env.body.hello.device_id, sizeof(env.body.hello.device_id), "tag-%u",
-		 (unsigned)r->tag_id);
-	env.body.hello.capabilities = lodestone_v1_Capability_CAPABILITY_RANGES;
-	snprintf(env.body.hello.software, sizeof(env.body.hello.software), "%s", SOFTWARE);
+	relay_make_hello(&env, r->tag_id, now_us);
 	(void)enqueue(r, c, &env);
 	flush(r, c);
 }
@@ -258,14 +250,12 @@ static int relay_publish(void *ctx, const lodestone_v1_RangeReport *rep, uint64_
 
 	for (int i = 0; i < RELAY_MAX_CLIENTS; i++) {
 		struct relay_client *c = &r->c[i];
-		ls_envelope env = lodestone_v1_Envelope_init_zero;
+		ls_envelope env;
 
 		if (c->fd < 0) {
 			continue;
 		}
-		env.sent_us = now_us;
-		env.which_body = lodestone_v1_Envelope_range_tag;
-		env.body.range = *rep;
+		relay_make_range(&env, rep, now_us);
 		(void)enqueue(r, c, &env);
 		flush(r, c);
 	}
