@@ -14,7 +14,7 @@ add_library(lodestone_sim_ranging STATIC sim/sim_ranging.c)
 target_link_libraries(lodestone_sim_ranging PUBLIC lodestone_sim lodestone_node)
 
 add_executable(lodestone-sim sim/lodestone_sim.c)
-target_link_libraries(lodestone-sim PRIVATE lodestone_sim_ranging)
+target_link_libraries(lodestone-sim PRIVATE lodestone_sim_ranging lodestone_app)
 install(TARGETS lodestone-sim)
 
 # Board files for deployment (see hw/README.md): sample configurations, systemd units, udev.

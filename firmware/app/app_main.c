@@ -23,7 +23,8 @@
 #include "hal_linux.h"
 #include "log.h"
 #include "node.h"
-#include "relay_socket.h"
+#include "can_backbone.h"
+#include "relay_any.h"
 #include "sdnotify.h"
 
 #define VERSION          "0.1.0"
@@ -104,12 +105,65 @@ static void log_stats(const struct node *n, const struct lg *log, uint64_t now)
 	}
 }
 
+/* What the remote-config and health callbacks need: the running node and its config. */
+struct app {
+	struct node_config *cfg;
+	struct node *node;
+	struct hal_linux *hal;
+	struct relay *relay;
+	const struct lg *log;
+	uint64_t t0_us;
+};
+
+/* A configuration from the gateway (CAN) or the phone (BLE): restart the node with it. */
+static int apply_config(void *ctx, const lodestone_v1_BeaconConfig *in)
+{
+	static struct node_config next;
+	struct app *a = ctx;
+	struct config_error err;
+	char msg[256];
+	int ret;
+
+	if (node_config_apply_remote(a->cfg, in, &next, &err) != 0) {
+		config_error_format(&err, msg, sizeof(msg));
+		lg_printf(a->log, LG_WARN, "remote config refused: %s", msg);
+		return -EINVAL;
+	}
+	if ((ret = node_stop(a->node)) != 0) {
+		lg_printf(a->log, LG_WARN, "transceiver off failed: %s", strerror(-ret));
+	}
+	*a->cfg = next;
+	if ((ret = node_start(a->node, a->cfg, &hal_linux_ops, a->hal, a->relay, a->log)) != 0) {
+		/* The node retries its chip on its own (node_service); the config stands. */
+		lg_printf(a->log, LG_WARN, "restart with config %u: %s",
+			  (unsigned)in->config_version, strerror(-ret));
+	}
+	lg_printf(a->log, LG_INFO, "config version %u applied", (unsigned)in->config_version);
+	return 0;
+}
+
+static void fill_health(void *ctx, lodestone_v1_BeaconHealth *h, uint64_t now_us)
+{
+	const struct app *a = ctx;
+	const struct twr *t = &a->node->twr;
+
+	h->id = a->cfg->id;
+	h->uptime_ms = (now_us - a->t0_us) / 1000u;
+	h->attempts = t->stats.exchanges;
+	h->successes = a->node->stats.ranges;
+	h->timeouts = t->stats.timeouts;
+	h->rx_errors = a->node->dev.stats.rx_errors;
+	h->resets = a->node->stats.resets_detected;
+	h->config_version = a->cfg->config_version;
+}
+
 int app_main(enum node_role role, int argc, char **argv)
 {
 	static char text[CONFIG_MAX_TEXT + 1];
 	static struct node_config cfg;
 	static struct node node;
-	static struct relay_socket rs;
+	static struct relay_any rs;
+	static struct can_backbone can;
 	const char *prog = role == NODE_TAG ? "lodestone-tag" : "lodestone-beacon";
 	const char *path = NULL, *level = NULL;
 	bool check_only = false;
@@ -119,7 +173,8 @@ int app_main(enum node_role role, int argc, char **argv)
 	struct lg log;
 	size_t len = 0;
 	int ret, status = 1, sfd = -1;
-	bool relay_open = false, hal_open = false;
+	bool relay_open = false, hal_open = false, can_open = false;
+	struct app app = {.cfg = &cfg, .node = &node, .hal = &hal, .log = &log};
 
 	memset(&sdn, 0, sizeof(sdn));
 	sdn.fd = -1;
@@ -214,14 +269,27 @@ int app_main(enum node_role role, int argc, char **argv)
 	}
 	hal_open = true;
 	if (role == NODE_TAG && strcmp(cfg.relay, "none") != 0) {
-		if ((ret = relay_socket_open(&rs, cfg.relay, cfg.id, &log)) != 0) {
+		lodestone_v1_BeaconConfig now_cfg;
+
+		node_config_to_remote(&cfg, &now_cfg);
+		if ((ret = relay_any_open(&rs, cfg.relay, cfg.id, &now_cfg, apply_config, &app,
+					  &log)) != 0) {
 			lg_printf(&log, LG_ERR, "relay %s: %s", cfg.relay, strerror(-ret));
 			goto out;
 		}
 		relay_open = true;
+		app.relay = relay_any_relay(&rs);
 	}
-	if ((ret = node_start(&node, &cfg, &hal_linux_ops, &hal, relay_open ? &rs.relay : NULL,
-			      &log)) != 0) {
+	(void)hal_linux_ops.time_us(&hal, &app.t0_us);
+	if (role == NODE_BEACON && strcmp(cfg.can_interface, "none") != 0) {
+		if ((ret = can_backbone_open(&can, cfg.can_interface, cfg.id, cfg.can_health_ms,
+					     fill_health, apply_config, &app, &log)) != 0) {
+			lg_printf(&log, LG_ERR, "can %s: %s", cfg.can_interface, strerror(-ret));
+			goto out;
+		}
+		can_open = true;
+	}
+	if ((ret = node_start(&node, &cfg, &hal_linux_ops, &hal, app.relay, &log)) != 0) {
 		lg_printf(&log, LG_ERR, "start failed: %s", strerror(-ret));
 		goto out;
 	}
@@ -233,7 +301,7 @@ int app_main(enum node_role role, int argc, char **argv)
 	(void)hal_linux_ops.time_us(&hal, &now);
 	stats_next = now + STATS_PERIOD_US;
 	for (;;) {
-		struct pollfd p[2 + 1 + RELAY_MAX_CLIENTS];
+		struct pollfd p[2 + RELAY_ANY_MAX_POLLFDS + 2];
 		int np = 0;
 
 		if ((ret = node_service(&node, &next)) != 0) {
@@ -241,7 +309,10 @@ int app_main(enum node_role role, int argc, char **argv)
 		}
 		(void)hal_linux_ops.time_us(&hal, &now);
 		if (relay_open) {
-			relay_socket_service(&rs, now);
+			relay_any_service(&rs, now);
+		}
+		if (can_open) {
+			can_backbone_service(&can, now);
 		}
 		if (now >= stats_next) {
 			log_stats(&node, &log, now);
@@ -262,6 +333,9 @@ int app_main(enum node_role role, int argc, char **argv)
 		if (stats_next < wake) {
 			wake = stats_next;
 		}
+		if (can_open && can_backbone_next_us(&can) < wake) {
+			wake = can_backbone_next_us(&can);
+		}
 		/* Level-held IRQ still high: service again without sleeping (unless the chip is
 		 * failing, when the node's retry time paces us). */
 		if (node.dev.up && node.spi_error_run == 0 &&
@@ -271,7 +345,10 @@ int app_main(enum node_role role, int argc, char **argv)
 		p[np++] = (struct pollfd){.fd = sfd, .events = POLLIN};
 		p[np++] = (struct pollfd){.fd = hal_linux_irq_fd(&hal), .events = POLLIN};
 		if (relay_open) {
-			np += relay_socket_pollfds(&rs, &p[np],
+			np += relay_any_pollfds(&rs, &p[np], (int)(sizeof(p) / sizeof(p[0])) - np);
+		}
+		if (can_open) {
+			np += can_backbone_pollfds(&can, &p[np],
 						   (int)(sizeof(p) / sizeof(p[0])) - np);
 		}
 		int timeout_ms = -1;
@@ -303,7 +380,10 @@ int app_main(enum node_role role, int argc, char **argv)
 	status = 0;
 out:
 	if (relay_open) {
-		relay_socket_close(&rs);
+		relay_any_close(&rs);
+	}
+	if (can_open) {
+		can_backbone_close(&can);
 	}
 	if (hal_open) {
 		hal_linux_close(&hal);

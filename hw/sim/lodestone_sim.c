@@ -8,12 +8,54 @@
  * plus the radio and fault options listed by --help. Exit status: 0 success, 1 the run failed,
  * 2 bad usage (the message names the option).
  */
+#define _GNU_SOURCE /* CLOCK_MONOTONIC */
 #include <errno.h>
+#include <poll.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+#include <unistd.h>
 
+#include "log.h"
+#include "relay_any.h"
 #include "sim_ranging.h"
+
+/* --relay: tag 0's reports leave through a real relay, in real time. */
+struct live {
+	struct relay_any relay;
+	struct lg log;
+	double t0;
+};
+
+static double mono_s(void)
+{
+	struct timespec ts;
+
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+/* Hold virtual time to the wall clock, servicing the relay meanwhile. The relay's clock is
+ * the tag's (virtual) clock. */
+static void pace(void *ctx, double virtual_s)
+{
+	struct live *l = ctx;
+
+	for (;;) {
+		struct pollfd p[RELAY_ANY_MAX_POLLFDS];
+		double ahead = virtual_s - (mono_s() - l->t0);
+
+		relay_any_service(&l->relay, (uint64_t)(virtual_s * 1e6));
+		if (ahead <= 0) {
+			return;
+		}
+		int n = relay_any_pollfds(&l->relay, p, RELAY_ANY_MAX_POLLFDS);
+
+		(void)poll(p, (nfds_t)n, (int)(ahead * 1000.0) + 1);
+	}
+}
 
 static void usage(FILE *f)
 {
@@ -38,6 +80,7 @@ static void usage(FILE *f)
 		"airtime)\n"
 		"  --no-tdma             several tags without slots (they collide)\n"
 		"  --slot-us US          TDMA slot length (default 40000)\n"
+		"  --gap-us US           tags pause between exchanges (default 0)\n"
 		"faults (NODE: beacons 0..N-1, tags N..N+M-1)\n"
 		"  --brownout NODE@T     chip of NODE browns out at T s\n"
 		"  --fail-spi NODE@T[xK] K SPI transfers of NODE fail from T s (default K=1)\n"
@@ -47,6 +90,9 @@ static void usage(FILE *f)
 		"output\n"
 		"  --json FILE           results (required; - for stdout)\n"
 		"  --log LEVEL           firmware log level on stderr: err, warn, info, debug\n"
+		"  --relay SPEC          tag 0 relays its ranges live, in real time, as the tag\n"
+		"                        program would: unix:PATH, tcp:HOST:PORT, hid:/dev/hidgN,\n"
+		"                        ble:hciN\n"
 		"  --quiet               no progress lines\n");
 }
 
@@ -110,7 +156,8 @@ int main(int argc, char **argv)
 {
 	struct sim_ranging_opts o;
 	struct sim_ranging_result r;
-	const char *json = NULL;
+	const char *json = NULL, *relay = NULL;
+	static struct live live;
 	bool quiet = false;
 	double v = 0.0;
 	int ret;
@@ -185,6 +232,9 @@ int main(int argc, char **argv)
 		} else if (strcmp(a, "--reply-us") == 0) {
 			e = num(a, val, 200, 100000, &v);
 			o.reply_us = (uint32_t)v;
+		} else if (strcmp(a, "--gap-us") == 0) {
+			e = num(a, val, 0, 10000000, &v);
+			o.gap_us = (uint32_t)v;
 		} else if (strcmp(a, "--slot-us") == 0) {
 			e = num(a, val, 1000, 1000000, &v);
 			o.slot_us = (uint32_t)v;
@@ -205,6 +255,12 @@ int main(int argc, char **argv)
 				return bad(a, "missing file name");
 			}
 			json = val;
+		} else if (strcmp(a, "--relay") == 0) {
+			if (val == NULL || relay_kind_of(val) <= 0) {
+				return bad(a, "expected unix:PATH, tcp:HOST:PORT, hid:/dev/hidgN or "
+					      "ble:hciN");
+			}
+			relay = val;
 		} else if (strcmp(a, "--log") == 0) {
 			static const char *const lv[] = {"err", "warn", "info", "debug"};
 			static const int lvn[] = {3, 4, 6, 7};
@@ -241,8 +297,29 @@ int main(int argc, char **argv)
 	    o.radio.data_rate_kbps != 6800) {
 		return bad("--rate", "must be 110, 850 or 6800");
 	}
-	o.progress = !quiet && o.seconds > 3.0;
+	o.progress = !quiet && o.seconds > 3.0 && relay == NULL;
+	if (relay != NULL) {
+		lodestone_v1_BeaconConfig none = lodestone_v1_BeaconConfig_init_zero;
+
+		signal(SIGPIPE, SIG_IGN);
+		lg_init(&live.log, STDERR_FILENO, o.log_level > 0 ? o.log_level : LG_INFO,
+			"sim-tag");
+		none.id = 0x0100u; /* tag 0's short address in the simulation (TAG_ID0) */
+		ret = relay_any_open(&live.relay, relay, none.id, &none, NULL, NULL, &live.log);
+		if (ret != 0) {
+			fprintf(stderr, "lodestone-sim: --relay %s: %s\n", relay, strerror(-ret));
+			return 1;
+		}
+		o.tag_relay = relay_any_relay(&live.relay);
+		o.pace = pace;
+		o.pace_ctx = &live;
+		o.chunk_us = 5000;
+		live.t0 = mono_s();
+	}
 	ret = sim_ranging_run(&o, &r);
+	if (relay != NULL) {
+		relay_any_close(&live.relay);
+	}
 	if (ret == -EINVAL) {
 		return bad("options",
 			   "inconsistent radio or scenario settings (channel / PRF / code?)");

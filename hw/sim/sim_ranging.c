@@ -103,8 +103,10 @@ static void node_wake(void *obj, int64_t t_ps)
 	}
 	sim_host_begin(&s->host, t_ps);
 	if (!s->started) {
-		struct relay *none = NULL;
-		int ret = node_start(&s->fw, &s->cfg, &sim_hal_ops, &s->host, none, &s->log);
+		/* Tag 0 publishes live when asked to (lodestone-sim --relay). */
+		struct relay *relay =
+			s->idx == (int)s->w->o->beacons ? s->w->o->tag_relay : NULL;
+		int ret = node_start(&s->fw, &s->cfg, &sim_hal_ops, &s->host, relay, &s->log);
 
 		if (ret != 0) {
 			s->failed = true;
@@ -251,6 +253,7 @@ static void node_config_for(const struct sim_ranging_opts *o, int i, struct node
 		c->beacons[b] = (uint16_t)(b + 1);
 	}
 	c->n_beacons = (uint8_t)o->beacons;
+	c->gap_us = o->gap_us;
 	if (o->tags > 1 && o->tdma) {
 		c->slot_count = (uint8_t)o->tags;
 		c->slot_index = (uint8_t)k;
@@ -505,11 +508,14 @@ int sim_ranging_run(const struct sim_ranging_opts *o, struct sim_ranging_result 
 	const int64_t end_ps = (int64_t)(o->seconds * 1e12);
 
 	for (int64_t t = 0; t < end_ps;) {
-		t += INT64_C(100000) * SIM_PS_PER_US; /* 100 ms chunks */
+		t += (int64_t)(o->chunk_us ? o->chunk_us : 100000u) * SIM_PS_PER_US;
 		if (t > end_ps) {
 			t = end_ps;
 		}
 		sim_sched_run_until(&w->sched, t);
+		if (o->pace != NULL) {
+			o->pace(o->pace_ctx, (double)t * 1e-12);
+		}
 		double now = wall_now();
 
 		if (o->progress && now - last_progress >= 1.0) {

@@ -23,6 +23,7 @@
 #include <stdio.h>
 
 #include "dw1000_tune.h"
+#include "relay.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -44,6 +45,7 @@ struct sim_ranging_opts {
 	double los_std_m;
 	struct dw1000_radio radio;
 	uint32_t reply_us;
+	uint32_t gap_us; /**< tags: pause between exchanges (twr.gap_us) */
 	bool tdma; /**< slots when tags > 1 */
 	uint32_t slot_us;
 	/* faults; node indices: beacons 0 .. N-1, tags N .. N+M-1; -1 = none */
@@ -58,6 +60,13 @@ struct sim_ranging_opts {
 	double rx_error_rate_hz; /**< spurious RX errors on every chip */
 	double rx_error_prob;    /**< per good reception, every chip */
 	bool progress;           /**< progress lines on stderr for long runs */
+	/* live output (lodestone-sim --relay): tag 0 publishes through this relay, and pace()
+	 * is called every chunk_us of virtual time (it may sleep to keep the run in real time
+	 * and service the relay's sockets) */
+	struct relay *tag_relay;
+	void (*pace)(void *ctx, double virtual_s);
+	void *pace_ctx;
+	uint32_t chunk_us; /**< 0: 100 ms */
 	int log_level;           /**< firmware logs to stderr (default warn) */
 };
 
