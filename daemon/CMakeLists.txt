@@ -38,3 +38,24 @@ add_executable(lodestone
   cli/cmd_map.cpp)
 target_link_libraries(lodestone PRIVATE lodestone_io)
 install(TARGETS lodestone)
+
+# Hardware transports (not yet wired into lodestoned: see daemon/transport/README.md):
+# hidapi (HID tag), libusb (phone bridge), SocketCAN ISO-TP (beacon backbone), BLE ATT.
+if(NOT LODESTONE_PORTABLE_ONLY)
+  find_package(PkgConfig REQUIRED)
+  find_package(Threads REQUIRED)
+  pkg_check_modules(HIDAPI REQUIRED IMPORTED_TARGET hidapi-hidraw)
+  pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
+  add_library(lodestone_transport STATIC
+    transport/hid.cpp
+    transport/usb.cpp
+    transport/ffs.cpp
+    transport/can.cpp
+    transport/ble.cpp)
+  target_include_directories(lodestone_transport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(lodestone_transport PUBLIC lodestone_proto lodestone_bt
+                        PkgConfig::HIDAPI PkgConfig::LIBUSB Threads::Threads)
+  add_executable(lodestone-transport transport/tool/lodestone_transport.cpp)
+  target_link_libraries(lodestone-transport PRIVATE lodestone_transport lodestone_app)
+  install(TARGETS lodestone-transport)
+endif()
