@@ -11,6 +11,9 @@
 #include <linux/usb/ch9.h>
 #include <linux/usb/functionfs.h>
 #include <poll.h>
+#include <pthread.h>
+#include <signal.h>
+#include <sys/time.h>
 #include <thread>
 #include <unistd.h>
 
@@ -70,10 +73,21 @@ Speed speed(std::uint16_t packet)
 	return s;
 }
 
+void on_alarm(int)
+{
+}
+
+// A bulk IN write blocks until the host reads it; a host that stopped reading (or a bus that
+// went away without telling) must not hang the phone: give up after a second (EINTR).
 bool write_all(int fd, const std::uint8_t *p, std::size_t n)
 {
 	while (n > 0) {
+		itimerval t{{0, 0}, {1, 0}}, off{};
+
+		setitimer(ITIMER_REAL, &t, nullptr);
 		ssize_t w = ::write(fd, p, n);
+
+		setitimer(ITIMER_REAL, &off, nullptr);
 
 		if (w <= 0) {
 			return false;
@@ -99,6 +113,12 @@ FfsPhone::~FfsPhone()
 
 int FfsPhone::start() noexcept
 {
+	struct sigaction sa{};
+
+	// SIGALRM interrupts blocked endpoint I/O (no SA_RESTART): write timeouts, and the
+	// reader thread's read() when a stream ends (FunctionFS endpoints cannot be polled).
+	sa.sa_handler = on_alarm;
+	sigaction(SIGALRM, &sa, nullptr);
 	ep0_ = open((dir_ + "/ep0").c_str(), O_RDWR | O_CLOEXEC);
 	if (ep0_ < 0) {
 		return -errno;
@@ -135,6 +155,7 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 	int in = -1;
 	std::atomic<int> out{-1};
 	std::thread reader;
+	std::atomic<bool> quit{false}, reader_done{true};
 	std::uint32_t seq = 0;
 	const std::uint64_t period = static_cast<std::uint64_t>(1e6 / (rate > 0 ? rate : 50));
 	std::uint64_t next = 0;
@@ -144,13 +165,20 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 			close(in);
 			in = -1;
 		}
+		quit = true;
+		if (reader.joinable()) {
+			// A blocked read() returns EINTR on SIGALRM; repeat in case it was not yet
+			// blocked when the first one came.
+			while (!reader_done) {
+				pthread_kill(reader.native_handle(), SIGALRM);
+				std::this_thread::sleep_for(std::chrono::milliseconds(5));
+			}
+			reader.join();
+		}
 		int o = out.exchange(-1);
 
 		if (o >= 0) {
-			close(o); // the reader's read() fails and it exits
-		}
-		if (reader.joinable()) {
-			reader.join();
+			close(o);
 		}
 	};
 	auto send = [&](ls_envelope &env) {
@@ -179,15 +207,22 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 					out = o;
 					streams++;
 					seq = 0;
+					quit = false;
+					reader_done = false;
 					reader = std::thread([&, o]() {
 						ls_frame_decoder dec;
 						std::uint8_t buf[4096];
 
 						ls_frame_decoder_init(&dec);
 						for (;;) {
-							ssize_t n = ::read(o, buf, sizeof(buf));
+							ssize_t n = o >= 0 ? ::read(o, buf, sizeof(buf))
+									   : -1;
 
+							if (n <= 0 && errno == EINTR && !quit) {
+								continue;
+							}
 							if (n <= 0) {
+								reader_done = true;
 								return;
 							}
 							const std::uint8_t *q = buf;

@@ -117,6 +117,15 @@ bool UsbPhone::try_open(std::uint64_t now_us) noexcept
 		return false;
 	}
 	next_scan_us_ = now_us + std::uint64_t{o_.rescan_ms} * 1000u;
+	// A fresh context per scan: libusb's device list follows udev's hot-plug events, and
+	// where no udevd runs (an initramfs, a minimal gateway image) it would never see a phone
+	// plugged in after start. A new context enumerates sysfs again.
+	libusb_context *fresh = nullptr;
+
+	if (libusb_init(&fresh) == 0) {
+		libusb_exit(p_->ctx);
+		p_->ctx = fresh;
+	}
 	libusb_device **list = nullptr;
 	ssize_t n = libusb_get_device_list(p_->ctx, &list);
 	bool ok = false;

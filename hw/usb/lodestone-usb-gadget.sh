@@ -29,7 +29,7 @@ die() {
 setup_cfs() {
 	[ -d /sys/kernel/config/usb_gadget ] && return 0
 	modprobe libcomposite 2>/dev/null || true
-	mountpoint -q /sys/kernel/config 2>/dev/null ||
+	grep -q ' /sys/kernel/config ' /proc/mounts ||
 		mount -t configfs none /sys/kernel/config 2>/dev/null || true
 	[ -d "$CFS" ] || die "no configfs usb_gadget (load libcomposite, mount configfs)"
 }
@@ -96,7 +96,7 @@ phone)
 	[ -e "$CFS/lodestone-phone/configs/c.1/ffs.phone" ] ||
 		ln -s "$f" "$CFS/lodestone-phone/configs/c.1/"
 	mkdir -p "$dir"
-	mountpoint -q "$dir" 2>/dev/null || mount -t functionfs phone "$dir"
+	grep -q " $dir functionfs " /proc/mounts || mount -t functionfs phone "$dir"
 	;;
 bind)
 	bind "${2:?usage: bind NAME [UDC]}" "${3:-}"

@@ -23,12 +23,12 @@ load() { for m in "$@"; do modprobe "$m" || echo "vm: modprobe $m failed"; done;
 check_can() {
 	load can-raw can-isotp vcan
 	ip link add vcan0 type vcan && ip link set vcan0 up || { fail can "no vcan0"; return; }
-	lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 9 \
+	timeout -s KILL 20 lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 9 \
 		>$T/can-beacon.json 2>$T/can-beacon.log &
 	bpid=$!
 	# The gateway knows no beacon: it discovers beacon 3, pushes config version 7 with a TX
 	# antenna delay of 16400 ticks, and keeps listening through a bus-off and a link down.
-	lodestone-transport can-gateway --interface vcan0 --config 3:7:16400 --seconds 8 \
+	timeout -s KILL 20 lodestone-transport can-gateway --interface vcan0 --config 3:7:16400 --seconds 8 \
 		>$T/can-gw.json 2>$T/can-gw.log &
 	gpid=$!
 	sleep 3
@@ -62,10 +62,14 @@ check_can() {
 }
 
 # ---- USB HID tag -----------------------------------------------------------------------
-check_hid() {
+usb_stack() { # two UDCs: dummy_udc.0 for the tag, dummy_udc.1 for the phone
 	modprobe dummy_hcd num=2 || echo "vm: modprobe dummy_hcd failed"
 	load libcomposite usb_f_hid usb_f_fs usbhid hid-generic
-	mountpoint -q /sys/kernel/config || mount -t configfs none /sys/kernel/config
+	grep -q ' /sys/kernel/config ' /proc/mounts || mount -t configfs none /sys/kernel/config
+}
+
+check_hid() {
+	usb_stack
 	lodestone-usb-gadget.sh hid dummy_udc.0 >$T/hid-gadget.log 2>&1 || {
 		fail hid "gadget set-up"; show $T/hid-gadget.log; return; }
 	sleep 1
@@ -75,7 +79,7 @@ check_hid() {
 		--seconds 14 --relay hid:/dev/hidg0 --json $T/hid-sim.json --quiet \
 		2>$T/hid-sim.log &
 	spid=$!
-	lodestone-transport hid --seconds 12 >$T/hid.json 2>$T/hid.log &
+	timeout -s KILL 20 lodestone-transport hid --seconds 12 >$T/hid.json 2>$T/hid.log &
 	hpid=$!
 	sleep 4
 	lodestone-usb-gadget.sh unbind tag # cable out mid-stream
@@ -103,14 +107,15 @@ check_hid() {
 
 # ---- USB phone bridge (libusb <-> FunctionFS) ------------------------------------------------
 check_usb() {
+	usb_stack
 	lodestone-usb-gadget.sh phone /dev/ffs-phone >$T/usb-gadget.log 2>&1 || {
 		fail usb "gadget set-up"; show $T/usb-gadget.log; return; }
-	lodestone-transport usb-phone --ffs /dev/ffs-phone --count 600 --rate 100 --seconds 15 \
+	timeout -s KILL 20 lodestone-transport usb-phone --ffs /dev/ffs-phone --count 600 --rate 100 --seconds 15 \
 		>$T/usb-phone.json 2>$T/usb-phone.log &
 	ppid=$!
 	sleep 0.5
 	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/usb-gadget.log 2>&1
-	lodestone-transport usb --vid 0x1d6b --pid 0x0105 --answer --seconds 12 \
+	LIBUSB_DEBUG=${VM_LIBUSB_DEBUG:-0} timeout -s KILL 20 lodestone-transport usb --vid 0x1d6b --pid 0x0105 --answer --seconds 12 \
 		>$T/usb.json 2>$T/usb.log &
 	upid=$!
 	sleep 3
@@ -119,6 +124,8 @@ check_usb() {
 	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/usb-gadget.log 2>&1
 	wait $ppid
 	wait $upid
+	ls /sys/class/udc
+	show $T/usb-gadget.log
 	show $T/usb-phone.json $T/usb.json
 	sent=$(field sent_vio $T/usb-phone.json)
 	streams=$(field streams $T/usb-phone.json)
@@ -149,7 +156,7 @@ check_ble() {
 	sleep 2
 	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/ble-sim.log | sed 's/.*(\(.*\))/\1/')
 	[ -n "$addr" ] || { fail ble "tag not advertising"; show $T/ble-sim.log; kill $spid; return; }
-	lodestone-transport ble --adapter hci1 --tag "$addr" --count 500 --seconds 12 \
+	timeout -s KILL 20 lodestone-transport ble --adapter hci1 --tag "$addr" --count 500 --seconds 12 \
 		--write-config 5:0:1 >$T/ble.json 2>$T/ble.log
 	kill $spid 2>/dev/null; wait $spid 2>/dev/null
 	show $T/ble.json

@@ -16,7 +16,7 @@ mkdir -p "$r"/{bin,sbin,etc,proc,sys,dev,tmp,run,mnt,lib/modules/"$ver"}
 cp /bin/busybox "$r/bin/busybox"
 for a in sh ash cat echo ls mkdir mount umount sleep grep sed awk head tail wc kill ps \
 	poweroff modprobe insmod ln rm cp mknod timeout seq tr cut date dmesg true false \
-	test "[" printf basename dirname find xargs sort uniq env chmod stat mountpoint; do
+	test "[" printf basename dirname find xargs sort uniq env chmod stat; do
 	ln -sf busybox "$r/bin/$a"
 done
 # Modules: each one with what it depends on (modprobe --show-depends on the unpacked tree).

@@ -18,6 +18,8 @@ ver=$("$top/scripts/vm-kernel.sh" "$work")
 kdir=$work/kernel/$ver
 "$here/mkinitramfs.sh" "$kdir/root" "$ver" "$bin" "$work/initrd.gz"
 append="console=ttyS0 quiet panic=-1 oops=panic"
+# VM_DEBUG=1: kernel messages on the console and a shell trace of the checks.
+[ -n "${VM_DEBUG:-}" ] && append="console=ttyS0 loglevel=8 panic=-1 lodestone.vm_trace=1"
 [ -n "$checks" ] && append="$append lodestone.vm_checks=$checks"
 echo "vm: booting $ver under qemu TCG (log: $work/vm.log)"
 start=$(date +%s)
