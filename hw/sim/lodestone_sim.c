@@ -302,7 +302,7 @@ int main(int argc, char **argv)
 		lodestone_v1_BeaconConfig none = lodestone_v1_BeaconConfig_init_zero;
 
 		signal(SIGPIPE, SIG_IGN);
-		lg_init(&live.log, STDERR_FILENO, o.log_level > 0 ? o.log_level : LG_INFO,
+		lg_init(&live.log, STDERR_FILENO, o.log_level > LG_INFO ? o.log_level : LG_INFO,
 			"sim-tag");
 		none.id = 0x0100u; /* tag 0's short address in the simulation (TAG_ID0) */
 		ret = relay_any_open(&live.relay, relay, none.id, &none, NULL, NULL, &live.log);

@@ -153,9 +153,12 @@ check_ble() {
 	lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
 		--seconds 16 --relay ble:hci0 --json $T/ble-sim.json --quiet 2>$T/ble-sim.log &
 	spid=$!
-	sleep 2
+	for i in 1 2 3 4 5 6 7 8 9 10; do
+		grep -q 'advertising as' $T/ble-sim.log && break
+		sleep 0.5
+	done
 	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/ble-sim.log | sed 's/.*(\(.*\))/\1/')
-	[ -n "$addr" ] || { fail ble "tag not advertising"; show $T/ble-sim.log; kill $spid; return; }
+	[ -n "$addr" ] || { fail ble "tag not advertising"; show $T/ble-sim.log $T/btvirt.log; kill $spid; return; }
 	timeout -s KILL 20 lodestone-transport ble --adapter hci1 --tag "$addr" --count 500 --seconds 12 \
 		--write-config 5:0:1 >$T/ble.json 2>$T/ble.log
 	kill $spid 2>/dev/null; wait $spid 2>/dev/null
