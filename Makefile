@@ -8,6 +8,8 @@
 #                   unit tests under qemu
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
+#   make test-vm    the hardware transports against real kernel drivers: Debian's kernel under
+#                   qemu TCG (vcan + ISO-TP, dummy_hcd + f_hid / FunctionFS, hci_vhci + btvirt)
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
 #   make bench      benchmarks, results in build/bench/*.json
@@ -45,8 +47,8 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
-	clean distclean
+.PHONY: all deps sources test test-native test-vm cross test-armv6 lint format fuzz bench \
+	install clean distclean
 
 all: deps sources
 	@mkdir -p $(BUILD)
@@ -61,7 +63,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-armv6 lint-format
+test: test-native test-armv6 test-vm lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -69,6 +71,10 @@ test-native: deps sources
 	$(call configure,$(SAN),-DCMAKE_BUILD_TYPE=Debug -DLODESTONE_SANITIZE=ON)
 	@cmake --build $(SAN) -j $(JOBS)
 	@cd $(SAN) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# The VM rig (test/vm/README.md): about a minute; VM_TIMEOUT bounds it (default 300 s).
+test-vm: all
+	@test/vm/run.sh $(BUILD)/bin $(BUILD)/vm
 
 # --- ARMv6 (Pi Zero) ---------------------------------------------------------------------------
 

@@ -27,6 +27,9 @@ PACKAGES=(
 	libssl-dev
 	# tests of hardware code paths without hardware; instruction counts
 	umockdev libumockdev-dev valgrind
+	# the VM rig (test/vm/): Debian's kernel under qemu TCG, an initramfs of busybox, iproute2,
+	# can-utils, bluez's btvirt (bluez-test-tools), kmod's depmod/modprobe, cpio
+	qemu-system-x86 busybox-static iproute2 can-utils bluez-test-tools kmod cpio
 	# evaluation scripts (the shared LOBO scorer) and plots
 	python3-numpy
 )
