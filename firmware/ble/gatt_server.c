@@ -1,6 +1,7 @@
 /* SPDX-License-Identifier: BSD-3-Clause */
 #include "gatt_server.h"
 
+#include <assert.h>
 #include <errno.h>
 #include <string.h>
 
@@ -434,6 +435,13 @@ void gatt_server_init(struct gatt_server *s, const char *name)
 	}
 	memcpy(s->name, name, n);
 	s->name[n] = '\0';
+	/* Readable from the start: all-zero counters, an empty configuration. */
+	lodestone_v1_LinkStats zero = lodestone_v1_LinkStats_init_zero;
+	lodestone_v1_BeaconConfig none = lodestone_v1_BeaconConfig_init_zero;
+
+	if (gatt_server_set_stats(s, &zero) != 0 || gatt_server_set_config(s, &none) != 0) {
+		assert(0 && "an empty Envelope fits GATT_VALUE_MAX");
+	}
 	gatt_server_connect(s);
 }
 
