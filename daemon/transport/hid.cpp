@@ -5,6 +5,7 @@
 #include <cstring>
 #include <hidapi/hidapi.h>
 #include <stdexcept>
+#include <unistd.h>
 
 namespace lodestone::transport
 {
@@ -93,6 +94,17 @@ bool HidTag::read(ls_envelope &env, int timeout_ms, std::uint64_t now_us) noexce
 		return false;
 	}
 	if (n == 0) {
+		// Quiet: is the device still there? The kernel removes the hidraw class entry on
+		// unplug; a driver that did not wake the reader (or a stale node) is caught here.
+		if (now_us >= next_scan_us_) {
+			next_scan_us_ = now_us + std::uint64_t{o_.rescan_ms} * 1000u;
+			std::string node = open_path_.substr(open_path_.rfind('/') + 1);
+
+			if (access(("/sys/class/hidraw/" + node).c_str(), F_OK) != 0) {
+				drop();
+				next_scan_us_ = now_us;
+			}
+		}
 		return false;
 	}
 	stats_.reports++;

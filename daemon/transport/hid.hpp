@@ -7,7 +7,9 @@
 // first device with the configured VID/PID whose usage page is 0xFF00 (or the given hidraw
 // path). A read error or hang-up (unplugged mid-transfer) closes it, is counted and logged by
 // the caller through stats(), and the next read() looks again: the tag is back as soon as it
-// re-enumerates. Every open starts a new stream (ls_seq_restart()), as does a hello.
+// re-enumerates. While the device is quiet, the reader also checks every `rescan_ms` that its
+// /sys/class/hidraw entry still exists (the kernel removes it on unplug). Every open starts a
+// new stream (ls_seq_restart()), as does a hello.
 //
 // Bad input: a report shorter or longer than 64 bytes, a length byte of 0 or > 63, bytes that
 // are not an Envelope, and an Envelope.seq equal to or below the last one are counted in their
