@@ -13,7 +13,7 @@ if(TARGET lodestone_transport)
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
   find_library(UMOCKDEV_PRELOAD NAMES libumockdev-preload.so.0 libumockdev-preload.so REQUIRED)
-  foreach(t hid_umockdev)
+  foreach(t hid_umockdev usb_umockdev)
     lodestone_cmocka_test(NAME test_${t} SOURCES transport/test_${t}.cpp
       LIBS lodestone_transport PkgConfig::UMOCKDEV LABELS daemon transport umockdev)
     set_tests_properties(test_${t} PROPERTIES TIMEOUT 120 ENVIRONMENT
