@@ -16,6 +16,7 @@
 
 #include "config.h"
 #include "log.h"
+#include "relay.h"
 
 static const char *config_dir;
 
@@ -199,6 +200,123 @@ static void test_every_key_is_accepted(void **state)
 	assert_true(n >= 25);
 }
 
+static void test_relay_values_name_their_transport(void **state)
+{
+	(void)state;
+	struct node_config c;
+	struct config_error e;
+	static const struct {
+		const char *value;
+		int kind;
+	} cases[] = {
+		{"none", RELAY_NONE},	       {"unix:/run/t.sock", RELAY_SOCKET},
+		{"tcp::7701", RELAY_SOCKET},   {"hid:/dev/hidg0", RELAY_HID},
+		{"ble:hci0", RELAY_BLE},       {"ble:1", RELAY_BLE},
+		{"ble:", -EINVAL},	       {"ble:hciX", -EINVAL},
+		{"ble:hci1234", -EINVAL},      {"hid:", -EINVAL},
+		{"unix:", -EINVAL},	       {"usb:/dev/x", -EINVAL},
+	};
+
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		char text[160];
+
+		assert_int_equal(relay_kind_of(cases[i].value), cases[i].kind);
+		snprintf(text, sizeof(text), "role = tag\nid = 300\nrelay = %s\n[twr]\nbeacons = 1\n",
+			 cases[i].value);
+		int r = parse(text, &c, &e);
+
+		if ((r == 0) != (cases[i].kind >= 0)) {
+			fail_msg("relay = %s: parse %d", cases[i].value, r);
+		}
+		if (r != 0) {
+			assert_string_equal(e.key, "relay");
+			assert_int_equal(e.line, 3);
+		}
+	}
+}
+
+static void tag(struct node_config *c)
+{
+	struct config_error e;
+
+	assert_int_equal(parse("role = tag\nid = 300\n[twr]\nbeacons = 1, 2\n[tdma]\n"
+			       "slot_count = 2\nslot_index = 1\n",
+			       c, &e),
+			 0);
+}
+
+static void test_remote_config_changes_what_it_names_and_keeps_the_rest(void **state)
+{
+	(void)state;
+	struct node_config now, next;
+	struct config_error e;
+	lodestone_v1_BeaconConfig in = lodestone_v1_BeaconConfig_init_zero, back;
+
+	tag(&now);
+	/* proto3 zero keeps: only the TX delay and the version change. */
+	in.tx_antenna_delay = 16400;
+	in.config_version = 7;
+	assert_int_equal(node_config_apply_remote(&now, &in, &next, &e), 0);
+	assert_int_equal(next.dw.tx_antenna_delay, 16400);
+	assert_int_equal(next.dw.rx_antenna_delay, now.dw.rx_antenna_delay);
+	assert_int_equal(next.dw.radio.channel, now.dw.radio.channel);
+	assert_int_equal(next.slot_count, 2);
+	assert_int_equal(next.slot_index, 1);
+	assert_int_equal(next.config_version, 7);
+	/* Slot index 0 is a real value when the count comes with it. */
+	in.tdma_slot = 0;
+	in.tdma_slot_count = 4;
+	in.tdma_slot_us = 50000;
+	in.id = 300;
+	assert_int_equal(node_config_apply_remote(&now, &in, &next, &e), 0);
+	assert_int_equal(next.slot_index, 0);
+	assert_int_equal(next.slot_count, 4);
+	assert_int_equal(next.slot_us, 50000);
+	/* What the gateway and the phone read back is what was applied. */
+	node_config_to_remote(&next, &back);
+	assert_int_equal(back.id, 300);
+	assert_int_equal(back.tx_antenna_delay, 16400);
+	assert_int_equal(back.tdma_slot_count, 4);
+	assert_int_equal(back.tdma_slot, 0);
+	assert_int_equal(back.channel, now.dw.radio.channel);
+	assert_int_equal(back.config_version, 7);
+}
+
+static void test_remote_config_refusals_name_the_key_and_change_nothing(void **state)
+{
+	(void)state;
+	struct node_config now, next;
+	struct config_error e;
+	static const struct {
+		lodestone_v1_BeaconConfig in;
+		const char *key;
+	} bads[] = {
+		{{.id = 301}, "id"},
+		{{.channel = 9}, "radio.channel"},
+		{{.tx_antenna_delay = 70000}, "antenna.tx_delay"},
+		{{.rx_antenna_delay = 70000}, "antenna.rx_delay"},
+		{{.tdma_slot = 2, .tdma_slot_count = 2}, "tdma.slot_index"},
+		{{.tdma_slot_count = 65}, "tdma.slot_index"},
+		{{.tdma_slot_us = 999}, "tdma.slot_us"},
+		/* the file checks run too: channel 4 with preamble code 9 (64 MHz needs 17-20) */
+		{{.channel = 4}, "radio"},
+		/* and a slot too short for one exchange */
+		{{.tdma_slot_us = 1000}, "tdma.slot_us"},
+	};
+
+	tag(&now);
+	for (size_t i = 0; i < sizeof(bads) / sizeof(bads[0]); i++) {
+		memset(&next, 0xA5, sizeof(next));
+		assert_int_equal(node_config_apply_remote(&now, &bads[i].in, &next, &e), -EINVAL);
+		if (strcmp(e.key, bads[i].key) != 0) {
+			fail_msg("case %zu: key '%s', expected '%s' (%s)", i, e.key, bads[i].key,
+				 e.msg);
+		}
+		/* @p out untouched */
+		assert_int_equal(next.id, 0xA5A5);
+	}
+}
+
 int main(int argc, char **argv)
 {
 	const struct CMUnitTest tests[] = {
@@ -208,6 +326,9 @@ int main(int argc, char **argv)
 		cmocka_unit_test(test_error_format),
 		cmocka_unit_test(test_nul_bytes_long_lines_and_huge_files_are_refused),
 		cmocka_unit_test(test_every_key_is_accepted),
+		cmocka_unit_test(test_relay_values_name_their_transport),
+		cmocka_unit_test(test_remote_config_changes_what_it_names_and_keeps_the_rest),
+		cmocka_unit_test(test_remote_config_refusals_name_the_key_and_change_nothing),
 	};
 
 	config_dir = argc > 1 ? argv[1] : "hw/config";
