@@ -12,6 +12,8 @@ lodestone_cmocka_test(NAME test_config SOURCES app/test_config.c LIBS lodestone_
   ARGS ${CMAKE_SOURCE_DIR}/hw/config LABELS firmware)
 lodestone_cmocka_test(NAME test_relay_socket SOURCES app/test_relay_socket.c LIBS lodestone_app
   LABELS firmware)
+lodestone_cmocka_test(NAME test_relay_hid SOURCES app/test_relay_hid.c LIBS lodestone_app
+  LABELS firmware)
 lodestone_cmocka_test(NAME test_gatt_server SOURCES ble/test_gatt_server.c LIBS lodestone_gatt
   LABELS firmware)
 lodestone_cmocka_test(NAME test_sdnotify SOURCES app/test_sdnotify.c LIBS lodestone_app
