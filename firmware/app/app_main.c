@@ -3,6 +3,11 @@
  * lodestone-beacon / lodestone-tag: one event loop around struct node on the Linux HAL.
  *
  *   lodestone-tag --config /etc/lodestone/tag.conf [--log-level debug] [--check-config]
+ *   lodestone-tag --config /etc/lodestone/tag.conf --probe
+ *
+ * --probe brings the chip up once (test/hil/bringup.sh): device id at the slow SPI clock, OTP
+ * calibration, PLL lock, device id again at the fast clock; prints one JSON line and exits 0
+ * when everything answered, 1 otherwise.
  *
  * Exit status: 0 clean stop (SIGTERM, SIGINT), 1 runtime failure (device, socket), 2 bad usage
  * or a refused configuration file (the message names file, line and key).
@@ -20,6 +25,7 @@
 
 #include "app_main.h"
 #include "config.h"
+#include "dw1000_regs.h"
 #include "hal_linux.h"
 #include "log.h"
 #include "node.h"
@@ -78,8 +84,41 @@ static void usage(const char *prog, FILE *f)
 {
 	fprintf(f,
 		"usage: %s --config FILE [--log-level err|warn|info|debug] [--check-config]\n"
+		"       %s --config FILE --probe\n"
 		"       %s --version\n",
-		prog, prog);
+		prog, prog, prog);
+}
+
+/* --probe: one bring-up through the real HAL, then what the chip says about itself. */
+static int probe(struct hal_linux *hal, const struct node_config *cfg)
+{
+	static struct dw1000 d;
+	struct dw1000_config dc = cfg->dw;
+	uint64_t id = 0;
+	uint32_t part = 0, lot = 0, xtal = 0;
+	int ret;
+
+	memset(&d, 0, sizeof(d));
+	dc.short_addr = cfg->id;
+	ret = dw1000_init(&d, &hal_linux_ops, hal, &dc);
+	if (ret == 0) {
+		/* After bring-up the driver runs at the fast clock: these reads prove it. */
+		if ((ret = dw1000_read_reg(&d, DW1000_DEV_ID, &id)) == 0 &&
+		    (ret = dw1000_otp_read(&d, DW1000_OTP_PART_ID, &part)) == 0 &&
+		    (ret = dw1000_otp_read(&d, DW1000_OTP_LOT_ID, &lot)) == 0) {
+			ret = dw1000_otp_read(&d, DW1000_OTP_XTAL_TRIM, &xtal);
+		}
+	}
+	printf("{\"ok\": %s, \"error\": \"%s\", \"device_id\": \"0x%08llX\", \"part_id\": %u, "
+	       "\"lot_id\": %u, \"otp_ldotune\": %s, \"xtal_trim\": %u, \"pll_locked\": %s, "
+	       "\"spi_slow_hz\": %u, \"spi_fast_hz\": %u, \"spi_errors\": %u}\n",
+	       ret == 0 ? "true" : "false", ret == 0 ? "" : strerror(-ret),
+	       (unsigned long long)id, (unsigned)part, (unsigned)lot,
+	       d.otp_ldotune ? "true" : "false", (unsigned)d.xtal_trim,
+	       ret != -ETIMEDOUT && d.up ? "true" : "false",
+	       (unsigned)(dc.spi_slow_hz ? dc.spi_slow_hz : 2000000u),
+	       (unsigned)(dc.spi_fast_hz ? dc.spi_fast_hz : 20000000u), (unsigned)d.stats.spi_errors);
+	return ret == 0 ? 0 : 1;
 }
 
 static void log_stats(const struct node *n, const struct lg *log, uint64_t now)
@@ -166,7 +205,7 @@ int app_main(enum node_role role, int argc, char **argv)
 	static struct can_backbone can;
 	const char *prog = role == NODE_TAG ? "lodestone-tag" : "lodestone-beacon";
 	const char *path = NULL, *level = NULL;
-	bool check_only = false;
+	bool check_only = false, probe_only = false;
 	struct config_error err;
 	struct hal_linux hal;
 	struct sdn sdn;
@@ -185,6 +224,8 @@ int app_main(enum node_role role, int argc, char **argv)
 			level = argv[++i];
 		} else if (strcmp(argv[i], "--check-config") == 0) {
 			check_only = true;
+		} else if (strcmp(argv[i], "--probe") == 0) {
+			probe_only = true;
 		} else if (strcmp(argv[i], "--version") == 0) {
 			printf("%s %s\n", prog, VERSION);
 			return 0;
@@ -268,6 +309,10 @@ int app_main(enum node_role role, int argc, char **argv)
 		goto out;
 	}
 	hal_open = true;
+	if (probe_only) {
+		status = probe(&hal, &cfg);
+		goto out;
+	}
 	if (role == NODE_TAG && strcmp(cfg.relay, "none") != 0) {
 		lodestone_v1_BeaconConfig now_cfg;
 

@@ -603,6 +603,66 @@ static void test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm(void *
 	unsetenv("WATCHDOG_USEC");
 }
 
+/* Run `lodestone-tag --config CONF --probe` in this process; its stdout into @p out. */
+static int probe_run(char *out, size_t cap)
+{
+	char conf[64], path[64];
+
+	snprintf(conf, sizeof(conf), "/tmp/lodestone-probe-%d.conf", (int)getpid());
+	snprintf(path, sizeof(path), "/tmp/lodestone-probe-%d.out", (int)getpid());
+	FILE *f = fopen(conf, "w");
+
+	assert_non_null(f);
+	fputs("role = tag\nid = 256\n[twr]\nbeacons = 1\n[log]\nlevel = err\n", f);
+	fclose(f);
+	char *argv[] = {"lodestone-tag", "--config", conf, "--probe", NULL};
+
+	fflush(stdout);
+	int saved = dup(STDOUT_FILENO), fd = open(path, O_WRONLY | O_CREAT | O_TRUNC, 0600);
+
+	assert_true(saved >= 0 && fd >= 0);
+	dup2(fd, STDOUT_FILENO);
+	close(fd);
+	int status = app_main(NODE_TAG, 4, argv);
+
+	fflush(stdout);
+	dup2(saved, STDOUT_FILENO);
+	close(saved);
+	f = fopen(path, "r");
+	assert_non_null(f);
+	size_t n = fread(out, 1, cap - 1, f);
+
+	out[n] = '\0';
+	fclose(f);
+	unlink(path);
+	unlink(conf);
+	return status;
+}
+
+/* --probe (test/hil/bringup.sh): one bring-up through spidev and GPIO, then the chip's own
+ * answers; a chip that does not answer fails the probe with the driver's error. */
+static void test_probe_reports_device_id_otp_and_pll_lock(void **state)
+{
+	(void)state;
+	char out[512];
+
+	if (!preloaded()) {
+		skip();
+	}
+	prepare();
+	assert_int_equal(probe_run(out, sizeof(out)), 0);
+	assert_non_null(strstr(out, "\"ok\": true"));
+	assert_non_null(strstr(out, "\"device_id\": \"0xDECA0130\""));
+	assert_non_null(strstr(out, "\"pll_locked\": true"));
+	assert_non_null(strstr(out, "\"spi_fast_hz\": 20000000"));
+	/* The first SPI transfer fails: the probe says so and exits 1. */
+	prepare();
+	F.fail_at = F.transfers + 1;
+	assert_int_equal(probe_run(out, sizeof(out)), 1);
+	assert_non_null(strstr(out, "\"ok\": false"));
+	F.fail_at = 0;
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -611,6 +671,7 @@ int main(void)
 		cmocka_unit_test(test_spidev_error_is_eio_from_the_driver),
 		cmocka_unit_test(test_missing_devices_are_errno),
 		cmocka_unit_test(test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm),
+		cmocka_unit_test(test_probe_reports_device_id_otp_and_pll_lock),
 	};
 
 	if (!preloaded()) {
