@@ -13,6 +13,20 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   set_tests_properties(proto_python_interop PROPERTIES LABELS "proto;python" TIMEOUT 120)
 endif()
 
+# HIL ranging script against the simulated tag: it passes at the true distance, and catches a
+# 0.3 m error (the beacons placed farther than the script is told).
+if(NOT LODESTONE_PORTABLE_ONLY)
+  add_test(NAME hil_ranging_sim COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hil/ranging.sh --sim
+           --distance 3 --seconds 3 --beacons 1,2,3)
+  add_test(NAME hil_ranging_sim_catches_a_bias COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hil/ranging.sh
+           --sim --distance 3 --sim-offset 0.3 --seconds 2)
+  set_tests_properties(hil_ranging_sim hil_ranging_sim_catches_a_bias PROPERTIES
+    LABELS "hil;sim" TIMEOUT 60 ENVIRONMENT "LODESTONE_BIN=${CMAKE_BINARY_DIR}/bin")
+  # passes only when a beacon failed for its ~0.3 m bias (not, say, for no ranges at all)
+  set_tests_properties(hil_ranging_sim_catches_a_bias PROPERTIES PASS_REGULAR_EXPRESSION
+    "\"bias_m\": 0\\.[23][0-9]*, \"std_m\": [0-9.]+, \"rate_hz\": [0-9.]+, \"ok\": false")
+endif()
+
 # The committed vectors are exactly what this build generates (natively and on ARMv6).
 add_test(NAME proto_vectors_check
   COMMAND lodestone-proto vectors --check ${CMAKE_SOURCE_DIR}/proto/vectors)
