@@ -6,7 +6,8 @@
 #   can   beacon <-> gateway over vcan + ISO-TP: health, config round trip, bus-off, link down
 #   hid   simulated tag -> f_hid gadget -> dummy_hcd -> usbhid/hidraw -> hidapi, with unplug
 #   usb   FunctionFS phone -> dummy_hcd -> usbdevfs -> libusb bridge, VIO and poses, unplug
-#   ble   simulated tag -> GATT over hci_vhci/btvirt (two controllers) -> the phone's client
+#   ble   simulated tag -> GATT over hci_vhci/btvirt (two controllers) -> the phone's client,
+#         through a tag reboot (link loss and reconnection)
 PASS=0
 FAIL=0
 T=/tmp/vm
@@ -150,28 +151,37 @@ check_ble() {
 	btvirt -L -l2 >$T/btvirt.log 2>&1 &
 	sleep 2
 	[ -e /sys/class/bluetooth/hci1 ] || { fail ble "btvirt made no hci0/hci1"; return; }
-	lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
-		--seconds 16 --relay ble:hci0 --json $T/ble-sim.json --quiet 2>$T/ble-sim.log &
+	# The tag (firmware on simulated chips) for 7 s, then a reboot: a second run on the same
+	# controller. The phone's client must ride through the link loss.
+	tag_run() {
+		lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
+			--seconds "$1" --relay ble:hci0 --json $T/ble-sim.json --quiet 2>>$T/ble-sim.log
+	}
+	(tag_run 7; sleep 0.5; tag_run 12) &
 	spid=$!
 	for i in 1 2 3 4 5 6 7 8 9 10; do
 		grep -q 'advertising as' $T/ble-sim.log && break
 		sleep 0.5
 	done
-	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/ble-sim.log | sed 's/.*(\(.*\))/\1/')
+	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/ble-sim.log | head -1 | sed 's/.*(\(.*\))/\1/')
 	[ -n "$addr" ] || { fail ble "tag not advertising"; show $T/ble-sim.log $T/btvirt.log; kill $spid; return; }
-	timeout -s KILL 20 lodestone-transport ble --adapter hci1 --tag "$addr" --count 500 --seconds 12 \
-		--write-config 5:0:1 >$T/ble.json 2>$T/ble.log
+	timeout -s KILL 30 lodestone-transport ble --adapter hci1 --tag "$addr" --count 1000 \
+		--seconds 18 --write-config 5:0:1 >$T/ble.json 2>$T/ble.log
 	kill $spid 2>/dev/null; wait $spid 2>/dev/null
 	show $T/ble.json
 	ranges=$(field ranges $T/ble.json)
 	mtu=$(field mtu $T/ble.json)
 	cw=$(field config_write $T/ble.json)
+	connects=$(field connects $T/ble.json)
+	disconnects=$(field disconnects $T/ble.json)
+	hellos=$(field hellos $T/ble.json)
 	bad=$(($(field short $T/ble.json) + $(field oversize $T/ble.json) + \
 		$(field malformed $T/ble.json)))
-	if [ "${ranges:-0}" -ge 500 ] && [ "${mtu:-0}" -ge 67 ] && [ "$cw" = 0 ] && [ "$bad" -eq 0 ]; then
+	if [ "${ranges:-0}" -ge 1000 ] && [ "${mtu:-0}" -ge 67 ] && [ "$cw" = 0 ] && [ "$bad" -eq 0 ] &&
+		[ "${connects:-0}" -ge 2 ] && [ "${disconnects:-0}" -ge 1 ] && [ "${hellos:-0}" -ge 2 ]; then
 		pass ble
 	else
-		fail ble "ranges=$ranges mtu=$mtu config_write=$cw bad=$bad"
+		fail ble "ranges=$ranges mtu=$mtu config_write=$cw bad=$bad connects=$connects disconnects=$disconnects hellos=$hellos"
 		show $T/ble.log $T/ble-sim.log | tail -20
 	fi
 }
