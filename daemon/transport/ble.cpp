@@ -286,8 +286,8 @@ int BleTag::connect_now() noexcept
 	if (r != 0) {
 		return r;
 	}
-	int fd = bt_att_connect(local, peer, o_.random_address ? BT_ADDR_LE_RANDOM
-							       : BT_ADDR_LE_PUBLIC);
+	int fd = bt_att_connect(local, peer,
+				o_.random_address ? BT_ADDR_LE_RANDOM : BT_ADDR_LE_PUBLIC);
 
 	if (fd < 0) {
 		return fd;

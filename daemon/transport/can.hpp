@@ -56,7 +56,11 @@ struct CanGatewayStats {
 	std::uint64_t discovered = 0;
 };
 
-enum class CanBus { down, up, bus_off };
+enum class CanBus {
+	down,
+	up,
+	bus_off
+};
 
 class CanGateway
 {
@@ -95,8 +99,8 @@ class CanGateway
 	void fault(CanBus b, std::uint64_t now_us) noexcept;
 	void send_config(BeaconState &b, std::uint64_t now_us) noexcept;
 	void on_errors(std::uint64_t now_us) noexcept;
-	void on_message(std::uint32_t id, const std::uint8_t *p, std::size_t n, std::uint64_t now_us,
-			std::vector<std::uint32_t> &changed) noexcept;
+	void on_message(std::uint32_t id, const std::uint8_t *p, std::size_t n,
+			std::uint64_t now_us, std::vector<std::uint32_t> &changed) noexcept;
 
 	CanGatewayOptions o_;
 	CanBus bus_ = CanBus::down;

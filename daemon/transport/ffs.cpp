@@ -113,7 +113,8 @@ FfsPhone::~FfsPhone()
 
 int FfsPhone::start() noexcept
 {
-	struct sigaction sa{};
+	struct sigaction sa {
+	};
 
 	// SIGALRM interrupts blocked endpoint I/O (no SA_RESTART): write timeouts, and the
 	// reader thread's read() when a stream ends (FunctionFS endpoints cannot be polled).
@@ -215,8 +216,9 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 
 						ls_frame_decoder_init(&dec);
 						for (;;) {
-							ssize_t n = o >= 0 ? ::read(o, buf, sizeof(buf))
-									   : -1;
+							ssize_t n =
+								o >= 0 ? ::read(o, buf, sizeof(buf))
+								       : -1;
 
 							if (n <= 0 && errno == EINTR && !quit) {
 								continue;
@@ -245,8 +247,9 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 										  &env) != 0) {
 									continue;
 								}
-								poses += env.which_body ==
-									 lodestone_v1_Envelope_pose_tag;
+								poses +=
+									env.which_body ==
+									lodestone_v1_Envelope_pose_tag;
 								welcomes +=
 									env.which_body ==
 									lodestone_v1_Envelope_welcome_tag;

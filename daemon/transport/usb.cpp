@@ -82,7 +82,8 @@ bool find_interface(libusb_device *dev, int &iface, std::uint8_t &in, std::uint8
 		for (int a = 0; a < itf.num_altsetting && !found; a++) {
 			const libusb_interface_descriptor &d = itf.altsetting[a];
 
-			if (d.bInterfaceClass != kUsbClass || d.bInterfaceSubClass != kUsbSubclass ||
+			if (d.bInterfaceClass != kUsbClass ||
+			    d.bInterfaceSubClass != kUsbSubclass ||
 			    d.bInterfaceProtocol != kUsbProtocol) {
 				continue;
 			}

@@ -89,7 +89,7 @@ class UsbPhone
 };
 
 struct UsbBridgeStats {
-	std::uint64_t connections = 0;    ///< TCP connections made for phone connections
+	std::uint64_t connections = 0; ///< TCP connections made for phone connections
 	std::uint64_t connect_failures = 0;
 	std::uint64_t to_daemon = 0, to_phone = 0; ///< bytes
 	std::uint64_t dropped_to_phone = 0;        ///< bytes the phone did not take in time

@@ -112,12 +112,12 @@ static int probe(struct hal_linux *hal, const struct node_config *cfg)
 	printf("{\"ok\": %s, \"error\": \"%s\", \"device_id\": \"0x%08llX\", \"part_id\": %u, "
 	       "\"lot_id\": %u, \"otp_ldotune\": %s, \"xtal_trim\": %u, \"pll_locked\": %s, "
 	       "\"spi_slow_hz\": %u, \"spi_fast_hz\": %u, \"spi_errors\": %u}\n",
-	       ret == 0 ? "true" : "false", ret == 0 ? "" : strerror(-ret),
-	       (unsigned long long)id, (unsigned)part, (unsigned)lot,
-	       d.otp_ldotune ? "true" : "false", (unsigned)d.xtal_trim,
-	       ret != -ETIMEDOUT && d.up ? "true" : "false",
+	       ret == 0 ? "true" : "false", ret == 0 ? "" : strerror(-ret), (unsigned long long)id,
+	       (unsigned)part, (unsigned)lot, d.otp_ldotune ? "true" : "false",
+	       (unsigned)d.xtal_trim, ret != -ETIMEDOUT && d.up ? "true" : "false",
 	       (unsigned)(dc.spi_slow_hz ? dc.spi_slow_hz : 2000000u),
-	       (unsigned)(dc.spi_fast_hz ? dc.spi_fast_hz : 20000000u), (unsigned)d.stats.spi_errors);
+	       (unsigned)(dc.spi_fast_hz ? dc.spi_fast_hz : 20000000u),
+	       (unsigned)d.stats.spi_errors);
 	return ret == 0 ? 0 : 1;
 }
 

@@ -62,11 +62,11 @@ struct node_config {
 	uint16_t sync_beacon;
 	/* operation */
 	uint32_t health_ms; /**< chip health check period */
-	char relay[128];    /**< "unix:/path", "tcp:host:port", "hid:/dev/hidgN", "ble:hciN", "none" */
-	char can_interface[16]; /**< beacon: CAN backbone interface, "none" for none */
-	uint32_t can_health_ms; /**< beacon: health message period on the backbone */
+	char relay[128]; /**< "unix:/path", "tcp:host:port", "hid:/dev/hidgN", "ble:hciN", "none" */
+	char can_interface[16];  /**< beacon: CAN backbone interface, "none" for none */
+	uint32_t can_health_ms;  /**< beacon: health message period on the backbone */
 	uint32_t config_version; /**< last configuration applied from the gateway (0: the file) */
-	int log_level;      /**< enum lg_level */
+	int log_level;           /**< enum lg_level */
 };
 
 struct config_error {
@@ -105,9 +105,9 @@ __attribute__((warn_unused_result)) int node_config_check(const struct node_conf
  * @retval 0 @p out holds the new configuration (config_version set)
  * @retval -EINVAL refused, @p err says why; @p out untouched
  */
-__attribute__((warn_unused_result)) int node_config_apply_remote(
-	const struct node_config *now, const lodestone_v1_BeaconConfig *in,
-	struct node_config *out, struct config_error *err);
+__attribute__((warn_unused_result)) int
+node_config_apply_remote(const struct node_config *now, const lodestone_v1_BeaconConfig *in,
+			 struct node_config *out, struct config_error *err);
 
 /** @brief The configuration as the gateway and phone see it (BeaconConfig). */
 void node_config_to_remote(const struct node_config *c, lodestone_v1_BeaconConfig *out);

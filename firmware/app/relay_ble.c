@@ -126,9 +126,9 @@ void relay_ble_service(struct relay_ble *r, uint64_t now_us)
 {
 	(void)now_us;
 	for (;;) {
-		int fd = r->listen_fd >= 0 ? accept4(r->listen_fd, NULL, NULL,
-						     SOCK_CLOEXEC | SOCK_NONBLOCK)
-					   : -1;
+		int fd = r->listen_fd >= 0
+				 ? accept4(r->listen_fd, NULL, NULL, SOCK_CLOEXEC | SOCK_NONBLOCK)
+				 : -1;
 
 		if (fd < 0) {
 			break;

@@ -229,8 +229,8 @@ int bt_index_parse(const char *s)
 static int att_socket(const uint8_t addr[6])
 {
 	struct bt_sockaddr_l2 a;
-	int fd = socket(AF_BLUETOOTH, SOCK_SEQPACKET | SOCK_CLOEXEC | SOCK_NONBLOCK,
-			BT_PROTO_L2CAP);
+	int fd =
+		socket(AF_BLUETOOTH, SOCK_SEQPACKET | SOCK_CLOEXEC | SOCK_NONBLOCK, BT_PROTO_L2CAP);
 
 	if (fd < 0) {
 		return -errno;

@@ -88,8 +88,7 @@ __attribute__((warn_unused_result)) int bt_mgmt_open(struct bt_mgmt *m, uint16_t
 						     int timeout_ms);
 
 /** @brief Power the controller on (LE enabled) or off. @return 0 or -errno (-EIO: refused) */
-__attribute__((warn_unused_result)) int bt_mgmt_power(struct bt_mgmt *m, bool on,
-						      int timeout_ms);
+__attribute__((warn_unused_result)) int bt_mgmt_power(struct bt_mgmt *m, bool on, int timeout_ms);
 
 /**
  * @brief Advertise (instance 1, connectable, general discoverable) with @p adv as advertising

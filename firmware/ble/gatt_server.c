@@ -33,7 +33,7 @@ struct attr {
 	uint16_t group_end;   /* service declarations */
 };
 
-#define LE16(v) (uint8_t)((v) & 0xFFu), (uint8_t)((v) >> 8)
+#define LE16(v) (uint8_t)((v)&0xFFu), (uint8_t)((v) >> 8)
 
 static const uint8_t u_gap[] = {LE16(LS_UUID_GAP_SERVICE)};
 static const uint8_t u_gatt[] = {LE16(LS_UUID_GATT_SERVICE)};
@@ -41,8 +41,14 @@ static const uint8_t u_name[] = {LE16(LS_UUID_DEVICE_NAME)};
 static const uint8_t u_appearance[] = {LE16(LS_UUID_APPEARANCE)};
 static const uint8_t v_appearance[] = {LE16(0x0000)}; /* "unknown" (Assigned Numbers §2.6) */
 
-#define SERVICE(uuid, n, end) {LS_UUID_PRIMARY_SERVICE, NULL, P_READ, K_STATIC, uuid, n, 0, end}
-#define DECL(uuid, n, p)      {LS_UUID_CHARACTERISTIC, NULL, P_READ, K_DECL, uuid, n, p, 0}
+#define SERVICE(uuid, n, end)                                                    \
+	{                                                                        \
+		LS_UUID_PRIMARY_SERVICE, NULL, P_READ, K_STATIC, uuid, n, 0, end \
+	}
+#define DECL(uuid, n, p)                                                    \
+	{                                                                   \
+		LS_UUID_CHARACTERISTIC, NULL, P_READ, K_DECL, uuid, n, p, 0 \
+	}
 
 /* The attribute table of PROTOCOL.md "BLE GATT relay", indexed by handle. */
 static const struct attr table[GATT_H_LAST + 1] = {
@@ -56,7 +62,8 @@ static const struct attr table[GATT_H_LAST + 1] = {
 	[GATT_H_RANGE_DECL] = DECL(ls_gatt_range_uuid, 16, LS_GATT_PROP_NOTIFY),
 	[GATT_H_RANGE] = {0, ls_gatt_range_uuid, 0, K_NOTIFY_ONLY, NULL, 0, 0, 0},
 	[GATT_H_RANGE_CCCD] = {LS_UUID_CCCD, NULL, P_READ | P_WRITE, K_CCCD, NULL, 0, 0, 0},
-	[GATT_H_CONFIG_DECL] = DECL(ls_gatt_config_uuid, 16, LS_GATT_PROP_READ | LS_GATT_PROP_WRITE),
+	[GATT_H_CONFIG_DECL] =
+		DECL(ls_gatt_config_uuid, 16, LS_GATT_PROP_READ | LS_GATT_PROP_WRITE),
 	[GATT_H_CONFIG] = {0, ls_gatt_config_uuid, P_READ | P_WRITE, K_CONFIG, NULL, 0, 0, 0},
 	[GATT_H_STATS_DECL] = DECL(ls_gatt_stats_uuid, 16, LS_GATT_PROP_READ),
 	[GATT_H_STATS] = {0, ls_gatt_stats_uuid, P_READ, K_STATS, NULL, 0, 0, 0},
@@ -252,8 +259,7 @@ static size_t read_by_type(struct gatt_server *s, const uint8_t *p, size_t len, 
 		}
 		if (!(table[h].perm & P_READ)) {
 			if (entry == 0) {
-				return err(s, rsp, p[0], (uint16_t)h,
-					   LS_ATT_E_READ_NOT_PERMITTED);
+				return err(s, rsp, p[0], (uint16_t)h, LS_ATT_E_READ_NOT_PERMITTED);
 			}
 			break;
 		}
@@ -377,8 +383,8 @@ size_t gatt_server_handle(struct gatt_server *s, const uint8_t *pdu, size_t len,
 
 		/* §3.4.2.2: the MTU is the smaller of the two, never below the default. */
 		s->mtu = client < LS_ATT_MTU_DEFAULT ? LS_ATT_MTU_DEFAULT
-			 : client > LS_ATT_MTU_MAX  ? LS_ATT_MTU_MAX
-						    : client;
+			 : client > LS_ATT_MTU_MAX   ? LS_ATT_MTU_MAX
+						     : client;
 		rsp[0] = LS_ATT_MTU_RSP;
 		wr16(rsp + 1, LS_ATT_MTU_MAX);
 		return 3;

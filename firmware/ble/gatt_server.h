@@ -51,7 +51,8 @@ enum gatt_handle {
 	GATT_H_LAST = 14,
 };
 
-#define GATT_VALUE_MAX 160 /**< config and stats values [bytes]; an Envelope{stats} needs up to 124 */
+#define GATT_VALUE_MAX \
+	160 /**< config and stats values [bytes]; an Envelope{stats} needs up to 124 */
 
 struct gatt_server_stats {
 	uint64_t requests;       /**< PDUs handled */
@@ -71,11 +72,11 @@ typedef int (*gatt_config_fn)(void *ctx, const lodestone_v1_BeaconConfig *cfg);
 
 struct gatt_server {
 	/* per connection */
-	uint16_t mtu;    /**< ATT_MTU in force */
-	bool notify_on;  /**< CCCD bit 0 of the range characteristic */
-	uint32_t seq;    /**< Envelope.seq of the last notification in this connection */
+	uint16_t mtu;   /**< ATT_MTU in force */
+	bool notify_on; /**< CCCD bit 0 of the range characteristic */
+	uint32_t seq;   /**< Envelope.seq of the last notification in this connection */
 	/* the values */
-	char name[33];   /**< GAP device name */
+	char name[33]; /**< GAP device name */
 	uint8_t config[GATT_VALUE_MAX];
 	size_t config_len;
 	uint8_t stats_value[GATT_VALUE_MAX];
@@ -125,9 +126,8 @@ size_t gatt_server_handle(struct gatt_server *s, const uint8_t *pdu, size_t len,
  * @retval -EMSGSIZE the envelope does not fit MTU - 3 (counted; seq not used up)
  * @retval -EINVAL the envelope cannot be encoded
  */
-__attribute__((warn_unused_result)) int gatt_server_notify(struct gatt_server *s,
-							   ls_envelope *env, uint8_t *out,
-							   size_t cap, size_t *len);
+__attribute__((warn_unused_result)) int gatt_server_notify(struct gatt_server *s, ls_envelope *env,
+							   uint8_t *out, size_t cap, size_t *len);
 
 #ifdef __cplusplus
 }

@@ -257,8 +257,9 @@ int main(int argc, char **argv)
 			json = val;
 		} else if (strcmp(a, "--relay") == 0) {
 			if (val == NULL || relay_kind_of(val) <= 0) {
-				return bad(a, "expected unix:PATH, tcp:HOST:PORT, hid:/dev/hidgN or "
-					      "ble:hciN");
+				return bad(a,
+					   "expected unix:PATH, tcp:HOST:PORT, hid:/dev/hidgN or "
+					   "ble:hciN");
 			}
 			relay = val;
 		} else if (strcmp(a, "--log") == 0) {

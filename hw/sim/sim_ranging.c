@@ -104,8 +104,7 @@ static void node_wake(void *obj, int64_t t_ps)
 	sim_host_begin(&s->host, t_ps);
 	if (!s->started) {
 		/* Tag 0 publishes live when asked to (lodestone-sim --relay). */
-		struct relay *relay =
-			s->idx == (int)s->w->o->beacons ? s->w->o->tag_relay : NULL;
+		struct relay *relay = s->idx == (int)s->w->o->beacons ? s->w->o->tag_relay : NULL;
 		int ret = node_start(&s->fw, &s->cfg, &sim_hal_ops, &s->host, relay, &s->log);
 
 		if (ret != 0) {

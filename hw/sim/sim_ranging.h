@@ -46,7 +46,7 @@ struct sim_ranging_opts {
 	struct dw1000_radio radio;
 	uint32_t reply_us;
 	uint32_t gap_us; /**< tags: pause between exchanges (twr.gap_us) */
-	bool tdma; /**< slots when tags > 1 */
+	bool tdma;       /**< slots when tags > 1 */
 	uint32_t slot_us;
 	/* faults; node indices: beacons 0 .. N-1, tags N .. N+M-1; -1 = none */
 	int fail_spi_node;
@@ -67,7 +67,7 @@ struct sim_ranging_opts {
 	void (*pace)(void *ctx, double virtual_s);
 	void *pace_ctx;
 	uint32_t chunk_us; /**< 0: 100 ms */
-	int log_level;           /**< firmware logs to stderr (default warn) */
+	int log_level;     /**< firmware logs to stderr (default warn) */
 };
 
 struct sim_ranging_tag {

@@ -6,8 +6,10 @@
 
 /* 6e4c000N-7a1d-4c8e-9b3f-4c4f44455354 ("...LODEST"), little-endian as on the air. */
 #define LS_UUID_LE(n)                                                                              \
-	{0x54, 0x53, 0x45, 0x44, 0x4f, 0x4c, 0x3f, 0x9b, 0x8e, 0x4c, 0x1d, 0x7a, (n), 0x00, 0x4c,  \
-	 0x6e}
+	{                                                                                          \
+		0x54, 0x53, 0x45, 0x44, 0x4f, 0x4c, 0x3f, 0x9b, 0x8e, 0x4c, 0x1d, 0x7a, (n), 0x00, \
+			0x4c, 0x6e                                                                 \
+	}
 
 const uint8_t ls_gatt_service_uuid[16] = LS_UUID_LE(0x01);
 const uint8_t ls_gatt_range_uuid[16] = LS_UUID_LE(0x02);

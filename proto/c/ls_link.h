@@ -50,9 +50,8 @@ enum ls_hid_error {
  * @retval -EMSGSIZE the envelope does not fit even without the quality fields
  * @retval -EINVAL the envelope cannot be encoded
  */
-__attribute__((warn_unused_result)) int ls_hid_encode(const ls_envelope *env,
-						      uint8_t report[LS_HID_REPORT_LEN],
-						      bool *stripped);
+__attribute__((warn_unused_result)) int
+ls_hid_encode(const ls_envelope *env, uint8_t report[LS_HID_REPORT_LEN], bool *stripped);
 
 /**
  * @brief Decode one input report of @p len bytes as read from hidraw.
@@ -103,10 +102,10 @@ extern const uint8_t ls_gatt_range_uuid[16];   /**< 6e4c0002-...: notify, one En
 extern const uint8_t ls_gatt_config_uuid[16];  /**< 6e4c0003-...: read / write beacon_config */
 extern const uint8_t ls_gatt_stats_uuid[16];   /**< 6e4c0004-...: read, Envelope{stats} */
 
-#define LS_ATT_CID          4u   /**< L2CAP fixed channel of ATT on LE */
-#define LS_ATT_MTU_DEFAULT  23u  /**< before an MTU exchange (Core v5.3 Vol 3 Part F §3.2.8) */
-#define LS_ATT_MTU_MIN_RELAY 67u /**< notifications need 64 bytes of payload */
-#define LS_ATT_MTU_MAX      247u /**< what this side offers */
+#define LS_ATT_CID           4u   /**< L2CAP fixed channel of ATT on LE */
+#define LS_ATT_MTU_DEFAULT   23u  /**< before an MTU exchange (Core v5.3 Vol 3 Part F §3.2.8) */
+#define LS_ATT_MTU_MIN_RELAY 67u  /**< notifications need 64 bytes of payload */
+#define LS_ATT_MTU_MAX       247u /**< what this side offers */
 
 /** ATT opcodes (Core v5.3 Vol 3 Part F §3.4.8). */
 enum ls_att_op {

@@ -112,7 +112,8 @@ int cmd_hid(Args &a)
 		o.path = p;
 	}
 	const auto count = static_cast<std::uint64_t>(a.num("--count", 0));
-	const std::uint64_t end = now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
+	const std::uint64_t end =
+		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
 	HidTag tag(o);
 	std::uint64_t ranges = 0, hellos = 0, min_mm = UINT64_MAX, max_mm = 0;
 
@@ -157,7 +158,8 @@ int cmd_usb(Args &a)
 	o.vid = static_cast<std::uint16_t>(a.num("--vid", 0));
 	o.pid = static_cast<std::uint16_t>(a.num("--pid", 0));
 	const auto count = static_cast<std::uint64_t>(a.num("--count", 0));
-	const std::uint64_t end = now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
+	const std::uint64_t end =
+		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
 	const bool answer = a.has("--answer");
 	UsbPhone phone(o);
 
@@ -270,7 +272,8 @@ int cmd_usb_phone(Args &a)
 	}
 	const auto count = static_cast<std::uint64_t>(a.num("--count", 100));
 	const double rate = a.num("--rate", 50);
-	const std::uint64_t end = now_us() + static_cast<std::uint64_t>(a.num("--seconds", 20) * 1e6);
+	const std::uint64_t end =
+		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 20) * 1e6);
 	FfsPhone ffs(dir);
 	int r = ffs.start();
 
@@ -338,9 +341,9 @@ int cmd_can_gateway(Args &a)
 		}
 		if (gw.bus() != last) {
 			last = gw.bus();
-			std::printf("{\"bus\": \"%s\"}\n", last == CanBus::up	   ? "up"
+			std::printf("{\"bus\": \"%s\"}\n", last == CanBus::up        ? "up"
 							   : last == CanBus::bus_off ? "bus-off"
-										    : "down");
+										     : "down");
 		}
 		std::fflush(stdout);
 		if (cfg.id != 0 && !pushed && !gw.beacons().empty() &&
@@ -412,7 +415,8 @@ int cmd_can_beacon(Args &a)
 			      fake_health, fake_config, &fb, &log) != 0) {
 		return usage();
 	}
-	const std::uint64_t end = now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
+	const std::uint64_t end =
+		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
 
 	while (!g_stop && now_us() < end) {
 		pollfd p[2];
@@ -421,11 +425,12 @@ int cmd_can_beacon(Args &a)
 		can_backbone_service(&cb, now_us());
 		::poll(p, static_cast<nfds_t>(n), 20);
 	}
-	std::printf("{\"health_sent\": %llu, \"configs\": %llu, \"config_version\": %u, "
-		    "\"tx_delay\": %u, \"send_errors\": %llu, \"bus_off\": %llu, \"opens\": %llu}\n",
-		    (unsigned long long)cb.stats.health_sent, (unsigned long long)cb.stats.configs,
-		    fb.version, fb.tx_delay, (unsigned long long)cb.stats.send_errors,
-		    (unsigned long long)cb.stats.bus_off, (unsigned long long)cb.stats.opens);
+	std::printf(
+		"{\"health_sent\": %llu, \"configs\": %llu, \"config_version\": %u, "
+		"\"tx_delay\": %u, \"send_errors\": %llu, \"bus_off\": %llu, \"opens\": %llu}\n",
+		(unsigned long long)cb.stats.health_sent, (unsigned long long)cb.stats.configs,
+		fb.version, fb.tx_delay, (unsigned long long)cb.stats.send_errors,
+		(unsigned long long)cb.stats.bus_off, (unsigned long long)cb.stats.opens);
 	can_backbone_close(&cb);
 	return 0;
 }
@@ -446,7 +451,8 @@ int cmd_ble(Args &a)
 		return usage();
 	}
 	const auto count = static_cast<std::uint64_t>(a.num("--count", 0));
-	const std::uint64_t end = now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
+	const std::uint64_t end =
+		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 10) * 1e6);
 	BleTag tag(o);
 	std::uint64_t ranges = 0, hellos = 0;
 	int config_write = 1;
@@ -475,17 +481,18 @@ int cmd_ble(Args &a)
 	}
 	const BleTagStats &s = tag.stats();
 
-	std::printf("{\"ranges\": %llu, \"hellos\": %llu, \"mtu\": %u, \"notifications\": %llu, "
-		    "\"short\": %llu, \"oversize\": %llu, \"malformed\": %llu, \"duplicate\": %llu, "
-		    "\"out_of_order\": %llu, \"lost\": %llu, \"connects\": %llu, \"disconnects\": "
-		    "%llu, \"connect_failures\": %llu, \"config_write\": %d}\n",
-		    (unsigned long long)ranges, (unsigned long long)hellos, tag.mtu(),
-		    (unsigned long long)s.notifications, (unsigned long long)s.short_pdus,
-		    (unsigned long long)s.oversize, (unsigned long long)s.malformed,
-		    (unsigned long long)s.duplicate, (unsigned long long)s.out_of_order,
-		    (unsigned long long)s.lost, (unsigned long long)s.connects,
-		    (unsigned long long)s.disconnects, (unsigned long long)s.connect_failures,
-		    config_write == 1 ? 0 : config_write);
+	std::printf(
+		"{\"ranges\": %llu, \"hellos\": %llu, \"mtu\": %u, \"notifications\": %llu, "
+		"\"short\": %llu, \"oversize\": %llu, \"malformed\": %llu, \"duplicate\": %llu, "
+		"\"out_of_order\": %llu, \"lost\": %llu, \"connects\": %llu, \"disconnects\": "
+		"%llu, \"connect_failures\": %llu, \"config_write\": %d}\n",
+		(unsigned long long)ranges, (unsigned long long)hellos, tag.mtu(),
+		(unsigned long long)s.notifications, (unsigned long long)s.short_pdus,
+		(unsigned long long)s.oversize, (unsigned long long)s.malformed,
+		(unsigned long long)s.duplicate, (unsigned long long)s.out_of_order,
+		(unsigned long long)s.lost, (unsigned long long)s.connects,
+		(unsigned long long)s.disconnects, (unsigned long long)s.connect_failures,
+		config_write == 1 ? 0 : config_write);
 	return (count != 0 && ranges < count) || config_write < 0 ? 1 : 0;
 }
 

@@ -63,8 +63,8 @@ struct Tag {
 					return;
 				}
 				std::lock_guard<std::mutex> g(mu);
-				std::size_t m = gatt_server_handle(&s, in, static_cast<std::size_t>(n),
-								   out, sizeof(out));
+				std::size_t m = gatt_server_handle(
+					&s, in, static_cast<std::size_t>(n), out, sizeof(out));
 
 				if (m > 0) {
 					(void)send(fd, out, m, MSG_NOSIGNAL);

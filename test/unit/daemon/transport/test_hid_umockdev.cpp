@@ -143,9 +143,10 @@ struct Bed {
 			/* Usage Page 0xFF00, Usage 1, Collection, 64 x 8-bit Input, End */
 			"H: report_descriptor=0600ff0901a101150026ff007508954009018102c0\n",
 			&err));
-		const std::string rawdev = "P: /devices/virtual/misc/uhid/0003:1D6B:0104.0001/hidraw/hidraw" +
-					   N + "\nN: hidraw" + N + "\nE: DEVNAME=/dev/hidraw" + N +
-					   "\nE: SUBSYSTEM=hidraw\nA: dev=243:" + N + "\\n\n";
+		const std::string rawdev =
+			"P: /devices/virtual/misc/uhid/0003:1D6B:0104.0001/hidraw/hidraw" + N +
+			"\nN: hidraw" + N + "\nE: DEVNAME=/dev/hidraw" + N +
+			"\nE: SUBSYSTEM=hidraw\nA: dev=243:" + N + "\\n\n";
 
 		assert_true(umockdev_testbed_add_from_string(tb, rawdev.c_str(), &err));
 		umockdev_testbed_set_attribute_link(tb, raw().c_str(), "device",
@@ -265,11 +266,12 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	if (got.size() != 5) {
 		const auto &x = t.stats();
 
-		fail_msg("got %zu: reports %llu short %llu over %llu len %llu bad %llu dup %llu ooo %llu",
-			 got.size(), (unsigned long long)x.reports, (unsigned long long)x.short_reports,
-			 (unsigned long long)x.oversize, (unsigned long long)x.bad_length,
-			 (unsigned long long)x.malformed, (unsigned long long)x.duplicate,
-			 (unsigned long long)x.out_of_order);
+		fail_msg("got %zu: reports %llu short %llu over %llu len %llu bad %llu dup %llu "
+			 "ooo %llu",
+			 got.size(), (unsigned long long)x.reports,
+			 (unsigned long long)x.short_reports, (unsigned long long)x.oversize,
+			 (unsigned long long)x.bad_length, (unsigned long long)x.malformed,
+			 (unsigned long long)x.duplicate, (unsigned long long)x.out_of_order);
 	}
 	const std::int32_t want[] = {-1, 2000, 3000, 4000, 7000};
 
@@ -311,7 +313,8 @@ int main()
 {
 	const CMUnitTest tests[] = {
 		cmocka_unit_test(test_enumeration_finds_the_tag_by_ids_and_usage_page),
-		cmocka_unit_test(test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers),
+		cmocka_unit_test(
+			test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers),
 	};
 
 	return cmocka_run_group_tests(tests, nullptr, nullptr);

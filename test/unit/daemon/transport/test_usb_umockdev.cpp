@@ -43,7 +43,7 @@ std::uint64_t mono_us()
 // The phone behind the usbdevfs node.
 struct Phone {
 	std::mutex mu;
-	std::deque<std::uint8_t> to_host;  // what the phone sends on bulk IN
+	std::deque<std::uint8_t> to_host;    // what the phone sends on bulk IN
 	std::vector<std::uint8_t> from_host; // what came on bulk OUT
 	std::vector<UMockdevIoctlData *> in_flight, done;
 	bool unplugged = false;
@@ -59,8 +59,8 @@ struct Phone {
 				++it;
 				continue;
 			}
-			std::size_t n = std::min<std::size_t>(static_cast<std::size_t>(urb->buffer_length),
-							      to_host.size());
+			std::size_t n = std::min<std::size_t>(
+				static_cast<std::size_t>(urb->buffer_length), to_host.size());
 
 			for (std::size_t i = 0; i < n; i++) {
 				static_cast<std::uint8_t *>(urb->buffer)[i] = to_host.front();
@@ -98,7 +98,8 @@ gboolean on_ioctl(UMockdevIoctlBase *, UMockdevIoctlClient *c, gpointer user)
 	}
 	switch (req) {
 	case USBDEVFS_GET_CAPABILITIES: {
-		UMockdevIoctlData *d = umockdev_ioctl_data_resolve(arg, 0, sizeof(guint32), nullptr);
+		UMockdevIoctlData *d =
+			umockdev_ioctl_data_resolve(arg, 0, sizeof(guint32), nullptr);
 
 		*reinterpret_cast<guint32 *>(d->data) =
 			USBDEVFS_CAP_BULK_CONTINUATION | USBDEVFS_CAP_NO_PACKET_SIZE_LIM |
@@ -121,7 +122,8 @@ gboolean on_ioctl(UMockdevIoctlBase *, UMockdevIoctlClient *c, gpointer user)
 		umockdev_ioctl_client_complete(c, 0, 0);
 		return TRUE;
 	case USBDEVFS_SUBMITURB: {
-		UMockdevIoctlData *u = umockdev_ioctl_data_resolve(arg, 0, sizeof(usbdevfs_urb), nullptr);
+		UMockdevIoctlData *u =
+			umockdev_ioctl_data_resolve(arg, 0, sizeof(usbdevfs_urb), nullptr);
 		auto *urb = reinterpret_cast<usbdevfs_urb *>(u->data);
 		UMockdevIoctlData *b = umockdev_ioctl_data_resolve(
 			u, G_STRUCT_OFFSET(usbdevfs_urb, buffer),
@@ -149,10 +151,10 @@ gboolean on_ioctl(UMockdevIoctlBase *, UMockdevIoctlClient *c, gpointer user)
 	}
 	case USBDEVFS_DISCARDURB: {
 		void *addr = *reinterpret_cast<void **>(arg->data);
-		auto it = std::find_if(ph->in_flight.begin(), ph->in_flight.end(),
-				       [addr](UMockdevIoctlData *d) {
-					       return reinterpret_cast<void *>(d->client_addr) == addr;
-				       });
+		auto it = std::find_if(
+			ph->in_flight.begin(), ph->in_flight.end(), [addr](UMockdevIoctlData *d) {
+				return reinterpret_cast<void *>(d->client_addr) == addr;
+			});
 
 		if (it == ph->in_flight.end()) {
 			umockdev_ioctl_client_complete(c, -1, EINVAL);
@@ -171,7 +173,8 @@ gboolean on_ioctl(UMockdevIoctlBase *, UMockdevIoctlClient *c, gpointer user)
 			return TRUE;
 		}
 		UMockdevIoctlData *u = ph->done.front();
-		UMockdevIoctlData *p = umockdev_ioctl_data_resolve(arg, 0, sizeof(gpointer), nullptr);
+		UMockdevIoctlData *p =
+			umockdev_ioctl_data_resolve(arg, 0, sizeof(gpointer), nullptr);
 
 		ph->done.erase(ph->done.begin());
 		umockdev_ioctl_data_set_ptr(p, 0, u);
@@ -231,7 +234,9 @@ struct Bed {
 			"\nE: SUBSYSTEM=usb\nE: DRIVER=usb\nE: BUSNUM=001\nE: DEVNUM=" + d +
 			"\nE: DEVNAME=/dev/bus/usb/001/" + d +
 			"\nE: DEVTYPE=usb_device\nA: bConfigurationValue=1\\n\nA: busnum=1\\n\n"
-			"A: devnum=" + std::to_string(num) + "\\n\nA: speed=480\\n\n"
+			"A: devnum=" +
+			std::to_string(num) +
+			"\\n\nA: speed=480\\n\n"
 			// device: USB 2.0, VID 1d6b PID 0105; config: one interface, class ff/4c/01,
 			// bulk IN 0x81 and OUT 0x02 of 512 bytes (PROTOCOL.md "USB phone bridge")
 			"H: descriptors=12010002000000406b1d050100010102030109022000010100803209"

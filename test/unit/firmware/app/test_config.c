@@ -209,20 +209,20 @@ static void test_relay_values_name_their_transport(void **state)
 		const char *value;
 		int kind;
 	} cases[] = {
-		{"none", RELAY_NONE},	       {"unix:/run/t.sock", RELAY_SOCKET},
-		{"tcp::7701", RELAY_SOCKET},   {"hid:/dev/hidg0", RELAY_HID},
-		{"ble:hci0", RELAY_BLE},       {"ble:1", RELAY_BLE},
-		{"ble:", -EINVAL},	       {"ble:hciX", -EINVAL},
-		{"ble:hci1234", -EINVAL},      {"hid:", -EINVAL},
-		{"unix:", -EINVAL},	       {"usb:/dev/x", -EINVAL},
+		{"none", RELAY_NONE},        {"unix:/run/t.sock", RELAY_SOCKET},
+		{"tcp::7701", RELAY_SOCKET}, {"hid:/dev/hidg0", RELAY_HID},
+		{"ble:hci0", RELAY_BLE},     {"ble:1", RELAY_BLE},
+		{"ble:", -EINVAL},           {"ble:hciX", -EINVAL},
+		{"ble:hci1234", -EINVAL},    {"hid:", -EINVAL},
+		{"unix:", -EINVAL},          {"usb:/dev/x", -EINVAL},
 	};
 
 	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
 		char text[160];
 
 		assert_int_equal(relay_kind_of(cases[i].value), cases[i].kind);
-		snprintf(text, sizeof(text), "role = tag\nid = 300\nrelay = %s\n[twr]\nbeacons = 1\n",
-			 cases[i].value);
+		snprintf(text, sizeof(text),
+			 "role = tag\nid = 300\nrelay = %s\n[twr]\nbeacons = 1\n", cases[i].value);
 		int r = parse(text, &c, &e);
 
 		if ((r == 0) != (cases[i].kind >= 0)) {

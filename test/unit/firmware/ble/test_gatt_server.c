@@ -102,8 +102,13 @@ static void discover(struct gatt_server *s, uint16_t *range, uint16_t *cccd, uin
 	*range = *cccd = *config = *stats = 0;
 	/* Read By Type 0x2803 over the service until Attribute Not Found. */
 	for (uint16_t h = start;;) {
-		uint8_t q[7] = {LS_ATT_READ_BY_TYPE_REQ, (uint8_t)h, (uint8_t)(h >> 8),
-				(uint8_t)end, (uint8_t)(end >> 8), 0x03, 0x28};
+		uint8_t q[7] = {LS_ATT_READ_BY_TYPE_REQ,
+				(uint8_t)h,
+				(uint8_t)(h >> 8),
+				(uint8_t)end,
+				(uint8_t)(end >> 8),
+				0x03,
+				0x28};
 
 		r = req(s, q, 7);
 		if (r.b[0] == LS_ATT_ERROR_RSP) {
@@ -123,7 +128,8 @@ static void discover(struct gatt_server *s, uint16_t *range, uint16_t *cccd, uin
 				assert_int_equal(r.b[off + 2], LS_GATT_PROP_NOTIFY);
 				*range = vh;
 			} else if (memcmp(u, ls_gatt_config_uuid, 16) == 0) {
-				assert_int_equal(r.b[off + 2], LS_GATT_PROP_READ | LS_GATT_PROP_WRITE);
+				assert_int_equal(r.b[off + 2],
+						 LS_GATT_PROP_READ | LS_GATT_PROP_WRITE);
 				*config = vh;
 			} else if (memcmp(u, ls_gatt_stats_uuid, 16) == 0) {
 				*stats = vh;
@@ -370,8 +376,7 @@ static int on_config(void *ctx, const lodestone_v1_BeaconConfig *c)
 	return k->verdict;
 }
 
-static size_t config_write(struct gatt_server *s, const lodestone_v1_BeaconConfig *c,
-			   struct rsp *r)
+static size_t config_write(struct gatt_server *s, const lodestone_v1_BeaconConfig *c, struct rsp *r)
 {
 	ls_envelope e;
 	uint8_t p[LS_ATT_MTU_MAX];
@@ -440,9 +445,10 @@ static void test_every_truncation_of_every_request_is_answered_safely(void **sta
 {
 	(void)state;
 	struct gatt_server s;
-	const uint8_t ops[] = {LS_ATT_MTU_REQ,		 LS_ATT_FIND_INFO_REQ, LS_ATT_FIND_BY_TYPE_REQ,
-			       LS_ATT_READ_BY_TYPE_REQ, LS_ATT_READ_REQ,      LS_ATT_READ_BLOB_REQ,
-			       LS_ATT_READ_BY_GROUP_REQ, LS_ATT_WRITE_REQ,    LS_ATT_WRITE_CMD};
+	const uint8_t ops[] = {
+		LS_ATT_MTU_REQ,           LS_ATT_FIND_INFO_REQ, LS_ATT_FIND_BY_TYPE_REQ,
+		LS_ATT_READ_BY_TYPE_REQ,  LS_ATT_READ_REQ,      LS_ATT_READ_BLOB_REQ,
+		LS_ATT_READ_BY_GROUP_REQ, LS_ATT_WRITE_REQ,     LS_ATT_WRITE_CMD};
 	uint8_t p[32];
 
 	gatt_server_init(&s, "t");
@@ -453,7 +459,8 @@ static void test_every_truncation_of_every_request_is_answered_safely(void **sta
 			struct rsp r = req(&s, p, len);
 
 			/* Either an answer of its kind, an error, or (commands) nothing. */
-			assert_true(r.n == 0 || r.b[0] == LS_ATT_ERROR_RSP || r.b[0] == ops[i] + 1u);
+			assert_true(r.n == 0 || r.b[0] == LS_ATT_ERROR_RSP ||
+				    r.b[0] == ops[i] + 1u);
 			gatt_server_connect(&s);
 		}
 	}
@@ -470,7 +477,8 @@ int main(void)
 		cmocka_unit_test(test_long_name_reads_in_blobs),
 		cmocka_unit_test(test_notifications_need_the_cccd_and_number_the_stream),
 		cmocka_unit_test(test_a_message_longer_than_mtu_minus_3_is_dropped_not_split),
-		cmocka_unit_test(test_config_reads_back_what_was_accepted_and_refusals_change_nothing),
+		cmocka_unit_test(
+			test_config_reads_back_what_was_accepted_and_refusals_change_nothing),
 		cmocka_unit_test(test_every_truncation_of_every_request_is_answered_safely),
 	};
 
