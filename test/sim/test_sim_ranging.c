@@ -253,6 +253,32 @@ static void test_ranging_works_on_channels_2_and_5_at_every_data_rate(void **sta
 	}
 }
 
+/* twr.gap_us: the tag pauses that long after each exchange, so the period of one range grows
+ * by exactly the gap (a bug once made a tag with a gap never range again). */
+static void test_a_gap_between_exchanges_adds_to_the_period(void **state)
+{
+	(void)state;
+	struct sim_ranging_opts o;
+	struct sim_ranging_result r0, r;
+
+	base(&o);
+	o.seconds = 3.0;
+	assert_int_equal(sim_ranging_run(&o, &r0), 0);
+	const uint32_t gaps[] = {1000, 8000, 25000};
+
+	for (size_t i = 0; i < sizeof(gaps) / sizeof(gaps[0]); i++) {
+		o.gap_us = gaps[i];
+		assert_int_equal(sim_ranging_run(&o, &r), 0);
+		double want = 1.0 / r0.ranges_per_s_per_tag + gaps[i] * 1e-6;
+		double got = 1.0 / r.ranges_per_s_per_tag;
+
+		printf("  gap %u us: period %.3f ms, expected %.3f ms\n", gaps[i], got * 1e3,
+		       want * 1e3);
+		assert_true(fabs(got - want) < 0.02 * want);
+		assert_true(r.success_rate > 0.99);
+	}
+}
+
 static void test_same_seed_same_run(void **state)
 {
 	(void)state;
@@ -285,6 +311,7 @@ int main(void)
 		cmocka_unit_test(test_brownout_is_detected_and_ranging_resumes_within_a_second),
 		cmocka_unit_test(test_rx_errors_never_wedge_the_receiver),
 		cmocka_unit_test(test_ranging_works_on_channels_2_and_5_at_every_data_rate),
+		cmocka_unit_test(test_a_gap_between_exchanges_adds_to_the_period),
 		cmocka_unit_test(test_same_seed_same_run),
 	};
 
