@@ -69,7 +69,7 @@ int BleTag::recv_pdu(std::vector<std::uint8_t> &pdu, int timeout_ms) noexcept
 	if (r == 0) {
 		return 0;
 	}
-	pdu.resize(LS_ATT_MTU_MAX * 2); // room to see an oversize PDU as oversize
+	pdu.resize(std::size_t{LS_ATT_MTU_MAX} * 2); // room to see an oversize PDU as oversize
 	ssize_t n = recv(fd_, pdu.data(), pdu.size(), MSG_DONTWAIT);
 
 	if (n < 0) {
