@@ -4,15 +4,17 @@
 # packages depends on `deps`, so any target works on a fresh Debian machine.
 #
 #   make            native build: build/bin/
-#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), plus the ARMv6
-#                   unit tests under qemu
+#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), the data tests
+#                   (test-eval), plus the ARMv6 unit tests under qemu
+#   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
 #   make test-vm    the hardware transports against real kernel drivers: Debian's kernel under
 #                   qemu TCG (vcan + ISO-TP, dummy_hcd + f_hid / FunctionFS, hci_vhci + btvirt)
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
-#   make bench      benchmarks, results in build/bench/*.json
+#   make bench      benchmarks, results in build/bench/*.json (several minutes; not in make test)
+#   make load       50 simulated phones against lodestoned for 10 minutes: build/load/load.json
 #   make install    PREFIX (default /usr/local) and DESTDIR honoured
 #   make clean      build outputs (keeps the downloaded toolchain); distclean: everything
 
@@ -28,6 +30,8 @@ TOOLS        := $(BUILD)/tools
 PREFIX       ?= /usr/local
 DESTDIR      ?=
 FUZZ_SECONDS ?= 60
+LOAD_PHONES  ?= 50
+LOAD_SECONDS ?= 600
 JOBS         ?= $(shell nproc)
 
 NANOPB_SRC   := $(abspath $(TOOLS)/src/nanopb)
@@ -47,8 +51,8 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native test-vm cross test-armv6 lint format fuzz bench \
-	install clean distclean
+.PHONY: all deps sources test test-native test-eval test-vm cross test-armv6 lint format fuzz \
+	bench load install clean distclean
 
 all: deps sources
 	@mkdir -p $(BUILD)
@@ -63,7 +67,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-armv6 test-vm lint-format
+test: test-native test-eval test-armv6 test-vm lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -75,6 +79,10 @@ test-native: deps sources
 # The VM rig (test/vm/README.md): about a minute; VM_TIMEOUT bounds it (default 300 s).
 test-vm: all
 	@test/vm/run.sh $(BUILD)/bin $(BUILD)/vm
+
+# Data tests (ctest label eval) in the release tree: the sanitized one would take minutes.
+test-eval: all
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -L eval --timeout 300
 
 # --- ARMv6 (Pi Zero) ---------------------------------------------------------------------------
 
@@ -119,8 +127,18 @@ fuzz: deps sources
 	@cmake --build $(FUZZ_DIR) -j $(JOBS)
 	@scripts/fuzz.sh $(FUZZ_DIR) $(FUZZ_SECONDS)
 
-bench: all
-	@scripts/bench.sh $(BUILD)
+# (the ARMv6 build too: its instruction counts come from qemu)
+bench: all cross
+	@scripts/bench.sh $(BUILD) $(ARMV6)
+
+# LOAD_PHONES phones (60 Hz VIO, 50 Hz magnetometer, 50 ranges/s, 1,000 particles each) for
+# LOAD_SECONDS in real time on loopback: lost/misordered, latency, daemon CPU per phone.
+load: all
+	@mkdir -p $(BUILD)/load
+	@/usr/bin/python3 test/service/test_load.py --build $(BUILD) --source . \
+		--work $(BUILD)/load/work --phones $(LOAD_PHONES) --seconds $(LOAD_SECONDS) \
+		--json $(BUILD)/load/load.json
+	@cat $(BUILD)/load/load.json
 
 # --- install / clean ---------------------------------------------------------------------------
 

@@ -25,8 +25,11 @@ PACKAGES=(
 	# daemon
 	libeigen3-dev libsqlite3-dev sqlite3 libmosquitto-dev mosquitto libusb-1.0-0-dev libhidapi-dev
 	libssl-dev
-	# tests of hardware code paths without hardware; instruction counts
-	umockdev libumockdev-dev valgrind
+	# service tests: self-signed test certificates
+	openssl
+	# tests of hardware code paths without hardware; instruction counts (callgrind on x86, qemu's
+	# insn plugin on ARMv6, built against glib by make bench)
+	umockdev libumockdev-dev valgrind libglib2.0-dev
 	# the VM rig (test/vm/): Debian's kernel under qemu TCG, an initramfs of busybox, iproute2,
 	# can-utils, bluez's btvirt (bluez-test-tools), kmod's depmod/modprobe, cpio
 	qemu-system-x86 busybox-static iproute2 can-utils bluez-test-tools kmod cpio

@@ -17,3 +17,6 @@ if(TARGET lodestone_twr)
   lodestone_fuzzer(fuzz_config fuzz_config.c)
   target_link_libraries(fuzz_config PRIVATE lodestone_node)
 endif()
+# lodestoned's session input path: link layer, session logic, content edits, recordings.
+lodestone_fuzzer(fuzz_session_input fuzz_session_input.cpp)
+target_link_libraries(fuzz_session_input PRIVATE lodestone_session)
