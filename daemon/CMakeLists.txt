@@ -97,8 +97,10 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     service/worker.cpp
     service/mqtt.cpp
     service/tls.cpp
-    service/server.cpp)
-  target_link_libraries(lodestone_service PUBLIC lodestone_store lodestone_io OpenSSL::SSL
+    service/server.cpp
+    service/hw_links.cpp)
+  target_link_libraries(lodestone_service PUBLIC lodestone_store lodestone_io lodestone_transport
+                        OpenSSL::SSL
                         PkgConfig::MOSQUITTO Threads::Threads)
 
   add_executable(lodestoned app/lodestoned.cpp cli/args.cpp)
@@ -136,6 +138,6 @@ endif()
 if(NOT LODESTONE_PORTABLE_ONLY)
   # the service's commands of the `lodestone` tool
   target_sources(lodestone PRIVATE cli/cmd_device.cpp cli/cmd_phone.cpp cli/cmd_recording.cpp)
-  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static)
+  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static lodestone_transport)
   target_compile_definitions(lodestone PRIVATE LODESTONE_HAVE_STORE=1)
 endif()

@@ -6,6 +6,15 @@
 //                 [--device-id NAME] [--tls] [--ca FILE] [--server-name NAME]
 //                 [--reconnect] [--stall] [--create-anchor ID,X,Y,Z[,PAYLOAD] ...]
 //                 [--wait-anchor ID ...] [--timeout S] [--quiet]
+//                 [--ble --tag ADDR [--adapter hciN] | --hid [--hid-path /dev/hidrawN]]
+//
+// --ble / --hid: the ranges come from a real tag instead of the scenario or trace — its GATT
+// relay over Bluetooth LE (transport/ble.hpp) or its USB HID gadget (transport/hid.hpp), read on
+// a thread of their own — and each RangeReport is forwarded unchanged (the tag's seq and
+// tag_time_us), exactly as an app relays them; VIO and magnetometer still come from the
+// scenario or trace, whose own ranges are then not sent. The exit JSON gains "tag": the
+// relay's counters (ranges forwarded, bad input skipped, sequence gaps, connections).
+// One phone only (--count 1).
 //
 // A simulator of the phone app, built on liblodestone-client (what an iOS/Android app links):
 // connect, Hello with the token, stream VioPose, MagSample and the tag's relayed RangeReports
@@ -28,11 +37,14 @@
 // --stall: read nothing until everything is sent (a hung app): the daemon must drop its poses,
 // nobody else's. --reconnect: on a lost connection keep reconnecting and go on streaming.
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <deque>
 #include <memory>
+#include <mutex>
 #include <poll.h>
 #include <sys/socket.h>
 #include <string>
@@ -47,6 +59,8 @@
 #include "lodestone_client.h"
 #include "session/wire.hpp"
 #include "sim/scenario.hpp"
+#include "transport/ble.hpp"
+#include "transport/hid.hpp"
 
 namespace lodestone::cli
 {
@@ -153,6 +167,133 @@ class ScenarioSource : public Source
       private:
 	sim::Scenario sc_;
 	double end_;
+};
+
+// Without the scenario's (or trace's) own ranges: a real tag supplies them.
+class NoRanges : public Source
+{
+      public:
+	explicit NoRanges(std::unique_ptr<Source> s) : s_(std::move(s))
+	{
+	}
+	bool next(Ev &e) override
+	{
+		while (s_->next(e)) {
+			if (e.kind != 3) {
+				return true;
+			}
+		}
+		return false;
+	}
+
+      private:
+	std::unique_ptr<Source> s_;
+};
+
+std::uint64_t mono_us()
+{
+	return static_cast<std::uint64_t>(mono_ns() / 1000);
+}
+
+// The tag's relay, read on its own thread: RangeReports wait in a bounded queue for the send
+// loop; the counters are the transport's own (short, oversize, malformed skipped; gaps).
+class TagRelay
+{
+      public:
+	TagRelay(bool ble, const transport::BleTagOptions &bo, const transport::HidTagOptions &ho)
+	    : ble_(ble)
+	{
+		if (ble) {
+			ble_tag_ = std::make_unique<transport::BleTag>(bo);
+		} else {
+			hid_tag_ = std::make_unique<transport::HidTag>(ho);
+		}
+		th_ = std::thread([this] { run(); });
+	}
+	~TagRelay()
+	{
+		stop_ = true;
+		th_.join();
+	}
+	TagRelay(const TagRelay &) = delete;
+	TagRelay &operator=(const TagRelay &) = delete;
+
+	bool pop(lodestone_v1_RangeReport &r)
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		if (q_.empty()) {
+			return false;
+		}
+		r = q_.front();
+		q_.pop_front();
+		return true;
+	}
+	std::string json()
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		return json_;
+	}
+
+      private:
+	void run()
+	{
+		while (!stop_) {
+			ls_envelope env{};
+			const bool got = ble_ ? ble_tag_->read(env, 100, mono_us())
+					      : hid_tag_->read(env, 100, mono_us());
+			std::lock_guard<std::mutex> lk(mu_);
+			if (got && env.which_body == lodestone_v1_Envelope_range_tag) {
+				ranges_++;
+				if (q_.size() < 4096) {
+					q_.push_back(env.body.range);
+				} else {
+					dropped_++;
+				}
+			}
+			char b[512];
+			if (ble_) {
+				const auto &s = ble_tag_->stats();
+				std::snprintf(
+					b, sizeof(b),
+					"{\"link\":\"ble\",\"ranges\":%llu,\"dropped\":%llu,"
+					"\"short\":%llu,\"oversize\":%llu,\"malformed\":%llu,"
+					"\"other_handle\":%llu,\"duplicate\":%llu,"
+					"\"out_of_order\":%llu,\"lost\":%llu,\"connects\":%llu,"
+					"\"disconnects\":%llu,\"mtu\":%u}",
+					u(ranges_), u(dropped_), u(s.short_pdus), u(s.oversize),
+					u(s.malformed), u(s.other_handle), u(s.duplicate),
+					u(s.out_of_order), u(s.lost), u(s.connects),
+					u(s.disconnects), ble_tag_->mtu());
+			} else {
+				const auto &s = hid_tag_->stats();
+				std::snprintf(
+					b, sizeof(b),
+					"{\"link\":\"hid\",\"ranges\":%llu,\"dropped\":%llu,"
+					"\"short\":%llu,\"oversize\":%llu,\"bad_length\":%llu,"
+					"\"malformed\":%llu,\"duplicate\":%llu,\"out_of_order\":%"
+					"llu,"
+					"\"lost\":%llu,\"opens\":%llu,\"unplugs\":%llu}",
+					u(ranges_), u(dropped_), u(s.short_reports), u(s.oversize),
+					u(s.bad_length), u(s.malformed), u(s.duplicate),
+					u(s.out_of_order), u(s.lost), u(s.opens), u(s.unplugs));
+			}
+			json_ = b;
+		}
+	}
+	static unsigned long long u(std::uint64_t v)
+	{
+		return static_cast<unsigned long long>(v);
+	}
+
+	bool ble_;
+	std::unique_ptr<transport::BleTag> ble_tag_;
+	std::unique_ptr<transport::HidTag> hid_tag_;
+	std::atomic<bool> stop_{false};
+	std::mutex mu_;
+	std::deque<lodestone_v1_RangeReport> q_;
+	std::uint64_t ranges_ = 0, dropped_ = 0;
+	std::string json_ = "{}";
+	std::thread th_;
 };
 
 struct Anchor {
@@ -272,7 +413,12 @@ int cmd_phone(int argc, char **argv)
 		      {"create-anchor", true, true},
 		      {"wait-anchor", true, true},
 		      {"timeout", true},
-		      {"quiet", false}});
+		      {"quiet", false},
+		      {"ble", false},
+		      {"hid", false},
+		      {"tag", true},
+		      {"adapter", true},
+		      {"hid-path", true}});
 	const std::string connect = a.required("connect");
 	const std::string token = a.required("token");
 	const auto colon = connect.rfind(':');
@@ -305,6 +451,21 @@ int cmd_phone(int argc, char **argv)
 		creates.push_back(parse_anchor(s));
 	}
 	const std::vector<std::string> waits = a.all("wait-anchor");
+	const bool ble = a.has("ble"), hid = a.has("hid");
+	if (ble && hid) {
+		throw UsageError("lodestone phone: --ble or --hid, not both");
+	}
+	if ((ble || hid) && count != 1) {
+		throw UsageError("lodestone phone: --ble/--hid relay one tag: --count 1");
+	}
+	if (ble && !a.has("tag")) {
+		throw UsageError("lodestone phone: --ble needs --tag ADDR");
+	}
+	transport::BleTagOptions bo;
+	bo.tag = a.get("tag", "");
+	bo.adapter = a.get("adapter", "hci0");
+	transport::HidTagOptions ho;
+	ho.path = a.get("hid-path", "");
 
 	std::shared_ptr<const io::Trace> trace;
 	if (a.has("trace")) {
@@ -342,6 +503,9 @@ int cmd_phone(int argc, char **argv)
 		} else {
 			p.src = std::make_unique<ScenarioSource>(
 				scenario, seed + static_cast<std::uint64_t>(k), duration);
+		}
+		if (ble || hid) {
+			p.src = std::make_unique<NoRanges>(std::move(p.src));
 		}
 		if (a.has("out")) {
 			std::string path = a.required("out");
@@ -412,6 +576,10 @@ int cmd_phone(int argc, char **argv)
 		}
 	}
 
+	std::unique_ptr<TagRelay> relay;
+	if (ble || hid) {
+		relay = std::make_unique<TagRelay>(ble, bo, ho);
+	}
 	const std::int64_t start_ns = mono_ns();
 	const std::int64_t deadline_ns =
 		start_ns +
@@ -543,6 +711,31 @@ int cmd_phone(int argc, char **argv)
 			all_done = false;
 			if (!p.c) {
 				continue;
+			}
+			// the tag's ranges as they came, unchanged
+			lodestone_v1_RangeReport tr{};
+			while (relay && !p.ended && lsc_pending(p.c) <= std::size_t{256} * 1024 &&
+			       relay->pop(tr)) {
+				lsc_range r{};
+				r.tag_id = tr.tag_id;
+				r.beacon_id = tr.beacon_id;
+				r.seq = tr.seq;
+				r.range_mm = tr.range_mm;
+				r.tag_time_us = tr.tag_time_us;
+				r.nlos = tr.quality.nlos;
+				std::uint32_t seq = 0;
+				if (lsc_send_range(p.c, &r, &seq) < 0) {
+					break;
+				}
+				if (p.kind.size() <= seq) {
+					p.kind.resize(seq + 1024, 0);
+					p.sent_ns.resize(seq + 1024, 0);
+				}
+				p.kind[seq] = 3;
+				p.sent_ns[seq] = now;
+				p.sent++;
+				p.sent_range++;
+				p.last_expect = seq;
 			}
 			// send what is due
 			while (p.have_ev) {
@@ -808,7 +1001,7 @@ int cmd_phone(int argc, char **argv)
 		"\"latency_max_ms\":%.3f,\"latency_samples\":%zu,\"sent_vio\":%llu,"
 		"\"sent_mag\":%llu,\"sent_range\":%llu,\"rows\":%llu,\"server_dropped_queue\":%llu,"
 		"\"server_dropped_rate\":%llu,\"content\":%llu,\"errors\":%llu,"
-		"\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s}\n",
+		"\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s%s}\n",
 		count, static_cast<unsigned long long>(sent),
 		static_cast<unsigned long long>(received), static_cast<unsigned long long>(lost),
 		static_cast<unsigned long long>(mis), pct(0.50), pct(0.99),
@@ -818,7 +1011,8 @@ int cmd_phone(int argc, char **argv)
 		static_cast<unsigned long long>(dq), static_cast<unsigned long long>(dr),
 		static_cast<unsigned long long>(content), static_cast<unsigned long long>(errors),
 		static_cast<unsigned long long>(reconnects), elapsed,
-		json_str(phones.front().session).c_str(), anchors.c_str());
+		json_str(phones.front().session).c_str(), anchors.c_str(),
+		relay ? (",\"tag\":" + relay->json()).c_str() : "");
 	std::fflush(stdout);
 	bool anchors_ok = true;
 	for (const auto &p : phones) {

@@ -132,6 +132,22 @@ const std::vector<Key> &table()
 		TEXTK("beacons.file", beacons_file, "deploy.csv (id,x,y,z) imported at start"),
 		FLAGK("log.map_chunks", log_map_chunks, "log every map chunk committed (tests)"),
 		INTK("log.level", 0, 2, log_level, "0 errors, 1 info, 2 debug"),
+		FLAGK("usb.bridge", usb_bridge,
+		      "phones on a USB cable (libusb bridge) become device connections"),
+		INTK("usb.vid", 0, 65535, usb_vid, "USB phone vendor id (0: any)"),
+		INTK("usb.pid", 0, 65535, usb_pid, "USB phone product id (0: any)"),
+		TEXTK("hid.device", hid_device,
+		      "read a USB HID tag (hidapi); its ranges go to this device's session"),
+		INTK("hid.vid", 0, 65535, hid_vid, "HID tag vendor id"),
+		INTK("hid.pid", 0, 65535, hid_pid, "HID tag product id"),
+		TEXTK("hid.path", hid_path, "HID tag hidraw node (instead of enumerating)"),
+		TEXTK("can.interface", can_interface,
+		      "beacons' CAN backbone (SocketCAN + ISO-TP): health in, config out"),
+		FLAGK("can.discover", can_discover, "listen to beacons not in the store too"),
+		INTK("can.antenna_delay", 0, 65535, can_antenna_delay,
+		     "antenna delay pushed when the store has none [ticks]"),
+		INTK("can.tdma_slot_us", 1000, 10000000, can_tdma_slot_us, "TDMA slot pushed [us]"),
+		INTK("can.channel", 1, 7, can_channel, "UWB channel pushed"),
 	};
 	return t;
 }

@@ -68,6 +68,18 @@ struct ServiceConfig {
 	std::string beacons_file; ///< deploy.csv (id,x,y,z) imported into the store at start
 	bool log_map_chunks = false;
 	int log_level = 1; ///< 0 errors, 1 info, 2 debug
+
+	// hardware transports (service/hw_links.hpp)
+	bool usb_bridge = false;
+	int usb_vid = 0, usb_pid = 0;
+	std::string hid_device; ///< empty: no HID tag reader
+	int hid_vid = 0x1d6b, hid_pid = 0x0104;
+	std::string hid_path;
+	std::string can_interface; ///< empty: no CAN gateway
+	bool can_discover = true;
+	int can_antenna_delay = 16436; ///< firmware/app/config.c's default [ticks]
+	int can_tdma_slot_us = 40000;
+	int can_channel = 2;
 };
 
 /// @throws ConfigError "FILE:LINE: key 'K': why"

@@ -368,6 +368,7 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 	if (mqtt_) {
 		mqtt_->start();
 	}
+	start_hw_links();
 	log(Level::info, "listening on %s%s, store %s, %d workers%s%s", opt.listen.c_str(),
 	    tls_ ? " (TLS)" : "", opt.store.c_str(), nw, mqtt_ ? ", MQTT " : "",
 	    mqtt_ ? opt.mqtt.c_str() : "");
@@ -375,6 +376,23 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 
 Server::~Server()
 {
+	if (hw_) {
+		std::string j = hw_->stats_json();
+		j.pop_back();
+		char h[256];
+		std::snprintf(h, sizeof(h),
+			      "%s\"hid_ranges\": %llu, \"hid_no_session\": %llu, "
+			      "\"hid_dropped\": %llu, \"can_healths\": %llu}",
+			      j.size() > 1 ? ", " : "",
+			      static_cast<unsigned long long>(hid_ranges_),
+			      static_cast<unsigned long long>(hid_no_session_),
+			      static_cast<unsigned long long>(hid_dropped_),
+			      static_cast<unsigned long long>(can_healths_));
+		if (log_enabled(Level::info)) {
+			log_line(Level::info, ("transports: " + j + h).c_str()); // any length
+		}
+		hw_.reset(); // stop the transport threads before what they post to goes away
+	}
 	for (auto &[id, c] : conns_) {
 		if (c->fd >= 0) {
 			::close(c->fd);
@@ -419,7 +437,8 @@ void Server::reload_beacons()
 {
 	std::vector<BeaconPos> b;
 	try {
-		for (const auto &x : read_->beacons()) {
+		beacon_infos_ = read_->beacons();
+		for (const auto &x : beacon_infos_) {
 			b.push_back({x.id, x.position.x, x.position.y, x.position.z});
 		}
 	} catch (const store::StoreError &e) {
@@ -430,6 +449,109 @@ void Server::reload_beacons()
 		log(Level::info, "beacons: %zu in the store", b.size());
 	}
 	beacons_ = std::move(b);
+	push_beacon_configs();
+}
+
+// The beacons on CAN get their configuration from the store (position, antenna delays, TDMA
+// slot); a changed entry gets a new config_version and is pushed again (service/hw_links.hpp).
+void Server::push_beacon_configs()
+{
+	if (!hw_ || cfg_.can_interface.empty()) {
+		return;
+	}
+	auto c = beacon_configs(beacon_infos_, static_cast<std::uint32_t>(cfg_.can_antenna_delay),
+				static_cast<std::uint32_t>(cfg_.can_tdma_slot_us),
+				static_cast<std::uint32_t>(cfg_.can_channel));
+	bool same = c.size() == pushed_.size();
+	for (std::size_t i = 0; same && i < c.size(); i++) {
+		same = c[i].id == pushed_[i].id && c[i].config_version == pushed_[i].config_version;
+	}
+	if (same) {
+		return;
+	}
+	log(Level::info, "can: pushing the configuration of %zu beacon(s)", c.size());
+	pushed_ = c;
+	hw_->push_configs(std::move(c));
+}
+
+void Server::start_hw_links()
+{
+	HwLinksOptions o;
+	o.usb_bridge = cfg_.usb_bridge;
+	o.usb_vid = static_cast<std::uint16_t>(cfg_.usb_vid);
+	o.usb_pid = static_cast<std::uint16_t>(cfg_.usb_pid);
+	o.hid = !cfg_.hid_device.empty();
+	o.hid_vid = static_cast<std::uint16_t>(cfg_.hid_vid);
+	o.hid_pid = static_cast<std::uint16_t>(cfg_.hid_pid);
+	o.hid_path = cfg_.hid_path;
+	o.can_interface = cfg_.can_interface;
+	o.can_discover = cfg_.can_discover;
+	if (!o.usb_bridge && !o.hid && o.can_interface.empty()) {
+		return;
+	}
+	// The USB bridge connects to this listener like any phone (loopback, the bound port).
+	sockaddr_storage ss{};
+	socklen_t len = sizeof(ss);
+	if (getsockname(listen_fd_, reinterpret_cast<sockaddr *>(&ss), &len) == 0) {
+		const bool v6 = ss.ss_family == AF_INET6;
+		const auto port = ntohs(v6 ? reinterpret_cast<sockaddr_in6 *>(&ss)->sin6_port
+					   : reinterpret_cast<sockaddr_in *>(&ss)->sin_port);
+		o.daemon = (v6 ? "[::1]:" : "127.0.0.1:") + std::to_string(port);
+	}
+	auto wake = [this] {
+		const std::uint64_t one = 1;
+		(void)!::write(wake_fd_, &one, sizeof(one));
+	};
+	hw_ = std::make_unique<HwLinks>(
+		o,
+		[this, wake](const lodestone_v1_RangeReport &r) {
+			{
+				std::lock_guard<std::mutex> lk(task_mu_);
+				if (hid_in_.size() >= 4096) {
+					hid_dropped_++;
+					return;
+				}
+				hid_in_.push_back(r);
+			}
+			wake();
+		},
+		[this, wake](const lodestone_v1_BeaconHealth &h) {
+			{
+				std::lock_guard<std::mutex> lk(task_mu_);
+				health_in_.push_back(h);
+			}
+			wake();
+		});
+	log(Level::info, "transports:%s%s%s%s", o.usb_bridge ? " USB phone bridge" : "",
+	    o.hid ? " HID tag for " : "", o.hid ? cfg_.hid_device.c_str() : "",
+	    o.can_interface.empty() ? "" : (" CAN " + o.can_interface).c_str());
+	push_beacon_configs();
+}
+
+// A range from the HID tag on the gateway joins the session of `hid.device` as if its phone had
+// relayed it (seq 0: the phone did not send it, so no pose of it answers one of its inputs).
+void Server::on_hid_range(const lodestone_v1_RangeReport &r)
+{
+	auto it = by_device_.find(cfg_.hid_device);
+	if (it == by_device_.end() || !it->second) {
+		hid_no_session_++;
+		return;
+	}
+	Session &s = *it->second;
+	InputSlot in;
+	in.kind = lodestone_v1_Envelope_range_tag;
+	in.seq = 0;
+	in.arrival_us = store::now_us();
+	in.body.range = r;
+	if (!s.in.push(in)) {
+		hid_dropped_++;
+		return;
+	}
+	hid_ranges_++;
+	inputs_++;
+	if (std::find(woken_.begin(), woken_.end(), s.worker) == woken_.end()) {
+		woken_.push_back(s.worker);
+	}
 }
 
 // ---- the loop --------------------------------------------------------------------------------
@@ -1103,7 +1225,13 @@ void Server::on_beacon_health(Conn &c, const ls_envelope &env)
 			   "beacon health needs the beacon capability", env.seq);
 		return;
 	}
-	const auto h = env.body.beacon_health;
+	record_beacon_health(env.body.beacon_health);
+}
+
+// Health from a TCP-connected beacon or from the CAN backbone: the store, and MQTT
+// lodestone/beacon/ID/health (retained).
+void Server::record_beacon_health(const lodestone_v1_BeaconHealth &h)
+{
 	const std::uint64_t now = store::now_us();
 	writer_->post([h, now](store::Store &st) { st.put_beacon_health(h, now); });
 	if (mqtt_) {
@@ -1213,10 +1341,14 @@ void Server::on_out(const OutSlot &o)
 void Server::drain_tasks()
 {
 	std::deque<std::pair<std::string, std::vector<std::uint8_t>>> in;
+	std::deque<lodestone_v1_RangeReport> ranges;
+	std::deque<lodestone_v1_BeaconHealth> healths;
 	bool connected = false;
 	{
 		std::lock_guard<std::mutex> lk(task_mu_);
 		in.swap(mqtt_in_);
+		ranges.swap(hid_in_);
+		healths.swap(health_in_);
 		connected = mqtt_connected_event_;
 		mqtt_connected_event_ = false;
 	}
@@ -1225,6 +1357,13 @@ void Server::drain_tasks()
 	}
 	for (const auto &[t, p] : in) {
 		on_mqtt_message(t, p);
+	}
+	for (const auto &r : ranges) {
+		on_hid_range(r);
+	}
+	for (const auto &h : healths) {
+		can_healths_++;
+		record_beacon_health(h);
 	}
 }
 
@@ -1353,8 +1492,21 @@ void Server::publish_gateway_stats()
 		      static_cast<unsigned long long>(ms.counters.sessions_inconsistent),
 		      content_.size(), static_cast<unsigned long long>(cc.conflicts),
 		      static_cast<unsigned long long>(cc.remote_conflicts));
-	mqtt_->publish(topic("gateway/" + gateway_ + "/stats"), std::string(b) + body_json(e) + "}",
-		       0, false);
+	std::string tr;
+	if (hw_) {
+		tr = ",\"transports\":" + hw_->stats_json();
+		char h[256];
+		std::snprintf(h, sizeof(h),
+			      ",\"hid_ranges\":%llu,\"hid_no_session\":%llu,\"hid_dropped\":%llu,"
+			      "\"can_healths\":%llu",
+			      static_cast<unsigned long long>(hid_ranges_),
+			      static_cast<unsigned long long>(hid_no_session_),
+			      static_cast<unsigned long long>(hid_dropped_),
+			      static_cast<unsigned long long>(can_healths_));
+		tr += h;
+	}
+	mqtt_->publish(topic("gateway/" + gateway_ + "/stats"),
+		       std::string(b) + body_json(e) + tr + "}", 0, false);
 }
 
 void Server::end_session(const std::shared_ptr<Session> &s)

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "service/config.hpp"
+#include "service/hw_links.hpp"
 #include "service/map_service.hpp"
 #include "service/mqtt.hpp"
 #include "service/session_state.hpp"
@@ -74,6 +75,10 @@ class Server
 	void on_stats_request(Conn &c, const ls_envelope &env);
 	void on_beacon_health(Conn &c, const ls_envelope &env);
 	void on_beacon_info(Conn &c, const ls_envelope &env);
+	void record_beacon_health(const lodestone_v1_BeaconHealth &h);
+	void on_hid_range(const lodestone_v1_RangeReport &r);
+	void start_hw_links();
+	void push_beacon_configs();
 	bool rate_ok(Conn &c);
 	void drain_workers();
 	void on_out(const OutSlot &o);
@@ -112,6 +117,9 @@ class Server
 	std::unique_ptr<Mqtt> mqtt_;
 	session::ContentBook content_;
 	std::vector<BeaconPos> beacons_;
+	std::vector<lodestone_v1_BeaconInfo> beacon_infos_; ///< the store's, as last loaded
+	std::unique_ptr<HwLinks> hw_;                       ///< USB bridge, HID tag, CAN gateway
+	std::vector<lodestone_v1_BeaconConfig> pushed_;     ///< configs last handed to CAN
 
 	int listen_fd_ = -1, epoll_fd_ = -1, signal_fd_ = -1, wake_fd_ = -1;
 	std::uint64_t next_conn_ = 1, next_session_ = 1, session_reserved_ = 0;
@@ -127,6 +135,9 @@ class Server
 	std::mutex task_mu_;
 	std::deque<std::pair<std::string, std::vector<std::uint8_t>>> mqtt_in_;
 	bool mqtt_connected_event_ = false;
+	std::deque<lodestone_v1_RangeReport> hid_in_;     ///< from the HID thread (task_mu_)
+	std::deque<lodestone_v1_BeaconHealth> health_in_; ///< from the CAN thread (task_mu_)
+	std::uint64_t hid_ranges_ = 0, hid_no_session_ = 0, hid_dropped_ = 0, can_healths_ = 0;
 
 	std::uint64_t last_tick_us_ = 0, last_stats_us_ = 0, last_gw_stats_us_ = 0,
 		      last_beacons_us_ = 0, last_revoke_poll_us_ = 0, revoke_seen_us_ = 0;

@@ -261,7 +261,11 @@ int FfsPhone::run(std::uint64_t count, double rate, std::uint64_t end_us,
 					h.which_body = lodestone_v1_Envelope_hello_tag;
 					h.body.hello.protocol_version = 1;
 					std::snprintf(h.body.hello.device_id,
-						      sizeof(h.body.hello.device_id), "phone-usb");
+						      sizeof(h.body.hello.device_id), "%s",
+						      device_.c_str());
+					std::snprintf(h.body.hello.token,
+						      sizeof(h.body.hello.token), "%s",
+						      token_.c_str());
 					h.body.hello.capabilities = 1 | 2 | 4 | 16;
 					std::snprintf(h.body.hello.software,
 						      sizeof(h.body.hello.software),

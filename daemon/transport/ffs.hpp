@@ -14,6 +14,7 @@
 #include <csignal>
 #include <cstdint>
 #include <string>
+#include <utility>
 
 namespace lodestone::transport
 {
@@ -29,6 +30,13 @@ class FfsPhone
 
 	/// Open ep0 and write descriptors and strings. @return 0 or -errno
 	int start() noexcept;
+	/// The Hello's device id (default "phone-usb") and token (default none), for a
+	/// lodestoned that checks tokens
+	void set_identity(std::string device, std::string token)
+	{
+		device_ = std::move(device);
+		token_ = std::move(token);
+	}
 	/// Serve until @p count VIO samples went out or @p end_us (steady clock µs) or @p stop.
 	/// @return exit status: 0 all sent, 1 not
 	int run(std::uint64_t count, double rate, std::uint64_t end_us,
@@ -36,6 +44,7 @@ class FfsPhone
 
       private:
 	std::string dir_;
+	std::string device_ = "phone-usb", token_;
 	int ep0_ = -1;
 };
 

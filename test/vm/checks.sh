@@ -8,6 +8,12 @@
 #   usb   FunctionFS phone -> dummy_hcd -> usbdevfs -> libusb bridge, VIO and poses, unplug
 #   ble   simulated tag -> GATT over hci_vhci/btvirt (two controllers) -> the phone's client,
 #         through a tag reboot (link loss and reconnection)
+#   svc-usb  into lodestoned: a simulated tag on the f_hid gadget read by lodestoned (hidapi),
+#         a FunctionFS phone's VIO over lodestoned's libusb bridge answered with poses, and
+#         beacon 3's health and configuration over vcan + ISO-TP; tag and phone unplugged and
+#         replugged, a bus-off and a link down, all while lodestoned keeps serving
+#   svc-ble  `lodestone phone --ble`: the simulated tag's GATT ranges over btvirt, forwarded
+#         with the scenario's VIO to lodestoned, poses back
 PASS=0
 FAIL=0
 T=/tmp/vm
@@ -186,10 +192,168 @@ check_ble() {
 	fi
 }
 
-only=$(sed -n 's/.*lodestone.vm_checks=\([a-z,]*\).*/\1/p' /proc/cmdline | tr , ' ')
-for c in ${only:-can hid usb ble}; do
+# ---- into lodestoned ---------------------------------------------------------------------
+PORT=7700
+# sub NAME FILE: the {...} object after "NAME": in the last line of FILE that has one (flat)
+sub() { grep "\"$1\": *{" "$2" | tail -1 | sed "s/.*\"$1\": *{\([^}]*\)}.*/{\1}/"; }
+svc_store() { # a store with the room scenario's beacons (ids 0-4) and devices
+	rm -f $T/site.db*
+	lodestone beacon import --store $T/site.db --scenario room 2>/dev/null
+}
+svc_start() { # CONFIG LOG: lodestoned in the background; waits until it listens
+	ip link set lo up # the USB bridge and the phone reach lodestoned over loopback
+	lodestoned --listen 127.0.0.1:$PORT --store $T/site.db --config "$1" 2>"$2" &
+	dpid=$!
+	for i in $(seq 1 40); do
+		grep -q 'listening on' "$2" && return 0
+		sleep 0.25
+	done
+	return 1
+}
+svc_stop() { # LOG: SIGINT; lodestoned must exit 0 (it never crashed)
+	kill -INT $dpid 2>/dev/null
+	wait $dpid
+	drc=$?
+	grep 'transports: ' "$1" | tail -1 >$T/svc-transports.json
+}
+
+check_svc_usb() {
+	usb_stack
+	load can-raw can-isotp vcan
+	ip link show vcan0 >/dev/null 2>&1 || ip link add vcan0 type vcan
+	ip link set vcan0 up || { fail svc-usb "no vcan0"; return; }
+	svc_store
+	tok=$(lodestone device add --store $T/site.db --id phone-usb)
+	# The tag's ranges join the session of the phone on the cable (hid.device); the phone's
+	# VIO comes over the bridge; beacon 3 on CAN gets antenna delay 16400 from the gateway.
+	printf 'usb.bridge = 1\nhid.device = phone-usb\ncan.interface = vcan0\ncan.antenna_delay = 16400\n' \
+		>$T/svc-usb.conf
+	svc_start $T/svc-usb.conf $T/svc-usb.log || { fail svc-usb "lodestoned did not start"; show $T/svc-usb.log; return; }
+	timeout -s KILL 25 lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 17 \
+		>$T/svc-beacon.json 2>$T/svc-beacon.log &
+	bpid=$!
+	if [ -d /sys/kernel/config/usb_gadget/lodestone-tag ]; then
+		lodestone-usb-gadget.sh unbind tag 2>/dev/null
+		lodestone-usb-gadget.sh bind tag dummy_udc.0 >$T/svc-gadget.log 2>&1
+	else
+		lodestone-usb-gadget.sh hid dummy_udc.0 >$T/svc-gadget.log 2>&1
+	fi || { fail svc-usb "tag gadget"; show $T/svc-gadget.log; kill -INT $dpid; return; }
+	lodestone-usb-gadget.sh phone /dev/ffs-phone >>$T/svc-gadget.log 2>&1
+	lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
+		--seconds 17 --relay hid:/dev/hidg0 --json $T/svc-sim.json --quiet 2>$T/svc-sim.log &
+	spid=$!
+	timeout -s KILL 25 lodestone-transport usb-phone --ffs /dev/ffs-phone --count 1200 --rate 100 \
+		--seconds 16 --device-id phone-usb --token "$tok" >$T/svc-phone.json 2>$T/svc-phone.log &
+	ppid=$!
+	sleep 0.5
+	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/svc-gadget.log 2>&1
+	sleep 4
+	lodestone-usb-gadget.sh unbind tag # the tag's cable out mid-stream
+	sleep 1.5
+	lodestone-usb-gadget.sh bind tag dummy_udc.0 >>$T/svc-gadget.log 2>&1
+	sleep 1
+	lodestone-usb-gadget.sh unbind phone # the phone's cable out mid-transfer
+	cansend vcan0 20000040#0000000000000000 # the controller reports bus-off
+	sleep 1.5
+	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/svc-gadget.log 2>&1
+	ip link set vcan0 down
+	sleep 1
+	ip link set vcan0 up
+	wait $ppid
+	kill $spid 2>/dev/null; wait $spid 2>/dev/null
+	sleep 1 # beacon health after the link came back
+	svc_stop $T/svc-usb.log
+	wait $bpid
+	tr=$T/svc-transports.json
+	sub hid $tr >$T/svc-hid.json
+	sub usb $tr >$T/svc-usbl.json
+	grep -o '{"id": 3,[^}]*}' $tr | tail -1 >$T/svc-b3.json
+	grep -o '"can": {[^[]*' $tr >$T/svc-can.json
+	show $T/svc-phone.json $T/svc-beacon.json $T/svc-hid.json $T/svc-usbl.json $T/svc-b3.json $T/svc-can.json
+	poses=$(field poses $T/svc-phone.json)
+	streams=$(field streams $T/svc-phone.json)
+	hranges=$(field ranges $T/svc-hid.json)
+	into=$(field hid_ranges $tr)
+	hopens=$(field opens $T/svc-hid.json)
+	hunplugs=$(field unplugs $T/svc-hid.json)
+	hbad=$(($(field short $T/svc-hid.json) + $(field oversize $T/svc-hid.json) + \
+		$(field malformed $T/svc-hid.json) + $(field bad_length $T/svc-hid.json)))
+	uopens=$(field opens $T/svc-usbl.json)
+	uunplugs=$(field unplugs $T/svc-usbl.json)
+	uconns=$(field connections $T/svc-usbl.json)
+	bstatus=$(grep -o '"status": "[a-z-]*"' $T/svc-b3.json | sed 's/.*: "\(.*\)"/\1/')
+	bver=$(field config_version $T/svc-b3.json)
+	bpushed=$(field config_pushed $T/svc-b3.json)
+	bbver=$(field config_version $T/svc-beacon.json)
+	btxd=$(field tx_delay $T/svc-beacon.json)
+	busoff=$(field bus_off $T/svc-can.json)
+	reopens=$(field reopens $T/svc-can.json)
+	healths=$(field can_healths $tr)
+	# ~100 ranges/s and 100 VIO/s for ~15 s, minus each cable's time out
+	if [ "$drc" = 0 ] && [ "${poses:-0}" -ge 500 ] && [ "${streams:-0}" -ge 2 ] &&
+		[ "${hranges:-0}" -ge 500 ] && [ "${into:-0}" -ge 500 ] && [ "${hopens:-0}" -ge 2 ] &&
+		[ "${hunplugs:-0}" -ge 1 ] && [ "$hbad" -eq 0 ] && [ "${uopens:-0}" -ge 2 ] &&
+		[ "${uunplugs:-0}" -ge 1 ] && [ "${uconns:-0}" -ge 2 ] && [ "$bstatus" = ok ] &&
+		[ "${bver:-0}" != 0 ] && [ "$bver" = "$bpushed" ] && [ "$bbver" = "$bver" ] &&
+		[ "$btxd" = 16400 ] && [ "${busoff:-0}" -ge 1 ] && [ "${reopens:-0}" -ge 2 ] &&
+		[ "${healths:-0}" -ge 20 ]; then
+		pass svc-usb
+	else
+		fail svc-usb "exit=$drc poses=$poses streams=$streams hid=$hranges into_session=$into opens=$hopens unplugs=$hunplugs bad=$hbad usb opens=$uopens unplugs=$uunplugs connections=$uconns beacon3=$bstatus version=$bver/$bpushed/$bbver tx_delay=$btxd bus_off=$busoff reopens=$reopens healths=$healths"
+		show $T/svc-usb.log | tail -30
+		show $T/svc-phone.log $T/svc-sim.log $T/svc-beacon.log | tail -10
+	fi
+}
+
+check_svc_ble() {
+	load hci_vhci algif_hash algif_skcipher cmac ecb
+	[ -e /sys/class/bluetooth/hci1 ] || { btvirt -L -l2 >$T/btvirt.log 2>&1 & sleep 2; }
+	[ -e /sys/class/bluetooth/hci1 ] || { fail svc-ble "btvirt made no hci0/hci1"; return; }
+	svc_store
+	tok=$(lodestone device add --store $T/site.db --id phone-ble)
+	printf 'log.level = 1\n' >$T/svc-ble.conf
+	svc_start $T/svc-ble.conf $T/svc-ble.log || { fail svc-ble "lodestoned did not start"; show $T/svc-ble.log; return; }
+	: >$T/svc-ble-sim.log
+	lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
+		--seconds 16 --relay ble:hci0 --json $T/svc-ble-sim.json --quiet 2>>$T/svc-ble-sim.log &
+	spid=$!
+	for i in $(seq 1 20); do
+		grep -q 'advertising as' $T/svc-ble-sim.log && break
+		sleep 0.5
+	done
+	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/svc-ble-sim.log | head -1 | sed 's/.*(\(.*\))/\1/')
+	[ -n "$addr" ] || { fail svc-ble "tag not advertising"; show $T/svc-ble-sim.log; kill $spid; svc_stop $T/svc-ble.log; return; }
+	# The app: VIO and magnetometer from the scenario walker, ranges from the tag over BLE.
+	timeout -s KILL 40 lodestone phone --connect 127.0.0.1:$PORT --token "$tok" --device-id phone-ble \
+		--scenario room --duration 12 --ble --tag "$addr" --adapter hci1 --quiet \
+		>$T/svc-ble.json 2>$T/svc-ble-phone.log
+	prc=$?
+	kill $spid 2>/dev/null; wait $spid 2>/dev/null
+	svc_stop $T/svc-ble.log
+	sub tag $T/svc-ble.json >$T/svc-ble-tag.json
+	show $T/svc-ble.json
+	received=$(field received $T/svc-ble.json)
+	sent_range=$(field sent_range $T/svc-ble.json)
+	lost=$(field lost $T/svc-ble.json)
+	tranges=$(field ranges $T/svc-ble-tag.json)
+	mtu=$(field mtu $T/svc-ble-tag.json)
+	tbad=$(($(field short $T/svc-ble-tag.json) + $(field oversize $T/svc-ble-tag.json) + \
+		$(field malformed $T/svc-ble-tag.json)))
+	# 12 s at ~100 ranges/s (after the connection), 60 Hz VIO answered with poses
+	if [ "$prc" = 0 ] && [ "$drc" = 0 ] && [ "${tranges:-0}" -ge 500 ] &&
+		[ "${sent_range:-0}" -ge 500 ] && [ "${received:-0}" -ge 300 ] && [ "${lost:-1}" = 0 ] &&
+		[ "${mtu:-0}" -ge 67 ] && [ "$tbad" -eq 0 ]; then
+		pass svc-ble
+	else
+		fail svc-ble "phone exit=$prc lodestoned exit=$drc tag ranges=$tranges forwarded=$sent_range poses=$received lost=$lost mtu=$mtu bad=$tbad"
+		show $T/svc-ble-phone.log $T/svc-ble.log $T/svc-ble-sim.log | tail -20
+	fi
+}
+
+only=$(sed -n 's/.*lodestone.vm_checks=\([a-z,-]*\).*/\1/p' /proc/cmdline | tr , ' ')
+for c in ${only:-can hid usb ble svc-usb svc-ble}; do
 	t0=$(cut -d' ' -f1 /proc/uptime)
-	check_$c
+	check_$(echo $c | tr - _)
 	echo "vm: $c took $(awk "BEGIN {print $(cut -d' ' -f1 /proc/uptime) - $t0}") s"
 done
 echo "vm: $PASS passed, $FAIL failed"

@@ -4,7 +4,7 @@
 # test/vm/run.sh BIN_DIR WORK_DIR [CHECKS]: the VM rig. Debian's kernel (scripts/vm-kernel.sh)
 # and an initramfs around the binaries in BIN_DIR (test/vm/mkinitramfs.sh) boot under
 # qemu-system-x86_64 -accel tcg (KVM hangs on these machines); /init runs test/vm/checks.sh
-# (CHECKS: comma-separated subset of can,hid,usb,ble) and powers off. The serial log is
+# (CHECKS: comma-separated subset of can,hid,usb,ble,svc-usb,svc-ble) and powers off. The serial log is
 # WORK_DIR/vm.log; exit status 0 only when every check passed. Time-boxed (VM_TIMEOUT, 300 s).
 set -euo pipefail
 bin=$(cd "$1" && pwd)

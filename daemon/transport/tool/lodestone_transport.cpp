@@ -7,6 +7,7 @@
 //   lodestone-transport usb [--vid V] [--pid P] [--count N] [--seconds S] [--answer]
 //                           [--connect HOST:PORT]
 //   lodestone-transport usb-phone --ffs DIR [--count N] [--rate HZ] [--seconds S]
+//                           [--device-id ID] [--token TOKEN]
 //   lodestone-transport can-gateway --interface IF [--beacons ID,...] [--config ID:VERSION[:TXD]]
 //                           [--seconds S] [--until-acked] [--count N]
 //   lodestone-transport can-beacon --interface IF --id N [--seconds S]
@@ -275,6 +276,10 @@ int cmd_usb_phone(Args &a)
 	const std::uint64_t end =
 		now_us() + static_cast<std::uint64_t>(a.num("--seconds", 20) * 1e6);
 	FfsPhone ffs(dir);
+	if (a.get("--device-id") || a.get("--token")) {
+		ffs.set_identity(a.get("--device-id") ? a.get("--device-id") : "phone-usb",
+				 a.get("--token") ? a.get("--token") : "");
+	}
 	int r = ffs.start();
 
 	if (r != 0) {
