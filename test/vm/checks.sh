@@ -323,18 +323,20 @@ check_svc_ble() {
 	done
 	addr=$(grep -o 'advertising as .* (\([0-9A-F:]*\))' $T/svc-ble-sim.log | head -1 | sed 's/.*(\(.*\))/\1/')
 	[ -n "$addr" ] || { fail svc-ble "tag not advertising"; show $T/svc-ble-sim.log; kill $spid; svc_stop $T/svc-ble.log; return; }
-	# The app: VIO and magnetometer from the scenario walker, ranges from the tag over BLE.
-	timeout -s KILL 40 lodestone phone --connect 127.0.0.1:$PORT --token "$tok" --device-id phone-ble \
-		--scenario room --duration 12 --ble --tag "$addr" --adapter hci1 --quiet \
-		>$T/svc-ble.json 2>$T/svc-ble-phone.log
+	# The app: VIO and magnetometer from the scenario walker, ranges from the tag over BLE —
+	# the HIL script, unchanged (test/hil/e2e.sh)
+	LODESTONE_BIN=/bin timeout -s KILL 40 lodestone-hil-e2e.sh --tag "$addr" --adapter hci1 \
+		--connect 127.0.0.1:$PORT --token "$tok" --device-id phone-ble --seconds 12 \
+		--min-ranges 500 --json $T/svc-ble.json >$T/svc-ble-e2e.log 2>$T/svc-ble-phone.log
 	prc=$?
 	kill $spid 2>/dev/null; wait $spid 2>/dev/null
 	svc_stop $T/svc-ble.log
 	sub tag $T/svc-ble.json >$T/svc-ble-tag.json
-	show $T/svc-ble.json
-	received=$(field received $T/svc-ble.json)
-	sent_range=$(field sent_range $T/svc-ble.json)
-	lost=$(field lost $T/svc-ble.json)
+	sed 's/"tag":{[^}]*}//' $T/svc-ble.json >$T/svc-ble-top.json
+	show $T/svc-ble-e2e.log
+	received=$(field received $T/svc-ble-top.json)
+	sent_range=$(field sent_range $T/svc-ble-top.json)
+	lost=$(field lost $T/svc-ble-top.json)
 	tranges=$(field ranges $T/svc-ble-tag.json)
 	mtu=$(field mtu $T/svc-ble-tag.json)
 	tbad=$(($(field short $T/svc-ble-tag.json) + $(field oversize $T/svc-ble-tag.json) + \

@@ -52,5 +52,6 @@ done
 cp "$here/init" "$r/init"
 cp "$here/checks.sh" "$r/bin/checks.sh"
 cp "$top/hw/usb/lodestone-usb-gadget.sh" "$r/bin/lodestone-usb-gadget.sh"
-chmod +x "$r/init" "$r/bin/checks.sh" "$r/bin/lodestone-usb-gadget.sh"
+cp "$top/test/hil/e2e.sh" "$r/bin/lodestone-hil-e2e.sh"
+chmod +x "$r/init" "$r/bin/checks.sh" "$r/bin/lodestone-usb-gadget.sh" "$r/bin/lodestone-hil-e2e.sh"
 (cd "$r" && find . | cpio -o -H newc --quiet | gzip -1) >"$out"
