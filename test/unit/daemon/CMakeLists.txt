@@ -14,8 +14,10 @@ if(TARGET lodestone_transport)
   pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
   find_library(UMOCKDEV_PRELOAD NAMES libumockdev-preload.so.0 libumockdev-preload.so REQUIRED)
   foreach(t hid_umockdev usb_umockdev)
+    # (the HID test also runs lodestoned's HID link, service/hw_links.hpp)
     lodestone_cmocka_test(NAME test_${t} SOURCES transport/test_${t}.cpp
-      LIBS lodestone_transport PkgConfig::UMOCKDEV LABELS daemon transport umockdev)
+      LIBS lodestone_transport lodestone_service PkgConfig::UMOCKDEV
+      LABELS daemon transport umockdev)
     set_tests_properties(test_${t} PROPERTIES TIMEOUT 120 ENVIRONMENT
       "LD_PRELOAD=${UMOCKDEV_PRELOAD};ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=0")
   endforeach()

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <linux/hidraw.h>
+#include <mutex>
 #include <sys/ioctl.h>
 #include <string>
 #include <thread>
@@ -20,6 +21,7 @@
 #include <vector>
 
 #include "ls_link.h"
+#include "service/hw_links.hpp"
 #include "transport/hid.hpp"
 
 #include "../../cmocka.hpp" // last: its fail() macro breaks <ios>
@@ -307,6 +309,64 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	assert_string_equal(t.path().c_str(), "/dev/hidraw1");
 }
 
+// lodestoned's HID link (service/hw_links.hpp, `hid.device`): the same reader on its own thread
+// hands every good range to the service and reports what it skipped in the daemon's stats.
+void test_lodestoneds_hid_link_hands_on_good_ranges_and_counts_the_rest(void **)
+{
+	if (!under_umockdev()) {
+		skip();
+	}
+	Bed bed;
+	const int gap = 40;
+	std::string s = script_read(0, report(1, 0, true));
+
+	s += script_read(gap, report(2, 2000));
+	auto shorter = report(3, 3000);
+
+	shorter.resize(40);
+	s += script_read(gap, shorter);
+	s += script_read(gap, report(2, 2222)); // duplicate
+	s += script_read(gap, report(4, 4000));
+	bed.plug(s);
+	std::mutex mu;
+	std::vector<std::int32_t> got;
+	std::string json;
+	{
+		lodestone::service::HwLinksOptions o;
+
+		o.hid = true;
+		lodestone::service::HwLinks links(
+			o,
+			[&](const lodestone_v1_RangeReport &r) {
+				std::lock_guard<std::mutex> lk(mu);
+				got.push_back(r.range_mm);
+			},
+			[](const lodestone_v1_BeaconHealth &) {});
+		const std::uint64_t end = mono_us() + 3000000;
+
+		for (;;) {
+			{
+				std::lock_guard<std::mutex> lk(mu);
+				if (got.size() >= 2 || mono_us() > end) {
+					break;
+				}
+			}
+			usleep(20000);
+		}
+		usleep(200000); // the thread's counters after its last read
+		json = links.stats_json();
+	}
+	assert_int_equal(got.size(), 2);
+	assert_int_equal(got[0], 2000);
+	assert_int_equal(got[1], 4000);
+	for (const char *want : {"\"ranges\": 2,", "\"short\": 1,", "\"duplicate\": 1,",
+				 "\"opens\": 1,", "\"connected\": true"}) {
+		if (json.find(want) == std::string::npos) {
+			fail_msg("%s not in %s", want, json.c_str());
+		}
+	}
+}
+
 } // namespace
 
 int main()
@@ -315,6 +375,8 @@ int main()
 		cmocka_unit_test(test_enumeration_finds_the_tag_by_ids_and_usage_page),
 		cmocka_unit_test(
 			test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers),
+		cmocka_unit_test(
+			test_lodestoneds_hid_link_hands_on_good_ranges_and_counts_the_rest),
 	};
 
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
