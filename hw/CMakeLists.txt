@@ -19,4 +19,5 @@ install(TARGETS lodestone-sim)
 
 # Board files for deployment (see hw/README.md): sample configurations, systemd units, udev.
 install(FILES README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)
-install(DIRECTORY config systemd udev DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)
+install(DIRECTORY config systemd udev usb DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw
+        USE_SOURCE_PERMISSIONS)

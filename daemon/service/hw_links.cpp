@@ -228,6 +228,15 @@ void HwLinks::run_hid()
 
 void HwLinks::run_can()
 {
+	try {
+		run_can_loop();
+	} catch (const std::exception &e) {
+		log(Level::error, "can: %s (the CAN gateway is off)", e.what());
+	}
+}
+
+void HwLinks::run_can_loop()
+{
 	transport::CanGatewayOptions co;
 	co.interface = o_.can_interface;
 	co.discover = o_.can_discover;

@@ -67,6 +67,7 @@ class HwLinks
 	void run_usb();
 	void run_hid();
 	void run_can();
+	void run_can_loop();
 
 	HwLinksOptions o_;
 	RangeFn on_range_;
