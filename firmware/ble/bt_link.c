@@ -187,18 +187,38 @@ void bt_mgmt_close(struct bt_mgmt *m)
 	}
 }
 
+static int hex_digit(char c)
+{
+	if (c >= '0' && c <= '9') {
+		return c - '0';
+	}
+	if (c >= 'a' && c <= 'f') {
+		return c - 'a' + 10;
+	}
+	if (c >= 'A' && c <= 'F') {
+		return c - 'A' + 10;
+	}
+	return -1;
+}
+
 int bt_addr_parse(const char *s, uint8_t out[6])
 {
-	unsigned v[6];
-	char tail;
+	uint8_t v[6];
 
-	if (sscanf(s, "%2x:%2x:%2x:%2x:%2x:%2x%c", &v[0], &v[1], &v[2], &v[3], &v[4], &v[5],
-		   &tail) != 6 ||
-	    strlen(s) != 17) {
+	/* exactly "XX:XX:XX:XX:XX:XX", most significant byte first */
+	if (strlen(s) != 17) {
 		return -EINVAL;
 	}
 	for (int i = 0; i < 6; i++) {
-		out[5 - i] = (uint8_t)v[i];
+		const int hi = hex_digit(s[3 * i]), lo = hex_digit(s[3 * i + 1]);
+
+		if (hi < 0 || lo < 0 || (i < 5 && s[3 * i + 2] != ':')) {
+			return -EINVAL;
+		}
+		v[i] = (uint8_t)(hi * 16 + lo);
+	}
+	for (int i = 0; i < 6; i++) {
+		out[5 - i] = v[i];
 	}
 	return 0;
 }

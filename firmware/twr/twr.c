@@ -548,14 +548,13 @@ static void tag_event(struct twr *t, enum twr_event ev, const struct twr_input *
 		tag_next(t, in, out);
 		return;
 	case TWR_EV_TIMEOUT:
-		if (t->state == TWR_S_IDLE && !is_tdma(t) && t->cfg.gap_us != 0) {
-			/* The gap between exchanges is over (tag_next() set it). */
+		if ((t->state == TWR_S_IDLE && !is_tdma(t) && t->cfg.gap_us != 0) ||
+		    t->state == TWR_S_SYNC_LISTEN) {
+			/* Idle: the gap between exchanges is over (tag_next() set it). Listening
+			 * for sync: heard nobody, so start with the sync beacon, unsynced. */
 			tag_poll(t, in, out, false, 0);
 		} else if (t->state == TWR_S_IDLE) {
 			tag_next(t, in, out);
-		} else if (t->state == TWR_S_SYNC_LISTEN) {
-			/* Heard nobody: start with the sync beacon, unsynced. */
-			tag_poll(t, in, out, false, 0);
 		} else if (t->state != TWR_S_OFF) {
 			tag_fail(t, in, out, TWR_EV_RX_TIMEOUT);
 		}

@@ -93,6 +93,32 @@ struct Args {
 	}
 };
 
+// "A:B:C": up to @p n unsigned decimal fields into @p v. @return how many were read; -1 when
+// the text is not that (a field that is not a number, or something after the last one)
+int parse_fields(const char *s, unsigned *v, int n)
+{
+	int k = 0;
+
+	while (k < n && *s != '\0') {
+		char *e = nullptr;
+
+		errno = 0;
+		const unsigned long x = std::strtoul(s, &e, 10);
+
+		if (e == s || errno != 0 || x > 0xFFFFFFFFul) {
+			return -1;
+		}
+		v[k++] = static_cast<unsigned>(x);
+		s = e;
+		if (*s == ':') {
+			s++;
+		} else if (*s != '\0') {
+			return -1;
+		}
+	}
+	return *s == '\0' ? k : -1;
+}
+
 int usage()
 {
 	std::fprintf(stderr,
@@ -254,8 +280,9 @@ int cmd_usb(Args &a)
 		    "\"bytes_in\": %llu, \"write_timeouts\": %llu}\n",
 		    (unsigned long long)vio, (unsigned long long)hello, (unsigned long long)other,
 		    (unsigned long long)answered,
-		    (unsigned long long)(dec.stats.bad_header + dec.stats.bad_payload +
-					 dec.stats.truncated),
+		    (unsigned long long)dec.stats.bad_header +
+			    (unsigned long long)dec.stats.bad_payload +
+			    (unsigned long long)dec.stats.truncated,
 		    (unsigned long long)seq.lost, (unsigned long long)s.opens,
 		    (unsigned long long)s.unplugs, (unsigned long long)s.bytes_in,
 		    (unsigned long long)s.write_timeouts);
@@ -323,14 +350,14 @@ int cmd_can_gateway(Args &a)
 	lodestone_v1_BeaconConfig cfg{};
 
 	if (const char *c = a.get("--config")) {
-		unsigned id = 0, ver = 0, txd = 0;
+		unsigned f[3] = {0, 0, 0};
 
-		if (std::sscanf(c, "%u:%u:%u", &id, &ver, &txd) < 2) {
+		if (parse_fields(c, f, 3) < 2) {
 			return usage();
 		}
-		cfg.id = id;
-		cfg.config_version = ver;
-		cfg.tx_antenna_delay = txd;
+		cfg.id = f[0];
+		cfg.config_version = f[1];
+		cfg.tx_antenna_delay = f[2];
 	}
 	CanBus last = CanBus::down;
 
@@ -471,15 +498,17 @@ int cmd_ble(Args &a)
 		}
 		if (tag.connected() && config_write == 1 && a.get("--write-config")) {
 			lodestone_v1_BeaconConfig c{}, back{};
-			unsigned ver = 0, slot = 0, slots = 0;
+			unsigned f[3] = {0, 0, 0};
 
-			(void)std::sscanf(a.get("--write-config"), "%u:%u:%u", &ver, &slot, &slots);
-			c.config_version = ver;
-			c.tdma_slot = slot;
-			c.tdma_slot_count = slots;
+			if (parse_fields(a.get("--write-config"), f, 3) < 1) {
+				return usage();
+			}
+			c.config_version = f[0];
+			c.tdma_slot = f[1];
+			c.tdma_slot_count = f[2];
 			config_write = tag.write_config(c, 2000);
 			if (config_write == 0 && tag.read_config(back, 2000) == 0 &&
-			    back.config_version != ver) {
+			    back.config_version != f[0]) {
 				config_write = -EIO;
 			}
 		}

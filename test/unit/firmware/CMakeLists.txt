@@ -16,6 +16,10 @@ lodestone_cmocka_test(NAME test_relay_hid SOURCES app/test_relay_hid.c LIBS lode
   LABELS firmware)
 lodestone_cmocka_test(NAME test_gatt_server SOURCES ble/test_gatt_server.c LIBS lodestone_gatt
   LABELS firmware)
+if(TARGET lodestone_bt)
+  lodestone_cmocka_test(NAME test_bt_addr SOURCES ble/test_bt_addr.c LIBS lodestone_bt
+    LABELS firmware)
+endif()
 lodestone_cmocka_test(NAME test_sdnotify SOURCES app/test_sdnotify.c LIBS lodestone_app
   LABELS firmware)
 
