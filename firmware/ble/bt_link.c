@@ -209,15 +209,16 @@ int bt_addr_parse(const char *s, uint8_t out[6])
 	if (strlen(s) != 17) {
 		return -EINVAL;
 	}
-	for (int i = 0; i < 6; i++) {
-		const int hi = hex_digit(s[3 * i]), lo = hex_digit(s[3 * i + 1]);
+	for (size_t i = 0; i < 6; i++) {
+		const char *p = s + 3 * i;
+		const int hi = hex_digit(p[0]), lo = hex_digit(p[1]);
 
-		if (hi < 0 || lo < 0 || (i < 5 && s[3 * i + 2] != ':')) {
+		if (hi < 0 || lo < 0 || (i < 5 && p[2] != ':')) {
 			return -EINVAL;
 		}
 		v[i] = (uint8_t)(hi * 16 + lo);
 	}
-	for (int i = 0; i < 6; i++) {
+	for (size_t i = 0; i < 6; i++) {
 		out[5 - i] = v[i];
 	}
 	return 0;

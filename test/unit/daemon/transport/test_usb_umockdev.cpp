@@ -151,10 +151,11 @@ gboolean on_ioctl(UMockdevIoctlBase *, UMockdevIoctlClient *c, gpointer user)
 	}
 	case USBDEVFS_DISCARDURB: {
 		void *addr = *reinterpret_cast<void **>(arg->data);
-		auto it = std::find_if(
-			ph->in_flight.begin(), ph->in_flight.end(), [addr](UMockdevIoctlData *d) {
-				return reinterpret_cast<void *>(d->client_addr) == addr;
-			});
+		auto it = std::find_if(ph->in_flight.begin(), ph->in_flight.end(),
+				       [addr](UMockdevIoctlData *d) {
+					       return static_cast<std::uintptr_t>(d->client_addr) ==
+						      reinterpret_cast<std::uintptr_t>(addr);
+				       });
 
 		if (it == ph->in_flight.end()) {
 			umockdev_ioctl_client_complete(c, -1, EINVAL);
@@ -268,7 +269,7 @@ ls_envelope vio(std::uint32_t seq, float x)
 
 	e.seq = seq;
 	e.which_body = lodestone_v1_Envelope_vio_tag;
-	e.body.vio.time_us = seq * 20000u;
+	e.body.vio.time_us = std::uint64_t{seq} * 20000u;
 	e.body.vio.has_position = true;
 	e.body.vio.position.x = x;
 	return e;

@@ -115,9 +115,10 @@ static void test_streams_start_with_hello_and_count_up(void **state)
 	assert_false(r.host_present);
 	rd = open(path, O_RDONLY | O_NONBLOCK);
 	assert_true(rd >= 0);
-	relay_hid_service(&r, now + 2 * RELAY_HID_RETRY_US);
+	relay_hid_service(&r, now + 2 * (uint64_t)RELAY_HID_RETRY_US);
 	x = rep(501);
-	assert_int_equal(r.relay.ops->publish(r.relay.ctx, &x, now + 2 * RELAY_HID_RETRY_US), 0);
+	assert_int_equal(
+		r.relay.ops->publish(r.relay.ctx, &x, now + 2 * (uint64_t)RELAY_HID_RETRY_US), 0);
 	n = take(rd, got, 256);
 	assert_int_equal(n, 2);
 	assert_int_equal(got[0].which_body, lodestone_v1_Envelope_hello_tag);

@@ -30,13 +30,13 @@ static void test_anything_but_six_hex_pairs_is_refused_and_changes_nothing(void 
 	(void)state;
 	static const char *const bad[] = {
 		"",
-		"00:AA:01:BB:7F",      /* five */
-		"00:AA:01:BB:7F:C3:",  /* trailing */
-		"00:AA:01:BB:7F:C",    /* short pair */
-		"00-AA-01-BB-7F-C3",   /* other separator */
-		"0G:AA:01:BB:7F:C3",   /* not hex */
-		" 0:AA:01:BB:7F:C3",   /* space */
-		"00:AA:01:BB:7F:C3x",  /* too long */
+		"00:AA:01:BB:7F",     /* five */
+		"00:AA:01:BB:7F:C3:", /* trailing */
+		"00:AA:01:BB:7F:C",   /* short pair */
+		"00-AA-01-BB-7F-C3",  /* other separator */
+		"0G:AA:01:BB:7F:C3",  /* not hex */
+		" 0:AA:01:BB:7F:C3",  /* space */
+		"00:AA:01:BB:7F:C3x", /* too long */
 	};
 	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
 		uint8_t a[6] = {1, 2, 3, 4, 5, 6};
