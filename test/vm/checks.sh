@@ -23,6 +23,11 @@ fail() { echo "vm: FAIL $1: $2"; FAIL=$((FAIL + 1)); }
 # field NAME FILE: the number after "NAME": in the last JSON line of FILE that has it
 field() { grep "\"$1\":" "$2" | tail -1 | sed "s/.*\"$1\": *\\([-0-9]*\\).*/\\1/"; }
 show() { sed 's/^/    /' "$@"; }
+# ready FILE: until the FunctionFS phone wrote its descriptors ({"ready": true} in FILE); binding
+# the gadget before that fails with ENODEV
+ready() { for i in $(seq 1 60); do grep -q '"ready": true' "$1" && return 0; sleep 0.25; done; return 1; }
+# f0 NAME FILE: as field, 0 when absent (for sums)
+f0() { v=$(field "$1" "$2"); echo "${v:-0}"; }
 
 load() { for m in "$@"; do modprobe "$m" || echo "vm: modprobe $m failed"; done; }
 
@@ -30,12 +35,12 @@ load() { for m in "$@"; do modprobe "$m" || echo "vm: modprobe $m failed"; done;
 check_can() {
 	load can-raw can-isotp vcan
 	ip link add vcan0 type vcan && ip link set vcan0 up || { fail can "no vcan0"; return; }
-	timeout -s KILL 20 lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 9 \
+	timeout -s KILL 20 lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 11 \
 		>$T/can-beacon.json 2>$T/can-beacon.log &
 	bpid=$!
 	# The gateway knows no beacon: it discovers beacon 3, pushes config version 7 with a TX
 	# antenna delay of 16400 ticks, and keeps listening through a bus-off and a link down.
-	timeout -s KILL 20 lodestone-transport can-gateway --interface vcan0 --config 3:7:16400 --seconds 8 \
+	timeout -s KILL 20 lodestone-transport can-gateway --interface vcan0 --config 3:7:16400 --seconds 10 \
 		>$T/can-gw.json 2>$T/can-gw.log &
 	gpid=$!
 	sleep 3
@@ -100,8 +105,7 @@ check_hid() {
 	unplugs=$(field unplugs $T/hid.json)
 	lo=$(field range_min_mm $T/hid.json)
 	hi=$(field range_max_mm $T/hid.json)
-	bad=$(($(field short $T/hid.json) + $(field oversize $T/hid.json) + \
-		$(field malformed $T/hid.json) + $(field bad_length $T/hid.json)))
+	bad=$(($(f0 short $T/hid.json) + $(f0 oversize $T/hid.json) + $(f0 malformed $T/hid.json) + $(f0 bad_length $T/hid.json)))
 	# ~100/s for ~10 s minus the unplug; ranges within the layout (0.7 .. 10.5 m with noise)
 	if [ "${ranges:-0}" -ge 400 ] && [ "${opens:-0}" -ge 2 ] && [ "${unplugs:-0}" -ge 1 ] &&
 		[ "${lo:-0}" -ge 700 ] && [ "${hi:-0}" -le 10500 ] && [ "$bad" -eq 0 ]; then
@@ -120,7 +124,7 @@ check_usb() {
 	timeout -s KILL 20 lodestone-transport usb-phone --ffs /dev/ffs-phone --count 600 --rate 100 --seconds 15 \
 		>$T/usb-phone.json 2>$T/usb-phone.log &
 	ppid=$!
-	sleep 0.5
+	ready $T/usb-phone.json || echo "vm: usb: the FunctionFS phone is not ready"
 	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/usb-gadget.log 2>&1
 	LIBUSB_DEBUG=${VM_LIBUSB_DEBUG:-0} timeout -s KILL 20 lodestone-transport usb --vid 0x1d6b --pid 0x0105 --answer --seconds 12 \
 		>$T/usb.json 2>$T/usb.log &
@@ -181,8 +185,7 @@ check_ble() {
 	connects=$(field connects $T/ble.json)
 	disconnects=$(field disconnects $T/ble.json)
 	hellos=$(field hellos $T/ble.json)
-	bad=$(($(field short $T/ble.json) + $(field oversize $T/ble.json) + \
-		$(field malformed $T/ble.json)))
+	bad=$(($(f0 short $T/ble.json) + $(f0 oversize $T/ble.json) + $(f0 malformed $T/ble.json)))
 	if [ "${ranges:-0}" -ge 1000 ] && [ "${mtu:-0}" -ge 67 ] && [ "$cw" = 0 ] && [ "$bad" -eq 0 ] &&
 		[ "${connects:-0}" -ge 2 ] && [ "${disconnects:-0}" -ge 1 ] && [ "${hellos:-0}" -ge 2 ]; then
 		pass ble
@@ -210,6 +213,13 @@ svc_start() { # CONFIG LOG: lodestoned in the background; waits until it listens
 	done
 	return 1
 }
+svc_wait() { # TEXT N SECONDS LOG: until LOG has TEXT N times
+	for i in $(seq 1 $(($3 * 4))); do
+		[ "$(grep -c "$1" "$4")" -ge "$2" ] && return 0
+		sleep 0.25
+	done
+	return 1
+}
 svc_stop() { # LOG: SIGINT; lodestoned must exit 0 (it never crashed)
 	kill -INT $dpid 2>/dev/null
 	wait $dpid
@@ -226,10 +236,10 @@ check_svc_usb() {
 	tok=$(lodestone device add --store $T/site.db --id phone-usb)
 	# The tag's ranges join the session of the phone on the cable (hid.device); the phone's
 	# VIO comes over the bridge; beacon 3 on CAN gets antenna delay 16400 from the gateway.
-	printf 'usb.bridge = 1\nhid.device = phone-usb\ncan.interface = vcan0\ncan.antenna_delay = 16400\n' \
+	printf 'usb.bridge = 1\nhid.device = phone-usb\ncan.interface = vcan0\ncan.antenna_delay = 16400\nlog.level = 2\n' \
 		>$T/svc-usb.conf
 	svc_start $T/svc-usb.conf $T/svc-usb.log || { fail svc-usb "lodestoned did not start"; show $T/svc-usb.log; return; }
-	timeout -s KILL 25 lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 17 \
+	lodestone-transport can-beacon --interface vcan0 --id 3 --period-ms 200 --seconds 50 \
 		>$T/svc-beacon.json 2>$T/svc-beacon.log &
 	bpid=$!
 	if [ -d /sys/kernel/config/usb_gadget/lodestone-tag ]; then
@@ -240,17 +250,22 @@ check_svc_usb() {
 	fi || { fail svc-usb "tag gadget"; show $T/svc-gadget.log; kill -INT $dpid; return; }
 	lodestone-usb-gadget.sh phone /dev/ffs-phone >>$T/svc-gadget.log 2>&1
 	lodestone-sim ranging --beacons 5 --distance-min 1 --distance-max 10 --gap-us 8000 \
-		--seconds 17 --relay hid:/dev/hidg0 --json $T/svc-sim.json --quiet 2>$T/svc-sim.log &
+		--seconds 50 --relay hid:/dev/hidg0 --json $T/svc-sim.json --quiet 2>$T/svc-sim.log &
 	spid=$!
-	timeout -s KILL 25 lodestone-transport usb-phone --ffs /dev/ffs-phone --count 1200 --rate 100 \
-		--seconds 16 --device-id phone-usb --token "$tok" >$T/svc-phone.json 2>$T/svc-phone.log &
+	lodestone-transport usb-phone --ffs /dev/ffs-phone --count 100000 --rate 100 \
+		--seconds 50 --device-id phone-usb --token "$tok" >$T/svc-phone.json 2>$T/svc-phone.log &
 	ppid=$!
-	sleep 0.5
+	ready $T/svc-phone.json || echo "vm: svc-usb: the FunctionFS phone is not ready"
 	lodestone-usb-gadget.sh bind phone dummy_udc.1 >>$T/svc-gadget.log 2>&1
+	# Event-driven, so a slow emulated enumeration shortens no phase: each cable is pulled
+	# only after lodestoned has the device, and the stream runs 4 s after each (re)connection.
+	svc_wait "usb: phone at" 1 15 $T/svc-usb.log && svc_wait "hid: tag at" 1 15 $T/svc-usb.log ||
+		echo "vm: svc-usb: tag or phone not seen by lodestoned in 15 s"
 	sleep 4
 	lodestone-usb-gadget.sh unbind tag # the tag's cable out mid-stream
 	sleep 1.5
 	lodestone-usb-gadget.sh bind tag dummy_udc.0 >>$T/svc-gadget.log 2>&1
+	svc_wait "hid: tag at" 2 15 $T/svc-usb.log || echo "vm: svc-usb: tag not back in 15 s"
 	sleep 1
 	lodestone-usb-gadget.sh unbind phone # the phone's cable out mid-transfer
 	cansend vcan0 20000040#0000000000000000 # the controller reports bus-off
@@ -259,11 +274,12 @@ check_svc_usb() {
 	ip link set vcan0 down
 	sleep 1
 	ip link set vcan0 up
-	wait $ppid
+	svc_wait "usb: phone at" 2 15 $T/svc-usb.log || { echo "vm: svc-usb: phone not back in 15 s"; show $T/svc-gadget.log; }
+	sleep 4
+	kill -INT $ppid; wait $ppid
 	kill $spid 2>/dev/null; wait $spid 2>/dev/null
-	sleep 1 # beacon health after the link came back
 	svc_stop $T/svc-usb.log
-	wait $bpid
+	kill -INT $bpid; wait $bpid
 	tr=$T/svc-transports.json
 	sub hid $tr >$T/svc-hid.json
 	sub usb $tr >$T/svc-usbl.json
@@ -276,8 +292,7 @@ check_svc_usb() {
 	into=$(field hid_ranges $tr)
 	hopens=$(field opens $T/svc-hid.json)
 	hunplugs=$(field unplugs $T/svc-hid.json)
-	hbad=$(($(field short $T/svc-hid.json) + $(field oversize $T/svc-hid.json) + \
-		$(field malformed $T/svc-hid.json) + $(field bad_length $T/svc-hid.json)))
+	hbad=$(($(f0 short $T/svc-hid.json) + $(f0 oversize $T/svc-hid.json) + $(f0 malformed $T/svc-hid.json) + $(f0 bad_length $T/svc-hid.json)))
 	uopens=$(field opens $T/svc-usbl.json)
 	uunplugs=$(field unplugs $T/svc-usbl.json)
 	uconns=$(field connections $T/svc-usbl.json)
@@ -289,7 +304,7 @@ check_svc_usb() {
 	busoff=$(field bus_off $T/svc-can.json)
 	reopens=$(field reopens $T/svc-can.json)
 	healths=$(field can_healths $tr)
-	# ~100 ranges/s and 100 VIO/s for ~15 s, minus each cable's time out
+	# ~100 ranges/s and up to 100 VIO/s, at least 4 s after each (re)connection
 	if [ "$drc" = 0 ] && [ "${poses:-0}" -ge 500 ] && [ "${streams:-0}" -ge 2 ] &&
 		[ "${hranges:-0}" -ge 500 ] && [ "${into:-0}" -ge 500 ] && [ "${hopens:-0}" -ge 2 ] &&
 		[ "${hunplugs:-0}" -ge 1 ] && [ "$hbad" -eq 0 ] && [ "${uopens:-0}" -ge 2 ] &&
@@ -298,6 +313,7 @@ check_svc_usb() {
 		[ "$btxd" = 16400 ] && [ "${busoff:-0}" -ge 1 ] && [ "${reopens:-0}" -ge 2 ] &&
 		[ "${healths:-0}" -ge 20 ]; then
 		pass svc-usb
+		grep -E 'connection|session|usb:|hid:' $T/svc-usb.log | show
 	else
 		fail svc-usb "exit=$drc poses=$poses streams=$streams hid=$hranges into_session=$into opens=$hopens unplugs=$hunplugs bad=$hbad usb opens=$uopens unplugs=$uunplugs connections=$uconns beacon3=$bstatus version=$bver/$bpushed/$bbver tx_delay=$btxd bus_off=$busoff reopens=$reopens healths=$healths"
 		show $T/svc-usb.log | tail -30
@@ -339,8 +355,7 @@ check_svc_ble() {
 	lost=$(field lost $T/svc-ble-top.json)
 	tranges=$(field ranges $T/svc-ble-tag.json)
 	mtu=$(field mtu $T/svc-ble-tag.json)
-	tbad=$(($(field short $T/svc-ble-tag.json) + $(field oversize $T/svc-ble-tag.json) + \
-		$(field malformed $T/svc-ble-tag.json)))
+	tbad=$(($(f0 short $T/svc-ble-tag.json) + $(f0 oversize $T/svc-ble-tag.json) + $(f0 malformed $T/svc-ble-tag.json)))
 	# 12 s at ~100 ranges/s (after the connection), 60 Hz VIO answered with poses
 	if [ "$prc" = 0 ] && [ "$drc" = 0 ] && [ "${tranges:-0}" -ge 500 ] &&
 		[ "${sent_range:-0}" -ge 500 ] && [ "${received:-0}" -ge 300 ] && [ "${lost:-1}" = 0 ] &&
