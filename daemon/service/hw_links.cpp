@@ -244,21 +244,30 @@ void HwLinks::run_can_loop()
 	transport::CanBus last = transport::CanBus::down;
 	bool first = true;
 	std::uint64_t acked = 0;
+	std::vector<lodestone_v1_BeaconConfig> want; // the store's, as last handed over
 	while (!stop_) {
 		const std::uint64_t now = mono_us();
-		std::vector<lodestone_v1_BeaconConfig> push;
 		{
 			std::lock_guard<std::mutex> lk(mu_);
 			if (configs_new_) {
-				push = configs_;
+				want = configs_;
 				configs_new_ = false;
 			}
 		}
-		for (const auto &c : push) {
+		for (const auto &c : want) {
 			const auto it = gw.beacons().find(c.id);
-			// already applied (same version echoed): nothing to send
-			if (it != gw.beacons().end() && it->second.have_health &&
-			    it->second.health.config_version == c.config_version) {
+			const bool heard = it != gw.beacons().end() && it->second.have_health;
+			// With discovery, only to beacons heard on the bus (one that is not there, a
+			// TCP-connected one say, would fail every resend); without, to every one.
+			if (o_.can_discover && !heard) {
+				continue;
+			}
+			// applied (its health echoes the version), or on its way (the gateway resends)
+			if (heard && it->second.health.config_version == c.config_version) {
+				continue;
+			}
+			if (it != gw.beacons().end() && it->second.config_pending &&
+			    it->second.config.config_version == c.config_version) {
 				continue;
 			}
 			gw.push_config(c, now);
