@@ -170,10 +170,11 @@ void HwLinks::run_usb()
 				"\"usb\": {\"connected\": %s, \"opens\": %llu, \"unplugs\": %llu, "
 				"\"transfer_errors\": %llu, \"write_timeouts\": %llu, "
 				"\"connections\": %llu, \"connect_failures\": %llu, "
-				"\"to_daemon\": %llu, \"to_phone\": %llu}",
+				"\"to_daemon\": %llu, \"to_phone\": %llu, \"daemon_closed\": %llu}",
 				phone.connected() ? "true" : "false", u(p.opens), u(p.unplugs),
 				u(p.transfer_errors), u(p.write_timeouts), u(b.connections),
-				u(b.connect_failures), u(b.to_daemon), u(b.to_phone));
+				u(b.connect_failures), u(b.to_daemon), u(b.to_phone),
+				u(b.daemon_closed));
 			std::lock_guard<std::mutex> lk(mu_);
 			usb_json_ = j;
 		}

@@ -62,6 +62,14 @@ void UsbPhone::drop() noexcept
 	}
 }
 
+void UsbPhone::reset() noexcept
+{
+	if (p_->h != nullptr) {
+		(void)libusb_reset_device(p_->h);
+		drop();
+	}
+}
+
 namespace
 {
 
@@ -316,9 +324,13 @@ void UsbBridge::pump(int timeout_ms, std::uint64_t now_us) noexcept
 		ssize_t r = recv(fd_, buf, sizeof(buf), MSG_DONTWAIT);
 
 		if (r <= 0) {
-			// lodestoned closed (auth failure, shutdown): the phone reconnects by
-			// re-plugging or the app restarting its stream; drop our side.
+			// lodestoned closed (auth failure, a Hello that did not arrive intact,
+			// shutdown). The phone's next bytes would not start with a Hello, so a new
+			// TCP connection would be refused too: reset its USB connection instead,
+			// which makes it start a new stream, Hello first.
 			close_tcp();
+			stats_.daemon_closed++;
+			phone_.reset();
 			return;
 		}
 		if (phone_.write(buf, static_cast<std::size_t>(r)) != 0) {

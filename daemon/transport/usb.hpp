@@ -75,6 +75,9 @@ class UsbPhone
 	{
 		return stats_;
 	}
+	/// Reset the phone's USB connection (it starts a new stream, Hello first) and close it;
+	/// the next read() finds it again as a new connection. No-op without a phone.
+	void reset() noexcept;
 
       private:
 	bool try_open(std::uint64_t now_us) noexcept;
@@ -93,6 +96,7 @@ struct UsbBridgeStats {
 	std::uint64_t connect_failures = 0;
 	std::uint64_t to_daemon = 0, to_phone = 0; ///< bytes
 	std::uint64_t dropped_to_phone = 0;        ///< bytes the phone did not take in time
+	std::uint64_t daemon_closed = 0; ///< lodestoned closed a connection: the phone was reset
 };
 
 class UsbBridge
