@@ -9,6 +9,8 @@
 #   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
+#   make test-vm    the hardware transports against real kernel drivers: Debian's kernel under
+#                   qemu TCG (vcan + ISO-TP, dummy_hcd + f_hid / FunctionFS, hci_vhci + btvirt)
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
 #   make bench      benchmarks, results in build/bench/*.json (several minutes; not in make test)
@@ -49,8 +51,9 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native test-eval cross test-armv6 lint format fuzz bench load \
-	install clean distclean
+.PHONY: all deps sources test test-native test-eval test-vm cross test-armv6 lint format fuzz \
+	bench load install clean distclean
+
 all: deps sources
 	@mkdir -p $(BUILD)
 	$(call configure,$(BUILD),-DCMAKE_BUILD_TYPE=RelWithDebInfo)
@@ -64,7 +67,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-eval test-armv6 lint-format
+test: test-native test-eval test-armv6 test-vm lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -72,6 +75,10 @@ test-native: deps sources
 	$(call configure,$(SAN),-DCMAKE_BUILD_TYPE=Debug -DLODESTONE_SANITIZE=ON)
 	@cmake --build $(SAN) -j $(JOBS)
 	@cd $(SAN) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# The VM rig (test/vm/README.md): about a minute; VM_TIMEOUT bounds it (default 300 s).
+test-vm: all
+	@test/vm/run.sh $(BUILD)/bin $(BUILD)/vm
 
 # Data tests (ctest label eval) in the release tree: the sanitized one would take minutes.
 test-eval: all

@@ -39,6 +39,28 @@ add_executable(lodestone
 target_link_libraries(lodestone PRIVATE lodestone_io lodestone_session)
 install(TARGETS lodestone)
 
+# Hardware transports (lodestoned reads HID tags, bridges USB phones and
+# runs the CAN gateway through these: see daemon/transport/README.md):
+# hidapi (HID tag), libusb (phone bridge), SocketCAN ISO-TP (beacon backbone), BLE ATT.
+if(NOT LODESTONE_PORTABLE_ONLY)
+  find_package(PkgConfig REQUIRED)
+  find_package(Threads REQUIRED)
+  pkg_check_modules(HIDAPI REQUIRED IMPORTED_TARGET hidapi-hidraw)
+  pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
+  add_library(lodestone_transport STATIC
+    transport/hid.cpp
+    transport/usb.cpp
+    transport/ffs.cpp
+    transport/can.cpp
+    transport/ble.cpp)
+  target_include_directories(lodestone_transport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(lodestone_transport PUBLIC lodestone_proto lodestone_bt
+                        PkgConfig::HIDAPI PkgConfig::LIBUSB Threads::Threads)
+  add_executable(lodestone-transport transport/tool/lodestone_transport.cpp)
+  target_link_libraries(lodestone-transport PRIVATE lodestone_transport lodestone_app)
+  install(TARGETS lodestone-transport)
+endif()
+
 # The session logic every path shares (daemon workers, replay of recordings, replay):
 # pure, portable (ARMv6 too), on top of the estimator and the wire protocol.
 add_library(lodestone_session STATIC
@@ -76,8 +98,10 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     service/worker.cpp
     service/mqtt.cpp
     service/tls.cpp
-    service/server.cpp)
-  target_link_libraries(lodestone_service PUBLIC lodestone_store lodestone_io OpenSSL::SSL
+    service/server.cpp
+    service/hw_links.cpp)
+  target_link_libraries(lodestone_service PUBLIC lodestone_store lodestone_io lodestone_transport
+                        OpenSSL::SSL
                         PkgConfig::MOSQUITTO Threads::Threads)
 
   add_executable(lodestoned app/lodestoned.cpp cli/args.cpp)
@@ -115,6 +139,6 @@ endif()
 if(NOT LODESTONE_PORTABLE_ONLY)
   # the service's commands of the `lodestone` tool
   target_sources(lodestone PRIVATE cli/cmd_device.cpp cli/cmd_phone.cpp cli/cmd_recording.cpp)
-  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static)
+  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static lodestone_transport)
   target_compile_definitions(lodestone PRIVATE LODESTONE_HAVE_STORE=1)
 endif()

@@ -5,6 +5,24 @@ foreach(t fixed particle_filter magmap estimator)
     LABELS daemon)
 endforeach()
 
+# Hardware transports (daemon/transport/): native only.
+if(TARGET lodestone_transport)
+  lodestone_cmocka_test(NAME test_ble_client SOURCES transport/test_ble_client.cpp
+    LIBS lodestone_transport lodestone_gatt LABELS daemon transport)
+  # hidapi and libusb through umockdev's fake hidraw and usbdevfs nodes (its preload library).
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
+  find_library(UMOCKDEV_PRELOAD NAMES libumockdev-preload.so.0 libumockdev-preload.so REQUIRED)
+  foreach(t hid_umockdev usb_umockdev)
+    # (the HID test also runs lodestoned's HID link, service/hw_links.hpp)
+    lodestone_cmocka_test(NAME test_${t} SOURCES transport/test_${t}.cpp
+      LIBS lodestone_transport lodestone_service PkgConfig::UMOCKDEV
+      LABELS daemon transport umockdev)
+    set_tests_properties(test_${t} PROPERTIES TIMEOUT 120 ENVIRONMENT
+      "LD_PRELOAD=${UMOCKDEV_PRELOAD};ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=0")
+  endforeach()
+endif()
+
 # The I/O shell: file formats, read back from files the tests write into a temporary folder.
 foreach(t magmap_file slam3d)
   lodestone_cmocka_test(NAME test_daemon_io_${t} SOURCES io/test_${t}.cpp LIBS lodestone_io
@@ -26,6 +44,8 @@ lodestone_cmocka_test(NAME test_daemon_session_core SOURCES session/test_session
 if(NOT LODESTONE_PORTABLE_ONLY)
   lodestone_cmocka_test(NAME test_daemon_config SOURCES service/test_config.cpp
     LIBS lodestone_service LABELS daemon)
+  lodestone_cmocka_test(NAME test_daemon_hw_links SOURCES service/test_hw_links.cpp
+    LIBS lodestone_service LABELS daemon transport)
   lodestone_cmocka_test(NAME test_daemon_store SOURCES store/test_store.cpp
     LIBS lodestone_store LABELS daemon)
 endif()
