@@ -20,3 +20,28 @@ install(TARGETS lodestone-sim)
 # Board files for deployment (see hw/README.md): sample configurations, systemd units, udev.
 install(FILES README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)
 install(DIRECTORY config systemd udev DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/hw)
+
+
+if(NOT LODESTONE_PORTABLE_ONLY)
+  # The world model (hw/sim/world): scenarios, floor plans, the magnetic field, walkers, phones'
+  # sensors, measurement-level and radio-level UWB. C++; the radio level drives the C simulator.
+  add_library(lodestone_world STATIC
+    sim/world/scenario.cpp
+    sim/world/site.cpp
+    sim/world/field.cpp
+    sim/world/walker.cpp
+    sim/world/phone.cpp
+    sim/world/range_model.cpp
+    sim/world/world.cpp)
+  target_include_directories(lodestone_world PUBLIC sim/world)
+  target_link_libraries(lodestone_world PUBLIC lodestone_sim)
+  target_compile_options(lodestone_world PRIVATE -Wshadow)
+  target_compile_definitions(lodestone_world PRIVATE
+    LODESTONE_SCENARIO_SRC_DIR="${CMAKE_CURRENT_SOURCE_DIR}/sim/world/scenarios"
+    LODESTONE_SCENARIO_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/lodestone/scenarios")
+  add_executable(lodestone-world sim/world/tool.cpp)
+  target_link_libraries(lodestone-world PRIVATE lodestone_world)
+  install(TARGETS lodestone-world)
+  install(DIRECTORY sim/world/scenarios/ DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone/scenarios
+    FILES_MATCHING PATTERN "*.scn")
+endif()
