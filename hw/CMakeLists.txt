@@ -10,7 +10,7 @@ target_include_directories(lodestone_sim PUBLIC sim)
 target_link_libraries(lodestone_sim PUBLIC lodestone_dw1000 lodestone_twr m)
 
 # `lodestone-sim ranging`: the firmware (lodestone_node) on simulated chips and hosts.
-add_library(lodestone_sim_ranging STATIC sim/sim_ranging.c)
+add_library(lodestone_sim_ranging STATIC sim/sim_ranging.c sim/sim_node.c)
 target_link_libraries(lodestone_sim_ranging PUBLIC lodestone_sim lodestone_node)
 
 add_executable(lodestone-sim sim/lodestone_sim.c)

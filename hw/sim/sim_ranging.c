@@ -12,6 +12,7 @@
 #include "node.h"
 #include "sim_channel.h"
 #include "sim_hal.h"
+#include "sim_node.h"
 #include "sim_ranging.h"
 #include "twr_time.h"
 
@@ -21,23 +22,18 @@
 
 struct world;
 
-struct sim_node {
+/* A node of this scenario: the shared firmware host plus where it sits in the world. */
+struct rnode {
+	struct sim_node n;
 	struct world *w;
 	int idx;
-	struct node_config cfg;
-	struct dw1000_model chip;
-	struct sim_host host;
-	struct node fw;
-	struct lg log;
-	bool started;
-	bool failed;
 };
 
 struct world {
 	const struct sim_ranging_opts *o;
 	struct sim_sched sched;
 	struct sim_channel ch;
-	struct sim_node nodes[MAX_NODES];
+	struct rnode nodes[MAX_NODES];
 	int n;
 	struct sim_ranging_result *r;
 	/* statistics */
@@ -81,63 +77,9 @@ static double wall_now(void)
 	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
-static void stamp(void *ctx, char *buf, size_t cap)
-{
-	const struct sim_node *s = ctx;
-
-	snprintf(buf, cap, "[%10.6f]", (double)s->host.t_ps * 1e-12);
-}
-
-/* ---------------------------------------------------------------------------------------- */
-/* Running the firmware                                                                      */
-
-static void on_range(void *ctx, const struct twr_range *rg, const lodestone_v1_RangeReport *rep);
-
-static void node_wake(void *obj, int64_t t_ps)
-{
-	struct sim_node *s = obj;
-	uint64_t next_us = TWR_NO_TIMEOUT;
-
-	if (s->failed) {
-		return;
-	}
-	sim_host_begin(&s->host, t_ps);
-	if (!s->started) {
-		struct relay *none = NULL;
-		int ret = node_start(&s->fw, &s->cfg, &sim_hal_ops, &s->host, none, &s->log);
-
-		if (ret != 0) {
-			s->failed = true;
-			sim_host_end(&s->host);
-			return;
-		}
-		if (s->idx >= (int)s->w->o->beacons) {
-			s->fw.on_range = on_range;
-			s->fw.on_range_ctx = s;
-		}
-		s->started = true;
-		next_us = s->fw.twr_deadline_us;
-		if (s->fw.health_at_us < next_us) {
-			next_us = s->fw.health_at_us;
-		}
-	} else {
-		if (node_service(&s->fw, &next_us) != 0) {
-			next_us = (uint64_t)(t_ps / SIM_PS_PER_US) + 1000u;
-		}
-	}
-	sim_host_end(&s->host);
-	if (next_us != TWR_NO_TIMEOUT) {
-		sim_host_wake_at(&s->host, (int64_t)next_us * SIM_PS_PER_US);
-	}
-	if (dw1000_model_irq(&s->chip)) {
-		/* Still asserted (an event came in while we worked): the loop looks again. */
-		sim_host_wake_at(&s->host, s->host.busy_until_ps);
-	}
-}
-
 static void on_range(void *ctx, const struct twr_range *rg, const lodestone_v1_RangeReport *rep)
 {
-	struct sim_node *tag = ctx;
+	struct rnode *tag = ctx;
 	struct world *w = tag->w;
 	int b = (int)rg->beacon - 1;
 	double truth = sim_channel_distance(&w->ch, tag->idx, b);
@@ -161,7 +103,7 @@ static void on_range(void *ctx, const struct twr_range *rg, const lodestone_v1_R
 	}
 	w->sum_poll_to_final_us += (double)twr_ts_diff(rg->ts.final_tx, rg->ts.poll_tx) / 63897.6;
 	if (w->brownout_ps > 0) {
-		int64_t t = tag->host.t_ps;
+		int64_t t = tag->n.host.t_ps;
 		struct sim_ranging_fault *f = &w->r->brownout;
 		int bn = w->o->brownout_node;
 
@@ -183,7 +125,7 @@ static void fault_event(void *obj, uint64_t arg, int64_t t_ps)
 
 	switch (arg) {
 	case 0: {
-		struct sim_node *s = &w->nodes[o->brownout_node];
+		struct sim_node *s = &w->nodes[o->brownout_node].n;
 
 		dw1000_model_brownout(&s->chip, t_ps);
 		w->brownout_ps = t_ps;
@@ -191,7 +133,7 @@ static void fault_event(void *obj, uint64_t arg, int64_t t_ps)
 		break;
 	}
 	case 1: {
-		struct sim_node *s = &w->nodes[o->fail_spi_node];
+		struct sim_node *s = &w->nodes[o->fail_spi_node].n;
 
 		s->host.fail_from = s->host.spi_calls + 1;
 		s->host.fail_count = o->fail_spi_count;
@@ -199,7 +141,7 @@ static void fault_event(void *obj, uint64_t arg, int64_t t_ps)
 		break;
 	}
 	case 2: {
-		struct sim_node *s = &w->nodes[o->late_node];
+		struct sim_node *s = &w->nodes[o->late_node].n;
 
 		s->chip.fault.late_tx = o->late_count;
 		w->r->late.applied = true;
@@ -279,14 +221,19 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 	sim_host_params_default(&hp);
 	w->n = (int)(o->beacons + o->tags);
 	for (int i = 0; i < w->n; i++) {
-		struct sim_node *s = &w->nodes[i];
+		struct rnode *rn = &w->nodes[i];
+		struct sim_node *s = &rn->n;
 		struct dw1000_model_params mp;
 		const bool tag = i >= (int)o->beacons;
 		struct sim_pos pos = {0.0, 0.0, 1.0};
 
-		s->w = w;
-		s->idx = i;
+		rn->w = w;
+		rn->idx = i;
 		node_config_for(o, i, &s->cfg);
+		if (tag) {
+			s->on_range = on_range;
+			s->on_range_ctx = rn;
+		}
 		dw1000_model_params_default(&mp);
 		mp.seed = sim_seed_mix(o->seed, 100 + (uint64_t)i);
 		if (o->ppm_random) {
@@ -313,25 +260,18 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 			pos.x = rr * cos(th);
 			pos.y = rr * sin(th);
 		}
-		if ((ret = dw1000_model_init(&s->chip, &mp, &w->sched, &w->ch, i)) != 0) {
-			return ret;
-		}
-		if (sim_channel_add(&w->ch, &s->chip, pos) != i) {
-			return -ENOSPC;
-		}
-		s->chip.fault.rx_error_rate_hz = o->rx_error_rate_hz;
-		s->chip.fault.rx_error_prob = o->rx_error_prob;
-		sim_host_init(&s->host, &s->chip, &w->sched, &hp,
-			      sim_seed_mix(o->seed, 200 + (uint64_t)i), node_wake, s);
-		lg_init(&s->log, o->log_level > 0 ? STDERR_FILENO : -1, o->log_level, s->cfg.name);
-		s->log.journal = false;
-		s->log.stamp = stamp;
-		s->log.stamp_ctx = s;
 		/* Boot: beacons in the first 20 ms, tags 30-80 ms. */
 		double boot_ms =
 			tag ? 30.0 + 50.0 * sim_rng_uniform(&rng) : 20.0 * sim_rng_uniform(&rng);
 
-		sim_host_wake_at(&s->host, (int64_t)(boot_ms * 1e9));
+		ret = sim_node_init(s, i, &mp, &w->sched, &w->ch, &hp,
+				    sim_seed_mix(o->seed, 200 + (uint64_t)i), pos,
+				    (int64_t)(boot_ms * 1e9));
+		if (ret != 0) {
+			return ret;
+		}
+		s->chip.fault.rx_error_rate_hz = o->rx_error_rate_hz;
+		s->chip.fault.rx_error_prob = o->rx_error_prob;
 	}
 	if ((ret = sim_channel_finalize(&w->ch)) != 0) {
 		return ret;
@@ -360,7 +300,7 @@ static int world_build(struct world *w, const struct sim_ranging_opts *o)
 static void world_free(struct world *w)
 {
 	for (int i = 0; i < w->n; i++) {
-		dw1000_model_free(&w->nodes[i].chip);
+		sim_node_free(&w->nodes[i].n);
 	}
 	sim_channel_free(&w->ch);
 	sim_sched_free(&w->sched);
@@ -413,7 +353,7 @@ static void summarize(struct world *w, struct sim_ranging_result *r)
 	r->lost_snr = w->ch.stats.lost_snr;
 	r->n_tags = o->tags;
 	for (int i = 0; i < w->n; i++) {
-		const struct sim_node *s = &w->nodes[i];
+		const struct sim_node *s = &w->nodes[i].n;
 
 		r->rx_errors_injected += s->chip.stats.rx_injected;
 		r->rx_errors += s->fw.dev.stats.rx_errors;
@@ -454,7 +394,7 @@ static void summarize(struct world *w, struct sim_ranging_result *r)
 	}
 	r->airtime_limit_ranges_per_s = 1e6 / r->airtime_us;
 	if (o->brownout_node >= 0 && r->brownout.applied) {
-		const struct sim_node *s = &w->nodes[o->brownout_node];
+		const struct sim_node *s = &w->nodes[o->brownout_node].n;
 		struct sim_ranging_fault *f = &r->brownout;
 
 		f->at_s = o->brownout_t;
@@ -473,12 +413,12 @@ static void summarize(struct world *w, struct sim_ranging_result *r)
 	}
 	if (o->fail_spi_node >= 0 && r->spi.applied) {
 		r->spi.at_s = o->fail_spi_t;
-		r->spi.spi_errors_seen = w->nodes[o->fail_spi_node].fw.stats.spi_errors;
-		r->spi.reinits = w->nodes[o->fail_spi_node].fw.stats.reinits;
+		r->spi.spi_errors_seen = w->nodes[o->fail_spi_node].n.fw.stats.spi_errors;
+		r->spi.reinits = w->nodes[o->fail_spi_node].n.fw.stats.reinits;
 	}
 	if (o->late_node >= 0 && r->late.applied) {
 		r->late.at_s = o->late_t;
-		r->late.spi_errors_seen = w->nodes[o->late_node].fw.dev.stats.tx_late;
+		r->late.spi_errors_seen = w->nodes[o->late_node].n.fw.dev.stats.tx_late;
 	}
 }
 
@@ -522,7 +462,7 @@ int sim_ranging_run(const struct sim_ranging_opts *o, struct sim_ranging_result 
 		}
 	}
 	for (int i = 0; i < w->n; i++) {
-		if (w->nodes[i].failed) {
+		if (w->nodes[i].n.failed) {
 			ret = -EIO;
 		}
 	}

@@ -56,6 +56,8 @@ MagneticField build_field(const Scenario &sc, const Site &site, std::uint64_t se
 	return MagneticField(sc.earth, std::move(dipoles), std::move(rods));
 }
 
+} // namespace
+
 double percentile(std::vector<double> v, double p)
 {
 	if (v.empty()) {
@@ -67,8 +69,6 @@ double percentile(std::vector<double> v, double p)
 	const double a = f - static_cast<double>(i);
 	return i + 1 < v.size() ? v[i] + a * (v[i + 1] - v[i]) : v[i];
 }
-
-} // namespace
 
 World::World(const Scenario &sc, std::uint64_t seed)
     : sc_(sc), site_(sc_), field_(build_field(sc_, site_, seed)), model_(RangeModel::fitted()),
@@ -165,6 +165,7 @@ FieldVariation field_variation(const Site &site, const MagneticField &field, dou
 		fv.dist_m.push_back(d);
 		fv.p50_deg.push_back(percentile(diffs, 0.50));
 		fv.p95_deg.push_back(percentile(diffs, 0.95));
+		fv.samples.push_back(std::move(diffs));
 	}
 	std::vector<double> zdev;
 	for (int k = 0; k < pairs / 4; k++) {
@@ -183,7 +184,32 @@ FieldVariation field_variation(const Site &site, const MagneticField &field, dou
 	}
 	fv.z_p50_deg = percentile(zdev, 0.50);
 	fv.z_p95_deg = percentile(zdev, 0.95);
+	fv.z_samples = std::move(zdev);
 	return fv;
+}
+
+FieldVariation FieldVariation::pool(const std::vector<FieldVariation> &v)
+{
+	FieldVariation out;
+	if (v.empty()) {
+		return out;
+	}
+	out.dist_m = v.front().dist_m;
+	out.samples.resize(out.dist_m.size());
+	for (const auto &f : v) {
+		for (std::size_t i = 0; i < out.samples.size() && i < f.samples.size(); i++) {
+			out.samples[i].insert(out.samples[i].end(), f.samples[i].begin(),
+					      f.samples[i].end());
+		}
+		out.z_samples.insert(out.z_samples.end(), f.z_samples.begin(), f.z_samples.end());
+	}
+	for (const auto &s : out.samples) {
+		out.p50_deg.push_back(percentile(s, 0.50));
+		out.p95_deg.push_back(percentile(s, 0.95));
+	}
+	out.z_p50_deg = percentile(out.z_samples, 0.50);
+	out.z_p95_deg = percentile(out.z_samples, 0.95);
+	return out;
 }
 
 } // namespace lodestone::world

@@ -82,8 +82,16 @@ class World
 struct FieldVariation {
 	std::vector<double> dist_m, p50_deg, p95_deg;
 	double z_p50_deg = 0, z_p95_deg = 0; ///< largest deviation from the mean over 0.7-1.8 m
+	std::vector<std::vector<double>> samples; ///< per distance, the pairs' angles [deg]
+	std::vector<double> z_samples;
 	double at(double d, bool p95) const; ///< interpolated in distance
+
+	/// Percentiles over the samples of several (one per seed: one building each).
+	static FieldVariation pool(const std::vector<FieldVariation> &v);
 };
+
+/// The @p p quantile (0..1) of @p v, linearly interpolated; 0 for an empty vector.
+double percentile(std::vector<double> v, double p);
 
 /**
  * Sample pairs with one end on the walk graph's legs (where people walk and maps are made, as
