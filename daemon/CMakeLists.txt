@@ -30,11 +30,23 @@ add_library(lodestone_io STATIC
   io/replay.cpp)
 target_link_libraries(lodestone_io PUBLIC lodestone_core)
 
-add_executable(lodestone
-  cli/main.cpp
-  cli/args.cpp
-  cli/common.cpp
-  cli/cmd_replay.cpp
-  cli/cmd_map.cpp)
+set(_cli_sources cli/main.cpp cli/args.cpp cli/common.cpp cli/cmd_replay.cpp cli/cmd_map.cpp)
+if(TARGET lodestone_world)
+  # The evaluation on simulated worlds (native builds: the world model is not cross-built).
+  add_library(lodestone_eval STATIC eval/eval.cpp eval/report.cpp)
+  target_link_libraries(lodestone_eval PUBLIC lodestone_core lodestone_world)
+  target_include_directories(lodestone_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  find_package(Threads REQUIRED)
+  target_link_libraries(lodestone_eval PUBLIC Threads::Threads)
+  list(APPEND _cli_sources cli/cmd_eval.cpp)
+  install(FILES eval/plots.py DESTINATION ${CMAKE_INSTALL_DATADIR}/lodestone)
+endif()
+add_executable(lodestone ${_cli_sources})
 target_link_libraries(lodestone PRIVATE lodestone_io)
+if(TARGET lodestone_eval)
+  target_link_libraries(lodestone PRIVATE lodestone_eval)
+  target_compile_definitions(lodestone PRIVATE LODESTONE_HAVE_EVAL
+    LODESTONE_PLOT_SCRIPT_SRC="${CMAKE_CURRENT_SOURCE_DIR}/eval/plots.py"
+    LODESTONE_PLOT_SCRIPT_DATA="${CMAKE_INSTALL_FULL_DATADIR}/lodestone/plots.py")
+endif()
 install(TARGETS lodestone)

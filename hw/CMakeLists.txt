@@ -9,9 +9,11 @@ add_library(lodestone_sim STATIC
 target_include_directories(lodestone_sim PUBLIC sim)
 target_link_libraries(lodestone_sim PUBLIC lodestone_dw1000 lodestone_twr m)
 
-# `lodestone-sim ranging`: the firmware (lodestone_node) on simulated chips and hosts.
-add_library(lodestone_sim_ranging STATIC sim/sim_ranging.c sim/sim_node.c)
-target_link_libraries(lodestone_sim_ranging PUBLIC lodestone_sim lodestone_node)
+# The firmware (lodestone_node) on a simulated chip and host; `lodestone-sim ranging` on top.
+add_library(lodestone_sim_node STATIC sim/sim_node.c)
+target_link_libraries(lodestone_sim_node PUBLIC lodestone_sim lodestone_node)
+add_library(lodestone_sim_ranging STATIC sim/sim_ranging.c)
+target_link_libraries(lodestone_sim_ranging PUBLIC lodestone_sim_node)
 
 add_executable(lodestone-sim sim/lodestone_sim.c)
 target_link_libraries(lodestone-sim PRIVATE lodestone_sim_ranging)
@@ -32,10 +34,13 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     sim/world/walker.cpp
     sim/world/phone.cpp
     sim/world/range_model.cpp
-    sim/world/world.cpp)
+    sim/world/world.cpp
+    sim/world/radio.cpp)
   target_include_directories(lodestone_world PUBLIC sim/world)
-  target_link_libraries(lodestone_world PUBLIC lodestone_sim)
+  target_link_libraries(lodestone_world PUBLIC lodestone_sim_node)
   target_compile_options(lodestone_world PRIVATE -Wshadow)
+  # the firmware's C headers name functions after their structs, which C++ calls shadowing
+  set_source_files_properties(sim/world/radio.cpp PROPERTIES COMPILE_OPTIONS -Wno-shadow)
   target_compile_definitions(lodestone_world PRIVATE
     LODESTONE_SCENARIO_SRC_DIR="${CMAKE_CURRENT_SOURCE_DIR}/sim/world/scenarios"
     LODESTONE_SCENARIO_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/lodestone/scenarios")

@@ -28,5 +28,6 @@ class Progress
 
 int cmd_replay(int argc, char **argv);
 int cmd_map(int argc, char **argv);
+int cmd_eval(int argc, char **argv);
 
 } // namespace lodestone::cli

@@ -18,7 +18,10 @@ int usage(FILE *f)
 		     "commands:\n"
 		     "  replay     localize a recorded trace: --format slam3d --trace DIR --out "
 		     "FILE.csv\n"
-		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n");
+		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
+		     "  eval       the paper's evaluation on simulated worlds: --scenario "
+		     "cafe|office|large|all\n"
+		     "             --seeds N [--radio] --json FILE --plots DIR\n");
 	return f == stderr ? 2 : 0;
 }
 
@@ -38,6 +41,11 @@ int main(int argc, char **argv)
 		if (std::strcmp(cmd, "map") == 0) {
 			return cmd_map(argc, argv);
 		}
+#ifdef LODESTONE_HAVE_EVAL
+		if (std::strcmp(cmd, "eval") == 0) {
+			return cmd_eval(argc, argv);
+		}
+#endif
 		if (std::strcmp(cmd, "--help") == 0 || std::strcmp(cmd, "help") == 0) {
 			return usage(stdout);
 		}

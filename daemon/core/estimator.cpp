@@ -101,7 +101,7 @@ struct Estimator::Impl {
 	double theta_cache = 0, theta_sin = 0, theta_cos = 1; // of the last statistics
 	int since_full = 0;
 	std::uint32_t misses = 0;
-	int since_resample = 0; // updates since the last resampling
+	int since_resample = 0;          // updates since the last resampling
 	double w_fast = -1, w_slow = -1; // augmented-MCL likelihood averages
 	int gate_global = 0;
 	std::vector<int> gate_beacon;

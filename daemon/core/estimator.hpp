@@ -97,12 +97,12 @@ struct EstimatorConfig {
 	pf::ProcessModel process{};
 	double scale_prior_mean = 1.0 / 0.98; ///< paper §III: VIO reads 0.98 of true distance
 	double scale_prior_sigma = 0.05;
-	double ess_threshold = 0.50;  ///< resample below this fraction of N
+	double ess_threshold = 0.50;     ///< resample below this fraction of N
 	double diffuse_interval_s = 1.0; ///< process noise at least this often [s]
 	int resample_every = 0;          ///< resample after this many updates regardless (0: off)
-	double regularization = 0.55; ///< kernel bandwidth, fraction of the cloud's spread
-	double vio_jump_m = 0.25;     ///< a single VIO step longer than this is a jump
-	double gate_sigmas = 4.0;     ///< outlier gate, in combined σ
+	double regularization = 0.55;    ///< kernel bandwidth, fraction of the cloud's spread
+	double vio_jump_m = 0.25;        ///< a single VIO step longer than this is a jump
+	double gate_sigmas = 4.0;        ///< outlier gate, in combined σ
 	double gate_min_m = 0.6;
 	int gate_reopen = 6;            ///< consecutive rejections that reopen the gate
 	double tracking_sigma_xy = 0.5; ///< status thresholds

@@ -230,7 +230,6 @@ inline constexpr int kTrigOne = 1 << 14;
 inline constexpr int kGaussBits = 12;
 inline constexpr int kGaussOne = 1 << 12;
 
-
 struct Tables {
 	std::array<std::int16_t, 1 << kTrigBits> sin;
 	std::array<std::int16_t, 1 << kGaussBits> gauss;

@@ -196,7 +196,10 @@ struct FixedTraits {
 
 	/// v g / 2^12 rounded to nearest: noise terms must not drift (a floor would push every
 	/// jittered coordinate half a unit down per resampling).
-	static std::int64_t q12(std::int64_t v, std::int32_t g) { return (v * g + 2048) >> 12; }
+	static std::int64_t q12(std::int64_t v, std::int32_t g)
+	{
+		return (v * g + 2048) >> 12;
+	}
 
 	// ---- noise drawn at resampling: the regularization kernel for copies, plus the epoch's
 	// process noise for everyone
@@ -228,9 +231,12 @@ struct FixedTraits {
 		z = static_cast<hgt_t>(z + q12(j.z, Rng::gauss_q12(r2)));
 		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r2 << 12)));
 		// rotate by d and scale by 1 + js g, in one complex product
-		const std::int32_t k = 4096 + static_cast<std::int32_t>(q12(j.s, Rng::gauss_q12(r2 << 24)));
-		const std::int32_t c = static_cast<std::int32_t>(q12(fx::cos_q14(d), k - 4096) + fx::cos_q14(d)),
-				   sn = static_cast<std::int32_t>(q12(fx::sin_q14(d), k - 4096) + fx::sin_q14(d));
+		const std::int32_t k =
+			4096 + static_cast<std::int32_t>(q12(j.s, Rng::gauss_q12(r2 << 24)));
+		const std::int32_t c = static_cast<std::int32_t>(q12(fx::cos_q14(d), k - 4096) +
+								 fx::cos_q14(d)),
+				   sn = static_cast<std::int32_t>(q12(fx::sin_q14(d), k - 4096) +
+								  fx::sin_q14(d));
 		std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
 		std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
 		clamp_scale(na, nb, j.smin2, j.smax2);
@@ -295,7 +301,8 @@ struct FixedTraits {
 		RangeTable t{std::vector<std::uint16_t>(kRangeEntries + 1), 0};
 		const double peak = rm.peak();
 		for (int i = 0; i < kRangeEntries; i++) {
-			const double e = kRangeMin + i / 1024.0; // the likelihood at each Q10 value of e
+			const double e =
+				kRangeMin + i / 1024.0; // the likelihood at each Q10 value of e
 			t.lik[static_cast<std::size_t>(i)] = q16(rm.density(e) / peak);
 		}
 		t.outside = q16(rm.density(1e3) / peak);
@@ -558,12 +565,16 @@ struct DoubleTraits {
 	}
 	// Every factor has the fixed path's floor of one Q0.16 step: no particle ever gets exactly
 	// zero weight, so no single measurement can wipe out the cloud (one model, both arithmetics).
-	static double floor16(double f) { return f < 1.0 / 65535 ? 1.0 / 65535 : f; }
+	static double floor16(double f)
+	{
+		return f < 1.0 / 65535 ? 1.0 / 65535 : f;
+	}
 	static double range_factor(pos_t x, pos_t y, hgt_t z, const RangeStep &rs)
 	{
 		const double ex = x - rs.bx, ey = y - rs.by, ez = z - rs.bz;
-		return floor16(rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) /
-			       rs.tab->peak);
+		return floor16(
+			rs.tab->model.density(rs.r - std::sqrt(ex * ex + ey * ey + ez * ez)) /
+			rs.tab->peak);
 	}
 	/// @p z relative to the floor
 	static double height_factor(hgt_t z, const HeightTable &t)
@@ -813,9 +824,9 @@ template <class T> class ParticleFilter
 		accumulate(m);
 		advance(m);
 		const auto es = epoch_;
-		const auto rs =
-			T::range_step(beacon[0], beacon[1], beacon[2] - hm_.floor_z_m, range_m,
-				      range_tab_[table < range_tab_.size() ? table : 0], d2_tab_.data());
+		const auto rs = T::range_step(
+			beacon[0], beacon[1], beacon[2] - hm_.floor_z_m, range_m,
+			range_tab_[table < range_tab_.size() ? table : 0], d2_tab_.data());
 		const auto &ht = height_tab_;
 		P *__restrict pp = p_.data();
 		const double norm = norm_;
@@ -1269,8 +1280,10 @@ template <class T> class ParticleFilter
 			const double wq = static_cast<double>(a.w);
 			stats_.w_sum = static_cast<double>(a.t);
 			const double tq = static_cast<double>(a.t);
-			stats_.ess = a.full2 ? (a.t2 > 0 ? tq * tq / static_cast<double>(a.t2) : 0.0)
-					     : (a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) * sd : 0.0);
+			stats_.ess =
+				a.full2 ? (a.t2 > 0 ? tq * tq / static_cast<double>(a.t2) : 0.0)
+					: (a.w2 > 0 ? wq * wq / static_cast<double>(a.w2) * sd
+						    : 0.0);
 			const double inv = a.w > 0 ? 1.0 / wq : 0.0;
 			stats_.mx = static_cast<double>(a.sx) * inv / fx::kQ10One;
 			stats_.my = static_cast<double>(a.sy) * inv / fx::kQ10One;
@@ -1383,7 +1396,10 @@ template <class T> class ParticleFilter
 		x = q.x, y = q.y, z = q.z;
 		T::move(x, y, z, q.a, q.b, epoch_);
 	}
-	void materialize(P &q) const noexcept { T::move(q.x, q.y, q.z, q.a, q.b, epoch_); }
+	void materialize(P &q) const noexcept
+	{
+		T::move(q.x, q.y, q.z, q.a, q.b, epoch_);
+	}
 
 	// The epoch's displacement is the sum of VIO's steps since the stored positions, carried in
 	// double and rounded once: rounding every 60 Hz step to 1/1024 m would add a random walk
@@ -1423,18 +1439,26 @@ template <class T> class ParticleFilter
 	{
 		jp_th_ = fx::det::sqrt(diff_.dt * pm_.heading_sigma_rad * pm_.heading_sigma_rad +
 				       diff_.extra_theta_var);
-		jp_pos_ = pm_.distance_sigma * fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
+		jp_pos_ = pm_.distance_sigma *
+			  fx::det::sqrt(diff_.ax * diff_.ax + diff_.ay * diff_.ay);
 		return T::jitter_step(jp_pos_, jp_pos_, 0.0, jp_th_, 0.0, pm_);
 	}
-	static double hyp(double a, double b) noexcept { return fx::det::sqrt(a * a + b * b); }
+	static double hyp(double a, double b) noexcept
+	{
+		return fx::det::sqrt(a * a + b * b);
+	}
 
 	struct HeightLimits {
 		hgt_t lo, hi;
-		hgt_t clamp(hgt_t z) const noexcept { return z < lo ? lo : (z > hi ? hi : z); }
+		hgt_t clamp(hgt_t z) const noexcept
+		{
+			return z < lo ? lo : (z > hi ? hi : z);
+		}
 	};
 	HeightLimits height_limits() const noexcept
 	{
-		return {T::hgt(hm_.min_m - 5 * hm_.edge_sigma_m), T::hgt(hm_.max_m + 5 * hm_.edge_sigma_m)};
+		return {T::hgt(hm_.min_m - 5 * hm_.edge_sigma_m),
+			T::hgt(hm_.max_m + 5 * hm_.edge_sigma_m)};
 	}
 
 	std::uint32_t copies(std::size_t i) const noexcept
@@ -1456,9 +1480,10 @@ template <class T> class ParticleFilter
 	typename T::HeightTable height_tab_;
 	std::vector<typename T::HeadingTable> heading_tab_;
 	Diffusion diff_{};
-	typename T::Step epoch_{};                 // VIO displacement since the stored positions
-	double carry_[3] = {0, 0, 0};              // VIO displacement not yet in stored positions [m]
-	std::vector<std::uint16_t> d2_tab_ = std::vector<std::uint16_t>(FixedTraits::kD2Entries + 1);
+	typename T::Step epoch_{};    // VIO displacement since the stored positions
+	double carry_[3] = {0, 0, 0}; // VIO displacement not yet in stored positions [m]
+	std::vector<std::uint16_t> d2_tab_ =
+		std::vector<std::uint16_t>(FixedTraits::kD2Entries + 1);
 	double jp_th_ = 0, jp_pos_ = 0;            // the current epoch's process noise
 	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the previous exact total
 	double norm_ = 1.0;                        // double: reciprocal of the previous total

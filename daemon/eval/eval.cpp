@@ -242,7 +242,8 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 		const world::PhoneSession ps = w.session(mappers, twalk, t0, t1, session++);
 		for (int kind = 0; kind < kMapKinds; kind++) {
 			EstimatorConfig c = cfg;
-			c.seed = sim_seed_mix(seed, 1000 + session * 4 + static_cast<std::uint64_t>(kind));
+			c.seed = sim_seed_mix(seed, 1000 + session * 4 +
+							    static_cast<std::uint64_t>(kind));
 			Estimator est(c, beacons, &maps[kind]);
 			bool acquired = false;
 			double fix_from = -1, fix = -1;
@@ -344,7 +345,8 @@ Result run(const Options &opt, const std::function<void(double)> &progress)
 	for (auto &s : r.sites) {
 		std::vector<world::FieldVariation> fv;
 		for (const auto &x : s.seeds) {
-			s.loc_err_m.insert(s.loc_err_m.end(), x.loc_err_m.begin(), x.loc_err_m.end());
+			s.loc_err_m.insert(s.loc_err_m.end(), x.loc_err_m.begin(),
+					   x.loc_err_m.end());
 			s.loc_err_all_m.insert(s.loc_err_all_m.end(), x.loc_err_all_m.begin(),
 					       x.loc_err_all_m.end());
 			for (int k = 0; k < kMapKinds; k++) {

@@ -38,7 +38,7 @@ struct Options {
 	std::vector<std::string> scenarios; ///< names (cafe, office, large) or .scn paths
 	int seeds = 10;
 	std::uint64_t first_seed = 1;
-	bool radio = false; ///< ranges from the firmware on simulated DW1000s
+	bool radio = false;     ///< ranges from the firmware on simulated DW1000s
 	double acquire_s = 1.0; ///< heading acquisition: this long after a fresh start
 	double window_s = 10;   ///< a fresh start is followed this long
 	double fix_pos_m = 0.5, fix_heading_deg = 10;

@@ -44,12 +44,10 @@ struct sim_node {
  * @p s->cfg, on_range and on_range_ctx must be set before.
  * @retval 0 / -ENOMEM / -ENOSPC (channel full)
  */
-__attribute__((warn_unused_result)) int sim_node_init(struct sim_node *s, int idx,
-						      const struct dw1000_model_params *mp,
-						      struct sim_sched *sched, struct sim_channel *ch,
-						      const struct sim_host_params *hp,
-						      uint64_t host_seed, struct sim_pos pos,
-						      int64_t boot_ps);
+__attribute__((warn_unused_result)) int
+sim_node_init(struct sim_node *s, int idx, const struct dw1000_model_params *mp,
+	      struct sim_sched *sched, struct sim_channel *ch, const struct sim_host_params *hp,
+	      uint64_t host_seed, struct sim_pos pos, int64_t boot_ps);
 
 void sim_node_free(struct sim_node *s);
 

@@ -16,6 +16,7 @@
 // Pure: a value type, no randomness (World draws random sources), thread-safe reads.
 #pragma once
 
+#include <cmath>
 #include <vector>
 
 #include "scenario.hpp"
@@ -42,6 +43,30 @@ class MagneticField
 	/// Move every source of @p group by (dx, dy) and turn its moment by @p turn_rad about the
 	/// vertical (a rearranged shelf: paper §V-A2).
 	void move_group(int group, double dx, double dy, double turn_rad);
+
+	/// Move each source of @p group on its own, by @p move (called with its index) — chairs
+	/// and carts go their own ways. @p move returns (dx, dy, turn).
+	template <class F> void jitter_group(int group, F &&move)
+	{
+		for (auto &d : dipoles_) {
+			if (d.group == group) {
+				double dx, dy, turn;
+				move(dx, dy, turn);
+				const double c = std::cos(turn), s = std::sin(turn);
+				const double mx = c * d.mx - s * d.my, my = s * d.mx + c * d.my;
+				d.x += dx, d.y += dy, d.mx = mx, d.my = my;
+			}
+		}
+		for (auto &r : rods_) {
+			if (r.group == group) {
+				double dx, dy, turn;
+				move(dx, dy, turn);
+				const double c = std::cos(turn), s = std::sin(turn);
+				const double lx = c * r.lx - s * r.ly, ly = s * r.lx + c * r.ly;
+				r.x += dx, r.y += dy, r.lx = lx, r.ly = ly;
+			}
+		}
+	}
 
 	const Vec3 &earth() const noexcept
 	{

@@ -88,7 +88,8 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		const double t = t0 + static_cast<double>(k) * dt;
 		const TruthSample tr = walk.at(t);
 		if (k > 0) {
-			dtheta += sig * std::sqrt(dt) * sim_rng_normal(&rng) + gyro * (tr.yaw - prev.yaw);
+			dtheta += sig * std::sqrt(dt) * sim_rng_normal(&rng) +
+				  gyro * (tr.yaw - prev.yaw);
 			const double th = ps.theta0 + dtheta;
 			const double dx = tr.x - prev.x, dy = tr.y - prev.y, dz = tr.z - prev.z;
 			const double c = std::cos(th), s = std::sin(th);
@@ -109,7 +110,10 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		prev = tr;
 		const double th = ps.theta0 + dtheta;
 		double qb[4], qz[4] = {std::cos(-th / 2), 0, 0, std::sin(-th / 2)}, q[4];
-		device_attitude(tr.yaw, tr.down, tr.roll, qb);
+		// what VIO reports: the attitude with a little noise on each angle
+		const double an = vp.attitude_deg * kDeg;
+		device_attitude(tr.yaw + an * sim_rng_normal(&rng), tr.down + an * sim_rng_normal(&rng),
+				tr.roll + an * sim_rng_normal(&rng), qb);
 		// R_AR<-DEV = Rz(-θ) R_BEAC<-DEV
 		q[0] = qz[0] * qb[0] - qz[3] * qb[3];
 		q[1] = qz[0] * qb[1] - qz[3] * qb[2];
@@ -139,9 +143,13 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		device_attitude(tr.yaw, tr.down, tr.roll, q);
 		q[1] = -q[1], q[2] = -q[2], q[3] = -q[3]; // R_DEV<-BEAC
 		rotate(q, bw, bd);
-		ps.mag.push_back({t, bd[0] + hw.hard_iron_ut.x + mp.noise_ut * sim_rng_normal(&rng),
-				  bd[1] + hw.hard_iron_ut.y + mp.noise_ut * sim_rng_normal(&rng),
-				  bd[2] + hw.hard_iron_ut.z + mp.noise_ut * sim_rng_normal(&rng)});
+		double bs[3];
+		for (int i = 0; i < 3; i++) {
+			bs[i] = hw.soft[i][0] * bd[0] + hw.soft[i][1] * bd[1] + hw.soft[i][2] * bd[2];
+		}
+		ps.mag.push_back({t, bs[0] + hw.hard_iron_ut.x + mp.noise_ut * sim_rng_normal(&rng),
+				  bs[1] + hw.hard_iron_ut.y + mp.noise_ut * sim_rng_normal(&rng),
+				  bs[2] + hw.hard_iron_ut.z + mp.noise_ut * sim_rng_normal(&rng)});
 	}
 	return ps;
 }
@@ -181,8 +189,7 @@ Obstruction phone_link(const Site &site, const TruthSample &s, const BeaconSpec 
 	const double bx = b.x - s.x, by = b.y - s.y, dh = std::hypot(bx, by);
 	const double off = std::fabs(std::remainder(std::atan2(by, bx) - s.yaw, 2 * kPi));
 	// the torso stands ~0.35 m behind the phone and ~0.4 m above it at the head
-	if (dh > 0.35 && off > u.body_angle_deg * kDeg &&
-	    (b.z - s.z) * 0.35 / dh < 0.4) {
+	if (dh > 0.35 && off > u.body_angle_deg * kDeg && (b.z - s.z) * 0.35 / dh < 0.4) {
 		o.count++;
 		o.nlos_mean_m += u.body_nlos_mean_m;
 		o.loss_db += u.body_loss_db;
@@ -208,8 +215,9 @@ std::vector<RangeSample> measure_ranges(const Site &site, const Trajectory &walk
 		next = (next + 1) % sc.beacons.size();
 		const TruthSample tr = walk.at(t);
 		const Obstruction ob = phone_link(site, tr, b);
-		const double d = std::sqrt((tr.x - b.x) * (tr.x - b.x) + (tr.y - b.y) * (tr.y - b.y) +
-					   (tr.z - b.z) * (tr.z - b.z));
+		const double d =
+			std::sqrt((tr.x - b.x) * (tr.x - b.x) + (tr.y - b.y) * (tr.y - b.y) +
+				  (tr.z - b.z) * (tr.z - b.z));
 		const double loss = model.path_loss_db(d, ob.loss_db);
 		if (sim_rng_uniform(&rng) < model.loss_prob(loss)) {
 			continue;
@@ -225,7 +233,8 @@ std::vector<RangeSample> measure_ranges(const Site &site, const Trajectory &walk
 		if (g < sc.uwb.garbage_prob) {
 			// what the recordings show: negative values, ±6.1e6 m, far beyond the floor
 			const int kind = static_cast<int>(3 * g / sc.uwb.garbage_prob);
-			r = kind == 0 ? -uniform(&rng, 0.1, 2) : (kind == 1 ? 6.1e6 : uniform(&rng, 30, 60));
+			r = kind == 0 ? -uniform(&rng, 0.1, 2)
+				      : (kind == 1 ? 6.1e6 : uniform(&rng, 30, 60));
 		}
 		// the firmware reports millimetres
 		r = std::round(r * 1000.0) / 1000.0;

@@ -12,8 +12,9 @@
 //   scale error times each turn (§III: drift grows with turns); relocalization jumps move
 //   the reported position by 0.3-1.2 m at Poisson times (Fig. 2d); tracking is "limited" for
 //   the first moments. Truth θ_AR→BEAC(t) = θ0 + δθ(t), so X_BEAC = R(θ) X_AR / s + T.
-// Magnetometer: B_DEV = R_BEAC←DEV^T B(x, y, z) + hard-iron residual (fixed in the device
-//   frame, per phone) + white noise per axis.
+// Magnetometer: B_DEV = S R_BEAC←DEV^T B(x, y, z) + hard-iron residual + white noise per axis,
+//   S (soft iron and scale, near identity) and the hard-iron offset fixed in the device frame
+//   per phone: what the phone's calibration leaves with the tag clipped on.
 #pragma once
 
 #include <cstdint>
@@ -56,6 +57,7 @@ struct SessionTruth {
 
 struct PhoneHardware {
 	Vec3 hard_iron_ut; ///< residual offset in F_DEV after the phone's calibration
+	double soft[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}; ///< residual soft iron and scale
 	double mag_rotation_rad = 0; ///< a badly calibrated magnetometer (fault scenarios)
 };
 
@@ -89,7 +91,7 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 struct RangeModel {
 	double loss0_db = 40, step_db = 5; ///< table abscissa: path loss L = loss0 + k·step
 	std::vector<double> offset_m, std_m;
-	double nlos_shape = 0.7;     ///< lognormal shape of the NLOS excess
+	double nlos_shape = 0.7;             ///< lognormal shape of the NLOS excess
 	double l50_db = 100, width_db = 1.5; ///< P(exchange lost) = 1 / (1 + e^{-(L - l50)/w})
 	double fp_gap_los_db = 1.5, fp_gap_nlos_db = 6.0, fp_gap_noise_db = 0.7;
 	double fc_hz = 3993.6e6; ///< channel 2

@@ -75,8 +75,8 @@ struct Options {
 				for (const auto &[k, o] : opts) {
 					all += (all.empty() ? "" : ", ") + k;
 				}
-				l.fail("unknown option '" + l.tok[i] + "' (known: " +
-				       (all.empty() ? "none" : all) + ")");
+				l.fail("unknown option '" + l.tok[i] +
+				       "' (known: " + (all.empty() ? "none" : all) + ")");
 			}
 			if (it->second.seen) {
 				l.fail("option '" + l.tok[i] + "' given twice");
@@ -104,7 +104,8 @@ std::vector<std::string> tokenize(const std::string &s)
 
 bool is_file(const std::string &p)
 {
-	struct stat st{};
+	struct stat st {
+	};
 	return ::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode);
 }
 
@@ -194,7 +195,8 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.parse(l, 5);
 			const double c[5][2] = {{ax, ay}, {bx, ay}, {bx, by}, {ax, by}, {ax, ay}};
 			for (int i = 0; i < 4; i++) {
-				w.x0 = c[i][0], w.y0 = c[i][1], w.x1 = c[i + 1][0], w.y1 = c[i + 1][1];
+				w.x0 = c[i][0], w.y0 = c[i][1], w.x1 = c[i + 1][0],
+				w.y1 = c[i + 1][1];
 				sc.walls.push_back(w);
 			}
 		} else if (k == "pillar") {
@@ -213,19 +215,22 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 			if (l.tok[1] == "line") {
 				// "points line X0 Y0 X1 Y1 STEP": evenly along an aisle, both ends included
 				need(6);
-				const double ax = l.num(2), ay = l.num(3), bx = l.num(4), by = l.num(5);
+				const double ax = l.num(2), ay = l.num(3), bx = l.num(4),
+					     by = l.num(5);
 				const double step = l.num(6);
 				const double len = std::hypot(bx - ax, by - ay);
 				if (!(step > 0.2)) {
 					l.fail("expected a step above 0.2 m");
 				}
-				const int n = std::max(1, static_cast<int>(std::lround(len / step)));
+				const int n =
+					std::max(1, static_cast<int>(std::lround(len / step)));
 				for (int i = 0; i <= n; i++) {
 					const double u = static_cast<double>(i) / n;
 					Point2 p{ax + u * (bx - ax), ay + u * (by - ay)};
 					bool dup = false;
 					for (const auto &q : sc.points) {
-						dup = dup || std::hypot(q.x - p.x, q.y - p.y) < 0.05;
+						dup = dup ||
+						      std::hypot(q.x - p.x, q.y - p.y) < 0.05;
 					}
 					if (!dup) {
 						sc.points.push_back(p);
@@ -235,7 +240,8 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				continue;
 			}
 			if (l.tok[1] != "grid") {
-				l.fail("expected 'points grid DX DY' or 'points line X0 Y0 X1 Y1 STEP'");
+				l.fail("expected 'points grid DX DY' or 'points line X0 Y0 X1 Y1 "
+				       "STEP'");
 			}
 			const double dx = l.num(2), dy = l.num(3);
 			double margin = 1.0;
@@ -244,7 +250,8 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				l.fail("needs a floor line before it and spacings above 0.2 m");
 			}
 			for (double y = sc.y0 + margin; y <= sc.y1 - margin + 1e-9; y += dy) {
-				for (double x = sc.x0 + margin; x <= sc.x1 - margin + 1e-9; x += dx) {
+				for (double x = sc.x0 + margin; x <= sc.x1 - margin + 1e-9;
+				     x += dx) {
 					sc.points.push_back({x, y});
 				}
 			}
@@ -294,11 +301,18 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.parse(l, 2);
 			if (count < 0 || count > 100000 || rs.strength_min < 0 ||
 			    rs.strength_max < rs.strength_min || !(rs.z1 >= rs.z0)) {
-				l.fail("needs count N, strength MIN MAX (0 <= MIN <= MAX) and z Z0 Z1");
+				l.fail("needs count N, strength MIN MAX (0 <= MIN <= MAX) and z Z0 "
+				       "Z1");
 			}
 			rs.count = static_cast<int>(count);
 			rs.group = static_cast<int>(g);
 			sc.random.push_back(rs);
+		} else if (k == "movable") {
+			// "movable GROUP MAX_M [turn DEG]": that group moves between visits
+			need(2);
+			Movable mv{static_cast<int>(l.num(1)), l.num(2), 45};
+			Options().one("turn", &mv.turn_deg).parse(l, 3);
+			sc.movable.push_back(mv);
 		} else if (k == "walkers") {
 			WalkerParams &w = sc.walkers;
 			double mapping = w.mapping;
@@ -328,6 +342,7 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.one("jumps_per_min", &v.jumps_per_min)
 				.two("jump_m", &v.jump_m_min, &v.jump_m_max)
 				.one("jitter_m", &v.jitter_m)
+				.one("attitude_deg", &v.attitude_deg)
 				.one("start_limited_s", &v.start_limited_s)
 				.parse(l, 1);
 		} else if (k == "mag") {
@@ -336,6 +351,7 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.one("rate_hz", &m.rate_hz)
 				.one("noise_ut", &m.noise_ut)
 				.two("hard_iron_ut", &m.hard_iron_ut_min, &m.hard_iron_ut_max)
+				.one("soft_iron", &m.soft_iron)
 				.parse(l, 1);
 		} else if (k == "uwb") {
 			UwbParams &u = sc.uwb;

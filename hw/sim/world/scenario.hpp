@@ -85,15 +85,15 @@ struct EarthField {
 };
 
 struct WalkerParams {
-	double speed_kmh_min = 4, speed_kmh_max = 5; ///< paper §V: normal pace 4-5 km/h
-	double stop_s_min = 1, stop_s_max = 3;       ///< paper §V: >= 1 s at each test point
+	double speed_kmh_min = 4, speed_kmh_max = 5;   ///< paper §V: normal pace 4-5 km/h
+	double stop_s_min = 1, stop_s_max = 3;         ///< paper §V: >= 1 s at each test point
 	double height_m_min = 1.1, height_m_max = 1.5; ///< phone above the floor
 	double max_leg_m = 9;                          ///< test points further apart are not linked
-	int mapping = 2;          ///< walkers that build the map
-	double mapping_s = 180;   ///< ... for this long each
-	double test_s = 120;      ///< the walker whose stops are fresh starts
-	double skip_s = 10;       ///< location errors counted after this (convergence)
-	double look_deg = 25;     ///< std of looking around at a stop
+	int mapping = 2;                               ///< walkers that build the map
+	double mapping_s = 180;                        ///< ... for this long each
+	double test_s = 120;                           ///< the walker whose stops are fresh starts
+	double skip_s = 10;          ///< location errors counted after this (convergence)
+	double look_deg = 25;        ///< std of looking around at a stop
 	double camera_down_deg = 25; ///< mean tilt of the camera below the horizon
 };
 
@@ -103,21 +103,33 @@ struct VioParams {
 	double scale_mean = 0.98, scale_sigma = 0.05; ///< distance reads N(0.98 δd, (0.05 δd)²)
 	double drift_deg_sqrt_s = 0.17; ///< σθ: heading error N(0, δt σθ²); Fig. 2a (5 m in 200 m)
 	double turn_error = 0.01;       ///< gyro scale error σ: heading error per radian turned
-	double jumps_per_min = 0.2;     ///< relocalization / loop-closure jumps (Fig. 2d)
+	double jumps_per_min = 0.2; ///< relocalization / loop-closure jumps (Fig. 2d)
 	double jump_m_min = 0.3, jump_m_max = 1.2;
-	double jitter_m = 0.002; ///< white position noise per sample
+	double jitter_m = 0.002;      ///< white position noise per sample
+	double attitude_deg = 0.3;    ///< white noise on the reported attitude, per axis
 	double start_limited_s = 0.3; ///< tracking "limited" at session start
 };
 
 struct MagParams {
 	double rate_hz = 50;
 	double noise_ut = 0.4; ///< per axis
-	double hard_iron_ut_min = 0.3, hard_iron_ut_max = 1.5; ///< residual after calibration
+	/// Residual hard-iron offset after the phone's calibration [µT]: the tag, its Pi Zero and
+	/// battery are clipped to the phone, and calibration tracks them only partly.
+	double hard_iron_ut_min = 0.5, hard_iron_ut_max = 3.0;
+	double soft_iron = 0.02; ///< std of the residual soft-iron / scale matrix's entries
+};
+
+/// Sources of a group that move between visits (chairs, carts, a rearranged shelf): each moves
+/// by up to @c max_m and turns by up to @c turn_deg whenever World::rearrange() is called.
+struct Movable {
+	int group;
+	double max_m;
+	double turn_deg;
 };
 
 struct UwbParams {
-	double rate_hz = 12;         ///< exchange attempts per tag [1/s] (paper hardware: ~12)
-	double bias_m = 0.20;        ///< antenna-delay bias of the hardware (slam3d data: +0.2 m)
+	double rate_hz = 12;  ///< exchange attempts per tag [1/s] (paper hardware: ~12)
+	double bias_m = 0.20; ///< antenna-delay bias of the hardware (slam3d data: +0.2 m)
 	double body_nlos_mean_m = 0.15; ///< the walker's own body between phone and beacon
 	double body_loss_db = 6;
 	double body_angle_deg = 120; ///< beacons further than this from the camera's facing
@@ -140,6 +152,7 @@ struct Scenario {
 	std::vector<Dipole> dipoles;
 	std::vector<Rod> rods;
 	std::vector<RandomSources> random;
+	std::vector<Movable> movable;
 	WalkerParams walkers;
 	VioParams vio;
 	MagParams mag;

@@ -18,13 +18,13 @@ namespace lodestone::world
 {
 
 struct TruthSample {
-	double t = 0;          ///< [s] since the world's start
+	double t = 0;               ///< [s] since the world's start
 	double x = 0, y = 0, z = 0; ///< phone (and tag) in F_BEAC [m]
-	double yaw = 0;        ///< direction the camera faces, from +x, unwrapped [rad]
-	double down = 0;       ///< camera below the horizon [rad]
-	double roll = 0;       ///< about the screen normal [rad]
-	double speed = 0;      ///< [m/s]
-	int point = -1;        ///< test point the walker stands at, or -1 while walking
+	double yaw = 0;             ///< direction the camera faces, from +x, unwrapped [rad]
+	double down = 0;            ///< camera below the horizon [rad]
+	double roll = 0;            ///< about the screen normal [rad]
+	double speed = 0;           ///< [m/s]
+	int point = -1;             ///< test point the walker stands at, or -1 while walking
 };
 
 struct Stop {

@@ -43,13 +43,13 @@ MagneticField build_field(const Scenario &sc, const Site &site, std::uint64_t se
 			}
 			const double az = uniform(&rng, -kPi, kPi);
 			if (rs.kind == RandomSources::rods) {
-				rods.push_back({x, y, rs.z0, rs.z1, m * std::cos(az), m * std::sin(az),
-						0.15, rs.group});
+				rods.push_back({x, y, rs.z0, rs.z1, m * std::cos(az),
+						m * std::sin(az), 0.15, rs.group});
 			} else {
 				const double cz = uniform(&rng, -1, 1), sz = std::sqrt(1 - cz * cz);
 				dipoles.push_back({x, y, uniform(&rng, rs.z0, rs.z1),
-						   m * sz * std::cos(az), m * sz * std::sin(az), m * cz,
-						   rs.group});
+						   m * sz * std::cos(az), m * sz * std::sin(az),
+						   m * cz, rs.group});
 			}
 		}
 	}
@@ -76,9 +76,24 @@ World::World(const Scenario &sc, std::uint64_t seed)
 {
 }
 
+void World::rearrange(std::uint64_t visit)
+{
+	sim_rng rng;
+	sim_rng_seed(&rng, sim_seed_mix(seed_, 5000 + visit));
+	for (const auto &mv : sc_.movable) {
+		field_.jitter_group(mv.group, [&](double &dx, double &dy, double &turn) {
+			const double a = uniform(&rng, -kPi, kPi), m = mv.max_m * sim_rng_uniform(&rng);
+			dx = m * std::cos(a);
+			dy = m * std::sin(a);
+			turn = uniform(&rng, -1, 1) * mv.turn_deg * kDeg;
+		});
+	}
+}
+
 Trajectory World::walk(int k, double duration_s) const
 {
-	return Trajectory(site_, duration_s, sim_seed_mix(seed_, 1000 + static_cast<std::uint64_t>(k)));
+	return Trajectory(site_, duration_s,
+			  sim_seed_mix(seed_, 1000 + static_cast<std::uint64_t>(k)));
 }
 
 PhoneHardware World::phone(int k) const
@@ -90,6 +105,14 @@ PhoneHardware World::phone(int k) const
 	const double sz = std::sqrt(1 - cz * cz);
 	PhoneHardware h;
 	h.hard_iron_ut = {m * sz * std::cos(az), m * sz * std::sin(az), m * cz};
+	// soft iron: I + E, E symmetric with entries of std soft_iron
+	for (int i = 0; i < 3; i++) {
+		for (int j = i; j < 3; j++) {
+			const double e = sc_.mag.soft_iron * sim_rng_normal(&rng);
+			h.soft[i][j] = (i == j ? 1.0 : 0.0) + e;
+			h.soft[j][i] = h.soft[i][j];
+		}
+	}
 	h.mag_rotation_rad = sc_.mag_rotation_deg * kDeg;
 	return h;
 }
@@ -97,8 +120,9 @@ PhoneHardware World::phone(int k) const
 PhoneSession World::session(int k, const Trajectory &walk, double t0, double t1,
 			    std::uint64_t session) const
 {
-	return make_session(sc_, field_, walk, phone(k), t0, t1,
-			    sim_seed_mix(seed_, 3000 + 1000 * session + static_cast<std::uint64_t>(k)));
+	return make_session(
+		sc_, field_, walk, phone(k), t0, t1,
+		sim_seed_mix(seed_, 3000 + 1000 * session + static_cast<std::uint64_t>(k)));
 }
 
 std::vector<RangeSample> World::ranges(int k, const Trajectory &walk, double t0, double t1) const
@@ -159,7 +183,8 @@ FieldVariation field_variation(const Site &site, const MagneticField &field, dou
 			if (!site.on_floor(bx, by) || site.distance_to_paths(bx, by) > 0.5) {
 				continue;
 			}
-			const double da = field.direction(a.x, a.y, z), db = field.direction(bx, by, z);
+			const double da = field.direction(a.x, a.y, z),
+				     db = field.direction(bx, by, z);
 			diffs.push_back(std::fabs(std::remainder(da - db, 2 * kPi)) / kDeg);
 		}
 		fv.dist_m.push_back(d);

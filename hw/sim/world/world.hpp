@@ -47,6 +47,9 @@ class World
 	{
 		field_.move_group(group, dx, dy, turn_rad);
 	}
+	/// Time passes (paper Fig. 8): every source of the scenario's movable groups moves by a
+	/// random amount within its bounds. @p visit numbers the rearrangements.
+	void rearrange(std::uint64_t visit);
 	std::uint64_t seed() const noexcept
 	{
 		return seed_;

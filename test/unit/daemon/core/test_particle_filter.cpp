@@ -10,12 +10,13 @@
 using namespace lodestone;
 using namespace lodestone::pf;
 
-namespace {
+namespace
+{
 
 template <class T> struct Tol;
 template <> struct Tol<FixedTraits> {
-	static constexpr double pos = 0.002;     // [m]: Q21.10 steps and Q1.14 rotation
-	static constexpr double angle = 0.002;   // [rad]
+	static constexpr double pos = 0.002;   // [m]: Q21.10 steps and Q1.14 rotation
+	static constexpr double angle = 0.002; // [rad]
 };
 template <> struct Tol<DoubleTraits> {
 	static constexpr double pos = 1e-9;
@@ -66,7 +67,8 @@ template <class T> static void test_range_likelihood_follows_the_model_around_th
 	// |d ln L / de| of the mixture is at most the larger of its components' log-slopes
 	auto log_slope = [&](double e) {
 		const double core = std::fabs(e) / (rm.sigma_m * rm.sigma_m);
-		const double nlos = std::fabs(e - rm.nlos_mean_m) / (rm.nlos_sigma_m * rm.nlos_sigma_m);
+		const double nlos =
+			std::fabs(e - rm.nlos_mean_m) / (rm.nlos_sigma_m * rm.nlos_sigma_m);
 		return core > nlos ? core : nlos;
 	};
 	for (double r : {1.5, 5.0, 20.0}) {
@@ -98,12 +100,13 @@ template <class T> static void test_range_likelihood_follows_the_model_around_th
 			const double span = hi * hi - lo * lo;
 			const double de = 1.0 / 1024 + span / (2.0 * FixedTraits::kD2Entries * d) +
 					  0.5 / 1024;
-			const double tol =
-				T::fixed ? want * (log_slope(es[i]) + log_slope(0)) * de + 2.0 / 65535
-					 : 1e-9;
+			const double tol = T::fixed
+						   ? want * (log_slope(es[i]) + log_slope(0)) * de +
+							     2.0 / 65535
+						   : 1e-9;
 			if (std::fabs(got - want) > tol) {
-				print_error("r %.1f e %.3f: got %.6f want %.6f tol %.6f\n", r, es[i], got,
-					    want, tol);
+				print_error("r %.1f e %.3f: got %.6f want %.6f tol %.6f\n", r,
+					    es[i], got, want, tol);
 			}
 			expect_near(got, want, tol);
 		}
@@ -116,7 +119,8 @@ template <class T> static void test_height_prior_is_flat_in_the_band_and_falls_o
 	const auto t = T::height_table(hm);
 	auto f = [&](double z) {
 		if constexpr (T::fixed) {
-			return T::height_factor(static_cast<std::int32_t>(fx::to_q10(z - hm.floor_z_m)), t) /
+			return T::height_factor(
+				       static_cast<std::int32_t>(fx::to_q10(z - hm.floor_z_m)), t) /
 			       65535.0;
 		} else {
 			return T::height_factor(z - hm.floor_z_m, t);
@@ -137,7 +141,8 @@ template <class T> static void test_heading_update_pulls_theta_across_the_wrap(v
 		const std::size_t n = 4000;
 		auto pf = make<T>(n, 11);
 		for (std::size_t i = 0; i < n; i++) {
-			pf.set(i, {0, 0, 1.2, -M_PI + 2 * M_PI * (static_cast<double>(i) + 0.5) / n, 1});
+			pf.set(i, {0, 0, 1.2, -M_PI + 2 * M_PI * (static_cast<double>(i) + 0.5) / n,
+				   1});
 		}
 		pf.reset_weights();
 		pf.update_heading(meas, 5 * M_PI / 180);
@@ -168,7 +173,8 @@ template <class T> static void test_systematic_counts_sum_to_n_and_track_the_wei
 		double sum = 0;
 		for (std::size_t i = 0; i < n; i++) {
 			sum += static_cast<double>(w[i]);
-			const double expect = static_cast<double>(n) * static_cast<double>(before[i]) / tot;
+			const double expect =
+				static_cast<double>(n) * static_cast<double>(before[i]) / tot;
 			assert_true(std::fabs(static_cast<double>(w[i]) - expect) < 1.0 + 1e-9);
 		}
 		assert_true(sum == static_cast<double>(n));
@@ -181,7 +187,8 @@ template <class T> static void test_weights_have_an_exact_total_after_every_oper
 	auto pf = make<T>(n, 5);
 	Rng rng(9);
 	for (std::size_t i = 0; i < n; i++) {
-		pf.set(i, {rng.uniform() * 6 - 3, rng.uniform() * 6 - 3, 1.2, rng.uniform() * 6, 1});
+		pf.set(i,
+		       {rng.uniform() * 6 - 3, rng.uniform() * 6 - 3, 1.2, rng.uniform() * 6, 1});
 	}
 	pf.reset_weights();
 	const double beacon[3] = {2, 1, 2.5};
@@ -221,7 +228,8 @@ template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
 		for (std::size_t i = 0; i < n; i++) {
 			const ParticleD p = pf.get(i);
 			const double w = pf.weight(i);
-			sx += w * p.x, sy += w * p.y, sc += w * std::cos(p.theta), ss += w * std::sin(p.theta);
+			sx += w * p.x, sy += w * p.y, sc += w * std::cos(p.theta),
+				ss += w * std::sin(p.theta);
 		}
 		mx = sx, my = sy, th = std::atan2(ss, sc);
 	};
