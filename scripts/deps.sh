@@ -27,8 +27,8 @@ PACKAGES=(
 	libssl-dev
 	# tests of hardware code paths without hardware; instruction counts
 	umockdev libumockdev-dev valgrind
-	# evaluation scripts (the shared LOBO scorer) and plots
-	python3-numpy
+	# evaluation scripts (the shared LOBO scorer) and `lodestone eval`'s plots (PNG and SVG)
+	python3-numpy python3-matplotlib
 )
 BACKPORT_PACKAGES=(libgpiod-dev gpiod)
 

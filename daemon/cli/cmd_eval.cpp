@@ -32,7 +32,8 @@ namespace
 
 bool exists(const std::string &p)
 {
-	struct stat st{};
+	struct stat st {
+	};
 	return !p.empty() && ::stat(p.c_str(), &st) == 0;
 }
 
@@ -61,8 +62,8 @@ bool draw(const std::string &data, const std::string &dir, bool quiet)
 	const pid_t pid = fork();
 	if (pid == 0) {
 		const char *py = exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-		execlp(py, py, script.c_str(), data.c_str(), dir.c_str(), quiet ? "--quiet" : nullptr,
-		       static_cast<char *>(nullptr));
+		execlp(py, py, script.c_str(), data.c_str(), dir.c_str(),
+		       quiet ? "--quiet" : nullptr, static_cast<char *>(nullptr));
 		_exit(127);
 	}
 	int st = 0;

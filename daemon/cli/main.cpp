@@ -13,15 +13,14 @@ namespace
 
 int usage(FILE *f)
 {
-	std::fprintf(f,
-		     "usage: lodestone COMMAND [OPTIONS]\n"
-		     "commands:\n"
-		     "  replay     localize a recorded trace: --format slam3d --trace DIR --out "
-		     "FILE.csv\n"
-		     "  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
-		     "  eval       the paper's evaluation on simulated worlds: --scenario "
-		     "cafe|office|large|all\n"
-		     "             --seeds N [--radio] --json FILE --plots DIR\n");
+	std::fprintf(f, "usage: lodestone COMMAND [OPTIONS]\n"
+			"commands:\n"
+			"  replay     localize a recorded trace: --format slam3d --trace DIR --out "
+			"FILE.csv\n"
+			"  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
+			"  eval       the paper's evaluation on simulated worlds: --scenario "
+			"cafe|office|large|all\n"
+			"             --seeds N [--radio] --json FILE --plots DIR\n");
 	return f == stderr ? 2 : 0;
 }
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <memory>
 #include <thread>
@@ -95,8 +96,8 @@ double pos_err(const PoseOutput &p, const world::SessionTruth &t)
 			 (p.z - t.z) * (p.z - t.z));
 }
 
-// The constant-field map (paper §V-C): every cell of @p m says the map's overall mean, with the
-// spread of the whole map as its σ — one sample for the whole floor.
+// The constant-field map (paper §V-C): every cell of @p m says the map's overall mean — "the
+// entire map has the same field ... the mean of the field across the map".
 MagMap constant_map(const MagMap &m)
 {
 	double c = 0, s = 0, n = 0;
@@ -108,11 +109,14 @@ MagMap constant_map(const MagMap &m)
 	if (n <= 0) {
 		return out;
 	}
-	const double R = std::sqrt(c * c + s * s) / n, mean = std::atan2(s, c);
+	// Each cell keeps its own spread (a single sample's confidence), not the whole floor's:
+	// the map claims the field is the same everywhere.
+	const double mean = std::atan2(s, c);
 	for (const auto &e : cells) {
 		MagCell k = e.cell;
-		k.c = k.n * R * std::cos(mean);
-		k.s = k.n * R * std::sin(mean);
+		const double r = std::sqrt(k.c * k.c + k.s * k.s);
+		k.c = r * std::cos(mean);
+		k.s = r * std::sin(mean);
 		out.put(e.ix, e.iy, k);
 	}
 	return out;
@@ -151,7 +155,7 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 	// walks: the mappers, then the walker whose stops are fresh starts
 	std::vector<world::Trajectory> walks;
 	for (int k = 0; k < mappers; k++) {
-		walks.emplace_back(w.walk(k, map_s));
+		walks.emplace_back(w.walk(k, map_s, true));
 	}
 	walks.emplace_back(w.walk(mappers, test_s));
 	std::vector<std::vector<world::RangeSample>> ranges;
@@ -204,6 +208,8 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 			     res.loc_err_all_m.push_back(e);
 			     if (next_stop < stop_mid.size() && tr.t >= stop_mid[next_stop]) {
 				     res.loc_err_m.push_back(e);
+				     res.loc_err_2d_m.push_back(
+					     std::hypot(pose.x - tr.x, pose.y - tr.y));
 				     next_stop++;
 			     }
 		     });
@@ -225,7 +231,12 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 		}
 	}
 
-	// 2. fresh starts at the test walker's stops, once per map kind
+	// the field as the map was made (Fig. 7 is a survey of one moment)
+	res.variation = world::field_variation(w.site(), w.field(), 1.3, seed, 2000);
+
+	// 2. later: the chairs have moved (Fig. 8); fresh starts at the test walker's stops, once
+	// per map kind
+	w.rearrange(1);
 	const auto &twalk = walks.back();
 	const auto &tranges = ranges.back();
 	std::uint64_t session = 1;
@@ -238,6 +249,10 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 		}
 		res.starts++;
 		const double t0 = st.t0, t1 = st.t0 + opt.window_s;
+		const world::TruthSample at0 = twalk.at(t0);
+		const MagLookup here = maps[grid30].lookup(at0.x, at0.y);
+		const bool on_map = here.ok && here.level <= 1;
+		res.starts_on_map += on_map;
 		// one AR session (the same VIO errors) served by each map
 		const world::PhoneSession ps = w.session(mappers, twalk, t0, t1, session++);
 		for (int kind = 0; kind < kMapKinds; kind++) {
@@ -251,8 +266,21 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 				const auto &tr = ps.truth[i];
 				const double he = angle_err_deg(pose.theta, tr.theta);
 				if (!acquired && tr.t >= t0 + opt.acquire_s) {
-					res.heading_err_deg[kind].push_back(he);
+					res.heading_err_all_deg[kind].push_back(he);
+					if (on_map) {
+						res.heading_err_deg[kind].push_back(he);
+					}
 					acquired = true;
+					if (std::getenv("LODESTONE_EVAL_DEBUG")) {
+						std::fprintf(stderr,
+							     "start t0 %.1f kind %d: heading err "
+							     "%.1f pos err %.2f "
+							     "sxy %.2f sth %.1f status %d  truth "
+							     "(%.1f %.1f)\n",
+							     t0, kind, he, pos_err(pose, tr),
+							     pose.sigma_xy, pose.sigma_theta / kDeg,
+							     (int)pose.status, tr.x, tr.y);
+					}
 				}
 				if (kind != grid30 || fix >= 0) {
 					return;
@@ -268,8 +296,11 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 					fix_from = -1;
 				}
 			});
-			if (!acquired) {
-				res.heading_err_deg[kind].push_back(180); // never initialized
+			if (!acquired) { // never initialized
+				res.heading_err_all_deg[kind].push_back(180);
+				if (on_map) {
+					res.heading_err_deg[kind].push_back(180);
+				}
 			}
 			if (kind == grid30) {
 				if (fix < 0) {
@@ -281,7 +312,6 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 			}
 		}
 	}
-	res.variation = world::field_variation(w.site(), w.field(), 1.3, seed, 2000);
 	res.wall_s = wall_now() - w0;
 	return res;
 }
@@ -349,16 +379,22 @@ Result run(const Options &opt, const std::function<void(double)> &progress)
 					   x.loc_err_m.end());
 			s.loc_err_all_m.insert(s.loc_err_all_m.end(), x.loc_err_all_m.begin(),
 					       x.loc_err_all_m.end());
+			s.loc_err_2d_m.insert(s.loc_err_2d_m.end(), x.loc_err_2d_m.begin(),
+					      x.loc_err_2d_m.end());
 			for (int k = 0; k < kMapKinds; k++) {
 				s.heading_err_deg[k].insert(s.heading_err_deg[k].end(),
 							    x.heading_err_deg[k].begin(),
 							    x.heading_err_deg[k].end());
+				s.heading_err_all_deg[k].insert(s.heading_err_all_deg[k].end(),
+								x.heading_err_all_deg[k].begin(),
+								x.heading_err_all_deg[k].end());
 			}
 			s.fix_s.insert(s.fix_s.end(), x.fix_s.begin(), x.fix_s.end());
 			for (const auto &c : x.cells) {
 				s.map_std_deg.push_back(c.std_deg);
 			}
 			s.starts += x.starts;
+			s.starts_on_map += x.starts_on_map;
 			s.no_fix += x.no_fix;
 			fv.push_back(x.variation);
 		}

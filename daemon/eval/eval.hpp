@@ -60,9 +60,12 @@ struct SeedResult {
 	std::uint64_t seed = 0;
 	std::vector<double> loc_err_m;     ///< 3-D error at the mapping walkers' test-point stops
 	std::vector<double> loc_err_all_m; ///< at every VIO sample once converged
-	std::vector<double> heading_err_deg[kMapKinds]; ///< acquisition error per fresh start
-	std::vector<double> fix_s;                      ///< time to fix per fresh start
-	int starts = 0, no_fix = 0;
+	std::vector<double> loc_err_2d_m;  ///< horizontal part of loc_err_m
+	/// acquisition error per fresh start where the 30 cm map covers the spot (the paper's
+	/// premise: "once the magnetic field is mapped"), and at every fresh start
+	std::vector<double> heading_err_deg[kMapKinds], heading_err_all_deg[kMapKinds];
+	std::vector<double> fix_s; ///< time to fix per fresh start (all of them)
+	int starts = 0, starts_on_map = 0, no_fix = 0;
 	world::FieldVariation variation;
 	std::vector<CellOut> cells; ///< the 30 cm map
 	std::uint64_t ranges = 0, ranges_nlos = 0, vio_jumps = 0, observations = 0;
@@ -75,10 +78,11 @@ struct SiteResult {
 	std::size_t beacons = 0;
 	std::vector<SeedResult> seeds;
 	// pooled over seeds
-	std::vector<double> loc_err_m, loc_err_all_m, heading_err_deg[kMapKinds], fix_s;
+	std::vector<double> loc_err_m, loc_err_all_m, loc_err_2d_m, heading_err_deg[kMapKinds],
+		heading_err_all_deg[kMapKinds], fix_s;
 	world::FieldVariation variation;
 	std::vector<double> map_std_deg;
-	int starts = 0, no_fix = 0;
+	int starts = 0, starts_on_map = 0, no_fix = 0;
 	// plan of the floor for the plots
 	world::Scenario scenario;
 };

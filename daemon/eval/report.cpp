@@ -121,13 +121,14 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 	std::fprintf(f, "{\n  \"fidelity\": \"%s\",\n  \"seeds\": %d,\n  \"first_seed\": %llu,\n",
 		     r.radio ? "radio" : "measurement", r.seeds,
 		     static_cast<unsigned long long>(opt.first_seed));
-	std::fprintf(f, "  \"acquire_s\": %.2f,\n  \"wall_s\": %.1f,\n  \"sites\": {\n", opt.acquire_s,
-		     r.wall_s);
+	std::fprintf(f, "  \"acquire_s\": %.2f,\n  \"wall_s\": %.1f,\n  \"sites\": {\n",
+		     opt.acquire_s, r.wall_s);
 	for (std::size_t i = 0; i < r.sites.size(); i++) {
 		const SiteResult &s = r.sites[i];
 		const Paper p = paper_for(s.name);
 		std::fprintf(f, "    \"%s\": {\n", escape(s.name).c_str());
-		std::fprintf(f, "      \"area_m2\": %.1f, \"beacons\": %zu,\n", s.area_m2, s.beacons);
+		std::fprintf(f, "      \"area_m2\": %.1f, \"beacons\": %zu,\n", s.area_m2,
+			     s.beacons);
 		std::fprintf(f, "      \"location_p50_m\": ");
 		num(f, s.loc_err_m.empty() ? NAN : percentile(s.loc_err_m, 0.5));
 		std::fprintf(f, ", \"location_p80_m\": ");
@@ -137,6 +138,8 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 		std::fprintf(f, ", \"location_samples\": %zu,\n", s.loc_err_m.size());
 		std::fprintf(f, "      \"location_all_p80_m\": ");
 		num(f, p80(s.loc_err_all_m));
+		std::fprintf(f, ", \"location_2d_p80_m\": ");
+		num(f, p80(s.loc_err_2d_m));
 		std::fprintf(f, ",\n      \"heading_p80_deg\": {");
 		for (int k = 0; k < kMapKinds; k++) {
 			std::fprintf(f, "%s\"%s\": ", k ? ", " : "", map_kind_name(k));
@@ -145,11 +148,19 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 		std::fprintf(f, "},\n      \"heading_p50_deg\": {");
 		for (int k = 0; k < kMapKinds; k++) {
 			std::fprintf(f, "%s\"%s\": ", k ? ", " : "", map_kind_name(k));
-			num(f, s.heading_err_deg[k].empty() ? NAN
-							    : percentile(s.heading_err_deg[k], 0.5));
+			num(f, s.heading_err_deg[k].empty()
+				       ? NAN
+				       : percentile(s.heading_err_deg[k], 0.5));
 		}
-		std::fprintf(f, "},\n      \"fresh_starts\": %d, \"no_fix\": %d,\n", s.starts,
-			     s.no_fix);
+		std::fprintf(f, "},\n      \"heading_all_p80_deg\": {");
+		for (int k = 0; k < kMapKinds; k++) {
+			std::fprintf(f, "%s\"%s\": ", k ? ", " : "", map_kind_name(k));
+			num(f, p80(s.heading_err_all_deg[k]));
+		}
+		std::fprintf(
+			f,
+			"},\n      \"fresh_starts\": %d, \"starts_on_map\": %d, \"no_fix\": %d,\n",
+			s.starts, s.starts_on_map, s.no_fix);
 		std::fprintf(f, "      \"time_to_fix_p50_s\": ");
 		num(f, s.fix_s.empty() ? NAN : percentile(s.fix_s, 0.5));
 		std::fprintf(f, ", \"time_to_fix_p80_s\": ");
@@ -174,8 +185,9 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 		for (const auto &x : s.seeds) {
 			ranges += x.ranges, nlos += x.ranges_nlos, jumps += x.vio_jumps;
 		}
-		std::fprintf(f, ",\n      \"ranges\": %llu, \"ranges_nlos_share\": %.3f, "
-				"\"vio_jumps\": %llu,\n",
+		std::fprintf(f,
+			     ",\n      \"ranges\": %llu, \"ranges_nlos_share\": %.3f, "
+			     "\"vio_jumps\": %llu,\n",
 			     static_cast<unsigned long long>(ranges),
 			     ranges ? static_cast<double>(nlos) / static_cast<double>(ranges) : 0.0,
 			     static_cast<unsigned long long>(jumps));
@@ -205,15 +217,17 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 	}
 	std::fprintf(f, "}, \"time_to_fix_p80_s\": ");
 	num(f, p80(fix));
-	std::fprintf(f, ", \"paper\": {\"heading_p80_deg\": {\"grid30\": 11.8}}},\n  \"goals\": [\n");
+	std::fprintf(f,
+		     ", \"paper\": {\"heading_p80_deg\": {\"grid30\": 11.8}}},\n  \"goals\": [\n");
 	const auto g = goals(r);
 	for (std::size_t i = 0; i < g.size(); i++) {
 		std::fprintf(f, "    {\"name\": \"%s\", \"value\": ", escape(g[i].name).c_str());
 		num(f, g[i].value);
 		std::fprintf(f, ", \"limit\": ");
 		num(f, g[i].limit);
-		std::fprintf(f, ", \"at_most\": %s, \"ok\": %s}%s\n", g[i].at_most ? "true" : "false",
-			     g[i].ok ? "true" : "false", i + 1 < g.size() ? "," : "");
+		std::fprintf(f, ", \"at_most\": %s, \"ok\": %s}%s\n",
+			     g[i].at_most ? "true" : "false", g[i].ok ? "true" : "false",
+			     i + 1 < g.size() ? "," : "");
 	}
 	std::fprintf(f, "  ]\n}\n");
 }
@@ -228,17 +242,19 @@ void write_plot_data(const Result &r, FILE *f)
 		const Paper p = paper_for(s.name);
 		std::fprintf(f, "{\"name\": \"%s\", \"about\": \"%s\",\n", escape(s.name).c_str(),
 			     escape(s.about).c_str());
-		std::fprintf(f, "\"floor\": [%.3f, %.3f, %.3f, %.3f],\n", sc.x0, sc.y0, sc.x1, sc.y1);
+		std::fprintf(f, "\"floor\": [%.3f, %.3f, %.3f, %.3f],\n", sc.x0, sc.y0, sc.x1,
+			     sc.y1);
 		std::fprintf(f, "\"walls\": [");
 		for (std::size_t k = 0; k < sc.walls.size(); k++) {
 			const auto &w = sc.walls[k];
-			std::fprintf(f, "%s[%.2f,%.2f,%.2f,%.2f,%.2f]", k ? "," : "", w.x0, w.y0, w.x1,
-				     w.y1, w.height_m);
+			std::fprintf(f, "%s[%.2f,%.2f,%.2f,%.2f,%.2f]", k ? "," : "", w.x0, w.y0,
+				     w.x1, w.y1, w.height_m);
 		}
 		std::fprintf(f, "],\n\"pillars\": [");
 		for (std::size_t k = 0; k < sc.pillars.size(); k++) {
 			const auto &pl = sc.pillars[k];
-			std::fprintf(f, "%s[%.2f,%.2f,%.2f]", k ? "," : "", pl.x, pl.y, pl.radius_m);
+			std::fprintf(f, "%s[%.2f,%.2f,%.2f]", k ? "," : "", pl.x, pl.y,
+				     pl.radius_m);
 		}
 		std::fprintf(f, "],\n\"beacons\": [");
 		for (std::size_t k = 0; k < sc.beacons.size(); k++) {
@@ -267,11 +283,12 @@ void write_plot_data(const Result &r, FILE *f)
 		num(f, p.heading_p80_deg[constant]);
 		std::fprintf(f, "},\n\"map_cells\": [");
 		// the first seed's 30 cm map (one building)
-		const auto &cells = s.seeds.empty() ? std::vector<CellOut>{} : s.seeds.front().cells;
+		const auto &cells =
+			s.seeds.empty() ? std::vector<CellOut>{} : s.seeds.front().cells;
 		for (std::size_t k = 0; k < cells.size(); k++) {
 			const auto &c = cells[k];
-			std::fprintf(f, "%s[%.2f,%.2f,%.2f,%.2f]", k ? "," : "", c.x, c.y, c.mean_deg,
-				     c.std_deg);
+			std::fprintf(f, "%s[%.2f,%.2f,%.2f,%.2f]", k ? "," : "", c.x, c.y,
+				     c.mean_deg, c.std_deg);
 		}
 		std::fprintf(f, "]}%s\n", i + 1 < r.sites.size() ? "," : "");
 	}
@@ -291,11 +308,16 @@ void print_table(const Result &r, FILE *f)
 	for (const auto &s : r.sites) {
 		const Paper p = paper_for(s.name);
 		row(s.name, "location p80 (Fig. 9a)", p80(s.loc_err_m), p.location_p80_m, " m");
+		row(s.name, "  horizontal only", p80(s.loc_err_2d_m), NAN, " m");
 		row(s.name, "heading p80, 30 cm map (Fig. 9b)", p80(s.heading_err_deg[grid30]),
 		    p.heading_p80_deg[grid30], "°");
 		row(s.name, "heading p80, 3 m map", p80(s.heading_err_deg[grid300]), NAN, "°");
 		row(s.name, "heading p80, constant map", p80(s.heading_err_deg[constant]),
 		    p.heading_p80_deg[constant], "°");
+		row(s.name, "  30 cm map, all starts (off map too)",
+		    p80(s.heading_err_all_deg[grid30]), NAN, "°");
+		row(s.name, "  starts on the map, share",
+		    s.starts ? 100.0 * s.starts_on_map / s.starts : NAN, NAN, "%");
 		row(s.name, "time to fix p80", p80(s.fix_s), NAN, " s");
 		row(s.name, "field change 30 cm p50 (Fig. 7b)", s.variation.at(0.3, false), 3, "°");
 		row(s.name, "field change 30 cm p95 (Fig. 7c)", s.variation.at(0.3, true), 12, "°");

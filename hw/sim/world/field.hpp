@@ -44,14 +44,14 @@ class MagneticField
 	/// vertical (a rearranged shelf: paper §V-A2).
 	void move_group(int group, double dx, double dy, double turn_rad);
 
-	/// Move each source of @p group on its own, by @p move (called with its index) — chairs
-	/// and carts go their own ways. @p move returns (dx, dy, turn).
+	/// Move each source of @p group on its own — chairs and carts go their own ways:
+	/// @p move(x, y, dx, dy, turn) is called with each source's position and sets its move.
 	template <class F> void jitter_group(int group, F &&move)
 	{
 		for (auto &d : dipoles_) {
 			if (d.group == group) {
 				double dx, dy, turn;
-				move(dx, dy, turn);
+				move(d.x, d.y, dx, dy, turn);
 				const double c = std::cos(turn), s = std::sin(turn);
 				const double mx = c * d.mx - s * d.my, my = s * d.mx + c * d.my;
 				d.x += dx, d.y += dy, d.mx = mx, d.my = my;
@@ -60,7 +60,7 @@ class MagneticField
 		for (auto &r : rods_) {
 			if (r.group == group) {
 				double dx, dy, turn;
-				move(dx, dy, turn);
+				move(r.x, r.y, dx, dy, turn);
 				const double c = std::cos(turn), s = std::sin(turn);
 				const double lx = c * r.lx - s * r.ly, ly = s * r.lx + c * r.ly;
 				r.x += dx, r.y += dy, r.lx = lx, r.ly = ly;

@@ -112,7 +112,8 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		double qb[4], qz[4] = {std::cos(-th / 2), 0, 0, std::sin(-th / 2)}, q[4];
 		// what VIO reports: the attitude with a little noise on each angle
 		const double an = vp.attitude_deg * kDeg;
-		device_attitude(tr.yaw + an * sim_rng_normal(&rng), tr.down + an * sim_rng_normal(&rng),
+		device_attitude(tr.yaw + an * sim_rng_normal(&rng),
+				tr.down + an * sim_rng_normal(&rng),
 				tr.roll + an * sim_rng_normal(&rng), qb);
 		// R_AR<-DEV = Rz(-θ) R_BEAC<-DEV
 		q[0] = qz[0] * qb[0] - qz[3] * qb[3];
@@ -145,7 +146,8 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		rotate(q, bw, bd);
 		double bs[3];
 		for (int i = 0; i < 3; i++) {
-			bs[i] = hw.soft[i][0] * bd[0] + hw.soft[i][1] * bd[1] + hw.soft[i][2] * bd[2];
+			bs[i] = hw.soft[i][0] * bd[0] + hw.soft[i][1] * bd[1] +
+				hw.soft[i][2] * bd[2];
 		}
 		ps.mag.push_back({t, bs[0] + hw.hard_iron_ut.x + mp.noise_ut * sim_rng_normal(&rng),
 				  bs[1] + hw.hard_iron_ut.y + mp.noise_ut * sim_rng_normal(&rng),

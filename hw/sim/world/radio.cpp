@@ -30,16 +30,18 @@ class RadioSim
 
 	RadioSim(const std::vector<sim_pos> &beacons, const std::vector<sim_pos> &tags,
 		 double rate_hz, double bias_m, std::uint64_t seed, LinkFn link, RangeFn range)
-	    : link_(std::move(link)), range_(std::move(range)), nb_(static_cast<int>(beacons.size()))
+	    : link_(std::move(link)), range_(std::move(range)),
+	      nb_(static_cast<int>(beacons.size()))
 	{
 		const int n = nb_ + static_cast<int>(tags.size());
 		if (nb_ > TWR_MAX_BEACONS || tags.size() > 16 || n > SIM_CHANNEL_MAX_NODES) {
-			throw ScenarioError("radio level: a tag ranges with at most " +
-					    std::to_string(TWR_MAX_BEACONS) +
-					    " beacons (TWR_MAX_BEACONS) and a simulation holds 16 tags; "
-					    "this one has " +
-					    std::to_string(nb_) + " beacons and " +
-					    std::to_string(tags.size()) + " tags");
+			throw ScenarioError(
+				"radio level: a tag ranges with at most " +
+				std::to_string(TWR_MAX_BEACONS) +
+				" beacons (TWR_MAX_BEACONS) and a simulation holds 16 tags; "
+				"this one has " +
+				std::to_string(nb_) + " beacons and " +
+				std::to_string(tags.size()) + " tags");
 		}
 		if (sim_sched_init(&sched_) != 0) {
 			throw ScenarioError("radio level: out of memory");
@@ -77,7 +79,8 @@ class RadioSim
 				node_twr_config(&s.cfg, &tc);
 				const double period_us = 1e6 / rate_hz;
 				s.cfg.gap_us = period_us > tc.exchange_us + 100
-						       ? static_cast<std::uint32_t>(period_us - tc.exchange_us)
+						       ? static_cast<std::uint32_t>(period_us -
+										    tc.exchange_us)
 						       : 0;
 				tag_ctx_[static_cast<std::size_t>(k)] = {this, k};
 				s.on_range = &RadioSim::on_range;
@@ -101,8 +104,8 @@ class RadioSim
 			const sim_pos pos = tag ? tags[static_cast<std::size_t>(i - nb_)]
 						: beacons[static_cast<std::size_t>(i)];
 			if (sim_node_init(&s, i, &mp, &sched_, &ch_, &hp,
-					  sim_seed_mix(seed, 200 + static_cast<std::uint64_t>(i)), pos,
-					  static_cast<std::int64_t>(boot_ms * 1e9)) != 0) {
+					  sim_seed_mix(seed, 200 + static_cast<std::uint64_t>(i)),
+					  pos, static_cast<std::int64_t>(boot_ms * 1e9)) != 0) {
 				throw ScenarioError("radio level: cannot set up node " +
 						    std::to_string(i));
 			}

@@ -186,7 +186,8 @@ int main(int argc, char **argv)
 			std::vector<FieldVariation> all;
 			for (unsigned long long k = 0; k < seeds; k++) {
 				World wk(sc, seed + k);
-				all.push_back(field_variation(wk.site(), wk.field(), 1.3, seed + k));
+				all.push_back(
+					field_variation(wk.site(), wk.field(), 1.3, seed + k));
 			}
 			const FieldVariation fv = FieldVariation::pool(all);
 			std::printf("%s seed %llu: %zu test points, %zu rods, %zu dipoles\n",
@@ -216,9 +217,17 @@ int main(int argc, char **argv)
 			const Trajectory t = w.walk(0, seconds);
 			const auto r = w.ranges(0, t, 0, seconds);
 			std::size_t nlos = 0;
+			std::vector<double> err;
 			for (const auto &x : r) {
 				nlos += x.nlos;
+				if (x.range_m > 0 && x.range_m < 30) {
+					err.push_back(x.range_m - x.true_m - sc.uwb.bias_m);
+				}
 			}
+			std::printf("range error [m] p5 %.3f p25 %.3f p50 %.3f p75 %.3f p95 %.3f\n",
+				    percentile(err, 0.05), percentile(err, 0.25),
+				    percentile(err, 0.5), percentile(err, 0.75),
+				    percentile(err, 0.95));
 			std::printf(
 				"%s: speed %.2f m/s, %zu stops, %zu ranges (%.1f/s, %.0f%% NLOS)\n",
 				sc.name.c_str(), t.speed_mps(), t.stops().size(), r.size(),

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "walker.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "sim_sched.h"
@@ -62,7 +63,7 @@ void device_attitude(double yaw, double down, double roll, double q[4])
 	quat_mul(t, c, q);
 }
 
-Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed)
+Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed, bool explore)
     : duration_(duration_s)
 {
 	const Scenario &sc = site.scenario();
@@ -88,8 +89,45 @@ Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed)
 	const double look_sigma = wp.look_deg * kDeg;
 	const std::size_t n = static_cast<std::size_t>(duration_s * kRateHz) + 2;
 	s_.reserve(n);
+	std::vector<int> visits(pts.size(), 0);
+	visits[static_cast<std::size_t>(cur)]++;
 	auto pick_next = [&]() {
 		const auto &nb = site.neighbours(cur);
+		if (explore) {
+			// towards the nearest of the least visited points (breadth first over the
+			// walk graph, ties at random): surveying the whole floor
+			int least = visits[0];
+			for (int n_visits : visits) {
+				least = std::min(least, n_visits);
+			}
+			std::vector<int> parent(pts.size(), -1), queue{cur};
+			parent[static_cast<std::size_t>(cur)] = cur;
+			int target = -1;
+			for (std::size_t q = 0; q < queue.size() && target < 0; q++) {
+				const int i = queue[q];
+				std::vector<int> order = site.neighbours(i);
+				for (std::size_t k = order.size(); k > 1; k--) {
+					std::swap(order[k - 1], order[sim_rng_u64(&rng) % k]);
+				}
+				for (int j : order) {
+					if (parent[static_cast<std::size_t>(j)] >= 0) {
+						continue;
+					}
+					parent[static_cast<std::size_t>(j)] = i;
+					queue.push_back(j);
+					if (visits[static_cast<std::size_t>(j)] == least) {
+						target = j;
+						break;
+					}
+				}
+			}
+			if (target >= 0) {
+				while (parent[static_cast<std::size_t>(target)] != cur) {
+					target = parent[static_cast<std::size_t>(target)];
+				}
+				return target;
+			}
+		}
 		int j = nb[sim_rng_u64(&rng) % nb.size()];
 		// do not walk straight back unless there is no other way
 		for (int tries = 0; tries < 4 && j == prev && nb.size() > 1; tries++) {
@@ -138,6 +176,7 @@ Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed)
 				v = 0;
 				stop_end = t + uniform(&rng, wp.stop_s_min, wp.stop_s_max);
 				stops_.push_back({t, stop_end, cur});
+				visits[static_cast<std::size_t>(cur)]++;
 				next = pick_next();
 				s.point = cur;
 			}

@@ -44,9 +44,11 @@ class Trajectory
 
 	/**
 	 * Walk for @p duration_s from a random test point (the first one when the scenario is
-	 * idle), deterministically for @p seed.
+	 * idle), deterministically for @p seed: to a random neighbour at each point, or with
+	 * @p explore to the least visited one (someone surveying the floor, as the people who
+	 * build a map do).
 	 */
-	Trajectory(const Site &site, double duration_s, std::uint64_t seed);
+	Trajectory(const Site &site, double duration_s, std::uint64_t seed, bool explore = false);
 
 	/// Truth at time @p t (clamped to the walk), interpolated.
 	TruthSample at(double t) const noexcept;

@@ -81,19 +81,34 @@ void World::rearrange(std::uint64_t visit)
 	sim_rng rng;
 	sim_rng_seed(&rng, sim_seed_mix(seed_, 5000 + visit));
 	for (const auto &mv : sc_.movable) {
-		field_.jitter_group(mv.group, [&](double &dx, double &dy, double &turn) {
-			const double a = uniform(&rng, -kPi, kPi), m = mv.max_m * sim_rng_uniform(&rng);
-			dx = m * std::cos(a);
-			dy = m * std::sin(a);
-			turn = uniform(&rng, -1, 1) * mv.turn_deg * kDeg;
-		});
+		// a moved chair still keeps off the aisles as far as its kind was placed
+		double clear = 0;
+		for (const auto &rs : sc_.random) {
+			if (rs.group == mv.group) {
+				clear = std::max(clear, rs.clear_m);
+			}
+		}
+		field_.jitter_group(
+			mv.group, [&](double x, double y, double &dx, double &dy, double &turn) {
+				dx = dy = 0;
+				for (int tries = 0; tries < 8; tries++) {
+					const double a = uniform(&rng, -kPi, kPi);
+					const double m = mv.max_m * sim_rng_uniform(&rng);
+					if (site_.distance_to_paths(x + m * std::cos(a),
+								    y + m * std::sin(a)) >= clear) {
+						dx = m * std::cos(a), dy = m * std::sin(a);
+						break;
+					}
+				}
+				turn = uniform(&rng, -1, 1) * mv.turn_deg * kDeg;
+			});
 	}
 }
 
-Trajectory World::walk(int k, double duration_s) const
+Trajectory World::walk(int k, double duration_s, bool explore) const
 {
 	return Trajectory(site_, duration_s,
-			  sim_seed_mix(seed_, 1000 + static_cast<std::uint64_t>(k)));
+			  sim_seed_mix(seed_, 1000 + static_cast<std::uint64_t>(k)), explore);
 }
 
 PhoneHardware World::phone(int k) const

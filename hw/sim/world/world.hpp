@@ -55,8 +55,8 @@ class World
 		return seed_;
 	}
 
-	/// Walker @p k's walk of @p duration_s.
-	Trajectory walk(int k, double duration_s) const;
+	/// Walker @p k's walk of @p duration_s (@p explore: see Trajectory).
+	Trajectory walk(int k, double duration_s, bool explore = false) const;
 	/// Walker @p k's phone hardware (hard-iron residual).
 	PhoneHardware phone(int k) const;
 	/// An AR session of walker @p k's phone from @p t0 to @p t1; @p session numbers the
