@@ -17,6 +17,7 @@ constexpr double kDeg = kPi / 180.0;
 constexpr double kAccel = 1.2;     // [m/s²] starting and stopping
 constexpr double kTurnLag_s = 0.3; // the phone follows the body's heading with this lag
 constexpr double kMaxTurn = 2.5;   // [rad/s] and turns no faster than a brisk about-turn
+constexpr double kHandLag_s = 0.25; // smoothing of the hand's random motion
 
 double wrap_pi(double a)
 {
@@ -85,7 +86,11 @@ Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed, 
 	bool walking = false;
 	double stop_end = uniform(&rng, wp.stop_s_min, wp.stop_s_max);
 	stops_.push_back({0.0, stop_end, cur});
+	// slow random motions of the hand: unit OU processes, each smoothed by a first-order lag
+	// so the attitude changes smoothly (a raw OU path has no rate: hands do)
 	double z_look = 0, z_down = 0, z_roll = 0, z_sway = 0;
+	double o_look = 0, o_down = 0, o_roll = 0, o_sway = 0;
+	const double smooth = 1 - std::exp(-dt / kHandLag_s);
 	const double look_sigma = wp.look_deg * kDeg;
 	const std::size_t n = static_cast<std::size_t>(duration_s * kRateHz) + 2;
 	s_.reserve(n);
@@ -184,10 +189,14 @@ Trajectory::Trajectory(const Site &site, double duration_s, std::uint64_t seed, 
 		// the phone: lagging the body, looking around more when standing
 		const double turn = (body - phone_yaw) * (1 - std::exp(-dt / kTurnLag_s));
 		phone_yaw += std::fmax(-kMaxTurn * dt, std::fmin(kMaxTurn * dt, turn));
-		z_look = ou(z_look, dt, 1.5, &rng);
-		z_down = ou(z_down, dt, 3.0, &rng);
-		z_roll = ou(z_roll, dt, 2.0, &rng);
-		z_sway = ou(z_sway, dt, 0.8, &rng);
+		o_look = ou(o_look, dt, 1.5, &rng);
+		o_down = ou(o_down, dt, 3.0, &rng);
+		o_roll = ou(o_roll, dt, 2.0, &rng);
+		o_sway = ou(o_sway, dt, 0.8, &rng);
+		z_look += smooth * (o_look - z_look);
+		z_down += smooth * (o_down - z_down);
+		z_roll += smooth * (o_roll - z_roll);
+		z_sway += smooth * (o_sway - z_sway);
 		const double gait = walking ? 1.0 : 0.0;
 		const double phase = 2 * kPi * step_hz * t;
 		s.yaw = phone_yaw + (walking ? 5 * kDeg : look_sigma) * z_look +

@@ -2,3 +2,7 @@
 # Unit tests of hw/ (the simulated chip, channel and scheduler), mirroring its folders.
 lodestone_cmocka_test(NAME test_dw1000_model SOURCES sim/test_dw1000_model.c
   LIBS lodestone_sim LABELS hw sim)
+if(TARGET lodestone_world)
+  lodestone_cmocka_test(NAME test_world SOURCES sim/world/test_world.cpp
+    LIBS lodestone_world LABELS hw sim world)
+endif()
