@@ -159,7 +159,10 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 	}
 	walks.emplace_back(w.walk(mappers, test_s));
 	std::vector<std::vector<world::RangeSample>> ranges;
-	if (opt.radio) {
+	// The firmware lists at most TWR_MAX_BEACONS beacons per tag: a larger floor stays on the
+	// measurement level even with --radio (the site's "ranges_from" says so).
+	res.radio = opt.radio && static_cast<int>(sc.beacons.size()) <= world::radio_max_beacons();
+	if (res.radio) {
 		std::vector<const world::Trajectory *> tp;
 		for (const auto &t : walks) {
 			tp.push_back(&t);

@@ -548,7 +548,10 @@ static void tag_event(struct twr *t, enum twr_event ev, const struct twr_input *
 		tag_next(t, in, out);
 		return;
 	case TWR_EV_TIMEOUT:
-		if (t->state == TWR_S_IDLE) {
+		if (t->state == TWR_S_IDLE && !is_tdma(t) && t->cfg.gap_us != 0) {
+			/* The gap after the last exchange is over (tag_next() would wait again). */
+			tag_poll(t, in, out, false, 0);
+		} else if (t->state == TWR_S_IDLE) {
 			tag_next(t, in, out);
 		} else if (t->state == TWR_S_SYNC_LISTEN) {
 			/* Heard nobody: start with the sync beacon, unsynced. */

@@ -10,3 +10,9 @@ if(NOT LODESTONE_PORTABLE_ONLY)
             --sim $<TARGET_FILE:lodestone-sim> --work ${CMAKE_CURRENT_BINARY_DIR}/cli)
   set_tests_properties(sim_cli_contract PROPERTIES LABELS "sim;python" TIMEOUT 300)
 endif()
+
+# Two fidelities of one scenario agree (the world model's radio level vs its fitted model).
+if(TARGET lodestone_world)
+  lodestone_cmocka_test(NAME test_world_fidelity SOURCES test_world_fidelity.cpp
+    LIBS lodestone_world LABELS sim world)
+endif()

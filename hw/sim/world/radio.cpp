@@ -2,6 +2,7 @@
 #include "radio.hpp"
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <memory>
@@ -65,7 +66,7 @@ class RadioSim
 			const bool tag = i >= nb_;
 			node_config_default(&s.cfg, tag ? NODE_TAG : NODE_BEACON);
 			s.cfg.health_ms = 250;
-			s.cfg.log_level = 0;
+			s.cfg.log_level = std::getenv("LODESTONE_RADIO_LOG") ? 5 : 0;
 			if (tag) {
 				const int k = i - nb_;
 				s.cfg.id = static_cast<std::uint16_t>(kTagId0 + k);

@@ -269,6 +269,38 @@ static void test_timeouts_and_errors_count_per_beacon_and_move_on(void **state)
 	assert_true(twr_beacon_rate(&w.tag, 0, 2000000) == 0.0);
 }
 
+static void test_tag_with_a_gap_polls_once_the_gap_is_over(void **state)
+{
+	(void)state;
+	struct twr_config c;
+	struct twr tag;
+	struct twr_output out;
+	struct twr_input in = input(0.0);
+	uint64_t next;
+
+	config(&c, TWR_ROLE_TAG, 0x100);
+	c.gap_us = 80000; /* about 12 exchanges a second */
+	assert_int_equal(twr_init(&tag, &c), 0);
+	assert_int_equal(twr_on_event(&tag, TWR_EV_START, &in, &out, &next), 0);
+	assert_false(out.tx);
+	assert_int_equal(next, in.now_us + 80000);
+	/* the gap passes: a POLL, not another gap */
+	in = input(0.080);
+	assert_int_equal(twr_on_event(&tag, TWR_EV_TIMEOUT, &in, &out, &next), 0);
+	assert_true(out.tx && out.wait_resp);
+	assert_int_equal(tag.beacon[0].attempts, 1);
+	/* the exchange fails: the tag waits the gap again, then polls the next beacon */
+	tx_done(&tag, &(struct clk){0, 0}, 0.081, &out);
+	in = input(0.082);
+	assert_int_equal(twr_on_event(&tag, TWR_EV_RX_TIMEOUT, &in, &out, &next), 0);
+	assert_false(out.tx);
+	assert_int_equal(next, in.now_us + 80000);
+	in = input(0.162);
+	assert_int_equal(twr_on_event(&tag, TWR_EV_TIMEOUT, &in, &out, &next), 0);
+	assert_true(out.tx);
+	assert_int_equal(tag.beacon[1].attempts, 1);
+}
+
 static void test_beacon_abandons_an_exchange_for_a_new_poll(void **state)
 {
 	(void)state;
@@ -401,6 +433,7 @@ int main(void)
 		cmocka_unit_test(test_exchange_gives_the_true_range_with_40_ppm_between_the_clocks),
 		cmocka_unit_test(test_junk_before_the_report_is_counted_and_ignored),
 		cmocka_unit_test(test_timeouts_and_errors_count_per_beacon_and_move_on),
+		cmocka_unit_test(test_tag_with_a_gap_polls_once_the_gap_is_over),
 		cmocka_unit_test(test_beacon_abandons_an_exchange_for_a_new_poll),
 		cmocka_unit_test(
 			test_tdma_tag_syncs_from_an_overheard_response_and_polls_in_its_slot),
