@@ -34,3 +34,11 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/sim/CMakeLists.txt)
   add_subdirectory(sim)
 endif()
+
+# `lodestone eval` end to end, one small seed (the full sweep is `make eval`).
+if(TARGET lodestone_eval)
+  add_test(NAME eval_cli_smoke
+    COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_eval_cli.py
+            --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/eval-cli)
+  set_tests_properties(eval_cli_smoke PROPERTIES LABELS "eval;python" TIMEOUT 900)
+endif()

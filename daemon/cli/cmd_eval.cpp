@@ -97,6 +97,14 @@ int cmd_eval(int argc, char **argv)
 	} else {
 		o.scenarios = {sc};
 	}
+	for (const auto &name : o.scenarios) {
+		try {
+			(void)world::find_scenario(name);
+		} catch (const world::ScenarioError &e) {
+			throw UsageError(std::string("lodestone eval: --scenario: ") + e.what() +
+					 " or all");
+		}
+	}
 	o.seeds = static_cast<int>(a.integer("seeds", 10, 1, 1000));
 	o.first_seed = static_cast<std::uint64_t>(a.integer("first-seed", 1, 0, 1ll << 40));
 	o.radio = a.has("radio");
