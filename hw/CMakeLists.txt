@@ -35,7 +35,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     sim/world/phone.cpp
     sim/world/range_model.cpp
     sim/world/world.cpp
-    sim/world/radio.cpp)
+    sim/world/radio.cpp
+    sim/world/stream.cpp)
   target_include_directories(lodestone_world PUBLIC sim/world)
   target_link_libraries(lodestone_world PUBLIC lodestone_sim_node)
   target_compile_options(lodestone_world PRIVATE -Wshadow)

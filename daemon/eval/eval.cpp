@@ -11,6 +11,7 @@
 
 #include "core/magmap.hpp"
 #include "radio.hpp"
+#include "stream.hpp"
 #include "sim_sched.h"
 
 namespace lodestone::eval
@@ -21,6 +22,7 @@ namespace
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
+constexpr double kRelay_s = 0.020; // tag -> phone over BLE: ranges arrive after later VIO
 
 double wall_now()
 {
@@ -62,30 +64,30 @@ RangeInput to_input(const world::RangeSample &r)
 }
 
 /**
- * Feed a session and the ranges within [t0, t1] to @p est in time order; after each VIO
- * sample call @p on_vio(index of the sample, pose) once the estimator has initialized.
+ * Feed a session and the ranges within [t0, t1] to @p est in the order the phone sends them
+ * (each range a BLE relay late);
+ * after each VIO sample call @p on_vio(index of the sample, pose) once the estimator has
+ * initialized.
  */
 template <class F>
 void feed(Estimator &est, const world::PhoneSession &ps,
 	  const std::vector<world::RangeSample> &ranges, double t0, double t1, F &&on_vio)
 {
-	auto r = std::lower_bound(ranges.begin(), ranges.end(), t0,
-				  [](const world::RangeSample &a, double t) { return a.t < t; });
-	std::size_t m = 0;
-	for (std::size_t k = 0; k < ps.vio.size(); k++) {
-		const double t = ps.vio[k].t;
-		if (t > t1) {
+	world::PhoneStream stream(ps, ranges, t0, t1, kRelay_s);
+	for (world::PhoneEvent e; stream.next(e);) {
+		switch (e.kind) {
+		case world::PhoneEvent::mag:
+			est.on_mag(to_input(ps.mag[e.index]));
 			break;
-		}
-		while (m < ps.mag.size() && ps.mag[m].t <= t) {
-			est.on_mag(to_input(ps.mag[m++]));
-		}
-		for (; r != ranges.end() && r->t <= t && r->t <= t1; ++r) {
-			est.on_range(to_input(*r));
-		}
-		est.on_vio(to_input(ps.vio[k]));
-		if (est.status() != PoseStatus::initializing) {
-			on_vio(k, est.pose());
+		case world::PhoneEvent::range:
+			est.on_range(to_input(stream.range(e)));
+			break;
+		case world::PhoneEvent::vio:
+			est.on_vio(to_input(ps.vio[e.index]));
+			if (est.status() != PoseStatus::initializing) {
+				on_vio(e.index, est.pose());
+			}
+			break;
 		}
 	}
 }
