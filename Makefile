@@ -3,7 +3,9 @@
 # Lodestone: the commands people type. CMake + Ninja build underneath; every target that needs
 # packages depends on `deps`, so any target works on a fresh Debian machine.
 #
+#   make demo       the whole system in simulation on one machine, then the report (build/demo/)
 #   make            native build: build/bin/
+#   make eval       the paper's evaluation, full sweep: build/eval/eval.json and plots/
 #   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), plus the ARMv6
 #                   unit tests under qemu
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
@@ -46,7 +48,7 @@ define configure
 endef
 
 .PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
-	clean distclean
+	clean distclean demo eval
 
 all: deps sources
 	@mkdir -p $(BUILD)
@@ -55,6 +57,17 @@ all: deps sources
 
 deps:
 	@scripts/deps.sh
+
+# --- simulation --------------------------------------------------------------------------------
+
+demo: all
+	@$(BUILD)/bin/lodestone demo --out $(BUILD)/demo
+
+EVAL_SEEDS ?= 10
+eval: all
+	@mkdir -p $(BUILD)/eval
+	@$(BUILD)/bin/lodestone eval --scenario all --seeds $(EVAL_SEEDS) \
+		--json $(BUILD)/eval/eval.json --plots $(BUILD)/eval/plots
 
 sources: deps
 	@scripts/debian-source.sh $(TOOLS) nanopb

@@ -42,3 +42,9 @@ if(TARGET lodestone_eval)
             --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/eval-cli)
   set_tests_properties(eval_cli_smoke PROPERTIES LABELS "eval;python" TIMEOUT 900)
 endif()
+if(TARGET lodestone_eval)
+  add_test(NAME demo_quick
+    COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_demo.py
+            --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/demo)
+  set_tests_properties(demo_quick PROPERTIES LABELS "eval;python" TIMEOUT 900)
+endif()

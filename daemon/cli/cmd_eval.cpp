@@ -50,8 +50,9 @@ std::string plot_script()
 	return "";
 }
 
-// Run python3 on the plot script; false (with a message) when it fails.
-bool draw(const std::string &data, const std::string &dir, bool quiet)
+} // namespace
+
+bool draw_plots(const std::string &data, const std::string &dir, bool quiet)
 {
 	const std::string script = plot_script();
 	if (script.empty()) {
@@ -74,8 +75,6 @@ bool draw(const std::string &data, const std::string &dir, bool quiet)
 	}
 	return true;
 }
-
-} // namespace
 
 int cmd_eval(int argc, char **argv)
 {
@@ -145,7 +144,7 @@ int cmd_eval(int argc, char **argv)
 		}
 		eval::write_plot_data(r, d);
 		std::fclose(d);
-		rc = draw(data, dir, quiet) ? 0 : 1;
+		rc = draw_plots(data, dir, quiet) ? 0 : 1;
 		if (rc == 0 && !quiet) {
 			std::printf("\nplots: %s/*.png and *.svg\n", dir.c_str());
 		}

@@ -29,5 +29,9 @@ class Progress
 int cmd_replay(int argc, char **argv);
 int cmd_map(int argc, char **argv);
 int cmd_eval(int argc, char **argv);
+int cmd_demo(int argc, char **argv);
+/// Draw `lodestone eval`'s figures from its plot data into @p dir (python3 + eval/plots.py);
+/// false, with a message on stderr, when that fails.
+bool draw_plots(const std::string &data, const std::string &dir, bool quiet);
 
 } // namespace lodestone::cli

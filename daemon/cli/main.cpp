@@ -44,6 +44,9 @@ int main(int argc, char **argv)
 		if (std::strcmp(cmd, "eval") == 0) {
 			return cmd_eval(argc, argv);
 		}
+		if (std::strcmp(cmd, "demo") == 0) {
+			return cmd_demo(argc, argv);
+		}
 #endif
 		if (std::strcmp(cmd, "--help") == 0 || std::strcmp(cmd, "help") == 0) {
 			return usage(stdout);

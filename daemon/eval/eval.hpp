@@ -58,7 +58,7 @@ struct CellOut {
 
 struct SeedResult {
 	std::uint64_t seed = 0;
-	bool radio = false; ///< ranges came from the radio level
+	bool radio = false;                ///< ranges came from the radio level
 	std::vector<double> loc_err_m;     ///< 3-D error at the mapping walkers' test-point stops
 	std::vector<double> loc_err_all_m; ///< at every VIO sample once converged
 	std::vector<double> loc_err_2d_m;  ///< horizontal part of loc_err_m

@@ -130,11 +130,11 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 		std::fprintf(f, "      \"area_m2\": %.1f, \"beacons\": %zu,\n", s.area_m2,
 			     s.beacons);
 		const bool radio = !s.seeds.empty() && s.seeds.front().radio;
-		std::fprintf(f, "      \"ranges_from\": \"%s\",\n",
-			     radio ? "radio"
-			     : r.radio
-				     ? "measurement (more beacons than a tag lists: TWR_MAX_BEACONS)"
-				     : "measurement");
+		std::fprintf(
+			f, "      \"ranges_from\": \"%s\",\n",
+			radio     ? "radio"
+			: r.radio ? "measurement (more beacons than a tag lists: TWR_MAX_BEACONS)"
+				  : "measurement");
 		std::fprintf(f, "      \"location_p50_m\": ");
 		num(f, s.loc_err_m.empty() ? NAN : percentile(s.loc_err_m, 0.5));
 		std::fprintf(f, ", \"location_p80_m\": ");

@@ -75,8 +75,8 @@ void compare(const char *site, const char *kind, const std::vector<double> &radi
 	for (double q : {0.1, 0.25, 0.5, 0.75, 0.9}) {
 		const double a = percentile(radio, q), b = percentile(meas, q);
 		if (std::fabs(a - b) > std::max(0.02, 0.15 * std::fabs(a))) {
-			fail_msg("%s %s: q%.0f radio %.4f m, measurement %.4f m", site, kind, q * 100,
-				 a, b);
+			fail_msg("%s %s: q%.0f radio %.4f m, measurement %.4f m", site, kind,
+				 q * 100, a, b);
 		}
 	}
 	const double n = static_cast<double>(radio.size()) * static_cast<double>(meas.size()) /
@@ -115,8 +115,8 @@ static void test_radio_and_measurement_levels_agree_on_range_errors(void **)
 		compare(name, "NLOS", r.nlos, m.nlos);
 		// the same exchange rate per tag (radio: firmware timing, collisions, losses)
 		if (std::fabs(r.rate - m.rate) > 0.15 * m.rate) {
-			fail_msg("%s: %.2f ranges/s per tag on the radio level, %.2f measured", name,
-				 r.rate, m.rate);
+			fail_msg("%s: %.2f ranges/s per tag on the radio level, %.2f measured",
+				 name, r.rate, m.rate);
 		}
 		// and the same NLOS indication from the receive powers (APS006)
 		expect_near(r.hint_los, m.hint_los, 0.05);

@@ -8,8 +8,7 @@ namespace lodestone::world
 
 PhoneStream::PhoneStream(const PhoneSession &session, const std::vector<RangeSample> &ranges,
 			 double t0, double t1, double relay_s, double tag_epoch_s, double tag_ppm)
-    : s_(session), r_(ranges), t1_(t1), relay_(relay_s), tag_epoch_(tag_epoch_s),
-      tag_ppm_(tag_ppm)
+    : s_(session), r_(ranges), t1_(t1), relay_(relay_s), tag_epoch_(tag_epoch_s), tag_ppm_(tag_ppm)
 {
 	auto after = [t0](const auto &v) {
 		return static_cast<std::size_t>(

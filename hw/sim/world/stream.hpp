@@ -21,7 +21,7 @@ struct PhoneEvent {
 		mag = 1,
 		range = 2
 	} kind = vio;
-	double send_t = 0; ///< [s] when the phone sends it (ranges: exchange + relay delay)
+	double send_t = 0;     ///< [s] when the phone sends it (ranges: exchange + relay delay)
 	std::size_t index = 0; ///< into the session's vio / mag, or the range vector
 	std::uint64_t tag_time_us = 0; ///< ranges: the exchange on the tag's own clock
 };

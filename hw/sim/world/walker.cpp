@@ -14,9 +14,9 @@ namespace
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
-constexpr double kAccel = 1.2;     // [m/s²] starting and stopping
-constexpr double kTurnLag_s = 0.3; // the phone follows the body's heading with this lag
-constexpr double kMaxTurn = 2.5;   // [rad/s] and turns no faster than a brisk about-turn
+constexpr double kAccel = 1.2;      // [m/s²] starting and stopping
+constexpr double kTurnLag_s = 0.3;  // the phone follows the body's heading with this lag
+constexpr double kMaxTurn = 2.5;    // [rad/s] and turns no faster than a brisk about-turn
 constexpr double kHandLag_s = 0.25; // smoothing of the hand's random motion
 
 double wrap_pi(double a)

@@ -74,7 +74,8 @@ static void test_finite_rod_field_equals_the_sum_of_its_dipoles(void **)
 	const Rod r{0, 0, -0.5, 3.0, 40, 25, 0.05, 0};
 	const int n = 20000;
 	const double dz = (r.z1 - r.z0) / n;
-	for (const auto &p : std::vector<Vec3>{{1.2, 0.3, 1.3}, {-0.6, 2.0, 0.2}, {0.4, -0.4, 3.5}}) {
+	for (const auto &p :
+	     std::vector<Vec3>{{1.2, 0.3, 1.3}, {-0.6, 2.0, 0.2}, {0.4, -0.4, 3.5}}) {
 		Vec3 sum;
 		for (int i = 0; i < n; i++) {
 			const Dipole d{0, 0, r.z0 + (i + 0.5) * dz, r.lx * dz, r.ly * dz, 0, 0};
@@ -125,8 +126,10 @@ static void test_scenario_errors_name_file_line_and_keyword(void **)
 	} bad[] = {
 		{"name x\n", "box.scn:1: expected the header"},
 		{"lodestone-scenario 1\nbeacon 1 2 3\n", "box.scn:2: beacon: expected 4 values"},
-		{"lodestone-scenario 1\nfloor 0 0 1 x\n", "box.scn:2: floor: expected a number, got 'x'"},
-		{"lodestone-scenario 1\nwall 0 0 1 1 hieght 2\n", "box.scn:2: wall: unknown option 'hieght'"},
+		{"lodestone-scenario 1\nfloor 0 0 1 x\n",
+		 "box.scn:2: floor: expected a number, got 'x'"},
+		{"lodestone-scenario 1\nwall 0 0 1 1 hieght 2\n",
+		 "box.scn:2: wall: unknown option 'hieght'"},
 		{"lodestone-scenario 1\nbogus 1\n", "box.scn:2: bogus: unknown keyword"},
 		{"lodestone-scenario 1\nbeacon 1 0 0 0\nbeacon 1 1 1 1\n",
 		 "box.scn:3: beacon: beacon id 1 given twice"},
@@ -295,8 +298,8 @@ static std::vector<double> mag_direction_errors(const World &w, const Trajectory
 	std::vector<double> err;
 	std::size_t v = 0;
 	for (const auto &m : ps.mag) {
-		while (v + 1 < ps.vio.size() && std::fabs(ps.vio[v + 1].t - m.t) <=
-							std::fabs(ps.vio[v].t - m.t)) {
+		while (v + 1 < ps.vio.size() &&
+		       std::fabs(ps.vio[v + 1].t - m.t) <= std::fabs(ps.vio[v].t - m.t)) {
 			v++;
 		}
 		const auto &q = ps.vio[v];
@@ -428,7 +431,8 @@ int main(void)
 		cmocka_unit_test(test_magnetometer_rotated_by_vio_gives_the_field_direction),
 		cmocka_unit_test(test_shipped_fields_match_the_papers_figure_7),
 		cmocka_unit_test(test_moved_chairs_change_the_field_near_them_only),
-		cmocka_unit_test(test_measurement_ranges_are_biased_by_the_hardware_and_obstructions),
+		cmocka_unit_test(
+			test_measurement_ranges_are_biased_by_the_hardware_and_obstructions),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
