@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <memory>
 #include <thread>
@@ -276,16 +275,6 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 						res.heading_err_deg[kind].push_back(he);
 					}
 					acquired = true;
-					if (std::getenv("LODESTONE_EVAL_DEBUG")) {
-						std::fprintf(stderr,
-							     "start t0 %.1f kind %d: heading err "
-							     "%.1f pos err %.2f "
-							     "sxy %.2f sth %.1f status %d  truth "
-							     "(%.1f %.1f)\n",
-							     t0, kind, he, pos_err(pose, tr),
-							     pose.sigma_xy, pose.sigma_theta / kDeg,
-							     (int)pose.status, tr.x, tr.y);
-					}
 				}
 				if (kind != grid30 || fix >= 0) {
 					return;

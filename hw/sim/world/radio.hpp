@@ -9,7 +9,8 @@
 // read long by uwb.bias_m as on the paper's hardware.
 //
 // Tags range without TDMA, each at the scenario's exchange rate (gap between exchanges), so
-// several tags occasionally collide on the air, as independent tags do.
+// several tags occasionally collide on the air, as independent tags do. The firmware logs
+// nothing unless LODESTONE_RADIO_LOG is set in the environment (then at debug level, stderr).
 #pragma once
 
 #include <cstdint>
