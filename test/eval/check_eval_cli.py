@@ -91,6 +91,18 @@ def main():
                     sys.exit("FAIL: %s is not a %s file" % (path, ext))
     checks += 1
 
+    # --radio: the ranges come from the firmware on simulated DW1000s
+    jr = os.path.join(a.work, "radio.json")
+    run([a.bin, "eval", "--scenario", "cafe", "--seeds", "1", "--time-scale", "0.2",
+         "--max-starts", "3", "--radio", "--json", jr, "--quiet"], 0)
+    with open(jr) as f:
+        dr = json.load(f)
+    if dr["fidelity"] != "radio" or dr["sites"]["cafe"]["ranges_from"] != "radio":
+        sys.exit("FAIL: --radio did not use the radio level: %s" % dr["sites"]["cafe"])
+    if not 0 < dr["sites"]["cafe"]["location_p80_m"] < 1.0:
+        sys.exit("FAIL: radio level location p80 %.3f m" % dr["sites"]["cafe"]["location_p80_m"])
+    checks += 1
+
     # deterministic: the same options give the same JSON (but for the wall time)
     run([a.bin, "eval"] + small + ["--json", j2, "--quiet"], 0)
     with open(j2) as f:

@@ -91,21 +91,9 @@ double MagneticField::direction(double x, double y, double z) const noexcept
 
 void MagneticField::move_group(int group, double dx, double dy, double turn_rad)
 {
-	const double c = std::cos(turn_rad), s = std::sin(turn_rad);
-	for (auto &d : dipoles_) {
-		if (d.group == group) {
-			d.x += dx, d.y += dy;
-			const double mx = c * d.mx - s * d.my, my = s * d.mx + c * d.my;
-			d.mx = mx, d.my = my;
-		}
-	}
-	for (auto &r : rods_) {
-		if (r.group == group) {
-			r.x += dx, r.y += dy;
-			const double lx = c * r.lx - s * r.ly, ly = s * r.lx + c * r.ly;
-			r.lx = lx, r.ly = ly;
-		}
-	}
+	jitter_group(group, [&](double, double, double &ox, double &oy, double &turn) {
+		ox = dx, oy = dy, turn = turn_rad;
+	});
 }
 
 } // namespace lodestone::world

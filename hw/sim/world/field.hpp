@@ -48,22 +48,21 @@ class MagneticField
 	/// @p move(x, y, dx, dy, turn) is called with each source's position and sets its move.
 	template <class F> void jitter_group(int group, F &&move)
 	{
+		auto apply = [&](double &x, double &y, double &mx, double &my) {
+			double dx, dy, turn;
+			move(x, y, dx, dy, turn);
+			const double c = std::cos(turn), s = std::sin(turn);
+			const double nx = c * mx - s * my, ny = s * mx + c * my;
+			x += dx, y += dy, mx = nx, my = ny;
+		};
 		for (auto &d : dipoles_) {
 			if (d.group == group) {
-				double dx, dy, turn;
-				move(d.x, d.y, dx, dy, turn);
-				const double c = std::cos(turn), s = std::sin(turn);
-				const double mx = c * d.mx - s * d.my, my = s * d.mx + c * d.my;
-				d.x += dx, d.y += dy, d.mx = mx, d.my = my;
+				apply(d.x, d.y, d.mx, d.my);
 			}
 		}
 		for (auto &r : rods_) {
 			if (r.group == group) {
-				double dx, dy, turn;
-				move(r.x, r.y, dx, dy, turn);
-				const double c = std::cos(turn), s = std::sin(turn);
-				const double lx = c * r.lx - s * r.ly, ly = s * r.lx + c * r.ly;
-				r.x += dx, r.y += dy, r.lx = lx, r.ly = ly;
+				apply(r.x, r.y, r.lx, r.ly);
 			}
 		}
 	}
