@@ -6,13 +6,15 @@
 #   make demo       the whole system in simulation on one machine, then the report (build/demo/)
 #   make            native build: build/bin/
 #   make eval       the paper's evaluation, full sweep: build/eval/eval.json and plots/
-#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), plus the ARMv6
-#                   unit tests under qemu
+#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), the data tests
+#                   (test-eval), plus the ARMv6 unit tests under qemu
+#   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
 #   make lint       clang-format check + clang-tidy, zero findings
 #   make fuzz       libFuzzer targets, FUZZ_SECONDS each (default 60)
 #   make bench      benchmarks, results in build/bench/*.json (several minutes; not in make test)
+#   make load       50 simulated phones against lodestoned for 10 minutes: build/load/load.json
 #   make install    PREFIX (default /usr/local) and DESTDIR honoured
 #   make clean      build outputs (keeps the downloaded toolchain); distclean: everything
 
@@ -28,6 +30,8 @@ TOOLS        := $(BUILD)/tools
 PREFIX       ?= /usr/local
 DESTDIR      ?=
 FUZZ_SECONDS ?= 60
+LOAD_PHONES  ?= 50
+LOAD_SECONDS ?= 600
 JOBS         ?= $(shell nproc)
 
 NANOPB_SRC   := $(abspath $(TOOLS)/src/nanopb)
@@ -47,8 +51,8 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native cross test-armv6 lint format fuzz bench install \
-	clean distclean demo eval
+.PHONY: all deps sources test test-native test-eval cross test-armv6 lint format fuzz bench load \
+	install clean distclean demo eval
 
 all: deps sources
 	@mkdir -p $(BUILD)
@@ -74,7 +78,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-armv6 lint-format
+test: test-native test-eval test-armv6 lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -82,6 +86,10 @@ test-native: deps sources
 	$(call configure,$(SAN),-DCMAKE_BUILD_TYPE=Debug -DLODESTONE_SANITIZE=ON)
 	@cmake --build $(SAN) -j $(JOBS)
 	@cd $(SAN) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# Data tests (ctest label eval) in the release tree: the sanitized one would take minutes.
+test-eval: all
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -L eval --timeout 300
 
 # --- ARMv6 (Pi Zero) ---------------------------------------------------------------------------
 
@@ -129,6 +137,15 @@ fuzz: deps sources
 # (the ARMv6 build too: its instruction counts come from qemu)
 bench: all cross
 	@scripts/bench.sh $(BUILD) $(ARMV6)
+
+# LOAD_PHONES phones (60 Hz VIO, 50 Hz magnetometer, 50 ranges/s, 1,000 particles each) for
+# LOAD_SECONDS in real time on loopback: lost/misordered, latency, daemon CPU per phone.
+load: all
+	@mkdir -p $(BUILD)/load
+	@/usr/bin/python3 test/service/test_load.py --build $(BUILD) --source . \
+		--work $(BUILD)/load/work --phones $(LOAD_PHONES) --seconds $(LOAD_SECONDS) \
+		--json $(BUILD)/load/load.json
+	@cat $(BUILD)/load/load.json
 
 # --- install / clean ---------------------------------------------------------------------------
 

@@ -1,6 +1,31 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # daemon/ unit tests, mirroring the source folders. The core's run natively and as ARMv6 code.
-foreach(t fixed particle_filter)
+foreach(t fixed particle_filter magmap estimator)
   lodestone_cmocka_test(NAME test_daemon_${t} SOURCES core/test_${t}.cpp LIBS lodestone_core
     LABELS daemon)
 endforeach()
+
+# The I/O shell: file formats, read back from files the tests write into a temporary folder.
+foreach(t magmap_file slam3d)
+  lodestone_cmocka_test(NAME test_daemon_io_${t} SOURCES io/test_${t}.cpp LIBS lodestone_io
+    LABELS daemon)
+endforeach()
+# Unit tests of daemon/, mirroring its folders. The session logic is portable: its tests run
+# natively and as ARMv6 code under qemu; the store and the service need the native build.
+lodestone_cmocka_test(NAME test_daemon_clock_align SOURCES session/test_clock_align.cpp
+  LIBS lodestone_session LABELS daemon)
+lodestone_cmocka_test(NAME test_daemon_link SOURCES session/test_link.cpp
+  LIBS lodestone_session lodestone_vectors LABELS daemon)
+lodestone_cmocka_test(NAME test_daemon_content_book SOURCES session/test_content_book.cpp
+  LIBS lodestone_session LABELS daemon)
+lodestone_cmocka_test(NAME test_daemon_crowd_map SOURCES session/test_crowd_map.cpp
+  LIBS lodestone_session LABELS daemon)
+lodestone_cmocka_test(NAME test_daemon_session_core SOURCES session/test_session_core.cpp
+  LIBS lodestone_session LABELS daemon)
+
+if(NOT LODESTONE_PORTABLE_ONLY)
+  lodestone_cmocka_test(NAME test_daemon_config SOURCES service/test_config.cpp
+    LIBS lodestone_service LABELS daemon)
+  lodestone_cmocka_test(NAME test_daemon_store SOURCES store/test_store.cpp
+    LIBS lodestone_store LABELS daemon)
+endif()
