@@ -1,43 +1,66 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
 // lodestone demo [--out DIR] [--speed X] [--seed S] [--map-s T] [--reloc-s T] [--no-report]
-//                [--quick] [--quiet]
-// The whole system in simulation, in two acts, on a live one-screen status:
-//   1. the cafe's five beacons and three walkers' tags run the real firmware on simulated
-//      DW1000s (the world model's radio level); two phones walk the cafe and their sessions
-//      build the magnetic map as they converge;
-//   2. a third phone starts its app afresh and relocalizes from that map.
-// Then the evaluation report (`lodestone eval` on the cafe) is written to DIR, with the demo's
-// own summary, and the paths are printed. Virtual time runs --speed times real time. --quick:
-// short walks, a one-seed short report, no pacing (tests).
-//
-// The sessions run in this process, on the estimator core lodestoned's sessions run
-// (core/estimator.hpp) and a crowd map like the daemon's; with the service (lodestoned, the
-// phone client) on main, the same three phone streams go to a lodestoned on localhost instead
-// (see README: what is left).
+//                [--keep] [--quick] [--quiet]
+// The whole system on this machine, nothing to configure, on a live one-screen status:
+//   0. a temporary store with the cafe's beacons (deploy.csv) and two device tokens
+//      (`lodestone device add`), and `lodestoned` on a free localhost port;
+//   1. `lodestone phone --scenario cafe --count 2 --explore --radio`: two phones walk the cafe
+//      of the world model (hw/sim/world); the five beacons and the two tags run the real
+//      firmware on simulated DW1000s; their sessions in lodestoned converge and build the
+//      crowd map;
+//   2. once the map is published, a fresh phone (another device, another walker) starts its app
+//      and relocalizes from it.
+// Each phone compares the poses lodestoned sends back with the world's truth and writes its
+// state to a status file every 0.2 s; this command draws those on one screen. Then the
+// evaluation report (`lodestone eval` on the cafe) is written to DIR with the demo's own
+// summary (demo.json, lodestoned.log), and the paths are printed. Virtual time runs --speed
+// times real time. --quick: short walks, a one-seed short report (tests). --keep: keep the
+// temporary store and logs (their folder is printed).
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fcntl.h>
+#include <fstream>
+#include <netinet/in.h>
+#include <spawn.h>
+#include <sstream>
 #include <string>
+#include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <thread>
 #include <unistd.h>
+#include <vector>
 
 #include "cli/common.hpp"
-#include "core/magmap.hpp"
 #include "eval/eval.hpp"
 #include "io/error.hpp"
-#include "radio.hpp"
-#include "stream.hpp"
+#include "world.hpp"
+#ifdef LODESTONE_HAVE_STORE
+#include "session/crowd_map.hpp"
+#include "store/store.hpp"
+#endif
 
 namespace lodestone::cli
 {
 
+#ifdef LODESTONE_HAVE_STORE
 namespace
 {
 
 constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int)
+{
+	g_stop = 1;
+}
 
 double wall_now()
 {
@@ -45,283 +68,509 @@ double wall_now()
 		.count();
 }
 
-struct Phone {
-	std::string name;
-	int walker;
-	double t_start, t_end;
-	world::PhoneSession session;
-	std::unique_ptr<world::PhoneStream> stream;
-	std::unique_ptr<Estimator> est;
-	world::PhoneEvent ev{};
-	bool has_ev = false, started = false;
-	std::uint64_t ranges = 0, observations = 0;
-	double pos_err = NAN, head_err = NAN;
-	PoseStatus status = PoseStatus::initializing;
-	double fix_s = -1, fix_from = -1, acquire_err = NAN;
-	std::vector<double> errs;
+std::string self_dir()
+{
+	char b[4096];
+	const ssize_t n = ::readlink("/proc/self/exe", b, sizeof(b) - 1);
+	if (n <= 0) {
+		return ".";
+	}
+	b[n] = 0;
+	std::string s(b);
+	const auto slash = s.rfind('/');
+	return slash == std::string::npos ? "." : s.substr(0, slash);
+}
+
+std::string slurp(const std::string &path)
+{
+	std::ifstream f(path);
+	std::stringstream ss;
+	ss << f.rdbuf();
+	return ss.str();
+}
+
+// A child process with stdout and stderr to files.
+class Child
+{
+      public:
+	Child() = default;
+	Child(const Child &) = delete;
+	Child &operator=(const Child &) = delete;
+	~Child()
+	{
+		stop();
+	}
+	void start(const std::vector<std::string> &args, const std::string &out,
+		   const std::string &err)
+	{
+		posix_spawn_file_actions_t fa;
+		posix_spawn_file_actions_init(&fa);
+		posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+		posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+						 0644);
+		posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_APPEND,
+						 0644);
+		std::vector<char *> argv;
+		argv.reserve(args.size() + 1);
+		for (const auto &a : args) {
+			argv.push_back(const_cast<char *>(a.c_str()));
+		}
+		argv.push_back(nullptr);
+		const int rc = posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), environ);
+		posix_spawn_file_actions_destroy(&fa);
+		if (rc != 0) {
+			pid_ = -1;
+			throw io::InputError(args[0], 0,
+					     std::string("cannot start: ") + std::strerror(rc));
+		}
+	}
+	/// @return true once it has exited (its status in status())
+	bool exited()
+	{
+		if (pid_ <= 0) {
+			return true;
+		}
+		int st = 0;
+		if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+			pid_ = -1;
+			status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+			return true;
+		}
+		return false;
+	}
+	void stop()
+	{
+		if (pid_ > 0) {
+			::kill(pid_, SIGTERM);
+			int st = 0;
+			for (int i = 0; i < 100 && ::waitpid(pid_, &st, WNOHANG) != pid_; i++) {
+				std::this_thread::sleep_for(std::chrono::milliseconds(50));
+				if (i == 99) {
+					::kill(pid_, SIGKILL);
+					::waitpid(pid_, &st, 0);
+				}
+			}
+			status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+			pid_ = -1;
+		}
+	}
+	int status() const noexcept
+	{
+		return status_;
+	}
+
+      private:
+	pid_t pid_ = -1;
+	int status_ = -1;
 };
 
-void status_screen(FILE *f, bool tty, double t, double speed, int act, const world::Scenario &sc,
-		   const std::vector<Phone> &phones, const MagMap &map, std::uint64_t radio_ranges,
-		   double nlos_share)
+// Run a command to its end; its stdout.
+std::string run_capture(const std::vector<std::string> &args, const std::string &dir)
+{
+	Child c;
+	c.start(args, dir + "/cmd.out", dir + "/cmd.err");
+	while (!c.exited()) {
+		std::this_thread::sleep_for(std::chrono::milliseconds(10));
+	}
+	std::string o = slurp(dir + "/cmd.out");
+	if (c.status() != 0) {
+		throw io::InputError(args[0], 0, "failed: " + slurp(dir + "/cmd.err"));
+	}
+	while (!o.empty() && (o.back() == '\n' || o.back() == '\r')) {
+		o.pop_back();
+	}
+	return o;
+}
+
+int free_port()
+{
+	const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+	sockaddr_in a{};
+	a.sin_family = AF_INET;
+	a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	socklen_t n = sizeof(a);
+	if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr *>(&a), sizeof(a)) != 0 ||
+	    ::getsockname(fd, reinterpret_cast<sockaddr *>(&a), &n) != 0) {
+		if (fd >= 0) {
+			::close(fd);
+		}
+		throw io::InputError("localhost", 0, "no free port");
+	}
+	::close(fd);
+	return ntohs(a.sin_port);
+}
+
+bool can_connect(int port)
+{
+	const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+	sockaddr_in a{};
+	a.sin_family = AF_INET;
+	a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	a.sin_port = htons(static_cast<std::uint16_t>(port));
+	const bool ok = fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr *>(&a), sizeof(a)) == 0;
+	if (fd >= 0) {
+		::close(fd);
+	}
+	return ok;
+}
+
+// A field of one flat JSON object line (the phones' status lines): its raw text.
+std::string field(const std::string &line, const char *key)
+{
+	const std::string k = std::string("\"") + key + "\":";
+	const auto at = line.find(k);
+	if (at == std::string::npos) {
+		return "";
+	}
+	std::size_t b = at + k.size(), e = b;
+	if (b < line.size() && line[b] == '"') {
+		e = line.find('"', b + 1);
+		return e == std::string::npos ? "" : line.substr(b + 1, e - b - 1);
+	}
+	while (e < line.size() && line[e] != ',' && line[e] != '}') {
+		e++;
+	}
+	return line.substr(b, e - b);
+}
+double number(const std::string &line, const char *key)
+{
+	const std::string v = field(line, key);
+	char *end = nullptr;
+	const double d = std::strtod(v.c_str(), &end);
+	return v.empty() || end == v.c_str() ? NAN : d;
+}
+
+std::vector<std::string> lines_of(const std::string &path)
+{
+	std::vector<std::string> v;
+	std::istringstream in(slurp(path));
+	for (std::string l; std::getline(in, l);) {
+		if (!l.empty()) {
+			v.push_back(l);
+		}
+	}
+	return v;
+}
+
+struct Act {
+	std::string title, status;
+	std::vector<std::string> last; // the newest status lines
+	bool started = false, done = false;
+};
+
+void screen(FILE *f, bool tty, double elapsed, const world::Scenario &sc, int port,
+	    const std::string &dir, const std::vector<Act> &acts, int act)
 {
 	if (tty) {
 		std::fprintf(f, "\033[H\033[2J");
 	}
-	std::fprintf(f, "Lodestone demo: %s (%.0f m², %zu beacons) — t = %5.1f s virtual (x%.0f)\n",
-		     sc.name.c_str(), sc.area_m2(), sc.beacons.size(), t, speed);
-	std::fprintf(f, "%s\n\n",
-		     act == 1 ? "act 1/2: two phones walk the cafe and build the magnetic map"
-			      : "act 2/2: a fresh phone starts its app and relocalizes from the map");
-	std::fprintf(f, "radio   %zu beacons and %zu tags run the firmware on simulated DW1000s: "
-			"%llu ranges, %.0f%% NLOS\n",
-		     sc.beacons.size(), phones.size(), static_cast<unsigned long long>(radio_ranges),
-		     100 * nlos_share);
-	std::fprintf(f, "map     %zu cells of 30 cm, %.0f observations\n\n", map.cells(),
-		     map.total_weight());
-	std::fprintf(f, "%-9s %-13s %12s %12s %8s   %s\n", "device", "state", "position err",
-		     "heading err", "ranges", "");
-	for (const auto &p : phones) {
-		if (!p.started) {
-			std::fprintf(f, "%-9s %-13s %12s %12s %8s   app starts at %.0f s\n",
-				     p.name.c_str(), "-", "-", "-", "-", p.t_start);
+	std::fprintf(f,
+		     "Lodestone demo: %s (%.0f m², %zu beacons), lodestoned on 127.0.0.1:%d — "
+		     "%.0f s\n",
+		     sc.name.c_str(), sc.area_m2(), sc.beacons.size(), port, elapsed);
+	std::fprintf(f, "store   %s/site.db (temporary)\n", dir.c_str());
+	std::fprintf(f,
+		     "radio   %zu beacons and each phone's tag run the firmware on simulated "
+		     "DW1000s\n",
+		     sc.beacons.size());
+	std::fprintf(f, "%s\n\n", acts[static_cast<std::size_t>(act)].title.c_str());
+	std::fprintf(f, "%-10s %-13s %12s %12s %7s  %-5s %s\n", "device", "state", "position err",
+		     "heading err", "ranges", "map", "");
+	for (const auto &a : acts) {
+		if (!a.started) {
+			std::fprintf(f, "%-10s %-13s %12s %12s %7s  %-5s %s\n", "visitor", "-", "-",
+				     "-", "-", "-", "its app starts once the map is published");
 			continue;
 		}
-		char pe[32] = "-", he[32] = "-", note[64] = "";
-		if (std::isfinite(p.pos_err)) {
-			std::snprintf(pe, sizeof(pe), "%.2f m", p.pos_err);
-			std::snprintf(he, sizeof(he), "%.1f°", p.head_err);
+		for (const auto &l : a.last) {
+			const double pe = number(l, "position_err_m"),
+				     he = number(l, "heading_err_deg");
+			const double fix = number(l, "time_to_fix_s"), t = number(l, "t");
+			char ps[32] = "-", hs[32] = "-", note[96] = "";
+			if (std::isfinite(pe)) {
+				std::snprintf(ps, sizeof(ps), "%.2f m", pe);
+				std::snprintf(hs, sizeof(hs), "%.1f°", he);
+			}
+			if (std::isfinite(fix)) {
+				std::snprintf(note, sizeof(note), "fix %.1f s after its start",
+					      fix);
+			} else if (std::isfinite(t)) {
+				std::snprintf(note, sizeof(note), "%.0f s into its walk", t);
+			}
+			const std::string mv = field(l, "map_version");
+			std::fprintf(f, "%-10s %-13s %12s %12s %7s  %-5s %s%s\n",
+				     field(l, "device").c_str(), field(l, "state").c_str(), ps, hs,
+				     field(l, "ranges").c_str(),
+				     mv == "0" ? "none" : ("v" + mv).c_str(), note,
+				     field(l, "done") == "true" ? " (done)" : "");
 		}
-		if (p.fix_s >= 0) {
-			std::snprintf(note, sizeof(note), "fix %.1f s after start", p.fix_s);
-		} else if (p.t_start > 0) {
-			std::snprintf(note, sizeof(note), "no fix yet");
-		}
-		std::fprintf(f, "%-9s %-13s %12s %12s %8llu   %s\n", p.name.c_str(),
-			     pose_status_name(p.status), pe, he,
-			     static_cast<unsigned long long>(p.ranges), note);
 	}
 	std::fflush(f);
 }
 
 } // namespace
+#endif
 
 int cmd_demo(int argc, char **argv)
 {
+#ifndef LODESTONE_HAVE_STORE
+	(void)argc, (void)argv;
+	throw UsageError("lodestone demo: this build has no service (lodestoned, the store)");
+#else
 	const Args a("lodestone demo", argc, argv, 2,
 		     {{"out", true},
 		      {"speed", true},
 		      {"seed", true},
 		      {"map-s", true},
 		      {"reloc-s", true},
+		      {"reloc-speed", true},
+		      {"mappers", true},
 		      {"no-report", false},
+		      {"keep", false},
 		      {"quick", false},
 		      {"quiet", false}});
 	const bool quick = a.has("quick");
 	const std::string out = a.get("out", "build/demo");
-	const double speed = a.number("speed", quick ? 10000 : 4);
+	const double speed = a.number("speed", quick ? 20 : 10);
+	const double reloc_speed = a.number("reloc-speed", quick ? 20 : 2);
+	const int mappers = static_cast<int>(a.integer("mappers", 3, 1, 8));
 	const std::uint64_t seed = static_cast<std::uint64_t>(a.integer("seed", 1, 0, 1ll << 40));
-	const double map_s = a.number("map-s", quick ? 40 : 100);
-	const double reloc_s = a.number("reloc-s", quick ? 10 : 30);
-	if (!(speed > 0 && speed <= 10000) || !(map_s >= 10 && map_s <= 3600) ||
-	    !(reloc_s >= 5 && reloc_s <= 600)) {
-		throw UsageError("lodestone demo: --speed in (0, 10000], --map-s in [10, 3600], "
+	const double map_s = a.number("map-s", quick ? 90 : 180);
+	const double reloc_s = a.number("reloc-s", quick ? 15 : 30);
+	if (!(speed > 0 && speed <= 50) || !(reloc_speed > 0 && reloc_speed <= 50) ||
+	    !(map_s >= 10 && map_s <= 3600) || !(reloc_s >= 5 && reloc_s <= 600)) {
+		throw UsageError("lodestone demo: --speed and --reloc-speed in (0, 50], --map-s in "
+				 "[10, 3600], "
 				 "--reloc-s in [5, 600]");
 	}
 	const bool quiet = a.has("quiet"), tty = isatty(1) != 0;
 	::mkdir(out.c_str(), 0755);
+	const double w0 = wall_now();
 
 	const world::Scenario sc = world::load_scenario(world::find_scenario("cafe"));
-	world::World w(sc, seed);
-	const double t_end = map_s + reloc_s;
-	// two mappers surveying the floor, then the walker whose phone starts afresh
-	std::vector<world::Trajectory> walks = {w.walk(0, map_s, true), w.walk(1, map_s, true),
-						w.walk(2, t_end)};
-	if (!quiet) {
-		std::printf("radio: running the firmware of %zu beacons and 3 tags on simulated "
-			    "DW1000s for %.0f s of virtual time...\n",
-			    sc.beacons.size(), t_end);
+	const std::string bin = self_dir();
+	const std::string lodestone = bin + "/lodestone", lodestoned = bin + "/lodestoned";
+	if (::access(lodestoned.c_str(), X_OK) != 0) {
+		throw io::InputError(lodestoned, 0, "not found: build it (make)");
 	}
-	const auto ranges = world::radio_ranges(w, {&walks[0], &walks[1], &walks[2]}, t_end, seed);
-	std::uint64_t n_ranges = 0, n_nlos = 0;
-	for (const auto &v : ranges) {
-		n_ranges += v.size();
-		for (const auto &r : v) {
-			n_nlos += r.nlos;
+	char tmpl[] = "/tmp/lodestone-demo-XXXXXX";
+	if (!::mkdtemp(tmpl)) {
+		throw io::InputError(tmpl, 0, "cannot create a temporary folder");
+	}
+	const std::string dir = tmpl;
+
+	// 0. the site: beacons, the hardware's range bias, two devices; the gateway
+	{
+		std::ofstream d(dir + "/deploy.csv");
+		for (const auto &b : sc.beacons) {
+			d << b.id << ',' << b.x << ',' << b.y << ',' << b.z << '\n';
+		}
+		std::ofstream c(dir + "/site.conf");
+		c << "# written by lodestone demo\nbeacons.file = " << dir << "/deploy.csv\n"
+		  << "estimator.range_bias_m = " << sc.uwb.bias_m
+		  << "  # the beacons' calibration\nlog.level = 1\n"
+		  << "# the phones send --speed times faster than real ones\n"
+		  << "rate.messages_per_s = " << 1000 * std::ceil(std::max(speed, reloc_speed))
+		  << "\nrate.burst = " << 2000 * std::ceil(std::max(speed, reloc_speed)) << "\n";
+		for (const auto &[key, value] : sc.gateway) {
+			c << key << " = " << value << "  # the site's (scenario file)\n";
 		}
 	}
-	std::vector<BeaconPos> beacons;
-	for (const auto &b : sc.beacons) {
-		beacons.push_back({b.id, b.x, b.y, b.z});
-	}
-	MagMap map;
-	std::vector<Phone> phones(3);
-	for (int k = 0; k < 3; k++) {
-		Phone &p = phones[static_cast<std::size_t>(k)];
-		p.name = "phone-" + std::to_string(k + 1);
-		p.walker = k;
-		p.t_start = k < 2 ? 0 : map_s;
-		p.t_end = k < 2 ? map_s : t_end;
-		p.session = w.session(k, walks[static_cast<std::size_t>(k)], p.t_start, p.t_end,
-				      k < 2 ? 0 : 1);
-		p.stream = std::make_unique<world::PhoneStream>(
-			p.session, ranges[static_cast<std::size_t>(k)], p.t_start, p.t_end, 0.02);
-		EstimatorConfig cfg;
-		cfg.range_bias_m = sc.uwb.bias_m;
-		cfg.seed = seed * 10 + static_cast<std::uint64_t>(k);
-		p.est = std::make_unique<Estimator>(cfg, beacons, k < 2 ? nullptr : &map);
-		p.has_ev = p.stream->next(p.ev);
+	const std::string store = dir + "/site.db";
+	const std::string tok_mapper =
+		run_capture({lodestone, "device", "add", "--store", store, "--id", "mapper"}, dir);
+	const std::string tok_visitor =
+		run_capture({lodestone, "device", "add", "--store", store, "--id", "visitor"}, dir);
+	const int port = free_port();
+	const std::string addr = "127.0.0.1:" + std::to_string(port);
+	std::signal(SIGINT, on_signal);
+	std::signal(SIGTERM, on_signal);
+	Child gw;
+	gw.start({lodestoned, "--listen", addr, "--store", store, "--config", dir + "/site.conf"},
+		 dir + "/lodestoned.out", dir + "/lodestoned.log");
+	for (int i = 0; !can_connect(port); i++) {
+		if (i > 100 || gw.exited()) {
+			throw io::InputError(lodestoned, 0,
+					     "did not start: " + slurp(dir + "/lodestoned.log"));
+		}
+		std::this_thread::sleep_for(std::chrono::milliseconds(50));
 	}
 
-	const double w0 = wall_now();
-	double next_screen = 0, next_take = 0.5;
-	std::uint64_t radio_seen = 0, nlos_seen = 0;
-	for (;;) {
-		// the phone whose next event is first
-		Phone *p = nullptr;
-		for (auto &q : phones) {
-			if (q.has_ev && (!p || q.ev.send_t < p->ev.send_t)) {
-				p = &q;
+	const std::string sd = std::to_string(seed);
+	std::vector<Act> acts(2);
+	acts[0].title = "act 1/2: " + std::to_string(mappers) +
+			" phones walk the cafe; lodestoned's sessions build the crowd map";
+	acts[0].status = dir + "/act1.status";
+	acts[1].title = "act 2/2: a fresh phone starts its app and relocalizes from the map";
+	acts[1].status = dir + "/act2.status";
+	const std::vector<std::vector<std::string>> cmds = {{lodestone,     "phone",
+							     "--connect",   addr,
+							     "--token",     tok_mapper,
+							     "--device-id", "mapper",
+							     "--scenario",  "cafe",
+							     "--count",     std::to_string(mappers),
+							     "--walker",    "1",
+							     "--explore",   "--radio",
+							     "--seed",      sd,
+							     "--duration",  std::to_string(map_s),
+							     "--speed",     std::to_string(speed),
+							     "--status",    acts[0].status,
+							     "--timeout",   "600",
+							     "--quiet"},
+							    {lodestone,
+							     "phone",
+							     "--connect",
+							     addr,
+							     "--token",
+							     tok_visitor,
+							     "--device-id",
+							     "visitor",
+							     "--scenario",
+							     "cafe",
+							     "--walker",
+							     std::to_string(mappers + 1),
+							     "--radio",
+							     "--seed",
+							     sd,
+							     "--duration",
+							     std::to_string(reloc_s),
+							     "--speed",
+							     std::to_string(reloc_speed),
+							     "--status",
+							     acts[1].status,
+							     "--timeout",
+							     "600",
+							     "--quiet"}};
+
+	int rc = 0;
+	for (std::size_t k = 0; k < 2 && !g_stop; k++) {
+		if (k == 1) {
+			// the mappers' last chunks (map.chunk_s 0.5 s) reach a published version
+			// (at most every map.publish_s, 2 s) within 2.5 s
+			for (int i = 0; i < 30 && !g_stop; i++) {
+				std::this_thread::sleep_for(std::chrono::milliseconds(100));
 			}
 		}
-		const double t = p ? p->ev.send_t : t_end;
-		// pace: virtual time runs speed x real time
-		const double due = w0 + t / speed;
-		while (wall_now() < due || t >= next_screen) {
-			if (t >= next_screen) {
-				if (!quiet && (tty || std::fmod(next_screen, 10.0) < 0.2)) {
-					status_screen(stdout, tty, std::fmin(t, t_end), speed,
-						      t < map_s ? 1 : 2, sc, phones, map, radio_seen,
-						      radio_seen ? static_cast<double>(nlos_seen) /
-									   static_cast<double>(radio_seen)
-								 : 0.0);
-				}
-				next_screen += 0.2;
+		Child ph;
+		ph.start(cmds[k], dir + "/act" + std::to_string(k + 1) + ".out",
+			 dir + "/act" + std::to_string(k + 1) + ".err");
+		acts[k].started = true;
+		bool done = false;
+		while (!done && !g_stop) {
+			done = ph.exited();
+			acts[k].last = lines_of(acts[k].status);
+			if (!quiet && tty) {
+				screen(stdout, tty, wall_now() - w0, sc, port, dir, acts,
+				       static_cast<int>(k));
+			}
+			if (!done) {
+				std::this_thread::sleep_for(std::chrono::milliseconds(200));
+			}
+		}
+		acts[k].last = lines_of(acts[k].status);
+		if (!quiet && !tty) {
+			screen(stdout, false, wall_now() - w0, sc, port, dir, acts,
+			       static_cast<int>(k));
+		}
+		if (g_stop || ph.status() != 0) {
+			std::fprintf(stderr, "lodestone demo: act %zu: phone exited %d\n%s", k + 1,
+				     ph.status(),
+				     slurp(dir + "/act" + std::to_string(k + 1) + ".err").c_str());
+			rc = 1;
+			break;
+		}
+	}
+	gw.stop();
+	if (g_stop) {
+		std::fprintf(stderr, "lodestone demo: interrupted (temporary files in %s)\n",
+			     dir.c_str());
+		return 130;
+	}
+
+	// the crowd map lodestoned stored, against the world's field
+	std::uint64_t map_version = 0;
+	std::size_t map_cells = 0;
+	double map_err_p50 = NAN;
+	{
+		store::Store st(store, store::Store::Mode::existing);
+		session::CrowdMap cm;
+		map_version = st.load_map(cm);
+		map_cells = cm.cells();
+		const MagMap m = cm.snapshot();
+		world::World w(sc, seed);
+		std::vector<double> errs;
+		for (const auto &e : m.entries()) {
+			if (e.cell.n <= 0) {
 				continue;
 			}
-			std::this_thread::sleep_for(std::chrono::milliseconds(
-				static_cast<int>(std::fmin(50.0, (due - wall_now()) * 1000) + 1)));
+			const double x = (e.ix + 0.5) * m.cell_m(), y = (e.iy + 0.5) * m.cell_m();
+			const double truth = w.field().direction(
+				x, y, 0.5 * (sc.walkers.height_m_min + sc.walkers.height_m_max));
+			errs.push_back(std::fabs(std::remainder(
+					       std::atan2(e.cell.s, e.cell.c) - truth, 2 * kPi)) *
+				       180 / kPi);
 		}
-		if (!p) {
-			break;
-		}
-		// the mappers' converged observations join the crowd map twice a second
-		if (t >= next_take) {
-			for (auto &q : phones) {
-				if (q.walker < 2) {
-					for (auto o : q.est->take_contributions()) {
-						o.session = static_cast<std::uint32_t>(q.walker + 1);
-						map.add(o);
-						q.observations++;
-					}
-				}
-			}
-			next_take += 0.5;
-		}
-		p->started = true;
-		const world::PhoneSession &ps = p->session;
-		switch (p->ev.kind) {
-		case world::PhoneEvent::mag: {
-			const auto &m = ps.mag[p->ev.index];
-			p->est->on_mag({m.t, m.bx, m.by, m.bz, true});
-			break;
-		}
-		case world::PhoneEvent::range: {
-			const auto &r = p->stream->range(p->ev);
-			RangeInput in;
-			in.t = r.t, in.beacon = r.beacon, in.range_m = r.range_m, in.nlos = r.nlos_hint;
-			in.seq = r.seq;
-			p->est->on_range(in);
-			p->ranges++;
-			radio_seen++;
-			nlos_seen += r.nlos;
-			break;
-		}
-		case world::PhoneEvent::vio: {
-			const auto &v = ps.vio[p->ev.index];
-			VioInput in;
-			in.t = v.t, in.px = v.px, in.py = v.py, in.pz = v.pz;
-			in.qw = v.qw, in.qx = v.qx, in.qy = v.qy, in.qz = v.qz;
-			in.tracking = v.limited ? Tracking::limited : Tracking::normal;
-			p->est->on_vio(in);
-			p->status = p->est->status();
-			if (p->status != PoseStatus::initializing) {
-				const PoseOutput po = p->est->pose();
-				const auto &tr = ps.truth[p->ev.index];
-				p->pos_err = std::sqrt((po.x - tr.x) * (po.x - tr.x) +
-						       (po.y - tr.y) * (po.y - tr.y) +
-						       (po.z - tr.z) * (po.z - tr.z));
-				p->head_err = std::fabs(std::remainder(po.theta - tr.theta, 2 * kPi)) /
-					      kDeg;
-				p->errs.push_back(p->pos_err);
-				if (p->walker == 2) {
-					if (std::isnan(p->acquire_err) && tr.t >= p->t_start + 1.0) {
-						p->acquire_err = p->head_err;
-					}
-					if (p->fix_s < 0 && p->pos_err < 0.5 && p->head_err < 10) {
-						p->fix_from = p->fix_from < 0 ? tr.t : p->fix_from;
-						if (tr.t - p->fix_from >= 0.5) {
-							p->fix_s = p->fix_from - p->t_start;
-						}
-					} else if (p->fix_s < 0) {
-						p->fix_from = -1;
-					}
-				}
-			}
-			break;
-		}
-		}
-		p->has_ev = p->stream->next(p->ev);
-	}
-	if (!quiet) {
-		status_screen(stdout, tty, t_end, speed, 2, sc, phones, map, radio_seen,
-			      radio_seen ? static_cast<double>(nlos_seen) /
-						   static_cast<double>(radio_seen)
-					 : 0.0);
+		map_err_p50 = errs.empty() ? NAN : world::percentile(errs, 0.5);
 	}
 
 	// the demo's own summary
 	const std::string demo_json = out + "/demo.json";
-	FILE *f = std::fopen(demo_json.c_str(), "w");
-	if (!f) {
-		throw io::InputError(demo_json, 0, "cannot create");
-	}
-	std::fprintf(f, "{\n  \"scenario\": \"cafe\", \"seed\": %llu, \"fidelity\": \"radio\",\n",
-		     static_cast<unsigned long long>(seed));
-	std::fprintf(f, "  \"ranges\": %llu, \"map_cells\": %zu, \"devices\": [\n",
-		     static_cast<unsigned long long>(n_ranges), map.cells());
-	for (std::size_t i = 0; i < phones.size(); i++) {
-		const Phone &p = phones[i];
-		std::fprintf(f,
-			     "    {\"device\": \"%s\", \"status\": \"%s\", \"location_p80_m\": %.3f, "
-			     "\"heading_err_deg\": %.2f, \"ranges\": %llu",
-			     p.name.c_str(), pose_status_name(p.status),
-			     p.errs.empty() ? -1.0 : world::percentile(p.errs, 0.8), p.head_err,
-			     static_cast<unsigned long long>(p.ranges));
-		if (p.walker == 2) {
-			std::fprintf(f, ", \"acquisition_err_deg\": %.2f, \"time_to_fix_s\": %.2f",
-				     p.acquire_err, p.fix_s);
+	{
+		std::ofstream f(demo_json);
+		char b[256];
+		std::snprintf(
+			b, sizeof(b),
+			"{\n  \"scenario\": \"cafe\", \"seed\": %llu, \"fidelity\": \"radio\", "
+			"\"speed\": %g,\n  \"map_version\": %llu, \"map_cells\": %zu, "
+			"\"map_error_p50_deg\": %.2f,\n  \"devices\": [\n",
+			static_cast<unsigned long long>(seed), speed,
+			static_cast<unsigned long long>(map_version), map_cells,
+			std::isfinite(map_err_p50) ? map_err_p50 : -1.0);
+		f << b;
+		bool first = true;
+		for (const auto &act : acts) {
+			for (const auto &l : act.last) {
+				f << (first ? "" : ",\n") << "    " << l;
+				first = false;
+			}
 		}
-		std::fprintf(f, "}%s\n", i + 1 < phones.size() ? "," : "");
+		f << "\n  ]\n}\n";
 	}
-	std::fprintf(f, "  ]\n}\n");
-	std::fclose(f);
+	{
+		std::ofstream f(out + "/lodestoned.log");
+		f << slurp(dir + "/lodestoned.log");
+	}
+	const std::string vis = acts[1].last.empty() ? "" : acts[1].last.front();
 	if (!quiet) {
-		const Phone &p3 = phones[2];
-		std::printf("\nphone-3 relocalized: heading %.1f° off a second after its start, ",
-			    p3.acquire_err);
-		if (p3.fix_s >= 0) {
-			std::printf("fix (0.5 m, 10°) %.1f s after its start\n", p3.fix_s);
-		} else {
-			std::printf("no fix within %.0f s\n", reloc_s);
+		std::printf("\ncrowd map: version %llu, %zu cells of 30 cm, median %.1f° from the "
+			    "simulated field\n",
+			    static_cast<unsigned long long>(map_version), map_cells, map_err_p50);
+		if (!vis.empty()) {
+			std::printf(
+				"visitor relocalized: heading %s° off a second after its start, "
+				"time to fix (0.5 m, 10°) %s s, location p80 %s m\n",
+				field(vis, "acquisition_err_deg").c_str(),
+				field(vis, "time_to_fix_s").c_str(),
+				field(vis, "location_p80_m").c_str());
 		}
 	}
-	if (a.has("no-report")) {
+	if (!a.has("keep")) {
+		for (const char *n :
+		     {"deploy.csv", "site.conf", "site.db", "site.db-wal", "site.db-shm", "cmd.out",
+		      "cmd.err", "lodestoned.out", "lodestoned.log", "act1.status", "act2.status",
+		      "act1.out", "act1.err", "act2.out", "act2.err"}) {
+			::unlink((dir + "/" + n).c_str());
+		}
+		::rmdir(dir.c_str());
+	} else {
+		std::printf("temporary store and logs kept in %s\n", dir.c_str());
+	}
+	if (rc != 0 || a.has("no-report")) {
 		std::printf("demo: %s\n", demo_json.c_str());
-		return 0;
+		return rc;
 	}
 
-	// the report: the paper's evaluation on the cafe (measurement level, two seeds)
+	// the report: the paper's evaluation on the cafe (measurement level)
 	eval::Options o;
 	o.scenarios = {"cafe"};
 	o.seeds = quick ? 1 : 2;
@@ -335,7 +584,7 @@ int cmd_demo(int argc, char **argv)
 		r = eval::run(o, [&](double x) { prog(x); });
 	}
 	const std::string json = out + "/eval.json", plots = out + "/plots";
-	f = std::fopen(json.c_str(), "w");
+	FILE *f = std::fopen(json.c_str(), "w");
 	if (!f) {
 		throw io::InputError(json, 0, "cannot create");
 	}
@@ -352,10 +601,12 @@ int cmd_demo(int argc, char **argv)
 	if (!quiet) {
 		eval::print_table(r, stdout);
 	}
-	std::printf("\nreport: %s (demo), %s (evaluation)%s%s\n", demo_json.c_str(), json.c_str(),
-		    drawn ? ", plots in " : "", drawn ? (plots + "/").c_str() : "");
+	std::printf("\nreport: %s (demo), %s (evaluation)%s%s, %s/lodestoned.log\n",
+		    demo_json.c_str(), json.c_str(), drawn ? ", plots in " : "",
+		    drawn ? (plots + "/").c_str() : "", out.c_str());
 	std::printf("demo finished in %.0f s\n", wall_now() - w0);
 	return drawn ? 0 : 1;
+#endif
 }
 
 } // namespace lodestone::cli

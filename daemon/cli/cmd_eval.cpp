@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
 // lodestone eval --scenario cafe|office|large|all --seeds N [--radio] --json FILE --plots DIR
-//                [--first-seed S] [--threads N] [--time-scale X] [--max-starts N] [--quiet]
+//                [--first-seed S] [--threads N] [--time-scale X] [--max-starts N]
+//                [--set KEY=VALUE ...] [--quiet]
 // The paper's evaluation (§V) on simulated worlds (eval/eval.hpp): a progress bar on stderr, a
 // table on stdout putting each figure beside the paper's number, the summary JSON, and with
 // --plots the figures as PNG and SVG (Fig. 7b/c, 9a, 9b, 10) drawn by eval/plots.py
@@ -14,6 +15,7 @@
 #include <unistd.h>
 
 #include "cli/common.hpp"
+#include "core/config_keys.hpp"
 #include "eval/eval.hpp"
 #include "io/error.hpp"
 
@@ -88,6 +90,7 @@ int cmd_eval(int argc, char **argv)
 		      {"threads", true},
 		      {"time-scale", true},
 		      {"max-starts", true},
+		      {"set", true, true},
 		      {"quiet", false}});
 	eval::Options o;
 	const std::string sc = a.required("scenario");
@@ -113,6 +116,20 @@ int cmd_eval(int argc, char **argv)
 		throw UsageError("lodestone eval: --time-scale: expected a factor in [0.05, 10]");
 	}
 	o.max_starts = static_cast<int>(a.integer("max-starts", 0, 0, 100000));
+	// an estimator configuration other than the site's (lodestoned --config-keys, without the
+	// "estimator." prefix): to evaluate a change before making it the default
+	for (const auto &kv : a.all("set")) {
+		const auto eq = kv.find('=');
+		EstimatorConfig probe;
+		const std::string err =
+			eq == std::string::npos
+				? "expected KEY=VALUE"
+				: set_estimator_config(probe, kv.substr(0, eq), kv.substr(eq + 1));
+		if (!err.empty()) {
+			throw UsageError("lodestone eval: --set " + kv + ": " += err);
+		}
+		o.estimator_set.emplace_back("estimator." + kv.substr(0, eq), kv.substr(eq + 1));
+	}
 	const std::string json = a.required("json");
 	const bool quiet = a.has("quiet");
 	eval::Result r;

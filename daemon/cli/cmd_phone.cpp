@@ -27,6 +27,18 @@
 //   ... plus per-kind counts, reconnects, errors, anchors (with their F_AR position)
 // --stall: read nothing until everything is sent (a hung app): the daemon must drop its poses,
 // nobody else's. --reconnect: on a lost connection keep reconnecting and go on streaming.
+//
+// World scenarios (hw/sim/world: cafe, office, large, or a .scn file; any --scenario name the
+// service's own walker does not know): the phones of one process walk one world (--seed: the
+// same building in every process), phone k as walker --walker + k - 1, surveying the floor with
+// --explore; ranges at the measurement level, or with --radio from the firmware of the beacons
+// and of these phones' tags on simulated DW1000s sharing the air. The app runs --duration
+// seconds from the walk's start; the phone clock starts at 1000 s, each tag's clock 500 s
+// earlier and 20 ppm fast. Each pose answering a VIO sample is compared with the world's truth:
+// --status FILE is rewritten (atomically) every 0.2 s with one JSON line per phone (device,
+// state, t, position and heading error, ranges, time to fix), and the exit JSON has "truth":
+// per phone location_p80_m over the converged poses, the final errors, the heading error a
+// second after the start (acquisition) and the time to fix (0.5 m and 10°, held 0.5 s).
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
@@ -47,6 +59,11 @@
 #include "lodestone_client.h"
 #include "session/wire.hpp"
 #include "sim/scenario.hpp"
+#ifdef LODESTONE_HAVE_EVAL
+#include "radio.hpp"
+#include "stream.hpp"
+#include "world.hpp"
+#endif
 
 namespace lodestone::cli
 {
@@ -69,6 +86,7 @@ struct Ev {
 	MagInput mag{};
 	RangeInput range{};
 	std::uint64_t tag_us = 0;
+	std::int64_t truth = -1; ///< VIO of a world scenario: index of its truth sample
 };
 
 class Source
@@ -77,6 +95,14 @@ class Source
 	virtual ~Source() = default;
 	/// @return false at the end
 	virtual bool next(Ev &e) = 0;
+	/// Truth of VIO sample @p i (Ev::truth): phone time [s], position in F_BEAC [m] and
+	/// θ_AR→BEAC [rad]; false where there is none.
+	virtual bool truth(std::int64_t i, double &t, double &x, double &y, double &z,
+			   double &theta) const
+	{
+		(void)i, (void)t, (void)x, (void)y, (void)z, (void)theta;
+		return false;
+	}
 };
 
 class TraceSource : public Source
@@ -155,6 +181,137 @@ class ScenarioSource : public Source
 	double end_;
 };
 
+#ifdef LODESTONE_HAVE_EVAL
+constexpr double kPhoneEpoch_s = 1000; // the phone clock when the walk starts
+constexpr double kTagEarlier_s = 500;  // the tag booted this much earlier
+constexpr double kTagPpm = 20;         // and its crystal runs this fast (DW1000: ±20 ppm)
+constexpr double kRelay_s = 0.02;      // tag -> phone over BLE
+
+// One world, walked by this process's phones.
+struct WorldRun {
+	world::Scenario sc;
+	std::unique_ptr<world::World> w;
+	std::vector<world::Trajectory> walks;
+	std::vector<std::vector<world::RangeSample>> ranges;
+	std::vector<world::PhoneSession> sessions;
+	bool radio = false;
+
+	WorldRun(const std::string &name, std::uint64_t seed, int first_walker, int count,
+		 double duration, bool explore, bool want_radio, bool quiet)
+	    : sc(world::load_scenario(world::find_scenario(name)))
+	{
+		w = std::make_unique<world::World>(sc, seed);
+		for (int k = 0; k < count; k++) {
+			walks.push_back(w->walk(first_walker + k, duration, explore));
+		}
+		radio = want_radio &&
+			static_cast<int>(sc.beacons.size()) <= world::radio_max_beacons();
+		if (want_radio && !radio && !quiet) {
+			std::fprintf(stderr,
+				     "lodestone phone: %zu beacons exceed a tag's list (%d): "
+				     "measurement-level ranges\n",
+				     sc.beacons.size(), world::radio_max_beacons());
+		}
+		if (radio) {
+			if (!quiet) {
+				std::fprintf(
+					stderr,
+					"lodestone phone: the firmware of %zu beacons and %d tags "
+					"on simulated DW1000s, %.0f s of virtual time...\n",
+					sc.beacons.size(), count, duration);
+			}
+			std::vector<const world::Trajectory *> tp;
+			for (const auto &t : walks) {
+				tp.push_back(&t);
+			}
+			ranges = world::radio_ranges(*w, tp, duration, seed);
+		} else {
+			for (int k = 0; k < count; k++) {
+				ranges.push_back(w->ranges(first_walker + k,
+							   walks[static_cast<std::size_t>(k)], 0,
+							   duration));
+			}
+		}
+		for (int k = 0; k < count; k++) {
+			sessions.push_back(w->session(first_walker + k,
+						      walks[static_cast<std::size_t>(k)], 0,
+						      duration, 0));
+		}
+	}
+};
+
+class WorldSource : public Source
+{
+      public:
+	WorldSource(const WorldRun &run, std::size_t k, double duration)
+	    : s_(run.sessions[k]), stream_(s_, run.ranges[k], 0, duration, kRelay_s,
+					   kPhoneEpoch_s - kTagEarlier_s, kTagPpm)
+	{
+	}
+	bool next(Ev &e) override
+	{
+		world::PhoneEvent pe;
+		if (!stream_.next(pe)) {
+			return false;
+		}
+		e = Ev{};
+		e.send_t = kPhoneEpoch_s + pe.send_t;
+		switch (pe.kind) {
+		case world::PhoneEvent::vio: {
+			const auto &v = s_.vio[pe.index];
+			e.kind = 1;
+			e.vio.t = kPhoneEpoch_s + v.t;
+			e.vio.px = v.px, e.vio.py = v.py, e.vio.pz = v.pz;
+			e.vio.qw = v.qw, e.vio.qx = v.qx, e.vio.qy = v.qy, e.vio.qz = v.qz;
+			e.vio.tracking = v.limited ? Tracking::limited : Tracking::normal;
+			e.truth = static_cast<std::int64_t>(pe.index);
+			break;
+		}
+		case world::PhoneEvent::mag: {
+			const auto &m = s_.mag[pe.index];
+			e.kind = 2;
+			e.mag = {kPhoneEpoch_s + m.t, m.bx, m.by, m.bz, true};
+			break;
+		}
+		case world::PhoneEvent::range: {
+			const auto &r = stream_.range(pe);
+			e.kind = 3;
+			e.range.t = kPhoneEpoch_s + r.t;
+			e.range.beacon = r.beacon;
+			e.range.range_m = r.range_m;
+			e.range.nlos = r.nlos_hint;
+			e.range.seq = r.seq;
+			e.tag_us = pe.tag_time_us;
+			break;
+		}
+		}
+		return true;
+	}
+	bool truth(std::int64_t i, double &t, double &x, double &y, double &z,
+		   double &theta) const override
+	{
+		if (i < 0 || static_cast<std::size_t>(i) >= s_.truth.size()) {
+			return false;
+		}
+		const world::SessionTruth &g = s_.truth[static_cast<std::size_t>(i)];
+		t = kPhoneEpoch_s + g.t, x = g.x, y = g.y, z = g.z, theta = g.theta;
+		return true;
+	}
+
+      private:
+	const world::PhoneSession &s_;
+	world::PhoneStream stream_;
+};
+#endif
+
+// A phone's pose against the world's truth (world scenarios).
+struct TruthTrack {
+	double t = NAN, pos_err = NAN, head_err = NAN, acquire_err = NAN;
+	double x0 = NAN, y0 = NAN; ///< where the phone's first pose was, truly [m]
+	double fix_s = -1, fix_from = -1;
+	std::vector<float> errs; ///< position error of every converged pose [m]
+};
+
 struct Anchor {
 	lsc_anchor a{};
 	bool have_ar = false;
@@ -173,6 +330,8 @@ struct Phone {
 	// per connection: kind and send time of each seq
 	std::vector<std::uint8_t> kind;
 	std::vector<std::int64_t> sent_ns;
+	std::vector<std::int64_t> truth; ///< per seq: the VIO's truth index (world scenarios)
+	TruthTrack tt;
 	std::uint32_t last_expect = 0; // seq of the last vio/range sent
 	std::uint32_t last_input_seq = 0;
 	std::int64_t last_pose_ns = 0, ended_ns = 0, stats_asked_ns = 0;
@@ -185,7 +344,8 @@ struct Phone {
 	bool have_pose = false;
 	std::vector<Anchor> anchors;
 	std::string session;
-	int pfd = -1; // index in this turn's poll set
+	std::uint32_t map_version = 0; ///< Welcome.map_version of the newest connection
+	int pfd = -1;                  // index in this turn's poll set
 };
 
 void add(lsc_link_stats &a, const lsc_link_stats &b)
@@ -199,6 +359,18 @@ void add(lsc_link_stats &a, const lsc_link_stats &b)
 	a.messages_dropped_rate += b.messages_dropped_rate;
 	a.messages_lost += b.messages_lost;
 	a.messages_unsupported += b.messages_unsupported;
+}
+
+/// The @p q quantile (nearest rank) of @p v.
+double pct_of(std::vector<float> v, double q)
+{
+	if (v.empty()) {
+		return NAN;
+	}
+	std::sort(v.begin(), v.end());
+	std::size_t i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size())));
+	i = std::min(std::max<std::size_t>(i, 1), v.size()) - 1;
+	return static_cast<double>(v[i]);
 }
 
 std::string json_str(const std::string &s)
@@ -272,6 +444,10 @@ int cmd_phone(int argc, char **argv)
 		      {"create-anchor", true, true},
 		      {"wait-anchor", true, true},
 		      {"timeout", true},
+		      {"walker", true},
+		      {"explore", false},
+		      {"radio", false},
+		      {"status", true},
 		      {"quiet", false}});
 	const std::string connect = a.required("connect");
 	const std::string token = a.required("token");
@@ -311,13 +487,35 @@ int cmd_phone(int argc, char **argv)
 		trace = std::make_shared<const io::Trace>(io::read_slam3d(a.required("trace")));
 	}
 	const std::string scenario = a.get("scenario", "");
+	bool world_scenario = false;
 	if (!scenario.empty()) {
 		try {
 			sim::Scenario probe(scenario, seed);
 		} catch (const std::invalid_argument &e) {
+			world_scenario = true;
+#ifndef LODESTONE_HAVE_EVAL
+			throw UsageError(std::string("lodestone phone: --scenario: ") + e.what());
+#endif
+		}
+	}
+	if (!world_scenario && (a.has("walker") || a.has("explore") || a.has("radio"))) {
+		throw UsageError("lodestone phone: --walker, --explore and --radio go with a world "
+				 "scenario (cafe, office, large, FILE.scn)");
+	}
+	const std::string status_path = a.get("status", "");
+#ifdef LODESTONE_HAVE_EVAL
+	std::unique_ptr<WorldRun> wrun;
+	if (world_scenario) {
+		const int walker = static_cast<int>(a.integer("walker", 1, 1, 64));
+		try {
+			wrun = std::make_unique<WorldRun>(scenario, seed, walker - 1, count,
+							  duration, a.has("explore"),
+							  a.has("radio"), quiet);
+		} catch (const world::ScenarioError &e) {
 			throw UsageError(std::string("lodestone phone: --scenario: ") + e.what());
 		}
 	}
+#endif
 
 	lsc_options o{};
 	o.host = host.c_str();
@@ -339,6 +537,11 @@ int cmd_phone(int argc, char **argv)
 		p.device = count == 1 ? base : base + ":" + std::to_string(k + 1);
 		if (trace) {
 			p.src = std::make_unique<TraceSource>(trace);
+#ifdef LODESTONE_HAVE_EVAL
+		} else if (wrun) {
+			p.src = std::make_unique<WorldSource>(*wrun, static_cast<std::size_t>(k),
+							      duration);
+#endif
 		} else {
 			p.src = std::make_unique<ScenarioSource>(
 				scenario, seed + static_cast<std::uint64_t>(k), duration);
@@ -371,8 +574,10 @@ int cmd_phone(int argc, char **argv)
 			return false;
 		}
 		p.session = lsc_session_id(p.c);
+		p.map_version = lsc_map_version(p.c);
 		p.kind.assign(1, 0);
 		p.sent_ns.assign(1, 0);
+		p.truth.assign(1, -1);
 		p.last_input_seq = 0;
 		return true;
 	};
@@ -444,6 +649,38 @@ int cmd_phone(int argc, char **argv)
 		return true;
 	};
 
+	// a pose that answered VIO sample @p s against the world's truth
+	auto on_truth = [&](Phone &p, std::uint32_t s) {
+		double t, x, y, z, th;
+		if (s >= p.truth.size() || !p.src->truth(p.truth[s], t, x, y, z, th) ||
+		    p.pose.status == 0) {
+			return;
+		}
+		TruthTrack &g = p.tt;
+		const double dx = p.pose.position[0] - x, dy = p.pose.position[1] - y,
+			     dz = p.pose.position[2] - z;
+		g.t = t - p.t0;
+		if (std::isnan(g.x0)) {
+			g.x0 = x, g.y0 = y;
+		}
+		g.pos_err = std::sqrt(dx * dx + dy * dy + dz * dz);
+		g.head_err = std::fabs(std::remainder(p.pose.theta - th, 2 * M_PI)) * 180 / M_PI;
+		if (p.pose.status == 2) {
+			g.errs.push_back(static_cast<float>(g.pos_err));
+		}
+		if (std::isnan(g.acquire_err) && g.t >= 1.0) {
+			g.acquire_err = g.head_err; // the heading a second after the app started
+		}
+		if (g.fix_s < 0 && g.pos_err < 0.5 && g.head_err < 10) {
+			g.fix_from = g.fix_from < 0 ? g.t : g.fix_from;
+			if (g.t - g.fix_from >= 0.5) {
+				g.fix_s = g.fix_from;
+			}
+		} else if (g.fix_s < 0) {
+			g.fix_from = -1;
+		}
+	};
+
 	auto on_event = [&](Phone &p, const lsc_event &e, std::int64_t now) {
 		switch (e.type) {
 		case LSC_EVENT_POSE: {
@@ -459,6 +696,7 @@ int cmd_phone(int argc, char **argv)
 			const int k = s < p.kind.size() ? p.kind[s] : 0;
 			if (k == 1) {
 				p.rows++;
+				on_truth(p, s);
 			}
 			if (k == 1 && p.csv) {
 				lodestone_v1_PoseEstimate m{};
@@ -531,9 +769,62 @@ int cmd_phone(int argc, char **argv)
 		}
 	};
 
+	static const char *const kStates[] = {"initializing", "converging", "tracking", "lost"};
+	auto state_name = [&](const Phone &p) -> const char * {
+		if (!p.have_pose) {
+			return p.sent ? "streaming" : "connecting";
+		}
+		return p.pose.status >= 0 && p.pose.status <= 3 ? kStates[p.pose.status] : "?";
+	};
+	auto num = [](double v, const char *fmt) {
+		char b[32] = "null";
+		if (std::isfinite(v)) {
+			std::snprintf(b, sizeof(b), fmt, v);
+		}
+		return std::string(b);
+	};
+	auto status_line = [&](const Phone &p) {
+		const TruthTrack &g = p.tt;
+		char b[512];
+		std::snprintf(
+			b, sizeof(b),
+			"{\"device\":%s,\"state\":\"%s\",\"done\":%s,\"t\":%s,"
+			"\"position_err_m\":%s,\"heading_err_deg\":%s,\"ranges\":%llu,"
+			"\"poses\":%llu,\"acquisition_err_deg\":%s,\"time_to_fix_s\":%s,"
+			"\"location_p80_m\":%s,\"map_version\":%u,\"start_xy\":[%s,%s]}",
+			json_str(p.device.empty() ? std::to_string(p.index) : p.device).c_str(),
+			state_name(p), p.done ? "true" : "false", num(g.t, "%.2f").c_str(),
+			num(g.pos_err, "%.3f").c_str(), num(g.head_err, "%.2f").c_str(),
+			static_cast<unsigned long long>(p.sent_range),
+			static_cast<unsigned long long>(p.received),
+			num(g.acquire_err, "%.2f").c_str(),
+			num(g.fix_s >= 0 ? g.fix_s : NAN, "%.2f").c_str(),
+			num(g.errs.empty() ? NAN : pct_of(g.errs, 0.8), "%.3f").c_str(),
+			p.map_version, num(g.x0, "%.2f").c_str(), num(g.y0, "%.2f").c_str());
+		return std::string(b);
+	};
+	std::int64_t next_status_ns = 0;
+	auto write_status = [&](std::int64_t now, bool force) {
+		if (status_path.empty() || (!force && now < next_status_ns)) {
+			return;
+		}
+		next_status_ns = now + 200000000;
+		const std::string tmp = status_path + ".tmp";
+		FILE *f = std::fopen(tmp.c_str(), "w");
+		if (!f) {
+			return;
+		}
+		for (const auto &p : phones) {
+			std::fprintf(f, "%s\n", status_line(p).c_str());
+		}
+		std::fclose(f);
+		std::rename(tmp.c_str(), status_path.c_str());
+	};
+
 	std::vector<pollfd> pfds(phones.size());
 	for (;;) {
 		const std::int64_t now = mono_ns();
+		write_status(now, false);
 		bool all_done = true;
 		std::int64_t next_due = now + 20000000; // poll at least every 20 ms
 		for (auto &p : phones) {
@@ -612,9 +903,11 @@ int cmd_phone(int argc, char **argv)
 				if (p.kind.size() <= seq) {
 					p.kind.resize(seq + 1024, 0);
 					p.sent_ns.resize(seq + 1024, 0);
+					p.truth.resize(seq + 1024, -1);
 				}
 				p.kind[seq] = static_cast<std::uint8_t>(p.ev.kind);
 				p.sent_ns[seq] = now;
+				p.truth[seq] = p.ev.truth;
 				p.sent++;
 				if (p.ev.kind == 1) {
 					p.sent_vio++;
@@ -742,6 +1035,15 @@ int cmd_phone(int argc, char **argv)
 		}
 	}
 	const double elapsed = static_cast<double>(mono_ns() - start_ns) / 1e9;
+	write_status(mono_ns(), true);
+	std::string truth = "";
+	if (world_scenario) {
+		truth = ",\"truth\":[";
+		for (std::size_t i = 0; i < phones.size(); i++) {
+			truth += (i ? "," : "") + status_line(phones[i]);
+		}
+		truth += "]";
+	}
 
 	// summary
 	std::uint64_t sent = 0, received = 0, rows = 0, lost = 0, mis = 0, reconnects = 0,
@@ -808,7 +1110,7 @@ int cmd_phone(int argc, char **argv)
 		"\"latency_max_ms\":%.3f,\"latency_samples\":%zu,\"sent_vio\":%llu,"
 		"\"sent_mag\":%llu,\"sent_range\":%llu,\"rows\":%llu,\"server_dropped_queue\":%llu,"
 		"\"server_dropped_rate\":%llu,\"content\":%llu,\"errors\":%llu,"
-		"\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s}\n",
+		"\"reconnects\":%llu,\"elapsed_s\":%.3f,\"session\":%s,\"anchors\":%s%s}\n",
 		count, static_cast<unsigned long long>(sent),
 		static_cast<unsigned long long>(received), static_cast<unsigned long long>(lost),
 		static_cast<unsigned long long>(mis), pct(0.50), pct(0.99),
@@ -818,7 +1120,7 @@ int cmd_phone(int argc, char **argv)
 		static_cast<unsigned long long>(dq), static_cast<unsigned long long>(dr),
 		static_cast<unsigned long long>(content), static_cast<unsigned long long>(errors),
 		static_cast<unsigned long long>(reconnects), elapsed,
-		json_str(phones.front().session).c_str(), anchors.c_str());
+		json_str(phones.front().session).c_str(), anchors.c_str(), truth.c_str());
 	std::fflush(stdout);
 	bool anchors_ok = true;
 	for (const auto &p : phones) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <thread>
 
+#include "core/config_keys.hpp"
 #include "core/magmap.hpp"
 #include "radio.hpp"
 #include "stream.hpp"
@@ -152,9 +153,24 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 	const std::vector<BeaconPos> beacons = beacons_of(sc);
 	EstimatorConfig cfg = opt.estimator;
 	cfg.range_bias_m = sc.uwb.bias_m; // the site's calibration, not a tunable
+	// the site's gateway configuration (its estimator keys), then the caller's overrides
+	for (const auto *set : {&sc.gateway, &opt.estimator_set}) {
+		for (const auto &[key, value] : *set) {
+			const bool est = key.rfind("estimator.", 0) == 0;
+			const std::string err =
+				est ? set_estimator_config(cfg, key.substr(10), value) : "";
+			if (!err.empty()) {
+				std::string why = sc.file;
+				why += ": gateway " + key;
+				why += ": " + err;
+				throw world::ScenarioError(why);
+			}
+		}
+	}
 
 	// walks: the mappers, then the walker whose stops are fresh starts
 	std::vector<world::Trajectory> walks;
+	walks.reserve(static_cast<std::size_t>(mappers) + 1);
 	for (int k = 0; k < mappers; k++) {
 		walks.emplace_back(w.walk(k, map_s, true));
 	}
@@ -165,6 +181,7 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 	res.radio = opt.radio && static_cast<int>(sc.beacons.size()) <= world::radio_max_beacons();
 	if (res.radio) {
 		std::vector<const world::Trajectory *> tp;
+		tp.reserve(walks.size());
 		for (const auto &t : walks) {
 			tp.push_back(&t);
 		}
@@ -346,6 +363,7 @@ Result run(const Options &opt, const std::function<void(double)> &progress)
 	};
 	std::vector<std::thread> pool;
 	const int n = std::max(1, std::min<int>(opt.threads, static_cast<int>(jobs)));
+	pool.reserve(static_cast<std::size_t>(n));
 	for (int i = 0; i < n; i++) {
 		pool.emplace_back(worker);
 	}

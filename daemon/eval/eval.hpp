@@ -47,6 +47,8 @@ struct Options {
 	int max_starts = 0;      ///< fresh starts per seed at most (0: every stop)
 	int threads = 2;
 	EstimatorConfig estimator{}; ///< production defaults
+	/// applied after the site's gateway configuration: ("estimator.KEY", value)
+	std::vector<std::pair<std::string, std::string>> estimator_set;
 };
 
 /// One cell of a map for the Fig. 10 heatmaps.

@@ -112,6 +112,9 @@ std::vector<Goal> goals(const Result &r)
 		add(s.name + " variation_30cm_p50_deg", v50, 3.0, true);
 		g.push_back({s.name + " variation_30cm_p95_deg in [3, 12]", v95, 12.0, true,
 			     v95 >= 3.0 && v95 <= 12.0});
+		// Fig. 7a: over device heights 0.7-1.8 m "the z-deviation is generally within 5°"
+		// (generally: the typical location, the median)
+		add(s.name + " variation_z_p50_deg", s.variation.z_p50_deg, 5.0, true);
 	}
 	return g;
 }

@@ -249,10 +249,15 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 			if (!(dx > 0.2 && dy > 0.2) || !have_floor) {
 				l.fail("needs a floor line before it and spacings above 0.2 m");
 			}
-			for (double y = sc.y0 + margin; y <= sc.y1 - margin + 1e-9; y += dy) {
-				for (double x = sc.x0 + margin; x <= sc.x1 - margin + 1e-9;
-				     x += dx) {
-					sc.points.push_back({x, y});
+			// integer counters: the same points however the spacing rounds
+			const int ny = static_cast<int>(
+				std::floor((sc.y1 - sc.y0 - 2 * margin) / dy + 1e-9));
+			const int nx = static_cast<int>(
+				std::floor((sc.x1 - sc.x0 - 2 * margin) / dx + 1e-9));
+			for (int j = 0; j <= ny; j++) {
+				for (int i = 0; i <= nx; i++) {
+					sc.points.push_back(
+						{sc.x0 + margin + i * dx, sc.y0 + margin + j * dy});
 				}
 			}
 		} else if (k == "earth") {
@@ -363,6 +368,14 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.one("body_angle_deg", &u.body_angle_deg)
 				.one("garbage_prob", &u.garbage_prob)
 				.parse(l, 1);
+		} else if (k == "gateway") {
+			// the deployment's lodestoned configuration (KEY VALUE): checked by whoever
+			// applies it (lodestone eval, lodestone demo)
+			need(2);
+			if (l.tok.size() != 3) {
+				l.fail("expected 'gateway KEY VALUE'");
+			}
+			sc.gateway.emplace_back(l.tok[1], l.tok[2]);
 		} else if (k == "fault") {
 			need(1);
 			if (l.tok[1] == "idle") {
@@ -426,8 +439,12 @@ std::string find_scenario(const std::string &name)
 	dirs.emplace_back(LODESTONE_SCENARIO_SRC_DIR);
 	dirs.emplace_back(LODESTONE_SCENARIO_DATA_DIR);
 	for (const auto &d : dirs) {
-		if (!d.empty() && is_file(d + "/" + name + ".scn")) {
-			return d + "/" + name + ".scn";
+		std::string path = d;
+		path += "/";
+		path += name;
+		path += ".scn";
+		if (!d.empty() && is_file(path)) {
+			return path;
 		}
 	}
 	std::string all;

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lodestone::world
@@ -157,6 +158,9 @@ struct Scenario {
 	VioParams vio;
 	MagParams mag;
 	UwbParams uwb;
+	/// The site's lodestoned configuration, as its installer would write it (key, value):
+	/// `gateway estimator.height_center_m 1.25`.
+	std::vector<std::pair<std::string, std::string>> gateway;
 	// Phone-level faults, for service tests (room-badmag): the magnetometer reads the field
 	// rotated by this much about the vertical.
 	double mag_rotation_deg = 0;
