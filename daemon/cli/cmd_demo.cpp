@@ -1,22 +1,22 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
-// lodestone demo [--out DIR] [--speed X] [--seed S] [--map-s T] [--reloc-s T] [--no-report]
-//                [--keep] [--quick] [--quiet]
+// lodestone demo [--out DIR] [--speed X] [--reloc-speed X] [--mappers N] [--seed S]
+//                [--map-s T] [--reloc-s T] [--no-report] [--keep] [--quick] [--quiet]
 // The whole system on this machine, nothing to configure, on a live one-screen status:
 //   0. a temporary store with the cafe's beacons (deploy.csv) and two device tokens
 //      (`lodestone device add`), and `lodestoned` on a free localhost port;
-//   1. `lodestone phone --scenario cafe --count 2 --explore --radio`: two phones walk the cafe
-//      of the world model (hw/sim/world); the five beacons and the two tags run the real
-//      firmware on simulated DW1000s; their sessions in lodestoned converge and build the
-//      crowd map;
+//   1. `lodestone phone --scenario cafe --count 3 --explore --radio`: three phones (--mappers)
+//      survey the cafe of the world model (hw/sim/world) for --map-s (180 s, at --speed 10);
+//      the five beacons and the tags run the real firmware on simulated DW1000s; their
+//      sessions in lodestoned converge and build the crowd map;
 //   2. once the map is published, a fresh phone (another device, another walker) starts its app
-//      and relocalizes from it.
+//      and relocalizes from it (--reloc-s 30 s at --reloc-speed 2).
 // Each phone compares the poses lodestoned sends back with the world's truth and writes its
 // state to a status file every 0.2 s; this command draws those on one screen. Then the
-// evaluation report (`lodestone eval` on the cafe) is written to DIR with the demo's own
-// summary (demo.json, lodestoned.log), and the paths are printed. Virtual time runs --speed
-// times real time. --quick: short walks, a one-seed short report (tests). --keep: keep the
-// temporary store and logs (their folder is printed).
+// evaluation report (`lodestone eval` on the cafe and the office, one seed) is written to DIR
+// with the demo's own summary (demo.json, lodestoned.log), and the paths are printed. Virtual
+// time runs --speed times real time. --quick: shorter walks, a short cafe-only report (tests).
+// --keep: keep the temporary store and logs (their folder is printed).
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
@@ -570,17 +570,20 @@ int cmd_demo(int argc, char **argv)
 		return rc;
 	}
 
-	// the report: the paper's evaluation on the cafe (measurement level)
+	// the report: the paper's evaluation on its two sites (measurement level, one seed; the
+	// pooled heading goals need both), the cafe alone and shortened with --quick
 	eval::Options o;
-	o.scenarios = {"cafe"};
-	o.seeds = quick ? 1 : 2;
+	o.scenarios = quick ? std::vector<std::string>{"cafe"}
+			    : std::vector<std::string>{"cafe", "office"};
+	o.seeds = 1;
 	o.first_seed = seed;
 	o.time_scale = quick ? 0.3 : 1.0;
 	o.max_starts = quick ? 5 : 0;
 	eval::Result r;
 	{
-		Progress prog(quick ? "report: lodestone eval --scenario cafe (quick)"
-				    : "report: lodestone eval --scenario cafe --seeds 2");
+		Progress prog(
+			quick ? "report: lodestone eval --scenario cafe (quick)"
+			      : "report: lodestone eval on the cafe and the office, one seed");
 		r = eval::run(o, [&](double x) { prog(x); });
 	}
 	const std::string json = out + "/eval.json", plots = out + "/plots";
@@ -600,6 +603,8 @@ int cmd_demo(int argc, char **argv)
 	const bool drawn = draw_plots(plots + "/eval-data.json", plots, true);
 	if (!quiet) {
 		eval::print_table(r, stdout);
+		std::printf("(one seed, one building per site: the goals are judged over ten by "
+			    "`make eval`)\n");
 	}
 	std::printf("\nreport: %s (demo), %s (evaluation)%s%s, %s/lodestoned.log\n",
 		    demo_json.c_str(), json.c_str(), drawn ? ", plots in " : "",
