@@ -9,6 +9,7 @@
 //     map contributions out within a second or two.
 //
 // lodestone beacon import --store FILE.db (--deploy FILE.csv | --scenario NAME)
+//     (NAME: the service's walker's rooms, or a world scenario: cafe, office, large, FILE.scn)
 //     Put beacons (id,x,y,z per line, as slam3d's deploy.csv) into the store; positions are
 //     kept in single precision, as BeaconInfo carries them.
 // lodestone beacon list --store FILE.db
@@ -18,6 +19,9 @@
 #include "io/error.hpp"
 #include "io/slam3d.hpp"
 #include "sim/scenario.hpp"
+#ifdef LODESTONE_HAVE_EVAL
+#include "scenario.hpp"
+#endif
 #include "store/store.hpp"
 
 namespace lodestone::cli
@@ -79,8 +83,24 @@ int cmd_beacon(int argc, char **argv)
 			try {
 				b = sim::Scenario(a.required("scenario"), 1).beacons();
 			} catch (const std::invalid_argument &e) {
+#ifdef LODESTONE_HAVE_EVAL
+				// a scenario of the world model (hw/sim/world: cafe, office, ...)
+				try {
+					const world::Scenario sc = world::load_scenario(
+						world::find_scenario(a.required("scenario")));
+					for (const auto &x : sc.beacons) {
+						b.push_back({x.id, x.x, x.y, x.z});
+					}
+				} catch (const world::ScenarioError &) {
+					throw UsageError(std::string("lodestone beacon import: ") +
+								 e.what() +=
+							 ", or a world scenario: cafe, office, "
+							 "large, FILE.scn");
+				}
+#else
 				throw UsageError(std::string("lodestone beacon import: ") +
 						 e.what());
+#endif
 			}
 		} else {
 			// deploy.csv: the slam3d reader's own rules, without the rest of a trace
