@@ -282,6 +282,13 @@ void screen(FILE *f, bool tty, double elapsed, const world::Scenario &sc, int po
 				     "-", "-", "-", "its app starts once the map is published");
 			continue;
 		}
+		if (a.last.empty()) {
+			std::fprintf(
+				f,
+				"%-10s %-13s   (the firmware of the beacons and the tags ranges "
+				"along the walks first)\n",
+				"...", "starting");
+		}
 		for (const auto &l : a.last) {
 			const double pe = number(l, "position_err_m"),
 				     he = number(l, "heading_err_deg");
