@@ -33,8 +33,8 @@ PACKAGES=(
 	# the VM rig (test/vm/): Debian's kernel under qemu TCG, an initramfs of busybox, iproute2,
 	# can-utils, bluez's btvirt (bluez-test-tools), kmod's depmod/modprobe, cpio
 	qemu-system-x86 busybox-static iproute2 can-utils bluez-test-tools kmod cpio
-	# evaluation scripts (the shared LOBO scorer) and plots
-	python3-numpy
+	# evaluation scripts (the shared LOBO scorer) and `lodestone eval`'s plots (PNG and SVG)
+	python3-numpy python3-matplotlib
 )
 BACKPORT_PACKAGES=(libgpiod-dev gpiod)
 

@@ -28,6 +28,11 @@ class Progress
 
 int cmd_replay(int argc, char **argv);
 int cmd_map(int argc, char **argv);
+int cmd_eval(int argc, char **argv);
+int cmd_demo(int argc, char **argv);
+/// Draw `lodestone eval`'s figures from its plot data into @p dir (python3 + eval/plots.py);
+/// false, with a message on stderr, when that fails.
+bool draw_plots(const std::string &data, const std::string &dir, bool quiet);
 #ifdef LODESTONE_HAVE_STORE
 int cmd_device(int argc, char **argv);
 int cmd_beacon(int argc, char **argv);

@@ -21,6 +21,12 @@ int usage(FILE *f)
 		"FILE.csv\n"
 		"             or a session recording: --format lodestone --trace FILE.lsr\n"
 		"  map build  build a magnetic map from traces: --trace DIR ... --out MAP\n"
+#ifdef LODESTONE_HAVE_EVAL
+		"  eval       the paper's evaluation on simulated worlds: --scenario "
+		"cafe|office|large|all\n"
+		"             --seeds N [--radio] --json FILE --plots DIR\n"
+		"  demo       the whole system on this machine, then the report: --out DIR\n"
+#endif
 #ifdef LODESTONE_HAVE_STORE
 		"  device     add | list | revoke devices and tokens: --store FILE.db\n"
 		"  beacon     import | list the beacon map: --store FILE.db\n"
@@ -47,6 +53,14 @@ int main(int argc, char **argv)
 		if (std::strcmp(cmd, "map") == 0) {
 			return cmd_map(argc, argv);
 		}
+#ifdef LODESTONE_HAVE_EVAL
+		if (std::strcmp(cmd, "eval") == 0) {
+			return cmd_eval(argc, argv);
+		}
+		if (std::strcmp(cmd, "demo") == 0) {
+			return cmd_demo(argc, argv);
+		}
+#endif
 #ifdef LODESTONE_HAVE_STORE
 		if (std::strcmp(cmd, "device") == 0) {
 			return cmd_device(argc, argv);
