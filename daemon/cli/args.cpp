@@ -161,7 +161,8 @@ double Args::number(const std::string &name, double dflt) const
 	errno = 0;
 	const double v = std::strtod(it->second.c_str(), &end);
 	if (it->second.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v)) {
-		throw UsageError(cat(command_, ": --", name, ": expected a number, got '", it->second, "'"));
+		throw UsageError(
+			cat(command_, ": --", name, ": expected a number, got '", it->second, "'"));
 	}
 	return v;
 }

@@ -378,7 +378,12 @@ struct FixedTraits {
 		const std::uint32_t ux = static_cast<std::uint32_t>(ex),
 				    uy = static_cast<std::uint32_t>(ey),
 				    uz = static_cast<std::uint32_t>(ez);
-		const std::uint64_t d2 = std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + std::uint64_t{uz * uz};
+		// The 32-bit unsigned square is exact for a negative offset too (mod 2^32), where a
+		// square in 64 bits of the same unsigned value would not be.
+		// NOLINTBEGIN(bugprone-implicit-widening-of-multiplication-result)
+		const std::uint64_t d2 =
+			std::uint64_t{ux * ux} + std::uint64_t{uy * uy} + std::uint64_t{uz * uz};
+		// NOLINTEND(bugprone-implicit-widening-of-multiplication-result)
 		// below the first cell wraps to a huge index: both sides clamp to the outside cell
 		const std::uint64_t idx = (d2 - rs.lo) >> rs.sh;
 		return rs.lik[idx < std::uint64_t{kD2Entries} ? idx : std::uint64_t{kD2Entries}];
@@ -784,7 +789,8 @@ template <class T> class ParticleFilter
 	wt_t uniform_weight() const noexcept
 	{
 		if constexpr (kFixed) {
-			return n_ ? static_cast<wt_t>(0xFFFFFFFFu / n_) : wt_t{0}; // (n_ is never 0)
+			return n_ ? static_cast<wt_t>(0xFFFFFFFFu / n_)
+				  : wt_t{0}; // (n_ is never 0)
 		} else {
 			return n_ ? 1.0 / static_cast<double>(n_) : 0.0;
 		}

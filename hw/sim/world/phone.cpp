@@ -136,6 +136,8 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 	const MagParams &mp = sc.mag;
 	const double mdt = 1.0 / mp.rate_hz;
 	const double cr = std::cos(hw.mag_rotation_rad), sr = std::sin(hw.mag_rotation_rad);
+	// sample times accumulate the period, as a sensor clock does
+	// NOLINTNEXTLINE(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 	for (double t = t0 + uniform(&rng, 0, mdt); t <= t1; t += mdt) {
 		const TruthSample tr = walk.at(t);
 		const Vec3 b = field.at(tr.x, tr.y, tr.z);
@@ -211,8 +213,11 @@ std::vector<RangeSample> measure_ranges(const Site &site, const Trajectory &walk
 	std::size_t next = sim_rng_u64(&rng) % sc.beacons.size();
 	std::uint32_t seq = 0;
 	const double s = model.nlos_shape;
+	// exchange times accumulate a jittered period, as the tag's schedule does
+	// NOLINTBEGIN(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 	for (double t = t0 + uniform(&rng, 0, period); t <= t1;
 	     t += period * (0.9 + 0.2 * sim_rng_uniform(&rng))) {
+		// NOLINTEND(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 		const BeaconSpec &b = sc.beacons[next];
 		next = (next + 1) % sc.beacons.size();
 		const TruthSample tr = walk.at(t);

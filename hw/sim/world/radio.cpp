@@ -132,7 +132,7 @@ class RadioSim
 	{
 		const std::int64_t end = static_cast<std::int64_t>(t_end_s * 1e12);
 		for (std::int64_t t = 0; t < end;) {
-			t = std::min(end, t + 100 * 1000 * SIM_PS_PER_US);
+			t = std::min(end, t + INT64_C(100000) * SIM_PS_PER_US);
 			sim_sched_run_until(&sched_, t);
 		}
 	}
@@ -162,7 +162,8 @@ class RadioSim
 	static void on_range(void *ctx, const twr_range *rg, const lodestone_v1_RangeReport *rep)
 	{
 		auto *c = static_cast<TagCtx *>(ctx);
-		const sim_node &n = c->sim->nodes_[static_cast<std::size_t>(c->sim->nb_ + c->k)];
+		const sim_node &n = c->sim->nodes_[static_cast<std::size_t>(c->sim->nb_) +
+						   static_cast<std::size_t>(c->k)];
 		c->sim->range_(c->k, rg, rep, static_cast<double>(n.host.t_ps) * 1e-12);
 	}
 

@@ -44,6 +44,7 @@ int fit_range(unsigned long long seed)
 	std::vector<double> nlos_excess, nlos_hint, pl, pf;
 	for (double loss : losses) {
 		std::vector<FitLink> links;
+		links.reserve(std::size(dists));
 		for (double d : dists) {
 			links.push_back({d, loss > 0, nlos_mean, loss});
 		}
@@ -95,8 +96,8 @@ int fit_range(unsigned long long seed)
 	// bins below the first with data take its values
 	for (int b = bins - 2; b >= 0; b--) {
 		if (los[static_cast<std::size_t>(b)].size() < 50) {
-			off[static_cast<std::size_t>(b)] = off[static_cast<std::size_t>(b + 1)];
-			sd[static_cast<std::size_t>(b)] = sd[static_cast<std::size_t>(b + 1)];
+			off[static_cast<std::size_t>(b)] = off[static_cast<std::size_t>(b) + 1];
+			sd[static_cast<std::size_t>(b)] = sd[static_cast<std::size_t>(b) + 1];
 		}
 	}
 	// NLOS: lognormal shape by moments (excess = LOS noise + lognormal of mean nlos_mean)
@@ -121,7 +122,10 @@ int fit_range(unsigned long long seed)
 	h2 /= static_cast<double>(nlos_hint.size());
 	// loss: logistic in path loss, least squares over a grid
 	double best = 1e300, l50 = 90, width = 1.5;
+	// (a grid over the two parameters; the accumulated steps are the grid)
+	// NOLINTNEXTLINE(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 	for (double a = 60; a <= 110; a += 0.1) {
+		// NOLINTNEXTLINE(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 		for (double w = 0.3; w <= 6; w += 0.1) {
 			double err = 0;
 			for (std::size_t i = 0; i < pl.size(); i++) {
@@ -170,7 +174,7 @@ int main(int argc, char **argv)
 		} else if (!std::strcmp(argv[i], "--seeds")) {
 			seeds = std::strtoull(argv[i + 1], nullptr, 10);
 		} else if (!std::strcmp(argv[i], "--seconds")) {
-			seconds = std::atof(argv[i + 1]);
+			seconds = std::strtod(argv[i + 1], nullptr);
 		} else {
 			return usage();
 		}
@@ -203,7 +207,9 @@ int main(int argc, char **argv)
 		}
 		if (cmd == "map") {
 			// the horizontal field's direction [deg] and strength [µT] on a 1 m grid
+			// NOLINTNEXTLINE(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 			for (double y = sc.y1 - 0.5; y > sc.y0; y -= 1.0) {
+				// NOLINTNEXTLINE(cert-flp30-c,clang-analyzer-security.FloatLoopCounter)
 				for (double x = sc.x0 + 0.5; x < sc.x1; x += 1.0) {
 					const Vec3 b = w.field().at(x, y, 1.3);
 					std::printf("%4.0f/%-3.0f", std::atan2(b.y, b.x) * 57.29578,

@@ -299,8 +299,10 @@ MagMap constant_map(double dir, double x0, double x1, double y0, double y1)
 {
 	MagMap m;
 	const double c = m.cell_m();
-	for (double x = x0 + c / 2; x < x1; x += c) {
-		for (double y = y0 + c / 2; y < y1; y += c) {
+	for (int ix = 0; x0 + c / 2 + ix * c < x1; ix++) {
+		const double x = x0 + c / 2 + ix * c;
+		for (int iy = 0; y0 + c / 2 + iy * c < y1; iy++) {
+			const double y = y0 + c / 2 + iy * c;
 			for (double yaw : {0.3, 0.3 + M_PI}) {
 				MagObservation o;
 				o.x = x, o.y = y, o.dir_rad = dir, o.device_yaw_rad = yaw;
@@ -493,8 +495,8 @@ static void test_garbage_ranges_are_counted_and_change_nothing(void **state)
 	const auto clean = make_events(sc);
 	// slam3d's garbage (±6.1e6 m, negatives, beyond the area), NaN and ∞, a range that is
 	// below the bias, exactly the limit after the bias, and a beacon nobody deployed
-	const double junk[] = {-1.0,      -6.1e6, 6.1e6, std::nan(""), INFINITY,
-			       -INFINITY, 0.1,    35.0,  30.2};
+	const double junk[] = {-1.0,      -6.1e6, 6.1e6, std::nan(""), HUGE_VAL,
+			       -HUGE_VAL, 0.1,    35.0,  30.2};
 	const std::size_t nj = sizeof(junk) / sizeof(junk[0]);
 	std::vector<Event> dirty;
 	std::size_t bad = 0, unknown = 0;
@@ -544,7 +546,7 @@ static void test_old_inputs_are_counted_and_skipped(void **state)
 	std::size_t vio_back = 0, range_back = 0;
 	for (const auto &e : clean) {
 		late.push_back(e);
-		if (e.kind == kVio && e.t > 5 && static_cast<int>(e.t * 30 + 0.5) % 37 == 0) {
+		if (e.kind == kVio && e.t > 5 && std::lround(e.t * 30) % 37 == 0) {
 			Event o = e; // a VIO sample from 0.2 s ago
 			o.v.t = e.t - 0.2;
 			late.push_back(o);

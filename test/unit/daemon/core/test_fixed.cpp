@@ -66,7 +66,8 @@ static void test_gaussian_table_is_a_symmetric_unit_normal(void **)
 
 static void test_deterministic_functions_agree_with_libm(void **)
 {
-	for (double x = -20; x <= 20; x += 0.37) {
+	for (int ix = 0; - 20 + ix * 0.37 <= 20; ix++) {
+		const double x = -20 + ix * 0.37;
 		double s = 0, c = 0;
 		det::sincos(x, s, c);
 		expect_near(s, std::sin(x), 1e-14);
@@ -76,7 +77,8 @@ static void test_deterministic_functions_agree_with_libm(void **)
 			expect_near(det::log(x), std::log(x), 1e-14);
 			expect_near(det::sqrt(x), std::sqrt(x), 1e-14 * x);
 		}
-		for (double y = -3; y <= 3; y += 1.1) {
+		for (int iy = 0; - 3 + iy * 1.1 <= 3; iy++) {
+			const double y = -3 + iy * 1.1;
 			expect_near(det::atan2(y, x), std::atan2(y, x), 1e-14);
 		}
 	}

@@ -348,11 +348,13 @@ static void test_removing_a_session_restores_the_direction_statistics(void **)
 	}
 	const auto before = m.entries();
 	std::vector<MagLookup> lb;
+	lb.reserve(24);
 	for (int i = 0; i < 24; i++) {
 		lb.push_back(m.lookup(0.05 * i, 0.1));
 	}
 	const double total = m.total_weight();
 	std::vector<MagObservation> s2;
+	s2.reserve(31);
 	for (int i = 0; i < 30; i++) {
 		s2.push_back(obs(0.03 * i, 0.12, -100 * kDeg, 0.2, 2));
 	}
@@ -436,8 +438,10 @@ static void test_put_rebuilds_the_coarse_levels_that_add_built(void **)
 	}
 	expect_near(b.total_weight(), a.total_weight(), 1e-9);
 	int ok = 0;
-	for (double x = -4; x < 4; x += 0.07) {
-		for (double y = -3; y < 4; y += 0.09) {
+	for (int ix = 0; - 4 + ix * 0.07 < 4; ix++) {
+		const double x = -4 + ix * 0.07;
+		for (int iy = 0; - 3 + iy * 0.09 < 4; iy++) {
+			const double y = -3 + iy * 0.09;
 			const MagLookup la = a.lookup(x, y), lb = b.lookup(x, y);
 			assert_true(la.ok == lb.ok);
 			if (la.ok) {

@@ -75,7 +75,8 @@ template <class T> static void test_range_likelihood_follows_the_model_around_th
 		// particles on a line through a beacon at the floor's height, e = r - d from -1.2 m
 		// (too far) to +3 m (too close, the NLOS tail), one at e = 0 as the reference
 		std::vector<double> es;
-		for (double e = -1.2; e <= 3.0 + 1e-9; e += 0.05) {
+		for (int ie = 0; - 1.2 + ie * 0.05 <= 3.0 + 1e-9; ie++) {
+			const double e = -1.2 + ie * 0.05;
 			if (r - e > 0.1) {
 				es.push_back(e);
 			}
@@ -245,6 +246,8 @@ template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
 	assert_true(pf.last_resample_distinct() > n / 10);
 }
 
+// (a template name cannot be parenthesized)
+// NOLINTNEXTLINE(bugprone-macro-parentheses)
 #define BOTH(name) cmocka_unit_test(name<FixedTraits>), cmocka_unit_test(name<DoubleTraits>)
 
 int main(void)

@@ -161,8 +161,10 @@ static void test_a_written_map_reads_back_bit_for_bit(void **)
 		expect_near(r.total_weight(), m.total_weight(), 1e-9);
 		// the coarse levels are rebuilt from the finest one: every lookup, fall-backs
 		// included, answers as the original map does
-		for (double x = -4; x < 4; x += 0.11) {
-			for (double y = -8; y < 3; y += 0.13) {
+		for (int ix = 0; - 4 + ix * 0.11 < 4; ix++) {
+			const double x = -4 + ix * 0.11;
+			for (int iy = 0; - 8 + iy * 0.13 < 3; iy++) {
+				const double y = -8 + iy * 0.13;
 				const MagLookup a = m.lookup(x, y), b = r.lookup(x, y);
 				assert_true(a.ok == b.ok);
 				if (a.ok) {
