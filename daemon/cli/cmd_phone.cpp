@@ -472,6 +472,19 @@ struct Phone {
 	std::vector<std::uint8_t> kind;
 	std::vector<std::int64_t> sent_ns;
 	std::vector<std::int64_t> truth; ///< per seq: the VIO's truth index (world scenarios)
+
+	/// Note message @p seq as sent at @p now (every send path: the three arrays grow together).
+	void sent_as(std::uint32_t seq, std::uint8_t k, std::int64_t now, std::int64_t truth_index)
+	{
+		if (kind.size() <= seq) {
+			kind.resize(seq + 1024, 0);
+			sent_ns.resize(seq + 1024, 0);
+			truth.resize(seq + 1024, -1);
+		}
+		kind[seq] = k;
+		sent_ns[seq] = now;
+		truth[seq] = truth_index;
+	}
 	TruthTrack tt;
 	std::uint32_t last_expect = 0; // seq of the last vio/range sent
 	std::uint32_t last_input_seq = 0;
@@ -1018,12 +1031,7 @@ int cmd_phone(int argc, char **argv)
 				if (lsc_send_range(p.c, &r, &seq) < 0) {
 					break;
 				}
-				if (p.kind.size() <= seq) {
-					p.kind.resize(seq + 1024, 0);
-					p.sent_ns.resize(seq + 1024, 0);
-				}
-				p.kind[seq] = 3;
-				p.sent_ns[seq] = now;
+				p.sent_as(seq, 3, now, -1);
 				p.sent++;
 				p.sent_range++;
 				p.last_expect = seq;
@@ -1093,14 +1101,8 @@ int cmd_phone(int argc, char **argv)
 				if (rc < 0) {
 					break; // closed: handled below
 				}
-				if (p.kind.size() <= seq) {
-					p.kind.resize(seq + 1024, 0);
-					p.sent_ns.resize(seq + 1024, 0);
-					p.truth.resize(seq + 1024, -1);
-				}
-				p.kind[seq] = static_cast<std::uint8_t>(p.ev.kind);
-				p.sent_ns[seq] = now;
-				p.truth[seq] = p.ev.truth;
+				p.sent_as(seq, static_cast<std::uint8_t>(p.ev.kind), now,
+					  p.ev.truth);
 				p.sent++;
 				if (p.ev.kind == 1) {
 					p.sent_vio++;

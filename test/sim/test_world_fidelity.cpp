@@ -37,8 +37,8 @@ Errors errors(const std::vector<std::vector<RangeSample>> &v, double bias, doubl
 		}
 	}
 	e.rate = n / seconds / static_cast<double>(v.size());
-	e.hint_los /= std::max<std::size_t>(1, e.los.size());
-	e.hint_nlos /= std::max<std::size_t>(1, e.nlos.size());
+	e.hint_los /= static_cast<double>(std::max<std::size_t>(1, e.los.size()));
+	e.hint_nlos /= static_cast<double>(std::max<std::size_t>(1, e.nlos.size()));
 	return e;
 }
 
@@ -57,8 +57,8 @@ double ks(std::vector<double> a, std::vector<double> b)
 		while (j < b.size() && b[j] <= x) {
 			j++;
 		}
-		d = std::max(d, std::fabs(static_cast<double>(i) / a.size() -
-					  static_cast<double>(j) / b.size()));
+		d = std::max(d, std::fabs(static_cast<double>(i) / static_cast<double>(a.size()) -
+					  static_cast<double>(j) / static_cast<double>(b.size())));
 	}
 	return d;
 }
@@ -99,6 +99,7 @@ static void test_radio_and_measurement_levels_agree_on_range_errors(void **)
 		const Scenario sc = load_scenario(find_scenario(name));
 		World w(sc, 11);
 		std::vector<Trajectory> walks;
+		walks.reserve(3);
 		for (int k = 0; k < 3; k++) {
 			walks.emplace_back(w.walk(k, seconds));
 		}
@@ -143,5 +144,5 @@ int main(void)
 		cmocka_unit_test(test_radio_and_measurement_levels_agree_on_range_errors),
 		cmocka_unit_test(test_radio_level_refuses_more_beacons_than_a_tag_can_list),
 	};
-	return cmocka_run_group_tests(tests, NULL, NULL);
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }

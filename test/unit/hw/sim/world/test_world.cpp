@@ -55,7 +55,8 @@ static void test_long_rod_field_is_the_two_dimensional_line_dipole(void **)
 {
 	// λ = (3, -2) A·m²/m from z = -500 to 500: B = μ0/2π (2 (λ·ρ̂) ρ̂ − λ) / ρ²
 	const Rod r{1, 2, -500, 500, 3, -2, 0.05, 0};
-	for (double a = 0; a < 2 * kPi; a += 0.7) {
+	for (int ia = 0; ia * 0.7 < 2 * kPi; ia++) {
+		const double a = ia * 0.7;
 		const double rho = 1.5, ux = std::cos(a), uy = std::sin(a);
 		const Vec3 b = MagneticField::rod_field(r, 1 + rho * ux, 2 + rho * uy, 1.3);
 		const double ld = 3 * ux - 2 * uy;
@@ -434,5 +435,5 @@ int main(void)
 		cmocka_unit_test(
 			test_measurement_ranges_are_biased_by_the_hardware_and_obstructions),
 	};
-	return cmocka_run_group_tests(tests, NULL, NULL);
+	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
