@@ -123,7 +123,11 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 	if (beacons.empty()) {
 		throw UsageError("lodestone replay: no beacons left after --exclude-beacon");
 	}
-	session::SessionCore core(cfg, beacons, map, session::SessionOptions{});
+	// The rows are the poses that answer VIO; the daemon's pose after every range (for the
+	// phone's latency) reads the cloud without changing it, so the replay skips that O(N) work.
+	session::SessionOptions so;
+	so.pose_after_range = false;
+	session::SessionCore core(cfg, beacons, map, so);
 	io::PoseCsv csv(out);
 	WireRun run{core, csv, true};
 	std::uint32_t seq = 0;
