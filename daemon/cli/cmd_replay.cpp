@@ -14,8 +14,9 @@
 // against lodestoned (same seed and particles) writes the same file byte for byte.
 // --exact: the trace's text values in double precision straight into the estimator instead
 // (--diag FILE then writes its inner state per row). The particle filter's path depends on
-// the last bit of its inputs, so the two differ row by row, not in accuracy. --wire, the
-// default, is accepted for old scripts.
+// the last bit of its inputs, so the two differ row by row, not in accuracy. The messages'
+// encoding is exact for every field, so the default skips the bytes themselves; --wire also
+// encodes and decodes every message (the same rows, at the cost of the codec).
 //
 // lodestone replay --format lodestone (--trace FILE.lsr | --store FILE.db --session ID)
 //                  [--map FILE] [--particles N] [--seed S] [--scalar ...] [--set K=V ...]
@@ -88,6 +89,7 @@ struct WireRun {
 	session::SessionCore &core;
 	io::PoseCsv &csv;
 	bool wire_out;
+	bool bytes; // also encode and decode each message (exact for every field: the same rows)
 	std::size_t rows = 0;
 	PoseOutput last{};
 
@@ -100,7 +102,9 @@ struct WireRun {
 				ls_envelope e{};
 				e.which_body = lodestone_v1_Envelope_pose_tag;
 				e.body.pose = out;
-				wire_round_trip(e);
+				if (bytes) {
+					wire_round_trip(e);
+				}
 				last = session::pose_from_msg(e.body.pose);
 			} else {
 				last = core.pose();
@@ -129,7 +133,7 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 	so.pose_after_range = false;
 	session::SessionCore core(cfg, beacons, map, so);
 	io::PoseCsv csv(out);
-	WireRun run{core, csv, true};
+	WireRun run{core, csv, true, a.has("wire")};
 	std::uint32_t seq = 0;
 	auto prog = std::make_unique<Progress>("replay");
 	const std::size_t n_events = tr.events.size();
@@ -169,7 +173,9 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 			break;
 		}
 		}
-		wire_round_trip(env);
+		if (run.bytes) {
+			wire_round_trip(env);
+		}
 		run.feed(env);
 	}
 	prog.reset();
@@ -307,7 +313,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 	std::shared_ptr<MagMap> map = map_of(info.map_version);
 	session::SessionCore core(cfg, info.beacons, map ? map.get() : nullptr, so);
 	io::PoseCsv csv(out);
-	WireRun run{core, csv, !a.has("exact")};
+	WireRun run{core, csv, !a.has("exact"), a.has("wire")};
 	(void)session::read_recording(data.data(), data.size(), [&](const ls_envelope &e) {
 		if (e.which_body == lodestone_v1_Envelope_welcome_tag) {
 			map = map_of(e.body.welcome.map_version); // the session switched maps here
@@ -370,8 +376,7 @@ int cmd_replay(int argc, char **argv)
 	}
 	const io::Trace tr = io::read_slam3d(dir);
 	if (a.has("wire") && a.has("exact")) {
-		throw UsageError(
-			"lodestone replay: --wire (the default) and --exact exclude each other");
+		throw UsageError("lodestone replay: --wire and --exact exclude each other");
 	}
 	if (a.has("diag") && !a.has("exact")) {
 		throw UsageError("lodestone replay: --diag goes with --exact");
