@@ -6,6 +6,7 @@ stopped by the object that started it (by its pid), also when a test fails. Pyth
 plus the protobuf classes protoc generates from proto/lodestone.proto (python3-protobuf, which
 the interop test uses too).
 """
+import argparse
 import importlib
 import json
 import os
@@ -18,6 +19,7 @@ import sys
 import tempfile
 import threading
 import time
+import unittest
 
 MAGIC = b"LS"
 
@@ -467,3 +469,15 @@ def check_store(path):
     finally:
         db.close()
     return problems
+
+
+def main(module):
+    """The entry point of a test module whose tests use the module's ENV: --build, --source,
+    --work set it up; the rest goes to unittest."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--build", required=True)
+    ap.add_argument("--source", required=True)
+    ap.add_argument("--work", required=True)
+    args, rest = ap.parse_known_args()
+    module.ENV = Env(args.build, args.source, args.work)
+    unittest.main(module=module, argv=[sys.argv[0]] + rest, verbosity=2)

@@ -11,7 +11,6 @@
 
 Usage: test_bad_input.py --build BUILD --source SRC --work DIR
 """
-import argparse
 import glob
 import json
 import os
@@ -157,16 +156,5 @@ class SlowPhone(unittest.TestCase):
             dm.stop()
 
 
-def main():
-    global ENV
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--build", required=True)
-    ap.add_argument("--source", required=True)
-    ap.add_argument("--work", required=True)
-    args, rest = ap.parse_known_args()
-    ENV = svc.Env(args.build, args.source, args.work)
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    svc.main(sys.modules[__name__])

@@ -15,7 +15,6 @@ takes its contributions out of both maps.
 
 Usage: test_bridge.py --build BUILD --source SRC --work DIR
 """
-import argparse
 import csv
 import json
 import math
@@ -321,16 +320,5 @@ class Bridge(unittest.TestCase):
             self.assertEqual(svc.check_store(s), [])
 
 
-def main():
-    global ENV
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--build", required=True)
-    ap.add_argument("--source", required=True)
-    ap.add_argument("--work", required=True)
-    args, rest = ap.parse_known_args()
-    ENV = svc.Env(args.build, args.source, args.work)
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    svc.main(sys.modules[__name__])

@@ -10,7 +10,6 @@ rolled back (the map's cells are exactly what they were), and its device's weigh
 
 Usage: test_map.py --build BUILD --source SRC --work DIR
 """
-import argparse
 import math
 import os
 import sqlite3
@@ -106,16 +105,5 @@ class CrowdMap(unittest.TestCase):
         self.assertEqual(svc.check_store(store), [])
 
 
-def main():
-    global ENV
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--build", required=True)
-    ap.add_argument("--source", required=True)
-    ap.add_argument("--work", required=True)
-    args, rest = ap.parse_known_args()
-    ENV = svc.Env(args.build, args.source, args.work)
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    svc.main(sys.modules[__name__])

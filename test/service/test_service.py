@@ -4,7 +4,6 @@
 
 Usage: test_service.py --build BUILD --source SRC --work DIR [unittest args]
 """
-import argparse
 import json
 import os
 import sqlite3
@@ -326,16 +325,5 @@ class Revocation(unittest.TestCase):
         self.assertEqual(svc.check_store(store), [])
 
 
-def main():
-    global ENV
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--build", required=True)
-    ap.add_argument("--source", required=True)
-    ap.add_argument("--work", required=True)
-    args, rest = ap.parse_known_args()
-    ENV = svc.Env(args.build, args.source, args.work)
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    svc.main(sys.modules[__name__])

@@ -4,7 +4,6 @@
 
 Usage: test_tls.py --build BUILD --source SRC --work DIR
 """
-import argparse
 import json
 import os
 import subprocess
@@ -84,16 +83,5 @@ class Tls(unittest.TestCase):
             broker.stop()
 
 
-def main():
-    global ENV
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--build", required=True)
-    ap.add_argument("--source", required=True)
-    ap.add_argument("--work", required=True)
-    args, rest = ap.parse_known_args()
-    ENV = svc.Env(args.build, args.source, args.work)
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    svc.main(sys.modules[__name__])
