@@ -115,7 +115,12 @@ if [ $need_gpiod -eq 1 ]; then
 			updated=0
 		fi
 		apt_update
-		apt-cache policy libgpiod-dev | grep -q bookworm-backports || die "package 'libgpiod-dev' (v2) is not in bookworm-backports here"
+		# (captured first: under pipefail, grep -q closing the pipe early fails the pipeline)
+		policy=$(apt-cache policy libgpiod-dev 2>/dev/null || true)
+		case $policy in
+		*bookworm-backports*) ;;
+		*) die "package 'libgpiod-dev' (v2) is not in bookworm-backports here" ;;
+		esac
 		log "installing from bookworm-backports: ${BACKPORT_PACKAGES[*]}"
 		"${SUDO[@]}" apt-get "${APT_OPTS[@]}" install -t bookworm-backports \
 			"${BACKPORT_PACKAGES[@]}" >/dev/null || die "apt-get install -t bookworm-backports failed"
