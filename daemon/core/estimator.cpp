@@ -63,6 +63,41 @@ void quat_rotate(double w, double x, double y, double z, const double v[3], doub
 	out[2] = v[2] + w * tz + (x * ty - y * tx);
 }
 
+// q(t) = dq^f q1 with dq = q1 q0⁻¹ and f = (t − t1)/(t1 − t0). Magnetometer samples fall between
+// VIO samples; while the phone turns at 3 rad/s a 15 ms-old attitude is 2.6° off, and the map's
+// heading is read through it.
+void attitude_at(const double q0[4], double t0, const double q1[4], double t1, double t,
+		 double max_f, double out[4])
+{
+	out[0] = q1[0], out[1] = q1[1], out[2] = q1[2], out[3] = q1[3];
+	if (!(t1 - t0 > 1e-4)) {
+		return;
+	}
+	double f = (t - t1) / (t1 - t0);
+	f = f < -1 ? -1 : (f > max_f ? max_f : f);
+	// dq = q1 conj(q0), (w, x, y, z)
+	double w = q1[0] * q0[0] + q1[1] * q0[1] + q1[2] * q0[2] + q1[3] * q0[3];
+	double x = -q1[0] * q0[1] + q1[1] * q0[0] - q1[2] * q0[3] + q1[3] * q0[2];
+	double y = -q1[0] * q0[2] + q1[1] * q0[3] + q1[2] * q0[0] - q1[3] * q0[1];
+	double z = -q1[0] * q0[3] - q1[1] * q0[2] + q1[2] * q0[1] + q1[3] * q0[0];
+	if (w < 0) { // the shorter way round
+		w = -w, x = -x, y = -y, z = -z;
+	}
+	const double vn = det::sqrt(x * x + y * y + z * z);
+	if (!(vn > 1e-9)) {
+		return;
+	}
+	const double half = f * det::atan2(vn, w); // f × (rotation angle / 2)
+	double sh = 0, ch = 0;
+	det::sincos(half, sh, ch);
+	const double ax = sh * x / vn, ay = sh * y / vn, az = sh * z / vn;
+	// out = (ch, a) q1
+	out[0] = ch * q1[0] - ax * q1[1] - ay * q1[2] - az * q1[3];
+	out[1] = ch * q1[1] + ax * q1[0] + ay * q1[3] - az * q1[2];
+	out[2] = ch * q1[2] - ax * q1[3] + ay * q1[0] + az * q1[1];
+	out[3] = ch * q1[3] + ax * q1[2] - ay * q1[1] + az * q1[0];
+}
+
 // The per-arithmetic half: everything that touches particles.
 template <class T> struct Core {
 	pf::ParticleFilter<T> pf;
@@ -83,6 +118,8 @@ struct Estimator::Impl {
 	// VIO
 	bool have_vio = false;
 	VioInput vio{};
+	double prev_q[4] = {1, 0, 0, 0}, prev_q_t = 0; // the attitude before vio's, for attitude_at
+	bool have_prev_q = false;
 	double prev_vio_t = 0, rot_rate = 0; // [rad/s] from consecutive attitudes
 	pf::Motion pending{};
 
@@ -365,6 +402,10 @@ struct Estimator::Impl {
 			}
 		}
 		pending.dt += dt > 0 ? dt : 0;
+		// the attitude before this one, for attitude_at (not across a reset or a jump)
+		have_prev_q = step <= cfg.vio_jump_m;
+		prev_q[0] = vio.qw, prev_q[1] = vio.qx, prev_q[2] = vio.qy, prev_q[3] = vio.qz;
+		prev_q_t = vio.t;
 		vio = v;
 		t_now = std::fmax(t_now, v.t);
 		// No ranges for a while (out of coverage): keep the cloud moving.
@@ -479,6 +520,18 @@ struct Estimator::Impl {
 		update_status();
 	}
 
+	// The device attitude at a magnetometer sample's time (attitude_at), into mq.
+	double mq[4] = {1, 0, 0, 0};
+	void mag_q(double t)
+	{
+		const double q1[4] = {vio.qw, vio.qx, vio.qy, vio.qz};
+		if (have_prev_q && cfg.mag_attitude_interpolate) {
+			attitude_at(prev_q, prev_q_t, q1, vio.t, t, 3.0, mq);
+		} else {
+			mq[0] = q1[0], mq[1] = q1[1], mq[2] = q1[2], mq[3] = q1[3];
+		}
+	}
+
 	void on_mag(const MagInput &m)
 	{
 		counters.mag++;
@@ -490,7 +543,8 @@ struct Estimator::Impl {
 		}
 		const double bd[3] = {m.bx, m.by, m.bz};
 		double ba[3];
-		quat_rotate(vio.qw, vio.qx, vio.qy, vio.qz, bd, ba); // paper §IV Step 2
+		mag_q(m.t + cfg.mag_time_offset_s);
+		quat_rotate(mq[0], mq[1], mq[2], mq[3], bd, ba); // paper §IV Step 2
 		const double h = det::sqrt(ba[0] * ba[0] + ba[1] * ba[1]);
 		if (h < 2.0) {
 			counters.mag_rejected++;
@@ -551,7 +605,7 @@ struct Estimator::Impl {
 		// device pointing direction: its y axis (top edge) projected on the horizontal
 		const double yd[3] = {0, 1, 0};
 		double ya[3];
-		quat_rotate(vio.qw, vio.qx, vio.qy, vio.qz, yd, ya);
+		quat_rotate(mq[0], mq[1], mq[2], mq[3], yd, ya);
 		MagObservation o;
 		o.x = x;
 		o.y = y;

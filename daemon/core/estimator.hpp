@@ -128,6 +128,14 @@ struct EstimatorConfig {
 	/// Magnetometer samples taken while the phone turns faster than this are skipped: the
 	/// attitude they are rotated with is up to one VIO period old.
 	double mag_max_rotation_rad_s = 3.0;
+	/// Rotate each magnetometer sample with the attitude at its own time (interpolated or
+	/// extrapolated at constant rate from the two latest VIO attitudes), not the latest one.
+	bool mag_attitude_interpolate = true;
+	/// The magnetometer's clock against VIO's: a sample stamped t was taken at the attitude
+	/// VIO stamps t + this [s], a per-device calibration. On the slam3d iPhone the field holds
+	/// stillest in F_AR while the phone turns at +20..+30 ms, but heading acquisition does not
+	/// improve with it (cic/0 74% vs 75%, scott/0 93% vs 97% from the other half), so 0.
+	double mag_time_offset_s = 0;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
 	/// Map contributions are rotated into F_BEAC with θ averaged over the last this many
@@ -191,5 +199,11 @@ class Estimator
 
 /// Rotate @p v (F_DEV) into F_AR by the unit quaternion (w, x, y, z). Deterministic.
 void quat_rotate(double w, double x, double y, double z, const double v[3], double out[3]);
+
+/// The attitude at time @p t from two attitudes q0 (time t0) and q1 (t1 > t0), unit quaternions
+/// (w, x, y, z): the rotation q1 q0⁻¹ taken at constant rate, slerp for t in [t0, t1] and
+/// extrapolation beyond t1, by at most @p max_f periods (before t0 it stops at q0). Deterministic.
+void attitude_at(const double q0[4], double t0, const double q1[4], double t1, double t,
+		 double max_f, double out[4]);
 
 } // namespace lodestone

@@ -15,7 +15,10 @@ For one trace:
   4. the same starts without a map (heading from motion alone) for comparison, and the time each
      map-less start takes to settle within 10° of the reference for good.
 
-usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE] TRACE
+usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE]
+                       [--set KEY=VALUE ...] TRACE
+(--set goes to every `lodestone replay` and `lodestone map build`: the estimator keys
+`lodestoned --config-keys` lists.)
 """
 import argparse
 import concurrent.futures as cf
@@ -74,25 +77,27 @@ def main():
     ap.add_argument("--settle-window", type=float, default=40.0)
     ap.add_argument("--leave-out", type=float, default=15.0, help="W for the leave-out maps [s]")
     ap.add_argument("--ref-nomap", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("trace")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
+    sets = [x for kv in a.set for x in ("--set", kv)]
     t0, t1 = trace_span(a.trace)
     mid = (t0 + t1) / 2
 
     ref = os.path.join(a.out, "ref.csv")
-    cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--out", ref, "--quiet"]
+    cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--out", ref, "--quiet"] + sets
     if not a.ref_nomap:
         full = os.path.join(a.out, "full.map")
-        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--out", full, "--quiet"])
+        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--out", full, "--quiet"] + sets)
         cmd += ["--map", full]
     run(cmd)
     maps = {"first": os.path.join(a.out, "first.map"), "second": os.path.join(a.out, "second.map")}
     run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--stop-at", str(mid),
-         "--out", maps["first"], "--quiet"])
+         "--out", maps["first"], "--quiet"] + sets)
     run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--start-at", str(mid),
-         "--out", maps["second"], "--quiet"])
+         "--out", maps["second"], "--quiet"] + sets)
     R = read_csv(ref)
 
     starts = []
@@ -107,13 +112,13 @@ def main():
         out = os.path.join(a.out, f"start_{T:.1f}_{mode}.csv")
         stop = T + (3.0 if mode != "nomap" else a.settle_window)
         cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--start-at", f"{T:.3f}",
-               "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"]
+               "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"] + sets
         if mode == "halves":
             cmd += ["--map", maps["first"] if T > mid else maps["second"]]
         elif mode == "leaveout":
             m = os.path.join(a.out, f"leaveout_{T:.1f}.map")
             run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
-                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"])
+                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"] + sets)
             cmd += ["--map", m]
         run(cmd)
         rows = read_csv(out)

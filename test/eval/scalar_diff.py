@@ -13,7 +13,8 @@ fixed-vs-double p80 reaches R times that floor (where N particles cannot resolve
 difference, this is the bound that means something).
 
 usage: scalar_diff.py --bin build/bin/lodestone --out DIR [--seed S] [--particles N]
-                      [--max-p80 M] [--seed-floor [--max-ratio R]] [--json FILE] TRACE_DIR ...
+                      [--max-p80 M] [--seed-floor [--max-ratio R]] [--json FILE]
+                      [--set KEY=VALUE ...] TRACE_DIR ...
 """
 import argparse
 import concurrent.futures as cf
@@ -63,6 +64,8 @@ def main():
     ap.add_argument("--max-ratio", type=float, metavar="R",
                     help="fail when fixed-vs-double p80 reaches R times the seed floor's")
     ap.add_argument("--json")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="estimator setting for every run (lodestoned --config-keys)")
     ap.add_argument("traces", nargs="+")
     a = ap.parse_args()
     if a.max_ratio is not None and not a.seed_floor:
@@ -79,7 +82,8 @@ def main():
             out = os.path.join(a.out, f"{name}_{tag}.csv")
             jobs.append((name, tag, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
                                           "--particles", a.particles, "--seed", seed,
-                                          "--scalar", sc, "--out", out]))
+                                          "--scalar", sc, "--out", out] +
+                         [x for kv in a.set for x in ("--set", kv)]))
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for (name, sc, out, cmd), r in zip(jobs, ex.map(
                 lambda j: subprocess.run(j[3], capture_output=True, text=True), jobs)):

@@ -811,11 +811,21 @@ static void test_only_a_converged_session_contributes_to_the_map(void **state)
 	assert_int_equal(before, 0);
 	print_message("%zu contributions\n", obs.size());
 	assert_true(obs.size() > 500);
+	// The direction error of a contribution is the θ error of the estimate it was rotated with
+	// (the magnetometer is exact here, rotated with the attitude at its own time): on average
+	// well under a degree, and never beyond the σθ gate contributions pass.
+	double mean_err = 0;
+	for (const auto &o : obs) {
+		mean_err += wrap(o.dir_rad - sc.field_dir) / static_cast<double>(obs.size());
+	}
+	print_message("mean direction error %.2f°\n", mean_err / kDeg);
+	expect_near(mean_err, 0, 1 * kDeg);
 	for (const auto &o : obs) {
 		// on the walk's circle, the field seen in F_BEAC, the phone's true heading there
 		const double r = std::hypot(o.x - 4, o.y - 3);
 		expect_near(r, 2.0, 0.1);
-		expect_near(wrap(o.dir_rad - sc.field_dir), 0, 3 * kDeg);
+		expect_near(wrap(o.dir_rad - sc.field_dir), 0,
+			    cfg.contribute_sigma_theta_deg * kDeg);
 		expect_near(o.magnitude_ut, sc.field_ut, 1e-6);
 		expect_near(o.inclination_rad, sc.field_inclination, 1e-6);
 		const double tangent = std::atan2(o.y - 3, o.x - 4) + M_PI / 2;
@@ -833,7 +843,8 @@ static void test_map_contributions_after_an_ar_restart_use_the_new_heading_alone
 	sc.mag = true;
 	sc.t_end = 70;
 	sc.ar.push_back({30.0, sc.ar[0].theta + 1.7});
-	Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
+	const EstimatorConfig cfg = config(scalar_of(state));
+	Estimator est(cfg, sc.beacons, nullptr);
 	const auto ev = make_events(sc);
 	std::size_t late = 0;
 	for (const auto &e : ev) {
@@ -842,8 +853,10 @@ static void test_map_contributions_after_an_ar_restart_use_the_new_heading_alone
 			continue;
 		}
 		for (const auto &o : est.take_contributions()) {
-			// the field seen in F_BEAC is the field, whichever F_AR the phone was in
-			expect_near(wrap(o.dir_rad - sc.field_dir), 0, 3 * kDeg);
+			// the field seen in F_BEAC is the field, whichever F_AR the phone was in (the
+			// old F_AR's θ would put it 1.7 rad off), within the σθ gate contributions pass
+			expect_near(wrap(o.dir_rad - sc.field_dir), 0,
+				    cfg.contribute_sigma_theta_deg * kDeg);
 			late += e.t > 30 ? 1 : 0;
 		}
 	}
@@ -922,6 +935,70 @@ static Scalar g_fixed = Scalar::fixed, g_double = Scalar::dbl;
 #name "/double", name, nullptr, nullptr, &g_double \
 	}
 
+// A phone turning at a constant rate about a tilted axis: the attitude between two VIO samples
+// and past the latest one is the rotation at that rate (axis-angle composed exactly), whichever
+// sign the quaternions carry; past max_f periods and before q0 it stops.
+static void test_attitude_at_a_magnetometer_sample_follows_a_constant_rate_turn(void **state)
+{
+	(void)state;
+	const double axis[3] = {0.36, -0.48, 0.8}; // unit
+	const double rate = 4.0;                   // rad/s
+	auto at_time = [&](double t, double q[4]) {
+		const double h = rate * t / 2;
+		// a fixed initial attitude (yaw 0.7) turned by rate·t about axis, in F_AR
+		double y[4];
+		yaw_quat(0.7, y);
+		const double r[4] = {std::cos(h), axis[0] * std::sin(h), axis[1] * std::sin(h),
+				     axis[2] * std::sin(h)};
+		q[0] = r[0] * y[0] - r[1] * y[1] - r[2] * y[2] - r[3] * y[3];
+		q[1] = r[0] * y[1] + r[1] * y[0] + r[2] * y[3] - r[3] * y[2];
+		q[2] = r[0] * y[2] - r[1] * y[3] + r[2] * y[0] + r[3] * y[1];
+		q[3] = r[0] * y[3] + r[1] * y[2] - r[2] * y[1] + r[3] * y[0];
+	};
+	const double t0 = 10.000, t1 = 10.016; // a 60 Hz VIO period
+	double q0[4], q1[4];
+	at_time(t0, q0);
+	at_time(t1, q1);
+	const double v[3] = {0.3, 0.9, -0.2};
+	for (double t : {10.000, 10.004, 10.008, 10.016, 10.024, 10.040, 10.064}) {
+		double want[4], got[4], a[3], b[3];
+		at_time(t, want);
+		attitude_at(q0, t0, q1, t1, t, 3.0, got);
+		quat_rotate(want[0], want[1], want[2], want[3], v, a);
+		quat_rotate(got[0], got[1], got[2], got[3], v, b);
+		for (int k = 0; k < 3; k++) {
+			assert_true(std::fabs(a[k] - b[k]) < 1e-9);
+		}
+		// -q1 is the same attitude
+		const double n1[4] = {-q1[0], -q1[1], -q1[2], -q1[3]};
+		attitude_at(q0, t0, n1, t1, t, 3.0, got);
+		quat_rotate(got[0], got[1], got[2], got[3], v, b);
+		for (int k = 0; k < 3; k++) {
+			assert_true(std::fabs(a[k] - b[k]) < 1e-9);
+		}
+	}
+	// clamped: 3 periods past t1 at most, and q0 before t0
+	double want[4], got[4], a[3], b[3];
+	at_time(t1 + 3 * (t1 - t0), want);
+	attitude_at(q0, t0, q1, t1, 11.0, 3.0, got);
+	quat_rotate(want[0], want[1], want[2], want[3], v, a);
+	quat_rotate(got[0], got[1], got[2], got[3], v, b);
+	for (int k = 0; k < 3; k++) {
+		assert_true(std::fabs(a[k] - b[k]) < 1e-9);
+	}
+	attitude_at(q0, t0, q1, t1, 9.0, 3.0, got);
+	quat_rotate(q0[0], q0[1], q0[2], q0[3], v, a);
+	quat_rotate(got[0], got[1], got[2], got[3], v, b);
+	for (int k = 0; k < 3; k++) {
+		assert_true(std::fabs(a[k] - b[k]) < 1e-9);
+	}
+	// no time between the two: the latest attitude
+	attitude_at(q0, t1, q1, t1, 10.5, 3.0, got);
+	for (int k = 0; k < 4; k++) {
+		assert_true(got[k] == q1[k]);
+	}
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -940,6 +1017,8 @@ int main(void)
 		BOTH(test_only_a_converged_session_contributes_to_the_map),
 		BOTH(test_map_contributions_after_an_ar_restart_use_the_new_heading_alone),
 		BOTH(test_disturbed_magnetometer_readings_are_rejected),
+		cmocka_unit_test(
+			test_attitude_at_a_magnetometer_sample_follows_a_constant_rate_turn),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
