@@ -28,7 +28,8 @@ constexpr Synopsis kSynopses[] = {
 	 "Rows: t,x,y,z,theta,status,sigma_xy,sigma_theta (status 0 initializing, 1 converging,\n"
 	 "2 tracking, 3 lost). --set takes the estimator keys `lodestoned --config-keys` lists."},
 	{"lodestone map build",
-	 "Localize each trace and build a magnetic map from the converged parts.\n"
+	 "Localize each trace and build a magnetic map from the converged parts; each further\n"
+	 "pass localizes again with the previous pass's map (--passes, default 2).\n"
 	 "  lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3] --out "
 	 "MAP"},
 	{"lodestone device add",

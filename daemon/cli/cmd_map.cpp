@@ -2,9 +2,15 @@
 //
 // lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3]
 //                     [--particles N] [--seed S] [--start-at T] [--stop-at T]
-//                     [--exclude-time FROM:TO ...] --out MAP
+//                     [--exclude-time FROM:TO ...] [--passes N] --out MAP
 // Localize each trace with the production estimator (no map) and build the magnetic map from
-// what converged sessions observed (paper §IV Steps 1-4).
+// what converged sessions observed (paper §IV Steps 1-4). Each further pass (--passes, default 2)
+// localizes the traces again with the previous pass's map for heading and builds the map anew
+// from that pass's contributions: a session that knows its heading from the start converges
+// sooner and contributes where the map-less pass was still converging. On cic/0 two passes map
+// 16-25% more cells and raise heading acquisition from other data (test/eval/heading_eval.py,
+// seeds 1 and 2) from 75/68% to 77/73% (other half) and 85/81% to 90/86% (leave-out); a third
+// pass does not help (71% / 87%, seed 1).
 #include <cstdio>
 
 #include "cli/common.hpp"
@@ -34,6 +40,7 @@ int cmd_map(int argc, char **argv)
 		      {"start-at", true},
 		      {"stop-at", true},
 		      {"exclude-time", true, true},
+		      {"passes", true},
 		      {"set", true, true}});
 	a.choice("format", {"slam3d"}, "slam3d");
 	const auto dirs = a.all("trace");
@@ -63,23 +70,41 @@ int cmd_map(int argc, char **argv)
 		}
 		opt.exclude.emplace_back(from, to);
 	}
-	std::uint32_t session = 1;
+	const double passes = a.number("passes", 2);
+	if (!(passes >= 1 && passes <= 10 && passes == static_cast<int>(passes))) {
+		throw UsageError("lodestone map build: --passes: expected 1..10");
+	}
+	std::vector<io::Trace> traces;
+	traces.reserve(dirs.size());
 	for (const auto &dir : dirs) {
-		const io::Trace tr = io::read_slam3d(dir);
-		Estimator est(cfg, tr.beacons, nullptr);
-		Progress prog("map " + dir);
-		io::replay(
-			tr, est, opt, [](const PoseOutput &) {}, [&](double f) { prog(f); });
-		std::size_t n = 0;
-		for (auto o : est.take_contributions()) {
-			o.session = session;
-			map.add(o);
-			n++;
+		traces.push_back(io::read_slam3d(dir));
+	}
+	for (int pass = 1; pass <= static_cast<int>(passes); pass++) {
+		MagMap next(mp);
+		std::uint32_t session = 1;
+		for (const auto &tr : traces) {
+			Estimator est(cfg, tr.beacons, pass > 1 ? &map : nullptr);
+			Progress prog(passes > 1 ? "map pass " + std::to_string(pass) + " " + tr.dir
+						 : "map " + tr.dir);
+			io::replay(
+				tr, est, opt, [](const PoseOutput &) {},
+				[&](double f) { prog(f); });
+			std::size_t n = 0;
+			for (auto o : est.take_contributions()) {
+				o.session = session;
+				next.add(o);
+				n++;
+			}
+			if (!a.has("quiet")) {
+				std::fprintf(
+					stderr, "map: %s: %zu observations%s\n", tr.dir.c_str(), n,
+					passes > 1
+						? (" (pass " + std::to_string(pass) + ")").c_str()
+						: "");
+			}
+			session++;
 		}
-		if (!a.has("quiet")) {
-			std::fprintf(stderr, "map: %s: %zu observations\n", dir.c_str(), n);
-		}
-		session++;
+		map = std::move(next);
 	}
 	io::write_magmap(map, out);
 	if (!a.has("quiet")) {

@@ -16,7 +16,7 @@ For one trace:
      map-less start takes to settle within 10° of the reference for good.
 
 usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE]
-                       [--set KEY=VALUE ...] TRACE
+                       [--set KEY=VALUE ...] [--map-passes N] [--seed S] TRACE
 (--set goes to every `lodestone replay` and `lodestone map build`: the estimator keys
 `lodestoned --config-keys` lists.)
 """
@@ -78,11 +78,14 @@ def main():
     ap.add_argument("--leave-out", type=float, default=15.0, help="W for the leave-out maps [s]")
     ap.add_argument("--ref-nomap", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--map-passes", type=int, help="`lodestone map build --passes` (its default)")
+    ap.add_argument("--seed", help="the filters' seed, for every replay and map build")
     ap.add_argument("trace")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
-    sets = [x for kv in a.set for x in ("--set", kv)]
+    sets = [x for kv in a.set for x in ("--set", kv)] + (["--seed", a.seed] if a.seed else [])
+    msets = sets + (["--passes", str(a.map_passes)] if a.map_passes else [])
     t0, t1 = trace_span(a.trace)
     mid = (t0 + t1) / 2
 
@@ -90,14 +93,14 @@ def main():
     cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--out", ref, "--quiet"] + sets
     if not a.ref_nomap:
         full = os.path.join(a.out, "full.map")
-        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--out", full, "--quiet"] + sets)
+        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--out", full, "--quiet"] + msets)
         cmd += ["--map", full]
     run(cmd)
     maps = {"first": os.path.join(a.out, "first.map"), "second": os.path.join(a.out, "second.map")}
     run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--stop-at", str(mid),
-         "--out", maps["first"], "--quiet"] + sets)
+         "--out", maps["first"], "--quiet"] + msets)
     run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--start-at", str(mid),
-         "--out", maps["second"], "--quiet"] + sets)
+         "--out", maps["second"], "--quiet"] + msets)
     R = read_csv(ref)
 
     starts = []
@@ -118,7 +121,7 @@ def main():
         elif mode == "leaveout":
             m = os.path.join(a.out, f"leaveout_{T:.1f}.map")
             run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
-                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"] + sets)
+                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"] + msets)
             cmd += ["--map", m]
         run(cmd)
         rows = read_csv(out)
