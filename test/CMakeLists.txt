@@ -43,8 +43,20 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     add_test(NAME eval_scalar_diff_cic
       COMMAND ${LODESTONE_PYTHON} ${_eval}/scalar_diff.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/scalar_cic --seed-floor --max-ratio 1.5 ${_slam3d_root}/cic/0)
+    # heading 2 s after fresh starts, maps from other data of the same site (the estimator
+    # goal: >= 80% within 10°); cic's map from the other half is reported, not required (it
+    # is short of the goal: see daemon/core/README.md)
+    add_test(NAME eval_heading_scott
+      COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
+              --out ${_eval_out}/heading_scott --modes halves,leaveout
+              --require halves=0.8 --require leaveout=0.8 ${_slam3d_root}/scott/0)
+    add_test(NAME eval_heading_cic
+      COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
+              --out ${_eval_out}/heading_cic --modes halves,leaveout
+              --require leaveout=0.8 ${_slam3d_root}/cic/0)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
-      eval_scalar_diff_cic PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
+      eval_scalar_diff_cic eval_heading_scott eval_heading_cic
+      PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
   endif()
   # the gateway service, end to end (daemon/service, daemon/cli phone, daemon/client)
   add_subdirectory(service)

@@ -16,7 +16,8 @@ For one trace:
      map-less start takes to settle within 10° of the reference for good.
 
 usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE]
-                       [--set KEY=VALUE ...] [--map-passes N] [--seed S] TRACE
+                       [--set KEY=VALUE ...] [--map-passes N] [--seed S]
+                       [--modes halves,leaveout,nomap] [--require MODE=SHARE ...] TRACE
 (--set goes to every `lodestone replay` and `lodestone map build`: the estimator keys
 `lodestoned --config-keys` lists.)
 """
@@ -80,6 +81,10 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--map-passes", type=int, help="`lodestone map build --passes` (its default)")
     ap.add_argument("--seed", help="the filters' seed, for every replay and map build")
+    ap.add_argument("--modes", default="halves,leaveout,nomap",
+                    help="comma-separated subset of halves, leaveout, nomap")
+    ap.add_argument("--require", action="append", default=[], metavar="MODE=SHARE",
+                    help="exit 1 when a mode's share of starts within 10° at 2 s is below SHARE")
     ap.add_argument("trace")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -141,7 +146,18 @@ def main():
                 settle = float("inf")
         return T, mode, math.degrees(err2), pos2, settle
 
-    modes = ("halves", "leaveout", "nomap")
+    modes = tuple(m for m in a.modes.split(",") if m)
+    if not modes or any(m not in ("halves", "leaveout", "nomap") for m in modes):
+        ap.error("--modes: a comma-separated subset of halves, leaveout, nomap")
+    required = {}
+    for r in a.require:
+        m, _, v = r.partition("=")
+        if m not in modes:
+            ap.error(f"--require {r}: mode {m!r} is not run (--modes)")
+        try:
+            required[m] = float(v)
+        except ValueError:
+            ap.error(f"--require {r}: expected MODE=SHARE, e.g. halves=0.8")
     jobs = [(T, m) for m in modes for T in starts]
     res = []
     with cf.ThreadPoolExecutor(a.jobs) as ex:
@@ -168,9 +184,10 @@ def main():
     out = {"trace": a.trace}
     for m in modes:
         out[m] = summary(m)
-    settles = sorted(r[4] for r in res if r[1] == "nomap")
-    out["nomap"]["settle_median_s"] = settles[len(settles) // 2]
-    out["nomap"]["settle_p80_s"] = settles[int(0.8 * (len(settles) - 1))]
+    if "nomap" in modes:
+        settles = sorted(r[4] for r in res if r[1] == "nomap")
+        out["nomap"]["settle_median_s"] = settles[len(settles) // 2]
+        out["nomap"]["settle_p80_s"] = settles[int(0.8 * (len(settles) - 1))]
     names = {"halves": "map from the other half", "leaveout": f"map leaving ±{a.leave_out:g} s out",
              "nomap": "no map"}
     for m in modes:
@@ -179,11 +196,18 @@ def main():
               f"{100 * s['within_10deg_at_2s']:.0f}% (and position within 0.5 m: "
               f"{100 * s['fix_at_2s']:.0f}%), median {s['median_err_deg_at_2s']:.1f}°, "
               f"p80 {s['p80_err_deg_at_2s']:.1f}°")
-    print(f"{a.trace} {'no map':>26s}: heading within 10° for good after "
-          f"{out['nomap']['settle_median_s']:.1f} s (median), {out['nomap']['settle_p80_s']:.1f} s (p80)")
+    if "nomap" in modes:
+        print(f"{a.trace} {'no map':>26s}: heading within 10° for good after "
+              f"{out['nomap']['settle_median_s']:.1f} s (median), {out['nomap']['settle_p80_s']:.1f} s (p80)")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1)
+    failed = [m for m, v in required.items() if not out[m]["within_10deg_at_2s"] >= v]
+    for m in failed:
+        print(f"heading_eval: FAIL {a.trace} {names[m]}: {100 * out[m]['within_10deg_at_2s']:.0f}% "
+              f"of starts within 10° at 2 s, required {100 * required[m]:.0f}%")
+    if failed:
+        sys.exit(1)
 
 
 if __name__ == "__main__":
