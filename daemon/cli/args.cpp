@@ -39,7 +39,12 @@ constexpr Synopsis kSynopses[] = {
 	{"lodestone device revoke",
 	 "Revoke a device's token (its map contributions are rolled back)."},
 	{"lodestone beacon import", "Import the beacon map (id, position, antenna delays)."},
-	{"lodestone beacon list", "List the beacon map: lodestone beacon list --store FILE.db"},
+	{"lodestone beacon list",
+	 "List the beacon map; with --health, each beacon's latest health instead: status (ok,\n"
+	 "stale after --stale seconds, default 10, never heard, not-in-map), age, uptime, "
+	 "exchange\n"
+	 "success, faults, temperature, voltage and the configuration version it runs.\n"
+	 "  lodestone beacon list --store FILE.db [--health [--stale S]]"},
 	{"lodestone phone",
 	 "Simulate phones against lodestoned.\n"
 	 "  lodestone phone --connect HOST:PORT --token TOKEN (--format slam3d --trace DIR |\n"

@@ -12,7 +12,8 @@
 //     (NAME: the service's walker's rooms, or a world scenario: cafe, office, large, FILE.scn)
 //     Put beacons (id,x,y,z per line, as slam3d's deploy.csv) into the store; positions are
 //     kept in single precision, as BeaconInfo carries them.
-// lodestone beacon list --store FILE.db
+// lodestone beacon list --store FILE.db [--health [--stale S]]
+#include <algorithm>
 #include <cstdio>
 
 #include "cli/common.hpp"
@@ -150,18 +151,76 @@ int cmd_beacon(int argc, char **argv)
 		return 0;
 	}
 	if (sub == "list") {
-		const Args a("lodestone beacon list", argc, argv, 3, {{"store", true}});
+		const Args a("lodestone beacon list", argc, argv, 3,
+			     {{"store", true}, {"health", false}, {"stale", true}});
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
-		std::printf("id,x,y,z,tx_antenna_delay,rx_antenna_delay,name\n");
-		for (const auto &b : st.beacons()) {
-			std::printf("%u,%.4f,%.4f,%.4f,%u,%u,%s\n", b.id, b.position.x,
-				    b.position.y, b.position.z, b.tx_antenna_delay,
-				    b.rx_antenna_delay, b.name);
+		if (!a.has("health")) {
+			std::printf("id,x,y,z,tx_antenna_delay,rx_antenna_delay,name\n");
+			for (const auto &b : st.beacons()) {
+				std::printf("%u,%.4f,%.4f,%.4f,%u,%u,%s\n", b.id, b.position.x,
+					    b.position.y, b.position.z, b.tx_antenna_delay,
+					    b.rx_antenna_delay, b.name);
+			}
+			return 0;
+		}
+		// --health: every beacon of the map and every one heard (a beacon on the bus that
+		// the map lacks shows too), with its latest health as lodestoned stored it
+		const double stale_s = a.number("stale", 10);
+		if (!(stale_s > 0)) {
+			throw UsageError("lodestone beacon list: --stale: expected seconds > 0");
+		}
+		const auto beacons = st.beacons();
+		const auto health = st.beacon_health();
+		std::vector<std::uint32_t> ids;
+		for (const auto &b : beacons) {
+			ids.push_back(b.id);
+		}
+		for (const auto &h : health) {
+			ids.push_back(h.health.id);
+		}
+		std::sort(ids.begin(), ids.end());
+		ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+		const std::uint64_t now = store::now_us();
+		std::printf("id,name,status,age_s,uptime_s,attempts,successes,success_pct,timeouts,"
+			    "rx_errors,resets,temperature_c,voltage_v,config_version\n");
+		for (const std::uint32_t id : ids) {
+			const char *name = "";
+			bool in_map = false;
+			for (const auto &b : beacons) {
+				if (b.id == id) {
+					name = b.name;
+					in_map = true;
+				}
+			}
+			const store::Store::BeaconHealthRow *row = nullptr;
+			for (const auto &h : health) {
+				if (h.health.id == id) {
+					row = &h;
+				}
+			}
+			if (!row) {
+				std::printf("%u,%s,never,,,,,,,,,,,\n", id, name);
+				continue;
+			}
+			const lodestone_v1_BeaconHealth &h = row->health;
+			const double age =
+				now > row->updated_us
+					? static_cast<double>(now - row->updated_us) * 1e-6
+					: 0.0;
+			// ok: heard within --stale; not-in-map: heard, but the beacon map lacks it
+			const char *status =
+				age > stale_s ? "stale" : (in_map ? "ok" : "not-in-map");
+			const double pct = h.attempts ? 100.0 * h.successes / h.attempts : 0.0;
+			std::printf("%u,%s,%s,%.1f,%.1f,%u,%u,%.1f,%u,%u,%u,%.1f,%.2f,%u\n", id,
+				    name, status, age, static_cast<double>(h.uptime_ms) * 1e-3,
+				    h.attempts, h.successes, pct, h.timeouts, h.rx_errors, h.resets,
+				    static_cast<double>(h.temperature_c),
+				    static_cast<double>(h.voltage_v), h.config_version);
 		}
 		return 0;
 	}
 	throw UsageError("usage: lodestone beacon import --store FILE.db (--deploy FILE.csv | "
-			 "--scenario NAME) | list --store FILE.db");
+			 "--scenario NAME) | list --store FILE.db [--health [--stale S]]");
 }
 
 } // namespace lodestone::cli

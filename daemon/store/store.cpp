@@ -133,6 +133,7 @@ enum : int {
 	q_beacon_put,
 	q_beacon_all,
 	q_health_put,
+	q_health_all,
 	q_anchor_put,
 	q_anchor_all,
 	q_row_put,
@@ -679,6 +680,32 @@ void Store::put_beacon_health(const lodestone_v1_BeaconHealth &h, std::uint64_t 
 		.bind(static_cast<std::int64_t>(h.config_version))
 		.bind(static_cast<std::int64_t>(at_us))
 		.run();
+}
+
+std::vector<Store::BeaconHealthRow> Store::beacon_health()
+{
+	auto &s = stmt(q_health_all,
+		       "SELECT id, uptime_ms, attempts, successes, timeouts, rx_errors, resets, "
+		       "temperature_c, voltage_v, config_version, updated_us FROM beacon_health "
+		       "ORDER BY id");
+	std::vector<BeaconHealthRow> v;
+	while (s.step()) {
+		BeaconHealthRow r{};
+		r.health.id = static_cast<std::uint32_t>(s.i64(0));
+		r.health.uptime_ms = static_cast<std::uint64_t>(s.i64(1));
+		r.health.attempts = static_cast<std::uint32_t>(s.i64(2));
+		r.health.successes = static_cast<std::uint32_t>(s.i64(3));
+		r.health.timeouts = static_cast<std::uint32_t>(s.i64(4));
+		r.health.rx_errors = static_cast<std::uint32_t>(s.i64(5));
+		r.health.resets = static_cast<std::uint32_t>(s.i64(6));
+		r.health.temperature_c = static_cast<float>(s.dbl(7));
+		r.health.voltage_v = static_cast<float>(s.dbl(8));
+		r.health.config_version = static_cast<std::uint32_t>(s.i64(9));
+		r.updated_us = static_cast<std::uint64_t>(s.i64(10));
+		v.push_back(r);
+	}
+	s.reset();
+	return v;
 }
 
 void Store::put_anchor(const lodestone_v1_ContentAnchor &a)

@@ -114,6 +114,12 @@ class Store
 	void put_beacon(const lodestone_v1_BeaconInfo &b, std::uint64_t at_us);
 	std::vector<lodestone_v1_BeaconInfo> beacons();
 	void put_beacon_health(const lodestone_v1_BeaconHealth &h, std::uint64_t at_us);
+	/// The latest health of each beacon heard, with when it was stored (µs, now_us()).
+	struct BeaconHealthRow {
+		lodestone_v1_BeaconHealth health;
+		std::uint64_t updated_us;
+	};
+	std::vector<BeaconHealthRow> beacon_health();
 
 	// ---- content
 	void put_anchor(const lodestone_v1_ContentAnchor &a);

@@ -41,6 +41,42 @@ class Contracts(unittest.TestCase):
         ok = ENV.run("device", "add", "--store", store, "--id", "web", "--role", "console")
         self.assertRegex(ok.stdout, r"^[0-9a-f]{64}\n$")
 
+    def test_beacon_list_health_shows_each_beacons_latest_report(self):
+        d = ENV.tmpdir("health")
+        store = os.path.join(d, "s.db")
+        ENV.run("beacon", "import", "--store", store, "--scenario", "room")  # ids 0-4
+        db = sqlite3.connect(store)
+        now_us = int(time.time() * 1e6)
+        # what lodestoned stores from a beacon's BeaconHealth: 3 heard just now, 1 a minute
+        # ago, 9 is on the bus but not in the beacon map
+        for bid, age_s, att, succ in ((3, 1, 200, 150), (1, 60, 10, 10), (9, 2, 4, 0)):
+            db.execute("INSERT INTO beacon_health(id, uptime_ms, attempts, successes, timeouts, "
+                       "rx_errors, resets, temperature_c, voltage_v, config_version, updated_us) "
+                       "VALUES (?, 5000, ?, ?, 50, 2, 1, 40.5, 3.3, 77, ?)",
+                       (bid, att, succ, now_us - age_s * 1000000))
+        db.commit()
+        db.close()
+        plain = ENV.run("beacon", "list", "--store", store).stdout.splitlines()
+        self.assertEqual(plain[0], "id,x,y,z,tx_antenna_delay,rx_antenna_delay,name")
+        self.assertEqual(len(plain), 6)
+        out = ENV.run("beacon", "list", "--store", store, "--health").stdout.splitlines()
+        head = out[0].split(",")
+        self.assertEqual(head[:4], ["id", "name", "status", "age_s"])
+        rows = {r.split(",")[0]: dict(zip(head, r.split(","))) for r in out[1:]}
+        self.assertEqual(sorted(rows, key=int), ["0", "1", "2", "3", "4", "9"])
+        self.assertEqual(rows["3"]["status"], "ok")
+        self.assertAlmostEqual(float(rows["3"]["age_s"]), 1, delta=5)
+        self.assertEqual(rows["3"]["success_pct"], "75.0")
+        self.assertEqual(rows["3"]["config_version"], "77")
+        self.assertEqual(rows["1"]["status"], "stale")  # older than --stale 10
+        self.assertEqual(rows["9"]["status"], "not-in-map")
+        self.assertEqual(rows["0"]["status"], "never")
+        longer = ENV.run("beacon", "list", "--store", store, "--health", "--stale", "120")
+        self.assertIn("\n1,,ok,", longer.stdout)
+        bad = ENV.run("beacon", "list", "--store", store, "--health", "--stale", "0", check=False)
+        self.assertEqual(bad.returncode, 2)
+        self.assertIn("--stale", bad.stderr)
+
     def test_a_missing_store_is_created_and_sigterm_stops_the_daemon(self):
         d = ENV.tmpdir("create")
         store = os.path.join(d, "new.db")

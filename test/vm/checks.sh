@@ -304,6 +304,14 @@ check_svc_usb() {
 	busoff=$(field bus_off $T/svc-can.json)
 	reopens=$(field reopens $T/svc-can.json)
 	healths=$(field can_healths $tr)
+	# the store kept beacon 3's latest health: `lodestone beacon list --health` shows it heard,
+	# exchanging, on the pushed configuration version
+	lodestone beacon list --store $T/site.db --health --stale 3600 >$T/svc-health.csv 2>&1
+	show $T/svc-health.csv
+	hrow=$(grep '^3,' $T/svc-health.csv)
+	hstatus=$(echo "$hrow" | cut -d, -f3)
+	hsucc=$(echo "$hrow" | cut -d, -f7)
+	hver=$(echo "$hrow" | cut -d, -f14)
 	# ~100 ranges/s and up to 100 VIO/s, at least 4 s after each (re)connection
 	if [ "$drc" = 0 ] && [ "${poses:-0}" -ge 500 ] && [ "${streams:-0}" -ge 2 ] &&
 		[ "${hranges:-0}" -ge 500 ] && [ "${into:-0}" -ge 500 ] && [ "${hopens:-0}" -ge 2 ] &&
@@ -311,11 +319,12 @@ check_svc_usb() {
 		[ "${uunplugs:-0}" -ge 1 ] && [ "${uconns:-0}" -ge 2 ] && [ "$bstatus" = ok ] &&
 		[ "${bver:-0}" != 0 ] && [ "$bver" = "$bpushed" ] && [ "$bbver" = "$bver" ] &&
 		[ "$btxd" = 16400 ] && [ "${busoff:-0}" -ge 1 ] && [ "${reopens:-0}" -ge 2 ] &&
-		[ "${healths:-0}" -ge 20 ]; then
+		[ "${healths:-0}" -ge 20 ] && [ "$hstatus" = ok ] && [ "${hsucc:-0}" -gt 0 ] &&
+		[ "$hver" = "$bver" ]; then
 		pass svc-usb
 		grep -E 'connection|session|usb:|hid:' $T/svc-usb.log | show
 	else
-		fail svc-usb "exit=$drc poses=$poses streams=$streams hid=$hranges into_session=$into opens=$hopens unplugs=$hunplugs bad=$hbad usb opens=$uopens unplugs=$uunplugs connections=$uconns beacon3=$bstatus version=$bver/$bpushed/$bbver tx_delay=$btxd bus_off=$busoff reopens=$reopens healths=$healths"
+		fail svc-usb "exit=$drc poses=$poses streams=$streams hid=$hranges into_session=$into opens=$hopens unplugs=$hunplugs bad=$hbad usb opens=$uopens unplugs=$uunplugs connections=$uconns beacon3=$bstatus version=$bver/$bpushed/$bbver tx_delay=$btxd bus_off=$busoff reopens=$reopens healths=$healths stored health=$hstatus/$hsucc/$hver"
 		show $T/svc-usb.log | tail -30
 		show $T/svc-phone.log $T/svc-sim.log $T/svc-beacon.log | tail -10
 	fi

@@ -196,6 +196,50 @@ void test_recordings_come_back_in_chunk_order(void **)
 	assert_false(s.recording(4).has_value());
 }
 
+void test_beacon_health_keeps_the_latest_report_per_beacon(void **)
+{
+	const std::string p = temp_path();
+	{
+		Store s(p, Store::Mode::create);
+		lodestone_v1_BeaconHealth h{};
+		h.id = 3;
+		h.uptime_ms = 1000;
+		h.attempts = 10;
+		h.successes = 9;
+		s.put_beacon_health(h, 100);
+		h.uptime_ms = 61000;
+		h.attempts = 600;
+		h.successes = 590;
+		h.timeouts = 7;
+		h.rx_errors = 3;
+		h.resets = 1;
+		h.temperature_c = 41.5f;
+		h.voltage_v = 3.25f;
+		h.config_version = 0xABCDu;
+		s.put_beacon_health(h, 200);
+		h = {};
+		h.id = 1;
+		h.attempts = 5;
+		s.put_beacon_health(h, 150);
+	}
+	Store s(p, Store::Mode::read_only);
+	const auto v = s.beacon_health();
+	assert_int_equal(v.size(), 2); // one row per beacon, ordered by id
+	assert_int_equal(v[0].health.id, 1);
+	assert_int_equal(v[0].updated_us, 150);
+	const auto &b = v[1].health;
+	assert_int_equal(b.id, 3);
+	assert_int_equal(v[1].updated_us, 200); // the later report replaced the first
+	assert_int_equal(b.uptime_ms, 61000);
+	assert_int_equal(b.attempts, 600);
+	assert_int_equal(b.successes, 590);
+	assert_int_equal(b.timeouts, 7);
+	assert_int_equal(b.rx_errors, 3);
+	assert_int_equal(b.resets, 1);
+	assert_true(b.temperature_c == 41.5f && b.voltage_v == 3.25f);
+	assert_int_equal(b.config_version, 0xABCDu);
+}
+
 void test_a_file_that_is_not_a_store_is_refused_by_name(void **)
 {
 	const std::string p = temp_path();
@@ -234,6 +278,7 @@ int main(void)
 		cmocka_unit_test(test_another_gateways_segments_load_back_as_theirs),
 		cmocka_unit_test(test_a_version_1_store_is_migrated),
 		cmocka_unit_test(test_recordings_come_back_in_chunk_order),
+		cmocka_unit_test(test_beacon_health_keeps_the_latest_report_per_beacon),
 		cmocka_unit_test(test_a_file_that_is_not_a_store_is_refused_by_name),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
