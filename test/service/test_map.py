@@ -58,12 +58,18 @@ class CrowdMap(unittest.TestCase):
                                             "session.linger_s": 0.3,
                                             "estimator.particles": 1000})
         try:
-            phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", "10",
-                                "--duration", "90", "--seed", str(10 + k), name=f"good{k}")
-                      for k, t in enumerate(toks)]
-            for p in phones:
-                r = p.result(120)
-                self.assertEqual(r["lost"], 0)
+            # Two rounds: a session is judged by comparing its observations with the map the
+            # others built, so in the first round (all three walking at once) how much each
+            # one is compared depends on how the three interleave on a loaded machine; in the
+            # second every session walks a room the first round mapped.
+            for rnd in range(2):
+                phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", "10",
+                                    "--duration", "90", "--seed", str(10 + 10 * rnd + k),
+                                    name=f"good{k}-{rnd}")
+                          for k, t in enumerate(toks)]
+                for p in phones:
+                    r = p.result(120)
+                    self.assertEqual(r["lost"], 0)
             self.assertTrue(wait_for(lambda: all(weights(store)[f"good-{k}"] > 0.5
                                                  for k in range(3))),
                             f"good devices were not judged consistent: {weights(store)}")
