@@ -172,6 +172,7 @@ int cmd_beacon(int argc, char **argv)
 		const auto beacons = st.beacons();
 		const auto health = st.beacon_health();
 		std::vector<std::uint32_t> ids;
+		ids.reserve(beacons.size() + health.size());
 		for (const auto &b : beacons) {
 			ids.push_back(b.id);
 		}
