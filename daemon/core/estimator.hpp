@@ -125,8 +125,10 @@ struct EstimatorConfig {
 	/// the mean is not the map at the phone); narrower, one lookup at the mean serves all.
 	double mag_each_sigma_xy = 1.0;
 	double mag_sigma_deg = 4; ///< magnetometer direction noise in F_AR
-	/// Magnetometer samples taken while the phone turns faster than this are skipped: the
-	/// attitude they are rotated with is up to one VIO period old.
+	/// Magnetometer samples taken while the phone turns faster than this are skipped. Even
+	/// rotated with the attitude at their own time, fast turns make them worse heading
+	/// measurements on the recordings: with 100 rad/s (none skipped) cic/0 from the other half
+	/// gets 69% against 75% (test/eval/heading_eval.py).
 	double mag_max_rotation_rad_s = 3.0;
 	/// Rotate each magnetometer sample with the attitude at its own time (interpolated or
 	/// extrapolated at constant rate from the two latest VIO attitudes), not the latest one.
