@@ -8,7 +8,7 @@
 // localizes the traces again with the previous pass's map for heading and builds the map anew
 // from that pass's contributions: a session that knows its heading from the start converges
 // sooner and contributes where the map-less pass was still converging. On cic/0 two passes map
-// 16-25% more cells and raise heading acquisition from other data (test/eval/heading_eval.py,
+// 9-28% more cells and raise heading acquisition from other data (test/eval/heading_eval.py,
 // seeds 1 and 2) from 75/68% to 77/73% (other half) and 85/81% to 90/86% (leave-out); a third
 // pass does not help (71% / 87%, seed 1).
 #include <cstdio>
