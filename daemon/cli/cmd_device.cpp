@@ -13,8 +13,8 @@
 //     Put beacons (id,x,y,z per line, as slam3d's deploy.csv) into the store; positions are
 //     kept in single precision, as BeaconInfo carries them.
 // lodestone beacon list --store FILE.db [--health [--stale S]]
-#include <algorithm>
 #include <cstdio>
+#include <map>
 
 #include "cli/common.hpp"
 #include "io/error.hpp"
@@ -169,36 +169,29 @@ int cmd_beacon(int argc, char **argv)
 		if (!(stale_s > 0)) {
 			throw UsageError("lodestone beacon list: --stale: expected seconds > 0");
 		}
+		// one row per beacon of the map or heard, in id order
+		struct Entry {
+			const char *name = "";
+			bool in_map = false;
+			const store::Store::BeaconHealthRow *row = nullptr;
+		};
 		const auto beacons = st.beacons();
 		const auto health = st.beacon_health();
-		std::vector<std::uint32_t> ids;
-		ids.reserve(beacons.size() + health.size());
+		std::map<std::uint32_t, Entry> by_id;
 		for (const auto &b : beacons) {
-			ids.push_back(b.id);
+			by_id[b.id].name = b.name;
+			by_id[b.id].in_map = true;
 		}
 		for (const auto &h : health) {
-			ids.push_back(h.health.id);
+			by_id[h.health.id].row = &h;
 		}
-		std::sort(ids.begin(), ids.end());
-		ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
 		const std::uint64_t now = store::now_us();
 		std::printf("id,name,status,age_s,uptime_s,attempts,successes,success_pct,timeouts,"
 			    "rx_errors,resets,temperature_c,voltage_v,config_version\n");
-		for (const std::uint32_t id : ids) {
-			const char *name = "";
-			bool in_map = false;
-			for (const auto &b : beacons) {
-				if (b.id == id) {
-					name = b.name;
-					in_map = true;
-				}
-			}
-			const store::Store::BeaconHealthRow *row = nullptr;
-			for (const auto &h : health) {
-				if (h.health.id == id) {
-					row = &h;
-				}
-			}
+		for (const auto &[id, e] : by_id) {
+			const char *name = e.name;
+			const bool in_map = e.in_map;
+			const store::Store::BeaconHealthRow *row = e.row;
 			if (!row) {
 				std::printf("%u,%s,never,,,,,,,,,,,\n", id, name);
 				continue;

@@ -120,6 +120,7 @@ struct Estimator::Impl {
 	VioInput vio{};
 	double prev_q[4] = {1, 0, 0, 0}, prev_q_t = 0; // the attitude before vio's, for attitude_at
 	bool have_prev_q = false;
+	double mq[4] = {1, 0, 0, 0}; // the attitude of the magnetometer sample at hand (mag_q)
 	double prev_vio_t = 0, rot_rate = 0; // [rad/s] from consecutive attitudes
 	pf::Motion pending{};
 
@@ -521,7 +522,6 @@ struct Estimator::Impl {
 	}
 
 	// The device attitude at a magnetometer sample's time (attitude_at), into mq.
-	double mq[4] = {1, 0, 0, 0};
 	void mag_q(double t)
 	{
 		const double q1[4] = {vio.qw, vio.qx, vio.qy, vio.qz};
