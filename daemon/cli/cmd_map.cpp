@@ -11,6 +11,8 @@
 // 9-28% more cells and raise heading acquisition from other data (test/eval/heading_eval.py,
 // seeds 1 and 2) from 75/68% to 77/73% (other half) and 85/81% to 90/86% (leave-out); a third
 // pass does not help (71% / 87%, seed 1).
+#include <algorithm>
+#include <array>
 #include <cstdio>
 
 #include "cli/common.hpp"
@@ -20,6 +22,37 @@
 
 namespace lodestone::cli
 {
+
+namespace
+{
+
+// A trace's platform calibration state: the median of what its source's calibration subtracted.
+bool platform_bias(const io::Trace &tr, const io::ReplayOptions &opt, double out[3])
+{
+	std::vector<double> v[3];
+	for (const auto &m : tr.mag) {
+		bool used = m.t >= opt.start_at && m.t <= opt.stop_at; // as io::replay
+		for (const auto &w : opt.exclude) {
+			used = used && !(m.t >= w.first && m.t < w.second);
+		}
+		if (used && m.has_platform_bias) {
+			for (int k = 0; k < 3; k++) {
+				v[k].push_back(m.platform_bias[k]);
+			}
+		}
+	}
+	if (v[0].empty()) {
+		return false;
+	}
+	for (int k = 0; k < 3; k++) {
+		auto mid = v[k].begin() + static_cast<std::ptrdiff_t>(v[k].size() / 2);
+		std::nth_element(v[k].begin(), mid, v[k].end());
+		out[k] = *mid;
+	}
+	return true;
+}
+
+} // namespace
 
 int cmd_map(int argc, char **argv)
 {
@@ -41,6 +74,7 @@ int cmd_map(int argc, char **argv)
 		      {"stop-at", true},
 		      {"exclude-time", true, true},
 		      {"passes", true},
+		      {"hard-iron", true},
 		      {"set", true, true}});
 	a.choice("format", {"slam3d"}, "slam3d");
 	const auto dirs = a.all("trace");
@@ -74,26 +108,45 @@ int cmd_map(int argc, char **argv)
 	if (!(passes >= 1 && passes <= 10 && passes == static_cast<int>(passes))) {
 		throw UsageError("lodestone map build: --passes: expected 1..10");
 	}
+	const bool fit_iron = a.choice("hard-iron", {"fit", "off"}, "fit") == "fit";
 	std::vector<io::Trace> traces;
 	traces.reserve(dirs.size());
 	for (const auto &dir : dirs) {
 		traces.push_back(io::read_slam3d(dir));
 	}
+	// Each trace's device hard iron, fitted on its own observations and applied from the
+	// next pass on (each pass fits what is left).
+	std::vector<std::array<double, 3>> iron(traces.size(), {0, 0, 0});
+	std::vector<std::size_t> fitted(traces.size(), 0);
 	for (int pass = 1; pass <= static_cast<int>(passes); pass++) {
 		MagMap next(mp);
 		std::uint32_t session = 1;
 		for (const auto &tr : traces) {
-			Estimator est(cfg, tr.beacons, pass > 1 ? &map : nullptr);
+			auto &b = iron[session - 1];
+			EstimatorConfig tc = cfg;
+			tc.mag_map_calibration = false; // this build's own fit is applied instead
+			for (int k = 0; k < 3; k++) {
+				tc.mag_hard_iron_ut[k] += b[k];
+			}
+			Estimator est(tc, tr.beacons, pass > 1 ? &map : nullptr);
 			Progress prog(passes > 1 ? "map pass " + std::to_string(pass) + " " + tr.dir
 						 : "map " + tr.dir);
 			io::replay(
 				tr, est, opt, [](const PoseOutput &) {},
 				[&](double f) { prog(f); });
-			std::size_t n = 0;
-			for (auto o : est.take_contributions()) {
+			auto obs = est.take_contributions();
+			HardIronFit hf;
+			if (fit_iron) {
+				hf = fit_hard_iron(obs, mp.cell_m);
+				for (int k = 0; k < 3; k++) {
+					b[k] += hf.b[k];
+				}
+			}
+			const std::size_t n = obs.size();
+			fitted[session - 1] = hf.observations;
+			for (auto o : obs) {
 				o.session = session;
-				next.add(o);
-				n++;
+				next.add(fit_iron ? remove_hard_iron(o, hf.b) : o);
 			}
 			if (!a.has("quiet")) {
 				std::fprintf(
@@ -101,10 +154,31 @@ int cmd_map(int argc, char **argv)
 					passes > 1
 						? (" (pass " + std::to_string(pass) + ")").c_str()
 						: "");
+				if (fit_iron) {
+					std::fprintf(stderr,
+						     "map: %s: hard iron [%.2f, %.2f, %.2f] uT "
+						     "(%zu cells seen turned, field residual %.2f -> "
+						     "%.2f uT, information %.0f %.0f %.0f)\n",
+						     tr.dir.c_str(), b[0], b[1], b[2], hf.cells,
+						     hf.rms_before, hf.rms_after, hf.info[0], hf.info[1], hf.info[2]);
+				}
 			}
 			session++;
 		}
 		map = std::move(next);
+		if (fit_iron) {
+			for (std::size_t k = 0; k < traces.size(); k++) {
+				DeviceCalibration c;
+				if (!platform_bias(traces[k], opt, c.platform_bias)) {
+					continue; // a source that cannot tell calibration states apart
+				}
+				for (int j = 0; j < 3; j++) {
+					c.hard_iron[j] = iron[k][j]; // on top of mag_hard_iron_*_ut
+				}
+				c.observations = static_cast<double>(fitted[k]);
+				map.add_calibration(c);
+			}
+		}
 	}
 	io::write_magmap(map, out);
 	if (!a.has("quiet")) {

@@ -67,10 +67,12 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 	std::fprintf(stderr,
 		     "replay: final VIO scale %.4f; magnetometer %llu samples (%llu "
 		     "rejected, %llu "
-		     "disturbed windows, %llu heading lookups off the map)\n",
+		     "disturbed windows, %llu heading lookups off the map, %llu corrected by "
+		     "the map's device calibration)\n",
 		     scale, (unsigned long long)c.mag, (unsigned long long)c.mag_rejected,
 		     (unsigned long long)c.mag_windows_disturbed,
-		     (unsigned long long)c.heading_no_map);
+		     (unsigned long long)c.heading_no_map,
+		     (unsigned long long)c.mag_map_calibrated);
 }
 
 // Through the wire for real: encode to bytes and decode again (the path the daemon's inputs

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "core/estimator.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -132,6 +133,13 @@ struct Estimator::Impl {
 	// θ averaged over recent converged estimates, for map contributions
 	double smooth_c = 0, smooth_s = 0, smooth_t = -1e300;
 	int heading_repeats = 0;
+	// the map's device calibration: decided on the median platform bias of the first
+	// kCalSamples samples that report one
+	static constexpr int kCalSamples = 9;
+	double cal_pb[3][kCalSamples] = {};
+	int cal_n = 0;
+	bool cal_decided = false;
+	double cal_b[3] = {0, 0, 0};
 
 	// filter state
 	bool initialized = false, ever_initialized = false;
@@ -532,16 +540,49 @@ struct Estimator::Impl {
 		}
 	}
 
+	// Which of the map's device calibrations this session's samples were calibrated like.
+	void calibration(const MagInput &m)
+	{
+		if (cal_decided || !m.has_platform_bias || !map || !cfg.mag_map_calibration ||
+		    map->calibrations().empty()) {
+			return;
+		}
+		for (int k = 0; k < 3; k++) {
+			cal_pb[k][cal_n] = m.platform_bias[k];
+		}
+		if (++cal_n < kCalSamples) {
+			return;
+		}
+		// the median: calibrated and uncalibrated rows are not always the same instant
+		double med[3];
+		for (int k = 0; k < 3; k++) {
+			std::sort(cal_pb[k], cal_pb[k] + kCalSamples);
+			med[k] = cal_pb[k][kCalSamples / 2];
+		}
+		cal_decided = true;
+		if (const auto *c = map->find_calibration(med, cfg.mag_calibration_match_ut)) {
+			for (int k = 0; k < 3; k++) {
+				cal_b[k] = c->hard_iron[k];
+			}
+		}
+	}
+
 	void on_mag(const MagInput &m)
 	{
 		counters.mag++;
-		const double norm = det::sqrt(m.bx * m.bx + m.by * m.by + m.bz * m.bz);
+		calibration(m);
+		const double *hi = cfg.mag_hard_iron_ut;
+		const double bd[3] = {m.bx - hi[0] - cal_b[0], m.by - hi[1] - cal_b[1],
+				      m.bz - hi[2] - cal_b[2]};
+		if (cal_decided && (cal_b[0] != 0 || cal_b[1] != 0 || cal_b[2] != 0)) {
+			counters.mag_map_calibrated++;
+		}
+		const double norm = det::sqrt(bd[0] * bd[0] + bd[1] * bd[1] + bd[2] * bd[2]);
 		if (!have_vio || !m.calibrated || norm < 1.0 ||
 		    rot_rate > cfg.mag_max_rotation_rad_s) {
 			counters.mag_rejected++;
 			return;
 		}
-		const double bd[3] = {m.bx, m.by, m.bz};
 		double ba[3];
 		mag_q(m.t + cfg.mag_time_offset_s);
 		quat_rotate(mq[0], mq[1], mq[2], mq[3], bd, ba); // paper §IV Step 2
@@ -561,7 +602,7 @@ struct Estimator::Impl {
 		win_mag += norm;
 		win_inc += inc;
 		win_n++;
-		contribute(m.t, phi, norm, inc);
+		contribute(m.t, phi, norm, inc, bd);
 		if (m.t - win_t0 >= cfg.mag_period_s) {
 			close_window();
 		}
@@ -592,7 +633,7 @@ struct Estimator::Impl {
 	}
 
 	// Step 4: map observations from converged sessions.
-	void contribute(double t, double phi, double norm, double inc)
+	void contribute(double t, double phi, double norm, double inc, const double bd[3])
 	{
 		if (!initialized || status != PoseStatus::tracking ||
 		    sigma_theta > cfg.contribute_sigma_theta_deg * kDeg ||
@@ -614,6 +655,13 @@ struct Estimator::Impl {
 		o.inclination_rad = inc;
 		o.device_yaw_rad = wrap_pi(det::atan2(ya[1], ya[0]) + th);
 		o.session = session_tag;
+		for (int k = 0; k < 3; k++) {
+			o.dev[k] = bd[k];
+		}
+		for (int k = 0; k < 4; k++) {
+			o.q[k] = mq[k];
+		}
+		o.theta = th;
 		contributions.push_back(o);
 	}
 

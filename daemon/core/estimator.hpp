@@ -58,6 +58,11 @@ struct MagInput {
 	double t;          ///< [s]
 	double bx, by, bz; ///< [µT] F_DEV
 	bool calibrated = true;
+	/// What the platform's calibration subtracted (uncalibrated − calibrated) [µT] F_DEV,
+	/// when the source reports both: it tells a device and its calibration state apart, so
+	/// a map's device calibration is applied only to the state it was fitted under.
+	double platform_bias[3] = {0, 0, 0};
+	bool has_platform_bias = false;
 };
 
 struct RangeInput {
@@ -138,6 +143,14 @@ struct EstimatorConfig {
 	/// stillest in F_AR while the phone turns at +20..+30 ms, but heading acquisition does not
 	/// improve with it (cic/0 74% vs 75%, scott/0 93% vs 97% from the other half), so 0.
 	double mag_time_offset_s = 0;
+	/// The device's residual hard iron [µT] F_DEV, subtracted from every calibrated sample:
+	/// a per-device calibration (fit_hard_iron on its map observations; map build fits it
+	/// per trace and applies it in later passes). 0: none.
+	double mag_hard_iron_ut[3] = {0, 0, 0};
+	/// Apply the map's device calibration (MagMap::calibrations) whose platform bias is
+	/// within mag_calibration_match_ut of the session's (median of its first samples).
+	bool mag_map_calibration = true;
+	double mag_calibration_match_ut = 5;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
 	/// Map contributions are rotated into F_BEAC with θ averaged over the last this many
@@ -157,7 +170,7 @@ struct EstimatorCounters {
 	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0, ranges_gated = 0,
 		      ranges_applied = 0, ranges_backwards = 0;
 	std::uint64_t mag = 0, mag_rejected = 0, mag_windows_disturbed = 0, heading_updates = 0,
-		      heading_no_map = 0;
+		      heading_no_map = 0, mag_map_calibrated = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
 };
 

@@ -2,7 +2,10 @@
 #include "core/magmap.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <map>
+#include <tuple>
 
 #include "core/fixed.hpp"
 
@@ -212,6 +215,298 @@ void MagMap::put(std::int32_t ix, std::int32_t iy, const MagCell &c)
 		d.sessions = std::max(d.sessions, c.sessions);
 	}
 	total_ += c.n;
+}
+
+const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3],
+						   double max_ut) const noexcept
+{
+	const DeviceCalibration *best = nullptr;
+	double best_d2 = max_ut * max_ut;
+	for (const auto &c : calibrations_) {
+		double d2 = 0;
+		for (int k = 0; k < 3; k++) {
+			const double d = c.platform_bias[k] - platform_bias[k];
+			d2 += d * d;
+		}
+		if (d2 <= best_d2) {
+			best_d2 = d2;
+			best = &c;
+		}
+	}
+	return best;
+}
+
+namespace
+{
+
+using M3 = std::array<std::array<double, 3>, 3>;
+
+// F_DEV -> F_BEAC: the attitude q (F_DEV -> F_AR), then θ about the vertical.
+bool obs_rotation(const MagObservation &o, M3 &r)
+{
+	const double w = o.q[0], x = o.q[1], y = o.q[2], z = o.q[3];
+	const double n = w * w + x * x + y * y + z * z;
+	if (!(n > 0.25)) {
+		return false; // not kept
+	}
+	const M3 a = {{{1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)},
+		       {2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)},
+		       {2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)}}};
+	double st = 0, ct = 0;
+	det::sincos(o.theta, st, ct);
+	for (int j = 0; j < 3; j++) {
+		r[0][j] = ct * a[0][j] - st * a[1][j];
+		r[1][j] = st * a[0][j] + ct * a[1][j];
+		r[2][j] = a[2][j];
+	}
+	return true;
+}
+
+void mul(const M3 &r, const double v[3], double out[3])
+{
+	for (int i = 0; i < 3; i++) {
+		out[i] = r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2];
+	}
+}
+
+// Eigenvalues of a symmetric 3×3 matrix by cyclic Jacobi rotations, ascending.
+std::array<double, 3> sym_eigenvalues(M3 a)
+{
+	for (int sweep = 0; sweep < 30; sweep++) {
+		const double off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+		if (!(off > 1e-24 * (a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2]))) {
+			break;
+		}
+		for (int p = 0; p < 2; p++) {
+			for (int q = p + 1; q < 3; q++) {
+				if (a[p][q] == 0) {
+					continue;
+				}
+				const double th = (a[q][q] - a[p][p]) / (2 * a[p][q]);
+				const double t = (th >= 0 ? 1.0 : -1.0) /
+						 (std::fabs(th) + det::sqrt(th * th + 1));
+				const double c = 1 / det::sqrt(t * t + 1), s = t * c;
+				for (int k = 0; k < 3; k++) { // A <- A J
+					const double akp = a[k][p], akq = a[k][q];
+					a[k][p] = c * akp - s * akq;
+					a[k][q] = s * akp + c * akq;
+				}
+				for (int k = 0; k < 3; k++) { // A <- J^T A
+					const double apk = a[p][k], aqk = a[q][k];
+					a[p][k] = c * apk - s * aqk;
+					a[q][k] = s * apk + c * aqk;
+				}
+			}
+		}
+	}
+	std::array<double, 3> e = {a[0][0], a[1][1], a[2][2]};
+	std::sort(e.begin(), e.end());
+	return e;
+}
+
+// Solve the symmetric positive-definite N b = g (Cholesky).
+bool solve3(const M3 &n, const double g[3], double b[3])
+{
+	M3 l{};
+	for (int i = 0; i < 3; i++) {
+		for (int j = 0; j <= i; j++) {
+			double v = n[i][j];
+			for (int k = 0; k < j; k++) {
+				v -= l[i][k] * l[j][k];
+			}
+			if (i == j) {
+				if (!(v > 0)) {
+					return false;
+				}
+				l[i][i] = det::sqrt(v);
+			} else {
+				l[i][j] = v / l[j][j];
+			}
+		}
+	}
+	double y[3];
+	for (int i = 0; i < 3; i++) {
+		double v = g[i];
+		for (int k = 0; k < i; k++) {
+			v -= l[i][k] * y[k];
+		}
+		y[i] = v / l[i][i];
+	}
+	for (int i = 2; i >= 0; i--) {
+		double v = y[i];
+		for (int k = i + 1; k < 3; k++) {
+			v -= l[k][i] * b[k];
+		}
+		b[i] = v / l[i][i];
+	}
+	return true;
+}
+
+} // namespace
+
+HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m, double ridge,
+			  double huber_ut)
+{
+	HardIronFit fit;
+	struct Sample {
+		M3 r;
+		double a[3]; // R m
+		std::size_t group;
+		double w = 1;
+	};
+	std::vector<Sample> v;
+	v.reserve(obs.size());
+	std::map<std::tuple<std::uint32_t, std::int32_t, std::int32_t>, std::size_t> groups;
+	for (const auto &o : obs) {
+		Sample s{};
+		if (!obs_rotation(o, s.r)) {
+			continue;
+		}
+		mul(s.r, o.dev, s.a);
+		const auto key = std::make_tuple(o.session, cell_index(o.x, cell_m),
+						 cell_index(o.y, cell_m));
+		s.group = groups.emplace(key, groups.size()).first->second;
+		v.push_back(s);
+	}
+	if (v.empty()) {
+		return fit;
+	}
+	struct Group {
+		M3 r{};
+		double a[3] = {0, 0, 0};
+		double w = 0;
+		double turn = 0; // trace of Σ w (R_i − R̄)ᵀ(R_i − R̄)
+	};
+	std::vector<Group> g(groups.size());
+	double b[3] = {0, 0, 0};
+	const auto residual = [&](const Sample &s, double r[3]) {
+		const Group &c = g[s.group];
+		for (int i = 0; i < 3; i++) {
+			r[i] = s.a[i] - c.a[i];
+			for (int j = 0; j < 3; j++) {
+				r[i] -= (s.r[i][j] - c.r[i][j]) * b[j];
+			}
+		}
+		return det::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+	};
+	M3 n{};
+	for (int iter = 0; iter < 6; iter++) {
+		// the cells' weighted means, R̄_c and ā_c
+		for (auto &c : g) {
+			c = Group{};
+		}
+		for (const auto &s : v) {
+			Group &c = g[s.group];
+			c.w += s.w;
+			for (int i = 0; i < 3; i++) {
+				c.a[i] += s.w * s.a[i];
+				for (int j = 0; j < 3; j++) {
+					c.r[i][j] += s.w * s.r[i][j];
+				}
+			}
+		}
+		for (auto &c : g) {
+			for (int i = 0; i < 3; i++) {
+				c.a[i] /= c.w;
+				for (int j = 0; j < 3; j++) {
+					c.r[i][j] /= c.w;
+				}
+			}
+		}
+		n = M3{};
+		double rhs[3] = {0, 0, 0};
+		for (int i = 0; i < 3; i++) {
+			n[i][i] = ridge;
+		}
+		for (const auto &s : v) {
+			Group &c = g[s.group];
+			M3 d;
+			double y[3];
+			for (int i = 0; i < 3; i++) {
+				y[i] = s.a[i] - c.a[i];
+				for (int j = 0; j < 3; j++) {
+					d[i][j] = s.r[i][j] - c.r[i][j];
+				}
+			}
+			for (int i = 0; i < 3; i++) {
+				for (int j = 0; j < 3; j++) {
+					double dd = 0;
+					for (int k = 0; k < 3; k++) {
+						dd += d[k][i] * d[k][j];
+					}
+					n[i][j] += s.w * dd;
+					if (i == j) {
+						c.turn += s.w * dd;
+					}
+				}
+				double dy = 0;
+				for (int k = 0; k < 3; k++) {
+					dy += d[k][i] * y[k];
+				}
+				rhs[i] += s.w * dy;
+			}
+		}
+		double nb[3] = {0, 0, 0};
+		if (!solve3(n, rhs, nb)) {
+			return fit;
+		}
+		double before = 0, after = 0;
+		if (iter == 0) {
+			for (const auto &s : v) {
+				double r[3];
+				const double e = residual(s, r); // b = 0 still
+				before += e * e;
+			}
+			fit.rms_before = det::sqrt(before / static_cast<double>(v.size()));
+		}
+		b[0] = nb[0], b[1] = nb[1], b[2] = nb[2];
+		for (auto &s : v) { // Huber weights for the next round
+			double r[3];
+			const double e = residual(s, r);
+			after += e * e;
+			s.w = e > huber_ut ? huber_ut / e : 1.0;
+		}
+		fit.rms_after = det::sqrt(after / static_cast<double>(v.size()));
+	}
+	for (int i = 0; i < 3; i++) {
+		fit.b[i] = b[i];
+		n[i][i] -= ridge;
+	}
+	const auto e = sym_eigenvalues(n);
+	fit.info[0] = e[0], fit.info[1] = e[1], fit.info[2] = e[2];
+	std::vector<std::size_t> per(g.size(), 0);
+	for (const auto &s : v) {
+		per[s.group]++;
+	}
+	for (std::size_t k = 0; k < g.size(); k++) {
+		// a cell constrains b when its attitudes differ: mean |R_i − R̄|² over 0.05 (~9°)
+		if (per[k] >= 2 && g[k].turn / g[k].w > 0.05) {
+			fit.cells++;
+			fit.observations += per[k];
+		}
+	}
+	return fit;
+}
+
+MagObservation remove_hard_iron(const MagObservation &o, const double b[3])
+{
+	M3 r;
+	if (!obs_rotation(o, r)) {
+		return o;
+	}
+	MagObservation c = o;
+	for (int i = 0; i < 3; i++) {
+		c.dev[i] = o.dev[i] - b[i];
+	}
+	// direction and inclination in F_AR then θ, as the estimator computes them
+	const M3 &m = r;
+	double f[3];
+	mul(m, c.dev, f);
+	const double h = det::sqrt(f[0] * f[0] + f[1] * f[1]);
+	c.magnitude_ut = det::sqrt(c.dev[0] * c.dev[0] + c.dev[1] * c.dev[1] + c.dev[2] * c.dev[2]);
+	c.inclination_rad = det::atan2(-f[2], h);
+	c.dir_rad = det::atan2(f[1], f[0]); // already in F_BEAC: r includes θ
+	return c;
 }
 
 } // namespace lodestone

@@ -32,7 +32,34 @@ struct MagObservation {
 	double device_yaw_rad = 0;  ///< where the phone pointed, F_BEAC (heading diversity)
 	std::uint32_t session = 0;  ///< contributing session (pass counting)
 	double weight = 1;          ///< contributor's weight (trust); negative subtracts
+	/// What the direction was computed from, for fitting the device's hard iron
+	/// (fit_hard_iron): the field in F_DEV after the device's calibration [µT], the attitude
+	/// F_DEV→F_AR (w, x, y, z) and θ_AR→BEAC. All zero: not kept.
+	double dev[3] = {0, 0, 0};
+	double q[4] = {0, 0, 0, 0};
+	double theta = 0;
 };
+
+/// A device's residual hard iron (a field fixed in F_DEV that the platform's calibration left)
+/// fitted from its map observations: where one session saw a cell with the device turned
+/// several ways, the field in F_BEAC is the same while R_i (m_i − b) turns, which pins b down.
+struct HardIronFit {
+	double b[3] = {0, 0, 0};       ///< [µT] F_DEV, to subtract from the device's field
+	double info[3] = {0, 0, 0};    ///< eigenvalues of the normal matrix (observability)
+	std::size_t observations = 0;  ///< used: in cells seen with the device turned
+	std::size_t cells = 0;         ///< cells that constrain b
+	double rms_before = 0, rms_after = 0; ///< field residual about the cell means [µT]
+};
+
+/// Fit b by least squares with each cell's field eliminated (F_c = mean R_i (m_i − b)):
+/// b = argmin Σ |(R_i m_i − ā_c) − (R_i − R̄_c) b|² + ridge |b|², with Huber weights
+/// against disturbed samples. Cells of @p cell_m; observations without dev/q are skipped.
+HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m,
+			  double ridge = 5, double huber_ut = 2.0);
+
+/// Recompute direction, magnitude and inclination of @p o with @p b removed from its F_DEV
+/// field (and subtract b from o.dev). Observations without dev/q are returned unchanged.
+MagObservation remove_hard_iron(const MagObservation &o, const double b[3]);
 
 struct MagCell {
 	double n = 0;               ///< Σ weight
@@ -50,6 +77,15 @@ struct MagLookup {
 	double sigma_rad = 0;  ///< M^σ(x, y), including interpolation and level penalties
 	double confidence = 0; ///< 0..1
 	int level = 0;         ///< 0 = the finest grid
+};
+
+/// A device's residual hard iron as fitted while building a map (fit_hard_iron), with the
+/// platform calibration it was fitted under: the residual belongs to that calibration state
+/// (iOS re-estimates its own offset; two recordings' "calibrated" fields differ by 3 µT here).
+struct DeviceCalibration {
+	double platform_bias[3] = {0, 0, 0}; ///< uncalibrated − calibrated [µT] F_DEV
+	double hard_iron[3] = {0, 0, 0};     ///< [µT] F_DEV, subtract from the calibrated field
+	double observations = 0;             ///< map observations it was fitted from
 };
 
 class MagMap
@@ -121,6 +157,20 @@ class MagMap
 	/// Restore a cell exactly (file loading).
 	void put(std::int32_t ix, std::int32_t iy, const MagCell &c);
 
+	/// Device calibrations fitted with this map (its cells have their hard iron removed).
+	const std::vector<DeviceCalibration> &calibrations() const noexcept
+	{
+		return calibrations_;
+	}
+	void add_calibration(const DeviceCalibration &c)
+	{
+		calibrations_.push_back(c);
+	}
+	/// The calibration whose platform bias is nearest @p platform_bias, if within
+	/// @p max_ut; else nullptr.
+	const DeviceCalibration *find_calibration(const double platform_bias[3],
+						  double max_ut) const noexcept;
+
 	/// Circular mean and circular standard deviation of one cell.
 	static bool cell_direction(const MagCell &c, double &mean, double &sigma);
 
@@ -137,6 +187,7 @@ class MagMap
 	std::vector<std::unordered_map<std::int64_t, MagCell>> level_;
 	double total_ = 0;
 	std::uint64_t version_ = 0;
+	std::vector<DeviceCalibration> calibrations_;
 };
 
 } // namespace lodestone

@@ -16,8 +16,13 @@ namespace lodestone::io
 namespace
 {
 constexpr const char *kMagic = "lodestone-magmap";
-constexpr int kVersion = 1;
+// Version 2 added the device calibrations ("calibrations K" and K "calibration" lines before
+// the column line); version 1 files still load, without them.
+constexpr int kVersion = 2;
 constexpr const char *kColumns = "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors,sessions";
+constexpr const char *kCalibrationColumns =
+	"platform_bias_x,platform_bias_y,platform_bias_z,hard_iron_x,hard_iron_y,hard_iron_z,"
+	"observations";
 } // namespace
 
 MagMap read_magmap(const std::string &path)
@@ -42,10 +47,10 @@ MagMap read_magmap(const std::string &path)
 		return line.substr(sp + 1);
 	};
 	const std::string ver = header(kMagic);
-	if (ver != std::to_string(kVersion)) {
+	if (ver != "1" && ver != std::to_string(kVersion)) {
 		throw InputError(path, no,
 				 "map format version " + ver +
-					 " is not supported (this build reads " +
+					 " is not supported (this build reads 1 to " +
 					 std::to_string(kVersion) + ")");
 	}
 	MagMap::Params p;
@@ -63,12 +68,53 @@ MagMap read_magmap(const std::string &path)
 	if (!parse_uint(header("cells"), cells)) {
 		throw InputError(path, no, "cells: not a number");
 	}
+	std::vector<DeviceCalibration> cals;
+	std::vector<std::string_view> f;
+	if (ver != "1") {
+		unsigned long long k = 0;
+		if (!parse_uint(header("calibrations"), k) || k > 100000) {
+			throw InputError(path, no, "calibrations: expected a count");
+		}
+		if (k > 0 && (!std::getline(in, line) || (no++, line != kCalibrationColumns))) {
+			throw InputError(path, no,
+					 std::string("expected the calibration column line '") +
+						 kCalibrationColumns + "'");
+		}
+		for (unsigned long long i = 0; i < k; i++) {
+			const std::string row = header("calibration"); // f points into it
+			split_csv(row, f);
+			double v[7];
+			if (f.size() != 7) {
+				throw InputError(path, no,
+						 "calibration: expected 7 columns, found " +
+							 std::to_string(f.size()));
+			}
+			for (int j = 0; j < 7; j++) {
+				if (!parse_double(f[static_cast<std::size_t>(j)], v[j]) ||
+				    !std::isfinite(v[j])) {
+					throw InputError(path, no,
+							 "calibration column " +
+								 std::to_string(j + 1) +
+								 ": not a number");
+				}
+			}
+			DeviceCalibration c;
+			for (int j = 0; j < 3; j++) {
+				c.platform_bias[j] = v[j];
+				c.hard_iron[j] = v[3 + j];
+			}
+			c.observations = v[6];
+			cals.push_back(c);
+		}
+	}
 	if (!std::getline(in, line) || (no++, line != kColumns)) {
 		throw InputError(path, no,
 				 std::string("expected the column line '") + kColumns + "'");
 	}
 	MagMap map(p);
-	std::vector<std::string_view> f;
+	for (const auto &c : cals) {
+		map.add_calibration(c);
+	}
 	std::set<std::pair<std::int32_t, std::int32_t>> listed;
 	unsigned long long seen = 0;
 	while (std::getline(in, line)) {
@@ -142,9 +188,20 @@ void write_magmap(const MagMap &map, const std::string &path)
 		throw InputError(tmp, 0, "cannot create");
 	}
 	const auto cells = map.entries();
-	std::fprintf(f, "%s %d\ncell_m %.17g\nlevels %d\nversion %llu\ncells %zu\n%s\n", kMagic,
+	std::fprintf(f, "%s %d\ncell_m %.17g\nlevels %d\nversion %llu\ncells %zu\n", kMagic,
 		     kVersion, map.params().cell_m, map.params().levels,
-		     static_cast<unsigned long long>(map.version()), cells.size(), kColumns);
+		     static_cast<unsigned long long>(map.version()), cells.size());
+	const auto &cals = map.calibrations();
+	std::fprintf(f, "calibrations %zu\n", cals.size());
+	if (!cals.empty()) {
+		std::fprintf(f, "%s\n", kCalibrationColumns);
+	}
+	for (const auto &c : cals) {
+		std::fprintf(f, "calibration %.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+			     c.platform_bias[0], c.platform_bias[1], c.platform_bias[2],
+			     c.hard_iron[0], c.hard_iron[1], c.hard_iron[2], c.observations);
+	}
+	std::fprintf(f, "%s\n", kColumns);
 	for (const auto &e : cells) {
 		const MagCell &c = e.cell;
 		std::fprintf(f, "%d,%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%u,%u\n", e.ix,

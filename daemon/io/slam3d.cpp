@@ -227,10 +227,20 @@ Trace read_slam3d(const std::string &dir)
 	{
 		Lines l(dir + "/mag.csv");
 		double last = -1e300;
+		double uncal[3] = {0, 0, 0};
+		bool have_uncal = false;
 		while (l.next()) {
 			l.need(6, "mag");
+			if (l.f[1] == "uncalibrated") {
+				// the raw field of the same sample (it precedes its calibrated row)
+				uncal[0] = l.num(3, "x");
+				uncal[1] = l.num(4, "y");
+				uncal[2] = l.num(5, "z");
+				have_uncal = true;
+				continue;
+			}
 			if (l.f[1] != "calibrated") {
-				continue; // uncalibrated, heading, heading Comp, acceleration
+				continue; // heading, heading Comp, acceleration
 			}
 			MagInput m{};
 			m.t = l.num(0, "time");
@@ -239,6 +249,15 @@ Trace read_slam3d(const std::string &dir)
 			m.bz = l.num(5, "z");
 			// all zeros until iOS's calibration settles
 			m.calibrated = !(m.bx == 0 && m.by == 0 && m.bz == 0);
+			if (have_uncal && m.calibrated) {
+				// what iOS's calibration subtracted: identifies the device and its
+				// calibration state (for the map's device calibrations)
+				m.platform_bias[0] = uncal[0] - m.bx;
+				m.platform_bias[1] = uncal[1] - m.by;
+				m.platform_bias[2] = uncal[2] - m.bz;
+				m.has_platform_bias = true;
+			}
+			have_uncal = false;
 			tr.unsorted_rows += m.t < last;
 			last = std::max(last, m.t);
 			tr.mag.push_back(m);

@@ -58,6 +58,12 @@ MagInput mag_from_msg(const lodestone_v1_MagSample &m) noexcept
 	g.by = m.field_ut.y;
 	g.bz = m.field_ut.z;
 	g.calibrated = m.calibrated;
+	if (m.has_platform_bias_ut) {
+		g.platform_bias[0] = m.platform_bias_ut.x;
+		g.platform_bias[1] = m.platform_bias_ut.y;
+		g.platform_bias[2] = m.platform_bias_ut.z;
+		g.has_platform_bias = true;
+	}
 	return g;
 }
 
@@ -107,6 +113,12 @@ void mag_to_msg(const MagInput &g, lodestone_v1_MagSample &m) noexcept
 	m.calibrated = g.calibrated;
 	m.accuracy = g.calibrated ? lodestone_v1_MagAccuracy_MAG_ACCURACY_HIGH
 				  : lodestone_v1_MagAccuracy_MAG_ACCURACY_UNRELIABLE;
+	m.has_platform_bias_ut = g.has_platform_bias;
+	if (g.has_platform_bias) {
+		m.platform_bias_ut.x = static_cast<float>(g.platform_bias[0]);
+		m.platform_bias_ut.y = static_cast<float>(g.platform_bias[1]);
+		m.platform_bias_ut.z = static_cast<float>(g.platform_bias[2]);
+	}
 }
 
 void range_to_msg(const RangeInput &r, std::uint64_t tag_time_us, std::uint32_t tag_id,

@@ -80,6 +80,8 @@ def main():
     ap.add_argument("--ref-nomap", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--map-passes", type=int, help="`lodestone map build --passes` (its default)")
+    ap.add_argument("--map-hard-iron", choices=["fit", "off"],
+                    help="`lodestone map build --hard-iron` (its default)")
     ap.add_argument("--seed", help="the filters' seed, for every replay and map build")
     ap.add_argument("--modes", default="halves,leaveout,nomap",
                     help="comma-separated subset of halves, leaveout, nomap")
@@ -90,7 +92,8 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
     sets = [x for kv in a.set for x in ("--set", kv)] + (["--seed", a.seed] if a.seed else [])
-    msets = sets + (["--passes", str(a.map_passes)] if a.map_passes else [])
+    msets = sets + (["--passes", str(a.map_passes)] if a.map_passes else []) + \
+        (["--hard-iron", a.map_hard_iron] if a.map_hard_iron else [])
     t0, t1 = trace_span(a.trace)
     mid = (t0 + t1) / 2
 

@@ -41,6 +41,13 @@ MagMap sample_map(const MagMap::Params &p = {})
 		m.add(o);
 	}
 	m.set_version(987654321012ull);
+	DeviceCalibration c;
+	c.platform_bias[0] = -53.0312345678901, c.platform_bias[1] = 26.5, c.platform_bias[2] = -1e-3;
+	c.hard_iron[0] = 1.7, c.hard_iron[1] = -0.8123456789012345, c.hard_iron[2] = 0;
+	c.observations = 1234;
+	m.add_calibration(c);
+	c.platform_bias[0] = 1.14, c.hard_iron[2] = -0.4, c.observations = 7;
+	m.add_calibration(c);
 	return m;
 }
 
@@ -58,6 +65,15 @@ void expect_same_cells(const MagMap &a, const MagMap &b)
 		assert_true(x.inc == y.inc && x.inc2 == y.inc2);
 		assert_int_equal(x.sectors, y.sectors);
 		assert_int_equal(x.sessions, y.sessions);
+	}
+	assert_int_equal(a.calibrations().size(), b.calibrations().size());
+	for (std::size_t i = 0; i < a.calibrations().size(); i++) {
+		const DeviceCalibration &x = a.calibrations()[i], &y = b.calibrations()[i];
+		for (int k = 0; k < 3; k++) {
+			assert_true(x.platform_bias[k] == y.platform_bias[k]);
+			assert_true(x.hard_iron[k] == y.hard_iron[k]);
+		}
+		assert_true(x.observations == y.observations);
 	}
 }
 
@@ -80,10 +96,14 @@ void expect_read_error(const std::string &path, std::size_t line, const char *wh
 	fail_msg("%s: read without an error, expected line %zu: %s", path.c_str(), line, what);
 }
 
-/// A valid file of 3 cells (lines 7-9) as text, to damage.
+/// A valid file of one device calibration (line 8) and 3 cells (lines 10-12) as text, to damage.
 std::string valid_text(const TempDir &d)
 {
 	MagMap m;
+	DeviceCalibration c;
+	c.platform_bias[0] = -53, c.hard_iron[0] = 1.7;
+	c.observations = 100;
+	m.add_calibration(c);
 	for (int k = 0; k < 3; k++) {
 		MagObservation o;
 		o.x = 0.3 * k + 0.1, o.y = 0.1, o.dir_rad = 0.5, o.magnitude_ut = 45;
@@ -188,6 +208,25 @@ static void test_a_written_map_reads_back_bit_for_bit(void **)
 	assert_int_equal(io::read_magmap(d / "empty.csv").cells(), 0);
 }
 
+static void test_a_version_1_map_still_reads(void **)
+{
+	// version 1 had no device calibrations: the same header without lines 6-8
+	TempDir d;
+	const auto v2 = lines_of(valid_text(d));
+	std::vector<std::string> v1(v2.begin(), v2.begin() + 5);
+	v1[0] = "lodestone-magmap 1";
+	v1.insert(v1.end(), v2.begin() + 8, v2.end());
+	write_text(d / "v1.map", join(v1));
+	const MagMap r = io::read_magmap(d / "v1.map");
+	assert_int_equal(r.cells(), 3);
+	assert_true(r.calibrations().empty());
+	// and a version 2 map without calibrations has no calibration column line
+	io::write_magmap(MagMap{}, d / "none.map");
+	const auto none = lines_of(read_text(d / "none.map"));
+	assert_true(none[5] == "calibrations 0");
+	assert_true(none[6].rfind("ix,iy,", 0) == 0);
+}
+
 static void test_a_missing_file_is_an_error_naming_it(void **)
 {
 	TempDir d;
@@ -207,7 +246,8 @@ static void test_damaged_headers_are_errors_naming_file_and_line(void **)
 	const Case cases[] = {
 		{1, "lodestone-map 1", "expected 'lodestone-magmap ...'"},
 		{1, "lodestone-magmap", "expected 'lodestone-magmap ...'"},
-		{1, "lodestone-magmap 2", "version 2 is not supported"},
+		{1, "lodestone-magmap 3", "version 3 is not supported"},
+		{1, "lodestone-magmap 0", "version 0 is not supported"},
 		{1, "lodestone-magmap 1.0", "version 1.0 is not supported"},
 		{2, "cell_m abc", "cell_m: not a positive number"},
 		{2, "cell_m -0.3", "cell_m: not a positive number"},
@@ -219,7 +259,17 @@ static void test_damaged_headers_are_errors_naming_file_and_line(void **)
 		{3, "levels -1", "levels: expected 1..12"},
 		{4, "version 1x", "version: not a number"},
 		{5, "cells three", "cells: not a number"},
-		{6, "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors", "expected the column line"},
+		{6, "calibrations one", "calibrations: expected a count"},
+		{6, "calibrations -1", "calibrations: expected a count"},
+		{6, "calibration 1", "expected 'calibrations ...'"},
+		{7, "platform_bias_x,hard_iron_x", "expected the calibration column line"},
+		{8, "calib -53,0,0,1.7,0,0,100", "expected 'calibration ...'"},
+		{8, "calibration -53,0,0,1.7,0,0", "calibration: expected 7 columns, found 6"},
+		{8, "calibration -53,0,0,1.7,0,0,100,1", "calibration: expected 7 columns"},
+		{8, "calibration -53,0,x,1.7,0,0,100", "calibration column 3: not a number"},
+		{8, "calibration -53,0,0,inf,0,0,100", "calibration column 4: not a number"},
+		{8, "calibration -53,0,0,1.7,0,0,nan", "calibration column 7: not a number"},
+		{9, "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors", "expected the column line"},
 	};
 	for (const Case &c : cases) {
 		write_text(p, with_line(ok, c.line, c.repl));
@@ -234,12 +284,12 @@ static void test_garbage_in_a_cell_line_is_an_error_naming_file_and_line(void **
 	TempDir d;
 	const std::string ok = valid_text(d);
 	const std::string p = d / "bad.csv";
-	// every numeric column of the second cell (line 8), with text, two dots, an empty field,
+	// every numeric column of the second cell (line 11), with text, two dots, an empty field,
 	// a non-finite or an overflowing value
 	for (std::size_t col = 0; col < 9; col++) {
 		for (const char *junk : {"abc", "1.2.3", "", "nan", "inf", "1e999", "4,"}) {
-			write_text(p, with_field(ok, 8, col, junk));
-			expect_read_error(p, 8,
+			write_text(p, with_field(ok, 11, col, junk));
+			expect_read_error(p, 11,
 					  std::strchr(junk, ',') ? "expected 11 columns"
 								 : "not a number");
 		}
@@ -247,27 +297,27 @@ static void test_garbage_in_a_cell_line_is_an_error_naming_file_and_line(void **
 	// a cell index must be an integer that fits the grid's 32-bit coordinates
 	for (const char *idx : {"1.5", "-0.25", "1e12", "-3000000000"}) {
 		for (std::size_t col : {0, 1}) {
-			write_text(p, with_field(ok, 8, col, idx));
-			expect_read_error(p, 8, "not a cell index");
+			write_text(p, with_field(ok, 11, col, idx));
+			expect_read_error(p, 11, "not a cell index");
 		}
 	}
 	// counts: sectors is an 8-bit mask, sessions a count
 	for (const char *v : {"256", "-1", "x", "1.5"}) {
-		write_text(p, with_field(ok, 8, 9, v));
-		expect_read_error(p, 8, "sectors/sessions: not counts");
+		write_text(p, with_field(ok, 11, 9, v));
+		expect_read_error(p, 11, "sectors/sessions: not counts");
 	}
 	for (const char *v : {"-1", "x", "1.5"}) {
-		write_text(p, with_field(ok, 8, 10, v));
-		expect_read_error(p, 8, "sectors/sessions: not counts");
+		write_text(p, with_field(ok, 11, 10, v));
+		expect_read_error(p, 11, "sectors/sessions: not counts");
 	}
 	// too few and too many columns
-	write_text(p, with_line(ok, 8, "1,2,3"));
-	expect_read_error(p, 8, "expected 11 columns, found 3");
-	write_text(p, with_line(ok, 8, lines_of(ok)[7] + ",0"));
-	expect_read_error(p, 8, "expected 11 columns, found 12");
+	write_text(p, with_line(ok, 11, "1,2,3"));
+	expect_read_error(p, 11, "expected 11 columns, found 3");
+	write_text(p, with_line(ok, 11, lines_of(ok)[10] + ",0"));
+	expect_read_error(p, 11, "expected 11 columns, found 12");
 	// the same cell twice (the coarse levels would count it twice)
-	write_text(p, with_line(ok, 9, lines_of(ok)[6]));
-	expect_read_error(p, 9, "listed twice");
+	write_text(p, with_line(ok, 12, lines_of(ok)[9]));
+	expect_read_error(p, 12, "listed twice");
 }
 
 static void test_every_truncation_of_a_map_file_is_an_error(void **)
@@ -276,7 +326,7 @@ static void test_every_truncation_of_a_map_file_is_an_error(void **)
 	const std::string ok = valid_text(d);
 	const std::string p = d / "cut.csv";
 	const auto lines = lines_of(ok);
-	assert_int_equal(lines.size(), 9);
+	assert_int_equal(lines.size(), 12);
 	// cut after every byte: never a crash, never a map that silently lacks a cell or the
 	// digits of the last field
 	for (std::size_t n = 0; n < ok.size(); n++) {
@@ -292,12 +342,13 @@ static void test_every_truncation_of_a_map_file_is_an_error(void **)
 	}
 	// the header promises 3 cells: missing whole lines say so
 	write_text(p, join({lines.begin(), lines.end() - 1}));
-	expect_read_error(p, 8, "header says 3 cells, file has 2");
+	expect_read_error(p, 11, "header says 3 cells, file has 2");
 	// and an extra cell line is as wrong as a missing one
 	std::vector<std::string> more(lines);
-	more.push_back("40,40," + lines[8].substr(lines[8].find(',', lines[8].find(',') + 1) + 1));
+	more.push_back("40,40," +
+		       lines[11].substr(lines[11].find(',', lines[11].find(',') + 1) + 1));
 	write_text(p, join(more));
-	expect_read_error(p, 10, "header says 3 cells, file has 4");
+	expect_read_error(p, 13, "header says 3 cells, file has 4");
 }
 
 static void test_a_failed_write_leaves_the_old_map_in_place(void **)
@@ -357,6 +408,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_a_written_map_reads_back_bit_for_bit),
+		cmocka_unit_test(test_a_version_1_map_still_reads),
 		cmocka_unit_test(test_a_missing_file_is_an_error_naming_it),
 		cmocka_unit_test(test_damaged_headers_are_errors_naming_file_and_line),
 		cmocka_unit_test(test_garbage_in_a_cell_line_is_an_error_naming_file_and_line),
