@@ -44,8 +44,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
       COMMAND ${LODESTONE_PYTHON} ${_eval}/scalar_diff.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/scalar_cic --seed-floor --max-ratio 1.5 ${_slam3d_root}/cic/0)
     # heading 2 s after fresh starts, maps from other data of the same site (the estimator
-    # goal: >= 80% within 10°); cic's map from the other half is reported, not required (it
-    # is short of the goal: see daemon/core/README.md)
+    # goal: >= 80% within 10°). cic's map from the other half meets it narrowly (80.6% at seed
+    # 1, 81% at seed 2, with the maps' device calibrations: see daemon/core/README.md)
     add_test(NAME eval_heading_scott
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/heading_scott --modes halves,leaveout
@@ -53,7 +53,7 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     add_test(NAME eval_heading_cic
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/heading_cic --modes halves,leaveout
-              --require leaveout=0.8 ${_slam3d_root}/cic/0)
+              --require halves=0.8 --require leaveout=0.8 ${_slam3d_root}/cic/0)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
       eval_scalar_diff_cic eval_heading_scott eval_heading_cic
       PROPERTIES LABELS "eval;daemon" TIMEOUT 300)

@@ -29,7 +29,9 @@ constexpr Synopsis kSynopses[] = {
 	 "2 tracking, 3 lost). --set takes the estimator keys `lodestoned --config-keys` lists."},
 	{"lodestone map build",
 	 "Localize each trace and build a magnetic map from the converged parts; each further\n"
-	 "pass localizes again with the previous pass's map (--passes, default 2).\n"
+	 "pass localizes again with the previous pass's map (--passes, default 3). Each trace's\n"
+	 "residual hard iron is fitted and kept in the map as a device calibration\n"
+	 "(--hard-iron fit|off, default fit).\n"
 	 "  lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3] --out "
 	 "MAP"},
 	{"lodestone device add",

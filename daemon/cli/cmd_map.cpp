@@ -2,15 +2,25 @@
 //
 // lodestone map build --format slam3d --trace DIR [--trace DIR ...] [--cell 0.3]
 //                     [--particles N] [--seed S] [--start-at T] [--stop-at T]
-//                     [--exclude-time FROM:TO ...] [--passes N] --out MAP
+//                     [--exclude-time FROM:TO ...] [--passes N] [--hard-iron fit|off] --out MAP
 // Localize each trace with the production estimator (no map) and build the magnetic map from
-// what converged sessions observed (paper §IV Steps 1-4). Each further pass (--passes, default 2)
+// what converged sessions observed (paper §IV Steps 1-4). Each further pass (--passes, default 3)
 // localizes the traces again with the previous pass's map for heading and builds the map anew
 // from that pass's contributions: a session that knows its heading from the start converges
-// sooner and contributes where the map-less pass was still converging. On cic/0 two passes map
-// 9-28% more cells and raise heading acquisition from other data (test/eval/heading_eval.py,
-// seeds 1 and 2) from 75/68% to 77/73% (other half) and 85/81% to 90/86% (leave-out); a third
-// pass does not help (71% / 87%, seed 1).
+// sooner and contributes where the map-less pass was still converging.
+//
+// --hard-iron fit (the default): after each pass, each trace's residual hard iron is fitted on
+// its contributions (fit_hard_iron), removed from them before they enter the map, and applied
+// to that trace from the next pass on; the final map carries it as the trace's device
+// calibration, keyed by its platform calibration state, for sessions in the same state.
+//
+// Heading 2 s after fresh starts on cic/0 (test/eval/heading_eval.py, seeds 1 / 2, starts within
+// 10° with a map from the other half; from the trace without ±15 s around the start):
+//   1 pass, no fit         75 / 68%      85 / 81%
+//   2 passes, no fit       77.4 / 73%    90 / 86%   (3 passes: 71 / 87%, seed 1)
+//   2 passes, fit          79.6 / 80.6%  88 / 86%
+//   3 passes, fit          80.6 / 80.6%  90.3 / 88.2%
+// The third pass helps once the fit is there: each pass fits what the last one left.
 #include <algorithm>
 #include <array>
 #include <cstdio>
@@ -104,7 +114,7 @@ int cmd_map(int argc, char **argv)
 		}
 		opt.exclude.emplace_back(from, to);
 	}
-	const double passes = a.number("passes", 2);
+	const double passes = a.number("passes", 3);
 	if (!(passes >= 1 && passes <= 10 && passes == static_cast<int>(passes))) {
 		throw UsageError("lodestone map build: --passes: expected 1..10");
 	}
@@ -155,12 +165,14 @@ int cmd_map(int argc, char **argv)
 						? (" (pass " + std::to_string(pass) + ")").c_str()
 						: "");
 				if (fit_iron) {
-					std::fprintf(stderr,
-						     "map: %s: hard iron [%.2f, %.2f, %.2f] uT "
-						     "(%zu cells seen turned, field residual %.2f -> "
-						     "%.2f uT, information %.0f %.0f %.0f)\n",
-						     tr.dir.c_str(), b[0], b[1], b[2], hf.cells,
-						     hf.rms_before, hf.rms_after, hf.info[0], hf.info[1], hf.info[2]);
+					std::fprintf(
+						stderr,
+						"map: %s: hard iron [%.2f, %.2f, %.2f] uT "
+						"(%zu cells seen turned, field residual %.2f -> "
+						"%.2f uT, information %.0f %.0f %.0f)\n",
+						tr.dir.c_str(), b[0], b[1], b[2], hf.cells,
+						hf.rms_before, hf.rms_after, hf.info[0], hf.info[1],
+						hf.info[2]);
 				}
 			}
 			session++;

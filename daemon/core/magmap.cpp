@@ -218,7 +218,7 @@ void MagMap::put(std::int32_t ix, std::int32_t iy, const MagCell &c)
 }
 
 const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3],
-						   double max_ut) const noexcept
+						  double max_ut) const noexcept
 {
 	const DeviceCalibration *best = nullptr;
 	double best_d2 = max_ut * max_ut;

@@ -44,18 +44,18 @@ struct MagObservation {
 /// fitted from its map observations: where one session saw a cell with the device turned
 /// several ways, the field in F_BEAC is the same while R_i (m_i − b) turns, which pins b down.
 struct HardIronFit {
-	double b[3] = {0, 0, 0};       ///< [µT] F_DEV, to subtract from the device's field
-	double info[3] = {0, 0, 0};    ///< eigenvalues of the normal matrix (observability)
-	std::size_t observations = 0;  ///< used: in cells seen with the device turned
-	std::size_t cells = 0;         ///< cells that constrain b
+	double b[3] = {0, 0, 0};              ///< [µT] F_DEV, to subtract from the device's field
+	double info[3] = {0, 0, 0};           ///< eigenvalues of the normal matrix (observability)
+	std::size_t observations = 0;         ///< used: in cells seen with the device turned
+	std::size_t cells = 0;                ///< cells that constrain b
 	double rms_before = 0, rms_after = 0; ///< field residual about the cell means [µT]
 };
 
 /// Fit b by least squares with each cell's field eliminated (F_c = mean R_i (m_i − b)):
 /// b = argmin Σ |(R_i m_i − ā_c) − (R_i − R̄_c) b|² + ridge |b|², with Huber weights
 /// against disturbed samples. Cells of @p cell_m; observations without dev/q are skipped.
-HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m,
-			  double ridge = 5, double huber_ut = 2.0);
+HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m, double ridge = 5,
+			  double huber_ut = 2.0);
 
 /// Recompute direction, magnitude and inclination of @p o with @p b removed from its F_DEV
 /// field (and subtract b from o.dev). Observations without dev/q are returned unchanged.

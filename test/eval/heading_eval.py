@@ -196,8 +196,8 @@ def main():
     for m in modes:
         s = out[m]
         print(f"{a.trace} {names[m]:>26s}: {s['starts']} starts, θ within 10° at 2 s: "
-              f"{100 * s['within_10deg_at_2s']:.0f}% (and position within 0.5 m: "
-              f"{100 * s['fix_at_2s']:.0f}%), median {s['median_err_deg_at_2s']:.1f}°, "
+              f"{100 * s['within_10deg_at_2s']:.1f}% (and position within 0.5 m: "
+              f"{100 * s['fix_at_2s']:.1f}%), median {s['median_err_deg_at_2s']:.1f}°, "
               f"p80 {s['p80_err_deg_at_2s']:.1f}°")
     if "nomap" in modes:
         print(f"{a.trace} {'no map':>26s}: heading within 10° for good after "

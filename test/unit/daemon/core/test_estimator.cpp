@@ -865,6 +865,73 @@ static void test_map_contributions_after_an_ar_restart_use_the_new_heading_alone
 	assert_true(late > 200);
 }
 
+static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias(void **state)
+{
+	// The device reads the field plus a residual hard iron b; the map carries b for the
+	// platform calibration state P. A session reporting P has b removed from every sample
+	// (its map contributions then see the field's exact magnitude and inclination); a
+	// session in another state, or with map calibrations off, does not.
+	Scenario sc;
+	sc.mag = true;
+	sc.t_end = 40;
+	const double b[3] = {2.0, -1.5, 1.0};
+	const double P[3] = {-53.0, 26.5, -96.9};
+	MagMap map;
+	DeviceCalibration cal;
+	for (int k = 0; k < 3; k++) {
+		cal.platform_bias[k] = P[k];
+		cal.hard_iron[k] = b[k];
+	}
+	map.add_calibration(cal);
+	struct Case {
+		double offset; // of the session's platform bias from P [µT], per axis
+		bool enabled;
+		bool corrected;
+	};
+	for (const Case c :
+	     {Case{0.5, true, true}, Case{4.0, true, false}, Case{0.0, false, false}}) {
+		auto ev = make_events(sc);
+		std::size_t mags = 0;
+		for (auto &e : ev) {
+			if (e.kind == kMag) {
+				e.m.bx += b[0], e.m.by += b[1], e.m.bz += b[2];
+				for (int k = 0; k < 3; k++) {
+					e.m.platform_bias[k] = P[k] + c.offset;
+				}
+				e.m.has_platform_bias = true;
+				mags++;
+			}
+		}
+		EstimatorConfig cfg = config(scalar_of(state));
+		cfg.mag_map_calibration = c.enabled;
+		Estimator est(cfg, sc.beacons, &map);
+		double worst_mag = 0;
+		std::size_t n = 0;
+		for (const auto &e : ev) {
+			feed(est, e);
+			for (const auto &o : est.take_contributions()) {
+				worst_mag = std::fmax(worst_mag,
+						      std::fabs(o.magnitude_ut - sc.field_ut));
+				n++;
+			}
+		}
+		print_message(
+			"offset %.1f µT, enabled %d: %llu of %zu corrected, %zu contributions, "
+			"worst |B| error %.3f µT\n",
+			c.offset, c.enabled, (unsigned long long)est.counters().mag_map_calibrated,
+			mags, n, worst_mag);
+		assert_true(n > 300);
+		if (c.corrected) {
+			// every sample from the 9th on: the first 9 decide the calibration state
+			assert_true(est.counters().mag_map_calibrated + 8 == mags);
+			assert_true(worst_mag < 1e-6);
+		} else {
+			assert_true(est.counters().mag_map_calibrated == 0);
+			assert_true(worst_mag > 0.5);
+		}
+	}
+}
+
 static void test_disturbed_magnetometer_readings_are_rejected(void **state)
 {
 	const Scenario sc;
@@ -1016,6 +1083,7 @@ int main(void)
 		BOTH(test_map_concentrates_the_initial_heading_eq4),
 		BOTH(test_only_a_converged_session_contributes_to_the_map),
 		BOTH(test_map_contributions_after_an_ar_restart_use_the_new_heading_alone),
+		BOTH(test_a_maps_device_calibration_applies_to_the_matching_platform_bias),
 		BOTH(test_disturbed_magnetometer_readings_are_rejected),
 		cmocka_unit_test(
 			test_attitude_at_a_magnetometer_sample_follows_a_constant_rate_turn),

@@ -456,6 +456,180 @@ static void test_put_rebuilds_the_coarse_levels_that_add_built(void **)
 	assert_true(ok > 100);
 }
 
+// ---- device hard iron (fit_hard_iron, remove_hard_iron) -------------------------------------
+
+namespace
+{
+
+struct Quat {
+	double w, x, y, z;
+};
+
+Quat qmul(const Quat &a, const Quat &b)
+{
+	return {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
+		a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
+		a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+		a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w};
+}
+
+// v rotated by q (q v q*), the sandwich product: independent of the library's matrix
+void qrot(const Quat &q, const double v[3], double out[3])
+{
+	const Quat p = qmul(qmul(q, Quat{0, v[0], v[1], v[2]}), Quat{q.w, -q.x, -q.y, -q.z});
+	out[0] = p.x, out[1] = p.y, out[2] = p.z;
+}
+
+// attitude F_DEV -> F_AR: yaw about z after pitch about x
+Quat attitude(double yaw, double pitch)
+{
+	const Quat qz{std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)};
+	const Quat qx{std::cos(pitch / 2), std::sin(pitch / 2), 0, 0};
+	return qmul(qz, qx);
+}
+
+// The F_BEAC field (µT) at cell (ix, iy): 22 µT horizontal in a direction that changes from cell
+// to cell, 40 µT down.
+void field_at(int ix, int iy, double f[3])
+{
+	const double dir = 0.4 + 0.3 * std::sin(1.3 * ix) + 0.2 * std::cos(0.7 * iy);
+	f[0] = 22 * std::cos(dir), f[1] = 22 * std::sin(dir), f[2] = -40;
+}
+
+// What a device with hard iron b reads at cell (ix, iy) held at (yaw, pitch), with θ_AR→BEAC.
+MagObservation reading(int ix, int iy, double yaw, double pitch, double theta, const double b[3])
+{
+	MagObservation o;
+	o.x = (ix + 0.5) * 0.3, o.y = (iy + 0.5) * 0.3;
+	double f[3], fa[3];
+	field_at(ix, iy, f);
+	// F_AR = Rz(−θ) F_BEAC, then F_DEV = q* F_AR q
+	const Quat back{std::cos(-theta / 2), 0, 0, std::sin(-theta / 2)};
+	qrot(back, f, fa);
+	const Quat q = attitude(yaw, pitch);
+	double fd[3];
+	qrot(Quat{q.w, -q.x, -q.y, -q.z}, fa, fd);
+	for (int k = 0; k < 3; k++) {
+		o.dev[k] = fd[k] + b[k];
+	}
+	o.q[0] = q.w, o.q[1] = q.x, o.q[2] = q.y, o.q[3] = q.z;
+	o.theta = theta;
+	o.session = 1;
+	return o;
+}
+
+} // namespace
+
+static void test_hard_iron_fit_recovers_a_device_fixed_offset(void **)
+{
+	const double b[3] = {1.7, -0.8, 0.4};
+	std::vector<MagObservation> obs;
+	// 12 cells where the phone turns (yaw over 270°, two pitches), 30 walked through at one
+	// attitude (they say nothing about b), θ = 0.6 rad
+	for (int c = 0; c < 12; c++) {
+		for (int k = 0; k < 24; k++) {
+			obs.push_back(
+				reading(c, 2 * c, 0.2 * c + k * 0.2, k % 2 ? 0.4 : 1.45, 0.6, b));
+		}
+	}
+	for (int c = 0; c < 30; c++) {
+		for (int k = 0; k < 10; k++) {
+			obs.push_back(reading(40 + c, -c, 1.0, 1.4, 0.6, b));
+		}
+	}
+	const HardIronFit f = fit_hard_iron(obs, 0.3, 1e-6);
+	for (int k = 0; k < 3; k++) {
+		expect_near(f.b[k], b[k], 1e-6);
+	}
+	assert_int_equal(f.cells, 12);
+	assert_int_equal(f.observations, 12 * 24);
+	assert_true(f.rms_before > 0.5 && f.rms_after < 1e-6);
+	assert_true(f.info[0] > 10); // every axis observed: the phone turned and tilted
+
+	// 10% of the samples disturbed by a 17 µT field: plain least squares moves b by 1.5 µT
+	// (4° of a 22 µT horizontal field); the Huber weights keep it within 0.25 µT (0.6°)
+	std::vector<MagObservation> noisy = obs;
+	for (std::size_t i = 0; i < noisy.size(); i += 10) {
+		noisy[i].dev[0] += 15;
+		noisy[i].dev[2] -= 9;
+	}
+	const HardIronFit g = fit_hard_iron(noisy, 0.3);
+	const HardIronFit plain = fit_hard_iron(noisy, 0.3, 5, 1e9);
+	double err = 0, plain_err = 0;
+	for (int k = 0; k < 3; k++) {
+		expect_near(g.b[k], b[k], 0.25);
+		err += (g.b[k] - b[k]) * (g.b[k] - b[k]);
+		plain_err += (plain.b[k] - b[k]) * (plain.b[k] - b[k]);
+	}
+	assert_true(plain_err > 1.0 && err < plain_err / 16);
+}
+
+static void test_hard_iron_is_not_fitted_from_one_attitude_per_cell(void **)
+{
+	// every cell walked through once at one attitude: b and the cells' fields cannot be told
+	// apart, and the ridge keeps b at 0
+	const double b[3] = {3, 2, 1};
+	std::vector<MagObservation> obs;
+	for (int c = 0; c < 50; c++) {
+		for (int k = 0; k < 10; k++) {
+			obs.push_back(reading(c, 0, 0.1 * c, 1.4, 0.2, b));
+		}
+	}
+	const HardIronFit f = fit_hard_iron(obs, 0.3);
+	assert_int_equal(f.cells, 0);
+	for (int k = 0; k < 3; k++) {
+		expect_near(f.b[k], 0, 1e-9);
+	}
+	// observations that do not carry what they were computed from are skipped
+	std::vector<MagObservation> bare(5);
+	assert_int_equal(fit_hard_iron(bare, 0.3).observations, 0);
+}
+
+static void test_removing_hard_iron_gives_the_fields_direction_magnitude_and_inclination(void **)
+{
+	const double b[3] = {2.5, 0.6, -0.7};
+	for (double yaw : {-2.0, 0.3, 1.9}) {
+		const MagObservation o = reading(3, -4, yaw, 1.3, -1.1, b);
+		const MagObservation c = remove_hard_iron(o, b);
+		double f[3];
+		field_at(3, -4, f);
+		const double h = std::hypot(f[0], f[1]);
+		expect_near(wrap(c.dir_rad - std::atan2(f[1], f[0])), 0, 1e-12);
+		expect_near(c.magnitude_ut, std::sqrt(h * h + f[2] * f[2]), 1e-12);
+		expect_near(c.inclination_rad, std::atan2(-f[2], h), 1e-12);
+		for (int k = 0; k < 3; k++) {
+			expect_near(c.dev[k], o.dev[k] - b[k], 1e-12);
+		}
+		assert_true(c.x == o.x && c.y == o.y && c.session == o.session);
+	}
+	// without the sample's attitude there is nothing to recompute
+	MagObservation bare;
+	bare.dir_rad = 0.7;
+	assert_true(remove_hard_iron(bare, b).dir_rad == 0.7);
+}
+
+static void test_a_calibration_matches_the_nearest_platform_bias_within_reach(void **)
+{
+	MagMap m;
+	const double none[3] = {0, 0, 0};
+	assert_null(m.find_calibration(none, 100));
+	DeviceCalibration a, c;
+	a.platform_bias[0] = -53, a.platform_bias[1] = 26.5, a.platform_bias[2] = -97;
+	a.hard_iron[0] = 1.7;
+	c.platform_bias[0] = 1.1, c.platform_bias[1] = 20.9, c.platform_bias[2] = -47;
+	c.hard_iron[0] = 2.2;
+	m.add_calibration(a);
+	m.add_calibration(c);
+	const double near_a[3] = {-52, 27.5, -96}; // 1.7 µT from a
+	const DeviceCalibration *f = m.find_calibration(near_a, 5);
+	assert_non_null(f);
+	assert_true(f->hard_iron[0] == 1.7);
+	assert_null(m.find_calibration(near_a, 1.5));
+	const double near_c[3] = {1.1, 20.9, -44};
+	assert_true(m.find_calibration(near_c, 5)->hard_iron[0] == 2.2);
+	assert_null(m.find_calibration(none, 5)); // another device altogether
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -472,6 +646,11 @@ int main(void)
 		cmocka_unit_test(test_removing_a_session_restores_the_direction_statistics),
 		cmocka_unit_test(test_decay_keeps_directions_and_lets_new_observations_take_over),
 		cmocka_unit_test(test_put_rebuilds_the_coarse_levels_that_add_built),
+		cmocka_unit_test(test_hard_iron_fit_recovers_a_device_fixed_offset),
+		cmocka_unit_test(test_hard_iron_is_not_fitted_from_one_attitude_per_cell),
+		cmocka_unit_test(
+			test_removing_hard_iron_gives_the_fields_direction_magnitude_and_inclination),
+		cmocka_unit_test(test_a_calibration_matches_the_nearest_platform_bias_within_reach),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }

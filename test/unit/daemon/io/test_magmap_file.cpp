@@ -42,7 +42,8 @@ MagMap sample_map(const MagMap::Params &p = {})
 	}
 	m.set_version(987654321012ull);
 	DeviceCalibration c;
-	c.platform_bias[0] = -53.0312345678901, c.platform_bias[1] = 26.5, c.platform_bias[2] = -1e-3;
+	c.platform_bias[0] = -53.0312345678901, c.platform_bias[1] = 26.5,
+	c.platform_bias[2] = -1e-3;
 	c.hard_iron[0] = 1.7, c.hard_iron[1] = -0.8123456789012345, c.hard_iron[2] = 0;
 	c.observations = 1234;
 	m.add_calibration(c);

@@ -209,6 +209,13 @@ static void test_a_small_trace_parses_into_its_rows(void **)
 	expect_near(tr.mag[1].bx, 12.5, 0);
 	expect_near(tr.mag[1].by, -20.25, 0);
 	expect_near(tr.mag[1].bz, -30.125, 0);
+	// what iOS's calibration subtracted: the sample's uncalibrated row minus its calibrated
+	// one (none while calibration has not settled)
+	assert_false(tr.mag[0].has_platform_bias);
+	assert_true(tr.mag[1].has_platform_bias);
+	expect_near(tr.mag[1].platform_bias[0], 17.2 - 12.5, 1e-12);
+	expect_near(tr.mag[1].platform_bias[1], -17.2 + 20.25, 1e-12);
+	expect_near(tr.mag[1].platform_bias[2], -25.8 + 30.125, 1e-12);
 
 	// the merged events: every row once, in time order, ties as vio, mag, range
 	assert_int_equal(tr.events.size(), 4 + 4 + 2);

@@ -62,6 +62,28 @@ void test_times_and_ranges_round_trip_as_the_text_had_them(void **)
 	assert_int_equal(s_to_us(-1), 0);
 }
 
+void test_the_platform_bias_crosses_the_wire_only_when_reported(void **)
+{
+	MagInput g{};
+	g.t = 12.5;
+	g.bx = 10.5, g.by = -20.25, g.bz = 30.125;
+	lodestone_v1_MagSample m{};
+	mag_to_msg(g, m);
+	assert_false(m.has_platform_bias_ut);
+	assert_false(mag_from_msg(m).has_platform_bias);
+	// µT in floats: these values are exact in binary
+	g.platform_bias[0] = -53.03125, g.platform_bias[1] = 26.5, g.platform_bias[2] = -96.9375;
+	g.has_platform_bias = true;
+	mag_to_msg(g, m);
+	assert_true(m.has_platform_bias_ut);
+	const MagInput r = mag_from_msg(m);
+	assert_true(r.has_platform_bias);
+	for (int k = 0; k < 3; k++) {
+		assert_true(r.platform_bias[k] == g.platform_bias[k]);
+	}
+	assert_true(r.bx == g.bx && r.by == g.by && r.bz == g.bz);
+}
+
 void test_poses_answer_vio_and_ranges_once_initialized(void **)
 {
 	sim::Scenario sc("room", 3);
@@ -158,6 +180,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_times_and_ranges_round_trip_as_the_text_had_them),
+		cmocka_unit_test(test_the_platform_bias_crosses_the_wire_only_when_reported),
 		cmocka_unit_test(test_poses_answer_vio_and_ranges_once_initialized),
 		cmocka_unit_test(test_options_switch_the_answers_off),
 		cmocka_unit_test(test_a_range_before_the_first_phone_time_is_counted_not_used),
