@@ -31,6 +31,13 @@ def cells(store):
     return out
 
 
+def open_segments(store):
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    n = db.execute("SELECT COUNT(*) FROM map_segments WHERE state = 0").fetchone()[0]
+    db.close()
+    return n
+
+
 def weights(store):
     db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
     out = dict(db.execute("SELECT id, weight FROM devices"))
@@ -73,7 +80,14 @@ class CrowdMap(unittest.TestCase):
             self.assertTrue(wait_for(lambda: all(weights(store)[f"good-{k}"] > 0.5
                                                  for k in range(3))),
                             f"good devices were not judged consistent: {weights(store)}")
+            # The weights may come from the first round's judgement while the second round's
+            # sessions still linger: the map is what the good phones built once every one of
+            # their segments is closed.
+            self.assertTrue(wait_for(lambda: open_segments(store) == 0),
+                            f"{open_segments(store)} map segments still open")
             before = cells(store)
+            time.sleep(1.0)  # ... and nothing is still on its way to the store
+            self.assertEqual(cells(store), before)
             self.assertGreater(len(before), 50)
             # the room's field, as the map has it, agrees with the world's (a sanity check
             # of the whole chain: F_BEAC directions from three sessions' estimates)
