@@ -189,24 +189,21 @@ int cmd_beacon(int argc, char **argv)
 		std::printf("id,name,status,age_s,uptime_s,attempts,successes,success_pct,timeouts,"
 			    "rx_errors,resets,temperature_c,voltage_v,config_version\n");
 		for (const auto &[id, e] : by_id) {
-			const char *name = e.name;
-			const bool in_map = e.in_map;
-			const store::Store::BeaconHealthRow *row = e.row;
-			if (!row) {
-				std::printf("%u,%s,never,,,,,,,,,,,\n", id, name);
+			if (!e.row) {
+				std::printf("%u,%s,never,,,,,,,,,,,\n", id, e.name);
 				continue;
 			}
-			const lodestone_v1_BeaconHealth &h = row->health;
+			const lodestone_v1_BeaconHealth &h = e.row->health;
 			const double age =
-				now > row->updated_us
-					? static_cast<double>(now - row->updated_us) * 1e-6
+				now > e.row->updated_us
+					? static_cast<double>(now - e.row->updated_us) * 1e-6
 					: 0.0;
 			// ok: heard within --stale; not-in-map: heard, but the beacon map lacks it
 			const char *status =
-				age > stale_s ? "stale" : (in_map ? "ok" : "not-in-map");
+				age > stale_s ? "stale" : (e.in_map ? "ok" : "not-in-map");
 			const double pct = h.attempts ? 100.0 * h.successes / h.attempts : 0.0;
 			std::printf("%u,%s,%s,%.1f,%.1f,%u,%u,%.1f,%u,%u,%u,%.1f,%.2f,%u\n", id,
-				    name, status, age, static_cast<double>(h.uptime_ms) * 1e-3,
+				    e.name, status, age, static_cast<double>(h.uptime_ms) * 1e-3,
 				    h.attempts, h.successes, pct, h.timeouts, h.rx_errors, h.resets,
 				    static_cast<double>(h.temperature_c),
 				    static_cast<double>(h.voltage_v), h.config_version);

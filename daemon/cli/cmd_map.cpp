@@ -41,11 +41,7 @@ bool platform_bias(const io::Trace &tr, const io::ReplayOptions &opt, double out
 {
 	std::vector<double> v[3];
 	for (const auto &m : tr.mag) {
-		bool used = m.t >= opt.start_at && m.t <= opt.stop_at; // as io::replay
-		for (const auto &w : opt.exclude) {
-			used = used && !(m.t >= w.first && m.t < w.second);
-		}
-		if (used && m.has_platform_bias) {
+		if (opt.uses(m.t) && m.has_platform_bias) {
 			for (int k = 0; k < 3; k++) {
 				v[k].push_back(m.platform_bias[k]);
 			}
@@ -178,19 +174,17 @@ int cmd_map(int argc, char **argv)
 			session++;
 		}
 		map = std::move(next);
-		if (fit_iron) {
-			for (std::size_t k = 0; k < traces.size(); k++) {
-				DeviceCalibration c;
-				if (!platform_bias(traces[k], opt, c.platform_bias)) {
-					continue; // a source that cannot tell calibration states apart
-				}
-				for (int j = 0; j < 3; j++) {
-					c.hard_iron[j] = iron[k][j]; // on top of mag_hard_iron_*_ut
-				}
-				c.observations = static_cast<double>(fitted[k]);
-				map.add_calibration(c);
-			}
+	}
+	for (std::size_t k = 0; fit_iron && k < traces.size(); k++) {
+		DeviceCalibration c;
+		if (!platform_bias(traces[k], opt, c.platform_bias)) {
+			continue; // a source that cannot tell calibration states apart
 		}
+		for (int j = 0; j < 3; j++) {
+			c.hard_iron[j] = iron[k][j]; // on top of mag_hard_iron_*_ut
+		}
+		c.observations = static_cast<double>(fitted[k]);
+		map.add_calibration(c);
 	}
 	io::write_magmap(map, out);
 	if (!a.has("quiet")) {

@@ -138,7 +138,7 @@ struct Estimator::Impl {
 	static constexpr int kCalSamples = 9;
 	double cal_pb[3][kCalSamples] = {};
 	int cal_n = 0;
-	bool cal_decided = false;
+	bool cal_decided = false, cal_applied = false;
 	double cal_b[3] = {0, 0, 0};
 
 	// filter state
@@ -564,6 +564,7 @@ struct Estimator::Impl {
 			for (int k = 0; k < 3; k++) {
 				cal_b[k] = c->hard_iron[k];
 			}
+			cal_applied = true;
 		}
 	}
 
@@ -574,9 +575,7 @@ struct Estimator::Impl {
 		const double *hi = cfg.mag_hard_iron_ut;
 		const double bd[3] = {m.bx - hi[0] - cal_b[0], m.by - hi[1] - cal_b[1],
 				      m.bz - hi[2] - cal_b[2]};
-		if (cal_decided && (cal_b[0] != 0 || cal_b[1] != 0 || cal_b[2] != 0)) {
-			counters.mag_map_calibrated++;
-		}
+		counters.mag_map_calibrated += cal_applied ? 1 : 0;
 		const double norm = det::sqrt(bd[0] * bd[0] + bd[1] * bd[1] + bd[2] * bd[2]);
 		if (!have_vio || !m.calibrated || norm < 1.0 ||
 		    rot_rate > cfg.mag_max_rotation_rad_s) {

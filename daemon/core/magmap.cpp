@@ -379,15 +379,18 @@ HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m,
 	};
 	std::vector<Group> g(groups.size());
 	double b[3] = {0, 0, 0};
-	const auto residual = [&](const Sample &s, double r[3]) {
+	// |(R_i m_i − ā_c) − (R_i − R̄_c) b|
+	const auto residual = [&](const Sample &s) {
 		const Group &c = g[s.group];
+		double e2 = 0;
 		for (int i = 0; i < 3; i++) {
-			r[i] = s.a[i] - c.a[i];
+			double r = s.a[i] - c.a[i];
 			for (int j = 0; j < 3; j++) {
-				r[i] -= (s.r[i][j] - c.r[i][j]) * b[j];
+				r -= (s.r[i][j] - c.r[i][j]) * b[j];
 			}
+			e2 += r * r;
 		}
-		return det::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+		return det::sqrt(e2);
 	};
 	M3 n{};
 	for (int iter = 0; iter < 6; iter++) {
@@ -453,16 +456,14 @@ HardIronFit fit_hard_iron(const std::vector<MagObservation> &obs, double cell_m,
 		double before = 0, after = 0;
 		if (iter == 0) {
 			for (const auto &s : v) {
-				double r[3];
-				const double e = residual(s, r); // b = 0 still
+				const double e = residual(s); // b = 0 still
 				before += e * e;
 			}
 			fit.rms_before = det::sqrt(before / static_cast<double>(v.size()));
 		}
 		b[0] = nb[0], b[1] = nb[1], b[2] = nb[2];
 		for (auto &s : v) { // Huber weights for the next round
-			double r[3];
-			const double e = residual(s, r);
+			const double e = residual(s);
 			after += e * e;
 			s.w = e > huber_ut ? huber_ut / e : 1.0;
 		}
@@ -498,14 +499,14 @@ MagObservation remove_hard_iron(const MagObservation &o, const double b[3])
 	for (int i = 0; i < 3; i++) {
 		c.dev[i] = o.dev[i] - b[i];
 	}
-	// direction and inclination in F_AR then θ, as the estimator computes them
-	const M3 &m = r;
+	// the field in F_BEAC (r includes θ), then its direction and inclination as the estimator
+	// computes them
 	double f[3];
-	mul(m, c.dev, f);
+	mul(r, c.dev, f);
 	const double h = det::sqrt(f[0] * f[0] + f[1] * f[1]);
 	c.magnitude_ut = det::sqrt(c.dev[0] * c.dev[0] + c.dev[1] * c.dev[1] + c.dev[2] * c.dev[2]);
 	c.inclination_rad = det::atan2(-f[2], h);
-	c.dir_rad = det::atan2(f[1], f[0]); // already in F_BEAC: r includes θ
+	c.dir_rad = det::atan2(f[1], f[0]);
 	return c;
 }
 

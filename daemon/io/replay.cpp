@@ -31,14 +31,7 @@ void replay(const Trace &tr, Estimator &est, const ReplayOptions &opt,
 		if (progress && k % every == 0) {
 			progress(static_cast<double>(k) / static_cast<double>(n));
 		}
-		if (e.t < opt.start_at || e.t > opt.stop_at) {
-			continue;
-		}
-		bool skip = false;
-		for (const auto &w : opt.exclude) {
-			skip = skip || (e.t >= w.first && e.t < w.second);
-		}
-		if (skip) {
+		if (!opt.uses(e.t)) {
 			continue;
 		}
 		switch (e.kind) {

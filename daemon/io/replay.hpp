@@ -25,6 +25,20 @@ struct ReplayOptions {
 	double stop_at = 1e300;   ///< ... and after this one
 	/// ... and inside these windows [from, to) (cross-validation: leave a stretch out)
 	std::vector<std::pair<double, double>> exclude;
+
+	/// True when an input at time @p t is inside what these options replay.
+	bool uses(double t) const noexcept
+	{
+		if (t < start_at || t > stop_at) {
+			return false;
+		}
+		for (const auto &w : exclude) {
+			if (t >= w.first && t < w.second) {
+				return false;
+			}
+		}
+		return true;
+	}
 };
 
 /// Beacons of @p tr minus the excluded one.
