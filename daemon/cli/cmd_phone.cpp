@@ -335,6 +335,7 @@ struct WorldRun {
 	std::vector<world::Trajectory> walks;
 	std::vector<std::vector<world::RangeSample>> ranges;
 	std::vector<world::PhoneSession> sessions;
+	std::vector<world::PhoneHardware> hardware;
 	bool radio = false;
 
 	WorldRun(const std::string &name, std::uint64_t seed, int first_walker, int count,
@@ -374,6 +375,7 @@ struct WorldRun {
 			}
 		}
 		for (int k = 0; k < count; k++) {
+			hardware.push_back(w->phone(first_walker + k));
 			sessions.push_back(w->session(first_walker + k,
 						      walks[static_cast<std::size_t>(k)], 0,
 						      duration, 0));
@@ -385,8 +387,9 @@ class WorldSource : public Source
 {
       public:
 	WorldSource(const WorldRun &run, std::size_t k, double duration)
-	    : s_(run.sessions[k]), stream_(s_, run.ranges[k], 0, duration, kRelay_s,
-					   kPhoneEpoch_s - kTagEarlier_s, kTagPpm)
+	    : s_(run.sessions[k]), hw_(run.hardware[k]),
+	      stream_(s_, run.ranges[k], 0, duration, kRelay_s, kPhoneEpoch_s - kTagEarlier_s,
+		      kTagPpm)
 	{
 	}
 	bool next(Ev &e) override
@@ -412,6 +415,10 @@ class WorldSource : public Source
 			const auto &m = s_.mag[pe.index];
 			e.kind = 2;
 			e.mag = {kPhoneEpoch_s + m.t, m.bx, m.by, m.bz, true};
+			e.mag.platform_bias[0] = hw_.platform_bias_ut.x;
+			e.mag.platform_bias[1] = hw_.platform_bias_ut.y;
+			e.mag.platform_bias[2] = hw_.platform_bias_ut.z;
+			e.mag.has_platform_bias = true;
 			break;
 		}
 		case world::PhoneEvent::range: {
@@ -441,6 +448,7 @@ class WorldSource : public Source
 
       private:
 	const world::PhoneSession &s_;
+	const world::PhoneHardware &hw_;
 	world::PhoneStream stream_;
 };
 #endif
@@ -1078,7 +1086,12 @@ int cmd_phone(int argc, char **argv)
 					g.field_ut[1] = m.field_ut.y;
 					g.field_ut[2] = m.field_ut.z;
 					g.calibrated = m.calibrated ? 1 : 0;
-					rc = lsc_send_mag(p.c, &g, &seq);
+					const float pb[3] = {m.platform_bias_ut.x,
+							     m.platform_bias_ut.y,
+							     m.platform_bias_ut.z};
+					rc = m.has_platform_bias_ut
+						     ? lsc_send_mag_biased(p.c, &g, pb, &seq)
+						     : lsc_send_mag(p.c, &g, &seq);
 					break;
 				}
 				default: {

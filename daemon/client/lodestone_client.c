@@ -478,9 +478,21 @@ int lsc_send_vio(lsc_client *c, const struct lsc_vio *v, uint32_t *seq)
 
 int lsc_send_mag(lsc_client *c, const struct lsc_mag *m, uint32_t *seq)
 {
+	return lsc_send_mag_biased(c, m, NULL, seq);
+}
+
+int lsc_send_mag_biased(lsc_client *c, const struct lsc_mag *m, const float platform_bias_ut[3],
+			uint32_t *seq)
+{
 	ls_envelope *e = &c->env;
 
 	memset(e, 0, sizeof(*e));
+	if (platform_bias_ut) {
+		e->body.mag.has_platform_bias_ut = true;
+		e->body.mag.platform_bias_ut.x = platform_bias_ut[0];
+		e->body.mag.platform_bias_ut.y = platform_bias_ut[1];
+		e->body.mag.platform_bias_ut.z = platform_bias_ut[2];
+	}
 	e->which_body = lodestone_v1_Envelope_mag_tag;
 	e->body.mag.time_us = m->time_us;
 	e->body.mag.has_field_ut = true;

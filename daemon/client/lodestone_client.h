@@ -161,6 +161,15 @@ uint32_t lsc_map_version(const lsc_client *c);
 int lsc_send_vio(lsc_client *c, const struct lsc_vio *v, uint32_t *seq);
 int lsc_send_mag(lsc_client *c, const struct lsc_mag *m, uint32_t *seq);
 int lsc_send_range(lsc_client *c, const struct lsc_range *r, uint32_t *seq);
+/**
+ * @brief lsc_send_mag() with the platform's own calibration offset: @p platform_bias_ut is the
+ * uncalibrated minus the calibrated field [µT] F_DEV (iOS: CMMagnetometerData minus
+ * CMCalibratedMagneticField.field). The daemon keys each phone's residual hard-iron
+ * calibration by it, since the platform re-estimates its offset now and then. NULL: as
+ * lsc_send_mag(). Return values as lsc_send_vio().
+ */
+int lsc_send_mag_biased(lsc_client *c, const struct lsc_mag *m, const float platform_bias_ut[3],
+			uint32_t *seq);
 /** @brief Create (version 0), edit (version = the one edited from) or delete an anchor. */
 int lsc_send_anchor(lsc_client *c, const struct lsc_anchor *a, uint32_t *seq);
 /** @brief Ask for the server's counters of this connection (an LSC_EVENT_STATS answers). */

@@ -140,6 +140,7 @@ struct Estimator::Impl {
 	int cal_n = 0;
 	bool cal_decided = false, cal_applied = false;
 	double cal_b[3] = {0, 0, 0};
+	double cal_med[3] = {0, 0, 0}; // the platform bias decided on
 
 	// filter state
 	bool initialized = false, ever_initialized = false;
@@ -540,11 +541,11 @@ struct Estimator::Impl {
 		}
 	}
 
-	// Which of the map's device calibrations this session's samples were calibrated like.
+	// The platform's calibration state this session's samples were calibrated under, and
+	// which of the map's device calibrations belongs to it.
 	void calibration(const MagInput &m)
 	{
-		if (cal_decided || !m.has_platform_bias || !map || !cfg.mag_map_calibration ||
-		    map->calibrations().empty()) {
+		if (cal_decided || !m.has_platform_bias) {
 			return;
 		}
 		for (int k = 0; k < 3; k++) {
@@ -554,13 +555,15 @@ struct Estimator::Impl {
 			return;
 		}
 		// the median: calibrated and uncalibrated rows are not always the same instant
-		double med[3];
 		for (int k = 0; k < 3; k++) {
 			std::sort(cal_pb[k], cal_pb[k] + kCalSamples);
-			med[k] = cal_pb[k][kCalSamples / 2];
+			cal_med[k] = cal_pb[k][kCalSamples / 2];
 		}
 		cal_decided = true;
-		if (const auto *c = map->find_calibration(med, cfg.mag_calibration_match_ut)) {
+		if (!map || !cfg.mag_map_calibration) {
+			return;
+		}
+		if (const auto *c = map->find_calibration(cal_med, cfg.mag_calibration_match_ut)) {
 			for (int k = 0; k < 3; k++) {
 				cal_b[k] = c->hard_iron[k];
 			}
@@ -810,6 +813,21 @@ PoseStatus Estimator::status() const noexcept
 const EstimatorCounters &Estimator::counters() const noexcept
 {
 	return impl_->counters;
+}
+
+bool Estimator::platform_bias(double pb[3]) const noexcept
+{
+	for (int k = 0; k < 3; k++) {
+		pb[k] = impl_->cal_med[k];
+	}
+	return impl_->cal_decided;
+}
+
+void Estimator::applied_calibration(double b[3]) const noexcept
+{
+	for (int k = 0; k < 3; k++) {
+		b[k] = impl_->cal_b[k];
+	}
 }
 
 std::vector<MagObservation> Estimator::take_contributions()

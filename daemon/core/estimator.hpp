@@ -203,6 +203,14 @@ class Estimator
 	/// Map observations this session produced while converged since the last call.
 	std::vector<MagObservation> take_contributions();
 
+	/// The platform calibration state of this session's magnetometer (MagInput's platform
+	/// bias, the median of its first samples) into @p pb. @return false until it is known.
+	bool platform_bias(double pb[3]) const noexcept;
+	/// The device calibration's hard iron applied to every sample (the map's, matched by
+	/// platform bias; zero when none matched), on top of mag_hard_iron_*_ut. Map
+	/// observations carry the field with both removed.
+	void applied_calibration(double b[3]) const noexcept;
+
 	/// Bytes per particle of the filter state.
 	std::size_t bytes_per_particle() const noexcept;
 

@@ -51,6 +51,12 @@ struct ServiceConfig {
 	double map_decay_every_s = 600;
 	double map_half_life_days = 30;
 	std::size_t map_snapshots_keep = 16;
+	/// Fit each session's residual hard iron from its map observations (fit_hard_iron) and
+	/// keep it as a device calibration: accepted when at least this many cells saw the phone
+	/// turned and the fit's weakest direction has at least this much information.
+	bool map_calibrate = true;
+	int map_calibration_min_cells = 10;
+	double map_calibration_min_information = 20;
 
 	int store_flush_ms = 200; ///< commit interval of the store writer
 	bool store_sync_full = false;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "service/map_service.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -16,7 +17,8 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 {
 	version_ = st.load_map(map_);
 	published_changes_ = map_.changes();
-	auto m = std::make_shared<MagMap>(map_.snapshot());
+	cals_ = st.device_calibrations();
+	auto m = snapshot();
 	m->set_version(version_);
 	snap_version_ = static_cast<std::uint32_t>(version_);
 	snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
@@ -30,8 +32,18 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 			s.apply_map_delta(d, 0, cells, tw, store::now_us());
 		});
 	}
-	log(Level::info, "map: version %llu, %zu cells, weight %.1f",
-	    static_cast<unsigned long long>(version_), map_.cells(), map_.total_weight());
+	log(Level::info, "map: version %llu, %zu cells, weight %.1f, %zu device calibrations",
+	    static_cast<unsigned long long>(version_), map_.cells(), map_.total_weight(),
+	    cals_.size());
+}
+
+std::shared_ptr<MagMap> MapService::snapshot() const
+{
+	auto m = std::make_shared<MagMap>(map_.snapshot());
+	for (const auto &[dev, c] : cals_) {
+		m->add_calibration(c);
+	}
+	return m;
 }
 
 MapService::~MapService()
@@ -93,6 +105,86 @@ void MapService::post_revoke(const std::string &device)
 		queue_.emplace_back(Revoke{device});
 	}
 	cv_.notify_one();
+}
+
+void MapService::post_calibration(std::uint64_t session, const std::string &device,
+				  const DeviceCalibration &c)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(Calibrate{session, device, c});
+	}
+	cv_.notify_one();
+}
+
+void MapService::calibrate(const Calibrate &e, std::uint64_t now)
+{
+	if (map_.session_rejected(e.session)) {
+		log(Level::info,
+		    "map: session s%llu was rejected: its device calibration is not kept",
+		    static_cast<unsigned long long>(e.session));
+		return;
+	}
+	const double reach = cfg_.estimator.mag_calibration_match_ut;
+	DeviceCalibration *same = nullptr, *least = nullptr;
+	std::size_t mine = 0;
+	double best = reach * reach;
+	for (auto &[dev, c] : cals_) {
+		if (dev != e.device) {
+			continue;
+		}
+		mine++;
+		double d2 = 0;
+		for (int k = 0; k < 3; k++) {
+			const double d = c.platform_bias[k] - e.c.platform_bias[k];
+			d2 += d * d;
+		}
+		if (d2 <= best) {
+			best = d2;
+			same = &c;
+		}
+		if (!least || c.observations < least->observations) {
+			least = &c;
+		}
+	}
+	DeviceCalibration *to = same;
+	if (to) {
+		// the average of the fits of one calibration state, by observations
+		const double n0 = std::min(to->observations, kCalibrationMemory),
+			     n1 = e.c.observations, f = n1 / (n0 + n1);
+		for (int k = 0; k < 3; k++) {
+			to->hard_iron[k] += f * (e.c.hard_iron[k] - to->hard_iron[k]);
+			to->platform_bias[k] += f * (e.c.platform_bias[k] - to->platform_bias[k]);
+		}
+		to->observations = n0 + n1;
+	} else if (mine >= kMaxCalibrationsPerDevice) {
+		*least = e.c;
+		to = least;
+	} else {
+		cals_.emplace_back(e.device, e.c);
+		to = &cals_.back().second;
+	}
+	log(Level::info,
+	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "
+	    "[%.1f, %.1f, %.1f] uT (%.0f observations%s)",
+	    e.device.c_str(), to->hard_iron[0], to->hard_iron[1], to->hard_iron[2],
+	    to->platform_bias[0], to->platform_bias[1], to->platform_bias[2], to->observations,
+	    same ? ", averaged" : ", new");
+	cals_changed_ = true;
+	store_calibrations(e.device, now);
+}
+
+void MapService::store_calibrations(const std::string &device, std::uint64_t now)
+{
+	std::vector<DeviceCalibration> v;
+	for (const auto &[dev, c] : cals_) {
+		if (dev == device) {
+			v.push_back(c);
+		}
+	}
+	writer_.post([device, v = std::move(v), now](store::Store &s) {
+		s.put_device_calibrations(device, v, now);
+	});
 }
 
 void MapService::post_keep_snapshot(std::uint64_t version)
@@ -160,6 +252,25 @@ void MapService::handle(Event &e, std::uint64_t now)
 		map_.revoke_device(r->device, now);
 		log(Level::info, "map: contributions of revoked device %s rolled back",
 		    r->device.c_str());
+		// the token's device and its sub-devices ("ID:N") lose their calibrations
+		std::set<std::string> gone;
+		std::erase_if(cals_, [&](const auto &x) {
+			const std::string &d = x.first;
+			const bool of =
+				d == r->device || (d.size() > r->device.size() &&
+						   d.compare(0, r->device.size(), r->device) == 0 &&
+						   d[r->device.size()] == ':');
+			if (of) {
+				gone.insert(d);
+			}
+			return of;
+		});
+		for (const auto &d : gone) {
+			store_calibrations(d, now);
+		}
+		cals_changed_ = cals_changed_ || !gone.empty();
+	} else if (auto *cal = std::get_if<Calibrate>(&e)) {
+		calibrate(*cal, now);
 	} else if (auto *st = std::get_if<session::SegmentState>(&e)) {
 		// the decay the origin would have applied since it took this state
 		const double age_s =
@@ -194,10 +305,11 @@ void MapService::handle(Event &e, std::uint64_t now)
 
 void MapService::commit_delta(std::uint64_t now, bool publish)
 {
-	const bool changed = map_.changes() != published_changes_;
+	const bool changed = map_.changes() != published_changes_ || cals_changed_;
 	if (publish && changed) {
 		version_++;
 		published_changes_ = map_.changes();
+		cals_changed_ = false;
 	}
 	auto d = map_.take_delta();
 	for (const auto &g : d.segments) {
@@ -230,7 +342,7 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 		s.apply_map_delta(d, v, cells, tw, now);
 	});
 	if (publish && changed) {
-		auto m = std::make_shared<MagMap>(map_.snapshot());
+		auto m = snapshot();
 		m->set_version(v);
 		if (cfg_.store_record) {
 			const std::size_t keep = cfg_.map_snapshots_keep;

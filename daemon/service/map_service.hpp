@@ -7,6 +7,15 @@
 // decays the map every `map.decay_every_s`. With other gateways (MQTT bridges) it hands the
 // states of its own changed segments to on_contribution at the same pace, and applies the
 // others' (post_remote) through the same CrowdMap and store path.
+//
+// Device calibrations. A session that ends with its device's residual hard iron fitted
+// (Worker) posts it here. Per device, one calibration per platform calibration state (platform
+// biases within `map.calibration_match_ut` are one state): a new fit is averaged into the one
+// it belongs to, weighted by observations (capped, so a phone whose residual changes follows
+// it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced).
+// They are stored, published with the map (MagMap::calibrations, so a session applies the one
+// matching its platform bias, and a recording's snapshot has what its session had), and
+// dropped with a revoked device.
 #pragma once
 
 #include <condition_variable>
@@ -53,6 +62,16 @@ class MapService
 	void post_lost(std::uint64_t session);
 	void post_end(std::uint64_t session);
 	void post_revoke(const std::string &device);
+	/// A device's residual hard iron as one session measured it: @p c.hard_iron is the whole
+	/// offset under platform bias @p c.platform_bias (what the session applied plus what its
+	/// observations still showed), @p c.observations how many observations constrained it.
+	/// Posted before the session's post_end: a session the map rejected gives none.
+	void post_calibration(std::uint64_t session, const std::string &device,
+			      const DeviceCalibration &c);
+
+	static constexpr std::size_t kMaxCalibrationsPerDevice = 4;
+	/// Observations a calibration's average counts at most.
+	static constexpr double kCalibrationMemory = 5000;
 	/// Make sure the snapshot of @p version is in the store (recorded sessions need it).
 	void post_keep_snapshot(std::uint64_t version);
 	/// Another gateway's segment state (MapContribution).
@@ -86,12 +105,20 @@ class MapService
 	};
 	struct Republish {
 	};
+	struct Calibrate {
+		std::uint64_t session;
+		std::string device;
+		DeviceCalibration c;
+	};
 	using Event = std::variant<session::MapChunk, Lost, End, Revoke, Keep,
-				   session::SegmentState, Republish>;
+				   session::SegmentState, Republish, Calibrate>;
 
 	void run();
 	void handle(Event &e, std::uint64_t now);
 	void commit_delta(std::uint64_t now, bool publish);
+	void calibrate(const Calibrate &c, std::uint64_t now);
+	void store_calibrations(const std::string &device, std::uint64_t now);
+	std::shared_ptr<MagMap> snapshot() const;
 
 	ServiceConfig cfg_;
 	StoreWriter &writer_;
@@ -102,6 +129,9 @@ class MapService
 	session::CrowdMap map_;
 	std::uint64_t version_ = 0;
 	std::uint64_t published_changes_ = 0;
+	/// device calibrations by device, as stored
+	std::vector<std::pair<std::string, DeviceCalibration>> cals_;
+	bool cals_changed_ = false; ///< since the last published version
 
 	mutable std::mutex mu_;
 	std::condition_variable cv_;

@@ -91,6 +91,8 @@ struct Session {
 		std::uint64_t rec_flushed_us = 0;
 		bool no_beacons_told = false;
 		double t_last = 0; ///< session time of the newest input [s]
+		/// the session's map observations, for its device calibration (Worker::calibrate)
+		std::vector<MagObservation> cal_obs;
 	} w;
 };
 

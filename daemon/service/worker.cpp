@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "service/worker.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <poll.h>
 #include <sys/eventfd.h>
@@ -267,6 +268,9 @@ void Worker::process(Session &s, const InputSlot &in)
 		}
 	}
 	auto obs = s.w.core->take_contributions();
+	if (cfg_.map_calibrate && s.w.cal_obs.size() < kCalibrationObservations) {
+		s.w.cal_obs.insert(s.w.cal_obs.end(), obs.begin(), obs.end());
+	}
 	if (cfg_.map_contribute && !obs.empty()) {
 		if (s.w.chunk->empty()) {
 			s.w.chunk_wall_us = store::now_us();
@@ -299,8 +303,45 @@ bool Worker::serve(Session &s)
 	return n > 0;
 }
 
+void Worker::calibrate(Session &s)
+{
+	if (!cfg_.map_calibrate || !s.w.core || s.w.cal_obs.empty()) {
+		return;
+	}
+	const Estimator &est = s.w.core->estimator();
+	DeviceCalibration c;
+	if (!est.platform_bias(c.platform_bias)) {
+		return; // a phone that does not say how its platform calibrated cannot be matched
+	}
+	const HardIronFit f = fit_hard_iron(s.w.cal_obs, cfg_.map.cell_m);
+	s.w.cal_obs.clear();
+	const double weakest = std::min({f.info[0], f.info[1], f.info[2]});
+	if (f.cells < static_cast<std::size_t>(cfg_.map_calibration_min_cells) ||
+	    weakest < cfg_.map_calibration_min_information || !(f.rms_after <= f.rms_before)) {
+		log(Level::info,
+		    "session %s: no device calibration (%zu cells seen turned, information %.0f, "
+		    "residual %.2f -> %.2f uT)",
+		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after);
+		return;
+	}
+	// the whole offset under this platform bias: what the session applied, plus what its
+	// observations (which had that removed) still show
+	double applied[3];
+	est.applied_calibration(applied);
+	for (int k = 0; k < 3; k++) {
+		c.hard_iron[k] = applied[k] + f.b[k];
+	}
+	c.observations = static_cast<double>(f.observations);
+	log(Level::info,
+	    "session %s: residual hard iron [%.2f, %.2f, %.2f] uT from %zu cells seen turned "
+	    "(residual %.2f -> %.2f uT)",
+	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after);
+	map_.post_calibration(s.id, s.device, c);
+}
+
 void Worker::finish(Session &s)
 {
+	calibrate(s);
 	flush_chunk(s);
 	flush_recording(s, true);
 	map_.post_end(s.id);

@@ -29,6 +29,8 @@ class Worker
 {
       public:
 	static constexpr int kBatch = 64;
+	/// A session's map observations kept for its device calibration, at most.
+	static constexpr std::size_t kCalibrationObservations = 30000;
 
 	/// @param io_wake eventfd of the I/O thread, written when output is ready
 	Worker(int index, const ServiceConfig &cfg, MapService &map, StoreWriter &writer,
@@ -62,6 +64,7 @@ class Worker
 	void flush_chunk(Session &s);
 	void flush_recording(Session &s, bool force);
 	void finish(Session &s);
+	void calibrate(Session &s);
 	void put_out(const OutSlot &o, Session &s);
 	void record(Session &s, const ls_envelope &env);
 

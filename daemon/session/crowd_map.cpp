@@ -446,6 +446,12 @@ void CrowdMap::session_lost(std::uint64_t session, std::uint64_t now_us)
 	c_.lost_rollbacks++;
 }
 
+bool CrowdMap::session_rejected(std::uint64_t session) const
+{
+	const auto it = sessions_.find(session);
+	return it != sessions_.end() && it->second.bad;
+}
+
 void CrowdMap::session_end(std::uint64_t session, std::uint64_t now_us)
 {
 	auto it = sessions_.find(session);

@@ -268,6 +268,8 @@ class CrowdMap
 
 	/// Bias of a live session so far [rad] and the observations it rests on.
 	bool session_bias(std::uint64_t session, double &bias_rad, double &n) const;
+	/// A live session judged inconsistent (its contributions rolled back).
+	bool session_rejected(std::uint64_t session) const;
 
       private:
 	struct Entry {

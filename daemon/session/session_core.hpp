@@ -86,6 +86,10 @@ class SessionCore
 	{
 		return est_.counters();
 	}
+	const Estimator &estimator() const noexcept
+	{
+		return est_;
+	}
 	const SessionCounters &counters() const noexcept
 	{
 		return c_;

@@ -54,6 +54,7 @@ const std::vector<ScenarioName> &scenario_names()
 	static const std::vector<ScenarioName> n = {
 		{"room", "12 x 8 m room, 5 beacons, a walker (60 Hz VIO, 50 Hz mag, 50 ranges/s)"},
 		{"room-badmag", "room, with a magnetometer that reads the field rotated by 60 deg"},
+		{"room-hardiron", "room, one phone whose calibration leaves a hard-iron residual"},
 		{"room-rearranged", "room, with the field beyond x = 8 m turned by 70 deg"},
 		{"idle", "room, the phone standing still in the middle"},
 	};
@@ -82,6 +83,16 @@ Scenario::Scenario(const std::string &name, std::uint64_t seed)
 	stand_ = name == "idle";
 	mag_rot_ = name == "room-badmag" ? 60.0 * det::kPi / 180.0 : 0.0;
 	rearranged_ = name == "room-rearranged";
+	if (name == "room-hardiron") {
+		// |b| = 2.7 µT, within the 0.5-3 µT of the world model's phones (hw/sim/world)
+		const double b[3] = {2.0, -1.5, 1.0}, pb[3] = {31.0, -18.0, 24.5};
+		for (int k = 0; k < 3; k++) {
+			hard_iron_[k] = b[k];
+			platform_bias_[k] = pb[k];
+		}
+		has_platform_bias_ = true;
+		wobble_ = true;
+	}
 	t0_ = 1.7e9 + static_cast<double>(seed % 1000) * 10.0;
 	tag_offset_s_ = 3.0 + rng_.uniform() * 100.0;
 	theta0_ = rng_.uniform() * 2 * det::kPi - det::kPi;
@@ -146,7 +157,22 @@ void Scenario::device_attitude(double q[4]) const noexcept
 	double a[4], b[4], c[4], t[4];
 	axis_quat(2, -theta0_, a);
 	axis_quat(2, heading_ - det::kPi / 2, b);
-	axis_quat(0, 1.2, c);
+	double tilt = 1.2;
+	if (wobble_) {
+		// room-hardiron: tilt ±0.35 rad over 7 s and roll (about device y) ±0.3 rad over 11 s
+		double s1 = 0, c1 = 0, s2 = 0, c2 = 0;
+		det::sincos(2 * det::kPi * t_walk_ / 7.0, s1, c1);
+		det::sincos(2 * det::kPi * t_walk_ / 11.0, s2, c2);
+		tilt += 0.35 * s1;
+		double r[4], u[4];
+		axis_quat(0, tilt, c);
+		axis_quat(1, 0.3 * s2, r);
+		quat_mul(a, b, t);
+		quat_mul(t, c, u);
+		quat_mul(u, r, q);
+		return;
+	}
+	axis_quat(0, tilt, c);
 	quat_mul(a, b, t);
 	quat_mul(t, c, q);
 }
@@ -214,10 +240,16 @@ ScenarioEvent Scenario::next()
 		quat_rotate(q[0], -q[1], -q[2], -q[3], b_ar, b_dev);
 		e.kind = ScenarioEvent::kMag;
 		e.mag.t = t0_ + t;
-		e.mag.bx = b_dev[0] + 0.3 * rng_.gauss();
-		e.mag.by = b_dev[1] + 0.3 * rng_.gauss();
-		e.mag.bz = b_dev[2] + 0.3 * rng_.gauss();
+		e.mag.bx = b_dev[0] + hard_iron_[0] + 0.3 * rng_.gauss();
+		e.mag.by = b_dev[1] + hard_iron_[1] + 0.3 * rng_.gauss();
+		e.mag.bz = b_dev[2] + hard_iron_[2] + 0.3 * rng_.gauss();
 		e.mag.calibrated = true;
+		if (has_platform_bias_) {
+			for (int k = 0; k < 3; k++) {
+				e.mag.platform_bias[k] = platform_bias_[k];
+			}
+			e.mag.has_platform_bias = true;
+		}
 		break;
 	}
 	default: {

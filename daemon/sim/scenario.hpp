@@ -22,6 +22,11 @@
 //   room-badmag      a phone whose magnetometer reads the field rotated by 60° (a bad
 //                    calibration): converges on ranges, then offers an inconsistent map
 //   room-rearranged  the field in the part x > 8 m turned by 70° (furniture moved)
+//   room-hardiron    one particular phone: its platform calibration (reported with every
+//                    sample as the platform bias, [31, −18, 24.5] µT) leaves a hard-iron
+//                    residual of [2.0, −1.5, 1.0] µT, and it is held as people hold phones,
+//                    tilting ±20° and rolling ±17° as it goes (so the residual shows in every
+//                    axis); the same phone whatever the seed
 //   idle             the phone stands still in the middle of the room
 //
 // Pure and deterministic for (name, seed): no clock, no I/O.
@@ -99,6 +104,8 @@ class Scenario
 	bool stand_ = false;
 	double mag_rot_ = 0;
 	bool rearranged_ = false;
+	double hard_iron_[3] = {0, 0, 0}, platform_bias_[3] = {0, 0, 0};
+	bool has_platform_bias_ = false, wobble_ = false;
 	double tag_offset_s_;
 };
 

@@ -118,7 +118,22 @@ CREATE TABLE IF NOT EXISTS map_remote(
   UNIQUE (origin, origin_segment));
 )SQL";
 
-constexpr int kSchemaVersion = 2;
+// Schema version 3: device calibrations, the residual hard iron a session's map observations
+// showed (Estimator::platform_bias, fit_hard_iron), per device and platform calibration state.
+// device_id is the full device (sub-devices "ID:N" are phones of their own); no foreign key,
+// since sub-devices have no devices row.
+constexpr const char *kSchema3 = R"SQL(
+CREATE TABLE IF NOT EXISTS device_calibrations(
+  device_id TEXT NOT NULL,
+  slot INTEGER NOT NULL,
+  pb_x REAL NOT NULL, pb_y REAL NOT NULL, pb_z REAL NOT NULL,
+  b_x REAL NOT NULL, b_y REAL NOT NULL, b_z REAL NOT NULL,
+  observations REAL NOT NULL,
+  updated_us INTEGER NOT NULL,
+  PRIMARY KEY (device_id, slot));
+)SQL";
+
+constexpr int kSchemaVersion = 3;
 
 // ids of cached statements
 enum : int {
@@ -130,6 +145,9 @@ enum : int {
 	q_dev_revoke,
 	q_dev_all,
 	q_dev_weight,
+	q_cal_del,
+	q_cal_put,
+	q_cal_all,
 	q_beacon_put,
 	q_beacon_all,
 	q_health_put,
@@ -365,6 +383,14 @@ std::vector<std::uint8_t> encode_map(const MagMap &m)
 		put_le<std::uint8_t>(v, x.cell.sectors);
 		put_le<std::uint32_t>(v, x.cell.sessions);
 	}
+	// the device calibrations, a trailer that older snapshots do not have
+	put_le<std::uint32_t>(v, static_cast<std::uint32_t>(m.calibrations().size()));
+	for (const auto &c : m.calibrations()) {
+		for (double d : {c.platform_bias[0], c.platform_bias[1], c.platform_bias[2],
+				 c.hard_iron[0], c.hard_iron[1], c.hard_iron[2], c.observations}) {
+			put_le<double>(v, d);
+		}
+	}
 	return v;
 }
 
@@ -397,6 +423,23 @@ MagMap decode_map(const std::vector<std::uint8_t> &v)
 		c.sectors = get_le<std::uint8_t>(v, off);
 		c.sessions = get_le<std::uint32_t>(v, off);
 		m.put(ix, iy, c);
+	}
+	if (off < v.size()) {
+		const auto ncal = get_le<std::uint32_t>(v, off);
+		for (std::uint32_t i = 0; i < ncal; i++) {
+			DeviceCalibration c;
+			for (double &d : c.platform_bias) {
+				d = get_le<double>(v, off);
+			}
+			for (double &d : c.hard_iron) {
+				d = get_le<double>(v, off);
+			}
+			c.observations = get_le<double>(v, off);
+			m.add_calibration(c);
+		}
+	}
+	if (off != v.size()) {
+		throw StoreError("map snapshot: trailing bytes");
 	}
 	m.set_version(version);
 	return m;
@@ -481,10 +524,14 @@ void Store::migrate()
 		const auto v = meta("schema_version");
 		if (!v) {
 			exec(kSchema2);
+			exec(kSchema3);
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 			set_meta("map_version", "0");
-		} else if (*v == "1") {
-			exec(kSchema2); // 1 -> 2: a table added
+		} else if (*v == "1" || *v == "2") {
+			if (*v == "1") {
+				exec(kSchema2); // 1 -> 2: a table added
+			}
+			exec(kSchema3); // 2 -> 3: a table added
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 		} else if (*v != std::to_string(kSchemaVersion)) {
 			throw StoreError(path_ + ": store schema version " + *v +
@@ -621,6 +668,48 @@ std::vector<Device> Store::devices()
 void Store::set_device_weight(const std::string &id, double w)
 {
 	stmt(q_dev_weight, "UPDATE devices SET weight = ? WHERE id = ?").bind(w).bind(id).run();
+}
+
+void Store::put_device_calibrations(const std::string &device,
+				    const std::vector<DeviceCalibration> &cals, std::uint64_t at_us)
+{
+	stmt(q_cal_del, "DELETE FROM device_calibrations WHERE device_id = ?").bind(device).run();
+	std::int64_t slot = 0;
+	for (const auto &c : cals) {
+		stmt(q_cal_put,
+		     "INSERT INTO device_calibrations(device_id, slot, pb_x, pb_y, pb_z, "
+		     "b_x, b_y, b_z, observations, updated_us) "
+		     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+			.bind(device)
+			.bind(slot++)
+			.bind(c.platform_bias[0])
+			.bind(c.platform_bias[1])
+			.bind(c.platform_bias[2])
+			.bind(c.hard_iron[0])
+			.bind(c.hard_iron[1])
+			.bind(c.hard_iron[2])
+			.bind(c.observations)
+			.bind(static_cast<std::int64_t>(at_us))
+			.run();
+	}
+}
+
+std::vector<std::pair<std::string, DeviceCalibration>> Store::device_calibrations()
+{
+	auto &s = stmt(q_cal_all, "SELECT device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations "
+				  "FROM device_calibrations ORDER BY device_id, slot");
+	std::vector<std::pair<std::string, DeviceCalibration>> v;
+	while (s.step()) {
+		DeviceCalibration c;
+		for (int k = 0; k < 3; k++) {
+			c.platform_bias[k] = s.dbl(1 + k);
+			c.hard_iron[k] = s.dbl(4 + k);
+		}
+		c.observations = s.dbl(7);
+		v.emplace_back(s.text(0), c);
+	}
+	s.reset();
+	return v;
 }
 
 void Store::put_beacon(const lodestone_v1_BeaconInfo &b, std::uint64_t at_us)

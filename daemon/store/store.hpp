@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
-// The daemon's store: one SQLite database in WAL mode (schema below, version 1). What lives
-// there: devices and their tokens (SHA-256 only, never the token itself), beacons and their
-// latest health, the shared AR content, the crowd-sourced magnetic map — its cells, the
-// (segment, cell) contributions that sum to them, its version history and snapshots — the
-// sessions, and optional session recordings.
+// The daemon's store: one SQLite database in WAL mode (schema in store.cpp, version 3). What
+// lives there: devices and their tokens (SHA-256 only, never the token itself) and their
+// magnetometers' calibrations, beacons and their latest health, the shared AR content, the
+// crowd-sourced magnetic map — its cells, the (segment, cell) contributions that sum to them,
+// its version history and snapshots — the sessions, and optional session recordings.
 //
 // Crash safety: every change is part of a transaction, and the map's cells and contributions
 // change in the same transaction, so after a kill -9 at any moment the database opens at the
@@ -22,6 +22,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/magmap.hpp"
@@ -109,6 +110,13 @@ class Store
 	bool revoke_device(const std::string &id, std::uint64_t at_us);
 	std::vector<Device> devices();
 	void set_device_weight(const std::string &id, double w);
+	/// Replace the device calibrations of @p device (the full device id, "ID:N" for a
+	/// sub-device) with @p cals; empty removes them.
+	void put_device_calibrations(const std::string &device,
+				     const std::vector<DeviceCalibration> &cals,
+				     std::uint64_t at_us);
+	/// Every stored device calibration with its device, by device.
+	std::vector<std::pair<std::string, DeviceCalibration>> device_calibrations();
 
 	// ---- beacons
 	void put_beacon(const lodestone_v1_BeaconInfo &b, std::uint64_t at_us);

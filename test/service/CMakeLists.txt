@@ -20,6 +20,7 @@ lodestone_service_test(service_kill9 test_kill9.py 600 --rounds 100)
 lodestone_service_test(service_bridge test_bridge.py 300)
 lodestone_service_test(service_tls test_tls.py 300)
 lodestone_service_test(service_map test_map.py 300)
+lodestone_service_test(service_calibration test_calibration.py 300)
 lodestone_service_test(service_replay test_replay.py 600 --trace ${_trace})
 lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds 10)
 

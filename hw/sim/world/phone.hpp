@@ -59,6 +59,10 @@ struct PhoneHardware {
 	Vec3 hard_iron_ut; ///< residual offset in F_DEV after the phone's calibration
 	double soft[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}; ///< residual soft iron and scale
 	double mag_rotation_rad = 0; ///< a badly calibrated magnetometer (fault scenarios)
+	/// What the platform's own calibration subtracts (uncalibrated − calibrated) [µT] F_DEV:
+	/// the phone's large offset, which the platform has estimated; hard_iron_ut is what its
+	/// estimate missed. Fixed per phone here (a platform re-estimates it now and then).
+	Vec3 platform_bias_ut;
 };
 
 struct PhoneSession {

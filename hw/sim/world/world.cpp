@@ -129,6 +129,11 @@ PhoneHardware World::phone(int k) const
 		}
 	}
 	h.mag_rotation_rad = sc_.mag_rotation_deg * kDeg;
+	// the platform's offset estimate: tens of µT in any direction (drawn last, so the
+	// residuals above are what they were before it existed)
+	const double pm = uniform(&rng, 20, 60), paz = uniform(&rng, -kPi, kPi),
+		     pcz = uniform(&rng, -1, 1), psz = std::sqrt(1 - pcz * pcz);
+	h.platform_bias_ut = {pm * psz * std::cos(paz), pm * psz * std::sin(paz), pm * pcz};
 	return h;
 }
 

@@ -171,11 +171,98 @@ void test_a_version_1_store_is_migrated(void **)
 	assert_true(threw);
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "2");
+		assert_string_equal(s.meta("schema_version")->c_str(), "3");
 	}
 	Store s(p, Store::Mode::existing);
 	session::CrowdMap m;
-	(void)s.load_map(m); // reads map_remote
+	(void)s.load_map(m);                          // reads map_remote
+	assert_true(s.device_calibrations().empty()); // and device_calibrations is there
+}
+
+void test_a_version_2_store_gains_device_calibrations(void **)
+{
+	const std::string p = temp_path();
+	{
+		Store s(p, Store::Mode::create);
+		assert_int_equal(sqlite3_exec(s.db(), "DROP TABLE device_calibrations", nullptr,
+					      nullptr, nullptr),
+				 SQLITE_OK);
+		s.set_meta("schema_version", "2");
+	}
+	{
+		Store s(p, Store::Mode::create);
+		assert_string_equal(s.meta("schema_version")->c_str(), "3");
+	}
+	Store s(p, Store::Mode::existing);
+	DeviceCalibration c;
+	c.platform_bias[0] = 30, c.hard_iron[2] = -1.5, c.observations = 400;
+	s.put_device_calibrations("phone-1", {c}, 5);
+	assert_int_equal(s.device_calibrations().size(), 1);
+}
+
+void test_device_calibrations_are_replaced_per_device(void **)
+{
+	const std::string p = temp_path();
+	Store s(p, Store::Mode::create);
+	DeviceCalibration a, b, c;
+	a.platform_bias[0] = 10, a.hard_iron[0] = 1.25, a.observations = 100;
+	b.platform_bias[1] = -20, b.hard_iron[1] = -2.5, b.observations = 200;
+	c.platform_bias[2] = 40, c.hard_iron[2] = 0.75, c.observations = 300;
+	s.put_device_calibrations("p:2", {a, b}, 1);
+	s.put_device_calibrations("q", {c}, 1);
+	auto v = s.device_calibrations();
+	assert_int_equal(v.size(), 3);
+	assert_string_equal(v[0].first.c_str(), "p:2");
+	assert_true(v[0].second.hard_iron[0] == 1.25 && v[0].second.platform_bias[0] == 10);
+	assert_true(v[1].second.hard_iron[1] == -2.5 && v[1].second.observations == 200);
+	assert_string_equal(v[2].first.c_str(), "q");
+	s.put_device_calibrations("p:2", {c}, 2); // replaces both of p:2's
+	v = s.device_calibrations();
+	assert_int_equal(v.size(), 2);
+	assert_true(v[0].first == "p:2" && v[0].second.hard_iron[2] == 0.75);
+	s.put_device_calibrations("q", {}, 3);
+	assert_int_equal(s.device_calibrations().size(), 1);
+}
+
+void test_a_snapshot_keeps_the_maps_device_calibrations(void **)
+{
+	MagMap m;
+	MagObservation o;
+	o.x = 1, o.y = 2, o.dir_rad = 0.5, o.magnitude_ut = 45, o.session = 1;
+	for (int i = 0; i < 5; i++) {
+		m.add(o);
+	}
+	DeviceCalibration c;
+	c.platform_bias[0] = 12.5, c.platform_bias[1] = -3, c.platform_bias[2] = 7;
+	c.hard_iron[0] = 1.5, c.hard_iron[1] = -0.25, c.hard_iron[2] = 2, c.observations = 321;
+	m.add_calibration(c);
+	const auto blob = encode_map(m);
+	const MagMap back = decode_map(blob);
+	assert_int_equal(back.cells(), 1);
+	assert_int_equal(back.calibrations().size(), 1);
+	const auto &b = back.calibrations()[0];
+	for (int k = 0; k < 3; k++) {
+		assert_true(b.platform_bias[k] == c.platform_bias[k]);
+		assert_true(b.hard_iron[k] == c.hard_iron[k]);
+	}
+	assert_true(b.observations == 321);
+	// a snapshot from before calibrations (no trailer) still reads, without any
+	MagMap plain;
+	plain.add(o);
+	auto old = encode_map(plain);
+	old.resize(old.size() - 4); // the empty trailer's count
+	assert_int_equal(decode_map(old).cells(), 1);
+	assert_true(decode_map(old).calibrations().empty());
+	// a cut trailer is damage
+	auto cut = blob;
+	cut.resize(cut.size() - 8);
+	bool threw = false;
+	try {
+		(void)decode_map(cut);
+	} catch (const StoreError &) {
+		threw = true;
+	}
+	assert_true(threw);
 }
 
 void test_recordings_come_back_in_chunk_order(void **)
@@ -277,6 +364,9 @@ int main(void)
 		cmocka_unit_test(test_the_map_goes_through_a_delta_and_loads_back),
 		cmocka_unit_test(test_another_gateways_segments_load_back_as_theirs),
 		cmocka_unit_test(test_a_version_1_store_is_migrated),
+		cmocka_unit_test(test_a_version_2_store_gains_device_calibrations),
+		cmocka_unit_test(test_device_calibrations_are_replaced_per_device),
+		cmocka_unit_test(test_a_snapshot_keeps_the_maps_device_calibrations),
 		cmocka_unit_test(test_recordings_come_back_in_chunk_order),
 		cmocka_unit_test(test_beacon_health_keeps_the_latest_report_per_beacon),
 		cmocka_unit_test(test_a_file_that_is_not_a_store_is_refused_by_name),
