@@ -3,7 +3,9 @@
 // lodestone device add --store FILE.db --id NAME [--role phone|console|admin]
 //     Create a device; print its token on stdout and nothing else. The store keeps only the
 //     token's SHA-256. A missing store is created.
-// lodestone device list --store FILE.db
+// lodestone device list --store FILE.db [--calibrations]
+//   --calibrations: the device calibrations lodestoned learned instead, one line per device and
+//   platform calibration state: device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations (µT)
 // lodestone device revoke --store FILE.db --id NAME
 //     The token stops working; a running lodestoned closes the device's sessions and takes its
 //     map contributions out within a second or two.
@@ -43,8 +45,19 @@ int cmd_device(int argc, char **argv)
 		return 0;
 	}
 	if (sub == "list") {
-		const Args a("lodestone device list", argc, argv, 3, {{"store", true}});
+		const Args a("lodestone device list", argc, argv, 3,
+			     {{"store", true}, {"calibrations", false}});
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
+		if (a.has("calibrations")) {
+			std::printf("device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations\n");
+			for (const auto &[dev, c] : st.device_calibrations()) {
+				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f\n", dev.c_str(),
+					    c.platform_bias[0], c.platform_bias[1],
+					    c.platform_bias[2], c.hard_iron[0], c.hard_iron[1],
+					    c.hard_iron[2], c.observations);
+			}
+			return 0;
+		}
 		std::printf("id,role,created_us,revoked_us,weight\n");
 		for (const auto &d : st.devices()) {
 			std::printf("%s,%s,%llu,%llu,%.4f\n", d.id.c_str(),
@@ -65,7 +78,7 @@ int cmd_device(int argc, char **argv)
 		return 0;
 	}
 	throw UsageError("usage: lodestone device add --store FILE.db --id NAME "
-			 "[--role phone|console|admin] | list --store FILE.db | "
+			 "[--role phone|console|admin] | list --store FILE.db [--calibrations] | "
 			 "revoke --store FILE.db --id NAME");
 }
 

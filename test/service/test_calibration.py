@@ -98,6 +98,14 @@ class DeviceCalibrations(unittest.TestCase):
             cals = calibrations(store)
             self.assertEqual(len(cals), 1)  # the same calibration state: one, averaged
             self.assertLess(math.dist(cals[0][2], TRUTH), 0.5)
+            # and `lodestone device list --calibrations` shows it
+            rows = ENV.run("device", "list", "--store", store,
+                           "--calibrations").stdout.strip().splitlines()
+            self.assertEqual(rows[0], "device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations")
+            self.assertEqual(len(rows), 2)
+            f = rows[1].split(",")
+            self.assertEqual(f[0], "phone-a")
+            self.assertLess(math.dist([float(v) for v in f[4:7]], cals[0][2]), 0.002)
             # a phone that does not say how its platform calibrated gets none
             r, _ = svc.phone(ENV, dm, plain, "--scenario", "room", "--speed", "10",
                              "--duration", "60", "--seed", "13")
