@@ -197,6 +197,16 @@ class Daemon(Proc):
         return f"127.0.0.1:{self.port}"
 
 
+def wait_for(pred, timeout=20.0):
+    """Poll @pred every 0.2 s until it holds (True) or @timeout seconds pass (False)."""
+    end = time.time() + timeout
+    while time.time() < end:
+        if pred():
+            return True
+        time.sleep(0.2)
+    return False
+
+
 def phone(env, daemon, token, *args, timeout=300, check=True):
     """Run `lodestone phone` to completion; return (json summary, stderr)."""
     out = subprocess.run([env.lodestone, "phone", "--connect", daemon.addr, "--token", token,

@@ -37,15 +37,6 @@ def calibrations(store):
     return out
 
 
-def wait_for(pred, timeout=20.0):
-    end = time.time() + timeout
-    while time.time() < end:
-        if pred():
-            return True
-        time.sleep(0.2)
-    return False
-
-
 def residuals(log):
     """The residual hard iron each session's fit logged, in order."""
     return [tuple(float(v) for v in m.groups()) for m in re.finditer(
@@ -66,7 +57,7 @@ class DeviceCalibrations(unittest.TestCase):
             r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
                              "--duration", "90", "--seed", "11")
             self.assertEqual(r["lost"], 0)
-            self.assertTrue(wait_for(lambda: len(calibrations(store)) == 1),
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1),
                             f"no calibration stored:\n{dm.text()[-3000:]}")
             dev, pb, b, n = calibrations(store)[0]
             self.assertEqual(dev, "phone-a")
@@ -93,7 +84,7 @@ class DeviceCalibrations(unittest.TestCase):
             # its own fit finds only what the first fit missed
             self.assertLess(math.dist(second[1], (0, 0, 0)), 0.5,
                             f"second session still sees {second[1]} (first {second[0]})")
-            self.assertTrue(wait_for(lambda: calibrations(store)[0][3] > n),
+            self.assertTrue(svc.wait_for(lambda: calibrations(store)[0][3] > n),
                             "the second session's fit was not averaged in")
             cals = calibrations(store)
             self.assertEqual(len(cals), 1)  # the same calibration state: one, averaged
@@ -114,7 +105,7 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual([c[0] for c in calibrations(store)], ["phone-a"])
             # a revoked device's calibrations go with its contributions
             ENV.run("device", "revoke", "--store", store, "--id", "phone-a")
-            self.assertTrue(wait_for(lambda: calibrations(store) == []),
+            self.assertTrue(svc.wait_for(lambda: calibrations(store) == []),
                             "a revoked device kept its calibration")
             print(f"\n  calibration: first session fitted "
                   f"[{', '.join('%.2f' % v for v in first[0])}] uT (truth "

@@ -45,15 +45,6 @@ def weights(store):
     return out
 
 
-def wait_for(pred, timeout=20.0):
-    end = time.time() + timeout
-    while time.time() < end:
-        if pred():
-            return True
-        time.sleep(0.2)
-    return False
-
-
 class CrowdMap(unittest.TestCase):
     def test_good_phones_build_the_map_and_a_bad_one_is_rolled_back(self):
         d = ENV.tmpdir("map")
@@ -77,13 +68,13 @@ class CrowdMap(unittest.TestCase):
                 for p in phones:
                     r = p.result(120)
                     self.assertEqual(r["lost"], 0)
-            self.assertTrue(wait_for(lambda: all(weights(store)[f"good-{k}"] > 0.5
+            self.assertTrue(svc.wait_for(lambda: all(weights(store)[f"good-{k}"] > 0.5
                                                  for k in range(3))),
                             f"good devices were not judged consistent: {weights(store)}")
             # The weights may come from the first round's judgement while the second round's
             # sessions still linger: the map is what the good phones built once every one of
             # their segments is closed.
-            self.assertTrue(wait_for(lambda: open_segments(store) == 0),
+            self.assertTrue(svc.wait_for(lambda: open_segments(store) == 0),
                             f"{open_segments(store)} map segments still open")
             before = cells(store)
             time.sleep(1.0)  # ... and nothing is still on its way to the store
@@ -95,7 +86,7 @@ class CrowdMap(unittest.TestCase):
                              "--duration", "90", "--seed", "99")
             self.assertEqual(r["lost"], 0)
             dm.wait_log("is inconsistent with the map: rolled back", timeout=20)
-            self.assertTrue(wait_for(lambda: weights(store)["bad"] < 0.5 and
+            self.assertTrue(svc.wait_for(lambda: weights(store)["bad"] < 0.5 and
                                      weights(store)["bad"] >= 0))
             after = cells(store)
             self.assertEqual(set(after), set(before))
