@@ -138,7 +138,7 @@ struct Estimator::Impl {
 	static constexpr int kCalSamples = 9;
 	double cal_pb[3][kCalSamples] = {};
 	int cal_n = 0;
-	bool cal_decided = false, cal_applied = false;
+	bool cal_known = false, cal_decided = false, cal_applied = false;
 	double cal_b[3] = {0, 0, 0};
 	double cal_med[3] = {0, 0, 0}; // the platform bias decided on
 
@@ -541,28 +541,33 @@ struct Estimator::Impl {
 		}
 	}
 
-	// The platform's calibration state this session's samples were calibrated under, and
-	// which of the map's device calibrations belongs to it.
+	// The platform's calibration state this session's samples were calibrated under (once
+	// known), and which of the map's device calibrations belongs to it (decided once, with
+	// the first map that has calibrations).
 	void calibration(const MagInput &m)
 	{
-		if (cal_decided || !m.has_platform_bias) {
+		if (!cal_known) {
+			if (!m.has_platform_bias) {
+				return;
+			}
+			for (int k = 0; k < 3; k++) {
+				cal_pb[k][cal_n] = m.platform_bias[k];
+			}
+			if (++cal_n < kCalSamples) {
+				return;
+			}
+			// the median: calibrated and uncalibrated rows are not always the same instant
+			for (int k = 0; k < 3; k++) {
+				std::sort(cal_pb[k], cal_pb[k] + kCalSamples);
+				cal_med[k] = cal_pb[k][kCalSamples / 2];
+			}
+			cal_known = true;
+		}
+		if (cal_decided || !map || !cfg.mag_map_calibration ||
+		    map->calibrations().empty()) {
 			return;
-		}
-		for (int k = 0; k < 3; k++) {
-			cal_pb[k][cal_n] = m.platform_bias[k];
-		}
-		if (++cal_n < kCalSamples) {
-			return;
-		}
-		// the median: calibrated and uncalibrated rows are not always the same instant
-		for (int k = 0; k < 3; k++) {
-			std::sort(cal_pb[k], cal_pb[k] + kCalSamples);
-			cal_med[k] = cal_pb[k][kCalSamples / 2];
 		}
 		cal_decided = true;
-		if (!map || !cfg.mag_map_calibration) {
-			return;
-		}
 		if (const auto *c = map->find_calibration(cal_med, cfg.mag_calibration_match_ut)) {
 			for (int k = 0; k < 3; k++) {
 				cal_b[k] = c->hard_iron[k];
@@ -820,7 +825,7 @@ bool Estimator::platform_bias(double pb[3]) const noexcept
 	for (int k = 0; k < 3; k++) {
 		pb[k] = impl_->cal_med[k];
 	}
-	return impl_->cal_decided;
+	return impl_->cal_known;
 }
 
 void Estimator::applied_calibration(double b[3]) const noexcept

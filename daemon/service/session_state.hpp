@@ -93,6 +93,8 @@ struct Session {
 		double t_last = 0; ///< session time of the newest input [s]
 		/// the session's map observations, for its device calibration (Worker::calibrate)
 		std::vector<MagObservation> cal_obs;
+		std::uint64_t cal_seen = 0;   ///< observations offered
+		std::uint64_t cal_stride = 1; ///< keep every cal_stride-th
 	} w;
 };
 

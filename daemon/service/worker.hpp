@@ -29,8 +29,9 @@ class Worker
 {
       public:
 	static constexpr int kBatch = 64;
-	/// A session's map observations kept for its device calibration, at most.
-	static constexpr std::size_t kCalibrationObservations = 30000;
+	/// A session's map observations kept for its device calibration, at most (128 bytes
+	/// each: 1.5 MB).
+	static constexpr std::size_t kCalibrationObservations = 12000;
 
 	/// @param io_wake eventfd of the I/O thread, written when output is ready
 	Worker(int index, const ServiceConfig &cfg, MapService &map, StoreWriter &writer,
@@ -64,6 +65,7 @@ class Worker
 	void flush_chunk(Session &s);
 	void flush_recording(Session &s, bool force);
 	void finish(Session &s);
+	void keep_for_calibration(Session &s, const std::vector<MagObservation> &obs);
 	void calibrate(Session &s);
 	void put_out(const OutSlot &o, Session &s);
 	void record(Session &s, const ls_envelope &env);

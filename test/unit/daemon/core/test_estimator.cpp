@@ -921,6 +921,15 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 			c.offset, c.enabled, (unsigned long long)est.counters().mag_map_calibrated,
 			mags, n, worst_mag);
 		assert_true(n > 300);
+		// the platform bias the session decided on, whatever the map (what lodestoned
+		// keys the calibration it fits at the session's end by)
+		double pb[3], applied[3];
+		assert_true(est.platform_bias(pb));
+		est.applied_calibration(applied);
+		for (int k = 0; k < 3; k++) {
+			assert_true(std::fabs(pb[k] - (P[k] + c.offset)) < 1e-12);
+			assert_true(applied[k] == (c.corrected ? b[k] : 0.0));
+		}
 		if (c.corrected) {
 			// every sample from the 9th on: the first 9 decide the calibration state
 			assert_true(est.counters().mag_map_calibrated + 8 == mags);
@@ -930,6 +939,31 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 			assert_true(worst_mag > 0.5);
 		}
 	}
+	// A session that starts without a map decides with the first map that has calibrations,
+	// and corrects every sample from then on.
+	auto ev = make_events(sc);
+	std::size_t mags = 0, after = 0;
+	for (auto &e : ev) {
+		if (e.kind == kMag) {
+			for (int k = 0; k < 3; k++) {
+				e.m.platform_bias[k] = P[k];
+			}
+			e.m.has_platform_bias = true;
+			mags++;
+			after += e.t >= 20 ? 1 : 0;
+		}
+	}
+	Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
+	bool set = false;
+	for (const auto &e : ev) {
+		if (!set && e.t >= 20) {
+			est.set_map(&map);
+			set = true;
+		}
+		feed(est, e);
+	}
+	assert_true(after > 100 && after < mags);
+	assert_int_equal(est.counters().mag_map_calibrated, after);
 }
 
 static void test_disturbed_magnetometer_readings_are_rejected(void **state)
