@@ -269,7 +269,8 @@ void Worker::process(Session &s, const InputSlot &in)
 	}
 	auto obs = s.w.core->take_contributions();
 	if (cfg_.map_calibrate) {
-		keep_for_calibration(s, obs);
+		keep_thinned(s.w.cal_obs, obs, s.w.cal_seen, s.w.cal_stride,
+			     kCalibrationObservations);
 	}
 	if (cfg_.map_contribute && !obs.empty()) {
 		if (s.w.chunk->empty()) {
@@ -301,27 +302,6 @@ bool Worker::serve(Session &s)
 		put_out(o, s);
 	}
 	return n > 0;
-}
-
-void Worker::keep_for_calibration(Session &s, const std::vector<MagObservation> &obs)
-{
-	// Bounded, and spread over the whole session: once full, every other observation kept
-	// goes, and from then on every other one that comes is kept.
-	auto &v = s.w.cal_obs;
-	for (const auto &o : obs) {
-		if (s.w.cal_seen++ % s.w.cal_stride != 0) {
-			continue;
-		}
-		if (v.size() >= kCalibrationObservations) {
-			std::size_t j = 0;
-			for (std::size_t i = 0; i < v.size(); i += 2) {
-				v[j++] = v[i];
-			}
-			v.resize(j);
-			s.w.cal_stride *= 2;
-		}
-		v.push_back(o);
-	}
 }
 
 void Worker::calibrate(Session &s)

@@ -25,6 +25,34 @@
 namespace lodestone::service
 {
 
+/**
+ * Append @p in to @p v keeping at most @p cap items spread evenly over everything offered:
+ * every @p stride-th offered item is kept, and when @p v is full every other kept item goes
+ * and @p stride doubles. @p seen counts the items offered so far.
+ */
+template <class T>
+void keep_thinned(std::vector<T> &v, const std::vector<T> &in, std::uint64_t &seen,
+		  std::uint64_t &stride, std::size_t cap)
+{
+	for (const auto &o : in) {
+		if (seen++ % stride != 0) {
+			continue;
+		}
+		if (v.size() >= cap) {
+			std::size_t j = 0;
+			for (std::size_t i = 0; i < v.size(); i += 2) {
+				v[j++] = v[i];
+			}
+			v.resize(j);
+			stride *= 2;
+			if ((seen - 1) % stride != 0) {
+				continue; // not on the new stride
+			}
+		}
+		v.push_back(o);
+	}
+}
+
 class Worker
 {
       public:
@@ -65,7 +93,6 @@ class Worker
 	void flush_chunk(Session &s);
 	void flush_recording(Session &s, bool force);
 	void finish(Session &s);
-	void keep_for_calibration(Session &s, const std::vector<MagObservation> &obs);
 	void calibrate(Session &s);
 	void put_out(const OutSlot &o, Session &s);
 	void record(Session &s, const ls_envelope &env);

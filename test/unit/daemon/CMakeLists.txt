@@ -44,6 +44,8 @@ lodestone_cmocka_test(NAME test_daemon_session_core SOURCES session/test_session
 if(NOT LODESTONE_PORTABLE_ONLY)
   lodestone_cmocka_test(NAME test_daemon_config SOURCES service/test_config.cpp
     LIBS lodestone_service LABELS daemon)
+  lodestone_cmocka_test(NAME test_daemon_worker SOURCES service/test_worker.cpp
+    LIBS lodestone_service LABELS daemon)
   lodestone_cmocka_test(NAME test_daemon_hw_links SOURCES service/test_hw_links.cpp
     LIBS lodestone_service LABELS daemon transport)
   lodestone_cmocka_test(NAME test_daemon_store SOURCES store/test_store.cpp
