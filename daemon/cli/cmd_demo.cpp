@@ -495,6 +495,11 @@ int cmd_demo(int argc, char **argv)
 	}
 
 	// the crowd map lodestoned stored, against the world's field
+	struct Calibration {
+		std::string device;
+		double fitted[3], truth[3], error;
+	};
+	std::vector<Calibration> cals;
 	std::uint64_t map_version = 0;
 	std::size_t map_cells = 0;
 	double map_err_p50 = NAN;
@@ -518,6 +523,29 @@ int cmd_demo(int argc, char **argv)
 				       180 / kPi);
 		}
 		map_err_p50 = errs.empty() ? NAN : world::percentile(errs, 0.5);
+		// the device calibrations lodestoned learned, against the phones' residual hard
+		// iron: mapper:k is walker k's phone, the visitor walker mappers + 1's
+		for (const auto &[dev, c] : st.device_calibrations()) {
+			int walker = 0;
+			if (dev == "visitor") {
+				walker = mappers + 1;
+			} else if (dev.rfind("mapper:", 0) == 0) {
+				walker = std::atoi(dev.c_str() + 7);
+			}
+			if (walker < 1) {
+				continue;
+			}
+			const world::Vec3 t = w.phone(walker - 1).hard_iron_ut;
+			Calibration k{dev,
+				      {c.hard_iron[0], c.hard_iron[1], c.hard_iron[2]},
+				      {t.x, t.y, t.z},
+				      0};
+			for (int i = 0; i < 3; i++) {
+				k.error += (k.fitted[i] - k.truth[i]) * (k.fitted[i] - k.truth[i]);
+			}
+			k.error = std::sqrt(k.error);
+			cals.push_back(k);
+		}
 	}
 
 	// the demo's own summary
@@ -541,7 +569,18 @@ int cmd_demo(int argc, char **argv)
 				first = false;
 			}
 		}
-		f << "\n  ]\n}\n";
+		f << "\n  ],\n  \"calibrations\": [";
+		for (std::size_t i = 0; i < cals.size(); i++) {
+			const auto &k = cals[i];
+			std::snprintf(
+				b, sizeof(b),
+				"%s\n    {\"device\": \"%s\", \"fitted_ut\": [%.3f, %.3f, %.3f], "
+				"\"truth_ut\": [%.3f, %.3f, %.3f], \"error_ut\": %.3f}",
+				i ? "," : "", k.device.c_str(), k.fitted[0], k.fitted[1],
+				k.fitted[2], k.truth[0], k.truth[1], k.truth[2], k.error);
+			f << b;
+		}
+		f << (cals.empty() ? "]\n}\n" : "\n  ]\n}\n");
 	}
 	{
 		std::ofstream f(out + "/lodestoned.log");
@@ -552,6 +591,13 @@ int cmd_demo(int argc, char **argv)
 		std::printf("\ncrowd map: version %llu, %zu cells of 30 cm, median %.1f° from the "
 			    "simulated field\n",
 			    static_cast<unsigned long long>(map_version), map_cells, map_err_p50);
+		for (const auto &k : cals) {
+			std::printf(
+				"device calibration %s: residual hard iron [%.2f, %.2f, %.2f] µT, "
+				"the simulated phone's [%.2f, %.2f, %.2f] µT (%.2f µT off)\n",
+				k.device.c_str(), k.fitted[0], k.fitted[1], k.fitted[2], k.truth[0],
+				k.truth[1], k.truth[2], k.error);
+		}
 		if (!vis.empty()) {
 			std::printf(
 				"visitor relocalized: heading %s° off a second after its start, "

@@ -119,6 +119,8 @@ const std::vector<Key> &table()
 		     "cells seen turned before a fit counts"),
 		NUMK("map.calibration_min_information", 0, 1e9, map_calibration_min_information,
 		     "information of a fit's weakest direction before it counts"),
+		NUMK("map.calibration_min_gain", 0, 1, map_calibration_min_gain,
+		     "share of the field residual a fit must remove to count"),
 		INTK("store.flush_ms", 1, 60000, store_flush_ms, "store commit interval [ms]"),
 		FLAGK("store.synchronous_full", store_sync_full,
 		      "fsync every commit (survives power loss, slower)"),

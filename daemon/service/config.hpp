@@ -53,10 +53,14 @@ struct ServiceConfig {
 	std::size_t map_snapshots_keep = 16;
 	/// Fit each session's residual hard iron from its map observations (fit_hard_iron) and
 	/// keep it as a device calibration: accepted when at least this many cells saw the phone
-	/// turned and the fit's weakest direction has at least this much information.
+	/// turned, the fit's weakest direction has at least this much information, and removing
+	/// it takes at least this share off the field's residual about the cells' means (where
+	/// the offset explains less, soft iron or the field's variation within cells dominate and
+	/// the fitted offset is not the phone's).
 	bool map_calibrate = true;
 	int map_calibration_min_cells = 10;
 	double map_calibration_min_information = 20;
+	double map_calibration_min_gain = 0.25;
 
 	int store_flush_ms = 200; ///< commit interval of the store writer
 	bool store_sync_full = false;

@@ -314,29 +314,44 @@ void Worker::calibrate(Session &s)
 	if (!est.platform_bias(c.platform_bias)) {
 		return; // a phone that does not say how its platform calibrated cannot be matched
 	}
+	// Fit the whole offset under this platform bias, from the field as the phone read it:
+	// what the session applied is put back first, so that the fit's gain is measured against
+	// no correction at all.
+	double applied[3], back[3];
+	est.applied_calibration(applied);
+	for (int k = 0; k < 3; k++) {
+		back[k] = -applied[k];
+	}
+	if (applied[0] != 0 || applied[1] != 0 || applied[2] != 0) {
+		for (auto &o : s.w.cal_obs) {
+			o = remove_hard_iron(o, back);
+		}
+	}
 	const HardIronFit f = fit_hard_iron(s.w.cal_obs, cfg_.map.cell_m);
 	s.w.cal_obs.clear();
 	const double weakest = std::min({f.info[0], f.info[1], f.info[2]});
+	const double gain = f.rms_before > 0 ? 1 - f.rms_after / f.rms_before : 0;
+	const unsigned long long corrected = est.counters().mag_map_calibrated;
 	if (f.cells < static_cast<std::size_t>(cfg_.map_calibration_min_cells) ||
-	    weakest < cfg_.map_calibration_min_information || !(f.rms_after <= f.rms_before)) {
+	    weakest < cfg_.map_calibration_min_information ||
+	    !(gain >= cfg_.map_calibration_min_gain)) {
 		log(Level::info,
 		    "session %s: no device calibration (%zu cells seen turned, information %.0f, "
-		    "residual %.2f -> %.2f uT)",
-		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after);
+		    "field residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu "
+		    "samples",
+		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after, applied[0],
+		    applied[1], applied[2], corrected);
 		return;
 	}
-	// the whole offset under this platform bias: what the session applied, plus what its
-	// observations (which had that removed) still show
-	double applied[3];
-	est.applied_calibration(applied);
 	for (int k = 0; k < 3; k++) {
-		c.hard_iron[k] = applied[k] + f.b[k];
+		c.hard_iron[k] = f.b[k];
 	}
 	c.observations = static_cast<double>(f.observations);
 	log(Level::info,
-	    "session %s: residual hard iron [%.2f, %.2f, %.2f] uT from %zu cells seen turned "
-	    "(residual %.2f -> %.2f uT)",
-	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after);
+	    "session %s: hard iron [%.2f, %.2f, %.2f] uT from %zu cells seen turned (field "
+	    "residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu samples",
+	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after, applied[0],
+	    applied[1], applied[2], corrected);
 	map_.post_calibration(s.id, s.device, c);
 }
 

@@ -7,7 +7,8 @@ bias, [31, -18, 24.5] uT) with every sample, and that calibration leaves a hard-
 of [2.0, -1.5, 1.0] uT in its "calibrated" field. Its first session ends with the residual fitted
 from its map observations (cells it saw with the phone turned) and stored for the device under
 that platform bias. Its second session matches the platform bias, has the stored residual
-removed from every sample, and its own fit then finds what is left: near zero. A phone that
+removed from every sample, and its own fit (made from the field as the phone read it) finds
+the same offset again, which is averaged in. A phone that
 does not report a platform bias gets no calibration, and a revoked device loses its own.
 
 Usage: test_calibration.py --build BUILD --source SRC --work DIR
@@ -37,10 +38,15 @@ def calibrations(store):
     return out
 
 
-def residuals(log):
-    """The residual hard iron each session's fit logged, in order."""
-    return [tuple(float(v) for v in m.groups()) for m in re.finditer(
-        r"residual hard iron \[([-0-9.]+), ([-0-9.]+), ([-0-9.]+)\] uT", log)]
+def fits(log):
+    """Per session that kept a fit, in order: (fitted, applied, samples corrected)."""
+    num = r"([-0-9.]+), ([-0-9.]+), ([-0-9.]+)"
+    out = []
+    for m in re.finditer(r"hard iron \[" + num + r"\] uT from .*; it applied \[" + num +
+                         r"\] uT to (\d+) samples", log):
+        g = [float(v) for v in m.groups()]
+        out.append((tuple(g[0:3]), tuple(g[3:6]), int(g[6])))
+    return out
 
 
 class DeviceCalibrations(unittest.TestCase):
@@ -70,20 +76,24 @@ class DeviceCalibrations(unittest.TestCase):
             err = math.dist(b, TRUTH)
             self.assertLess(err, 0.5, f"fitted {b}, the phone has {TRUTH}")
             self.assertGreater(n, 200)
-            first = residuals(dm.text())
+            first = fits(dm.text())
             self.assertEqual(len(first), 1)
+            self.assertEqual(first[0][2], 0)  # nothing to apply yet
             # the map publishes it (map.publish_s 0.5); the next session starts from that
             time.sleep(1.5)
             r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
                              "--duration", "90", "--seed", "12")
             self.assertEqual(r["lost"], 0)
             dm.wait_log("observations, averaged)", timeout=20)
-            second = residuals(dm.text())
+            second = fits(dm.text())
             self.assertEqual(len(second), 2)
-            # the stored residual was removed from every sample of the second session, so
-            # its own fit finds only what the first fit missed
-            self.assertLess(math.dist(second[1], (0, 0, 0)), 0.5,
-                            f"second session still sees {second[1]} (first {second[0]})")
+            fitted, applied, corrected = second[1]
+            # the second session matched its platform bias and removed the stored offset
+            # from its samples (all but the 9 that decided the state)...
+            self.assertLess(math.dist(applied, b), 0.011, f"applied {applied}, stored {b}")
+            self.assertGreater(corrected, 1000)
+            # ... and its own fit, made from the field as the phone read it, finds the same
+            self.assertLess(math.dist(fitted, TRUTH), 0.5, f"second fit {fitted}")
             self.assertTrue(svc.wait_for(lambda: calibrations(store)[0][3] > n),
                             "the second session's fit was not averaged in")
             cals = calibrations(store)
@@ -108,9 +118,9 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertTrue(svc.wait_for(lambda: calibrations(store) == []),
                             "a revoked device kept its calibration")
             print(f"\n  calibration: first session fitted "
-                  f"[{', '.join('%.2f' % v for v in first[0])}] uT (truth "
-                  f"{list(TRUTH)}), second session's residual "
-                  f"[{', '.join('%.2f' % v for v in second[1])}] uT, stored "
+                  f"[{', '.join('%.2f' % v for v in first[0][0])}] uT (truth "
+                  f"{list(TRUTH)}), the second applied it to {corrected} samples and fitted "
+                  f"[{', '.join('%.2f' % v for v in fitted)}] uT, stored "
                   f"[{', '.join('%.2f' % v for v in cals[0][2])}] uT from "
                   f"{cals[0][3]:.0f} observations", file=sys.stderr)
         finally:
