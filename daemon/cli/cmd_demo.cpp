@@ -591,6 +591,11 @@ int cmd_demo(int argc, char **argv)
 		std::printf("\ncrowd map: version %llu, %zu cells of 30 cm, median %.1f° from the "
 			    "simulated field\n",
 			    static_cast<unsigned long long>(map_version), map_cells, map_err_p50);
+		if (cals.empty()) {
+			std::printf(
+				"device calibrations: none kept (lodestoned.log has each session's "
+				"fit and why)\n");
+		}
 		for (const auto &k : cals) {
 			std::printf(
 				"device calibration %s: residual hard iron [%.2f, %.2f, %.2f] µT, "
