@@ -526,16 +526,18 @@ int cmd_demo(int argc, char **argv)
 		// the device calibrations lodestoned learned, against the phones' residual hard
 		// iron: mapper:k is walker k's phone, the visitor walker mappers + 1's
 		for (const auto &[dev, c] : st.device_calibrations()) {
-			int walker = 0;
+			long walker = 0;
 			if (dev == "visitor") {
 				walker = mappers + 1;
 			} else if (dev.rfind("mapper:", 0) == 0) {
-				walker = std::atoi(dev.c_str() + 7);
+				char *end = nullptr;
+				walker = std::strtol(dev.c_str() + 7, &end, 10);
+				walker = *end == '\0' ? walker : 0;
 			}
-			if (walker < 1) {
+			if (walker < 1 || walker > mappers + 1) {
 				continue;
 			}
-			const world::Vec3 t = w.phone(walker - 1).hard_iron_ut;
+			const world::Vec3 t = w.phone(static_cast<int>(walker) - 1).hard_iron_ut;
 			Calibration k{dev,
 				      {c.hard_iron[0], c.hard_iron[1], c.hard_iron[2]},
 				      {t.x, t.y, t.z},
