@@ -217,17 +217,22 @@ void MagMap::put(std::int32_t ix, std::int32_t iy, const MagCell &c)
 	total_ += c.n;
 }
 
+double platform_bias_d2(const double a[3], const double b[3]) noexcept
+{
+	double d2 = 0;
+	for (int k = 0; k < 3; k++) {
+		d2 += (a[k] - b[k]) * (a[k] - b[k]);
+	}
+	return d2;
+}
+
 const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3],
 						  double max_ut) const noexcept
 {
 	const DeviceCalibration *best = nullptr;
 	double best_d2 = max_ut * max_ut;
 	for (const auto &c : calibrations_) {
-		double d2 = 0;
-		for (int k = 0; k < 3; k++) {
-			const double d = c.platform_bias[k] - platform_bias[k];
-			d2 += d * d;
-		}
+		const double d2 = platform_bias_d2(c.platform_bias, platform_bias);
 		if (d2 <= best_d2) {
 			best_d2 = d2;
 			best = &c;

@@ -88,6 +88,10 @@ struct DeviceCalibration {
 	double observations = 0;             ///< map observations it was fitted from
 };
 
+/// Squared distance between two platform biases [µT²] (calibration states within a match
+/// radius of each other are one state).
+double platform_bias_d2(const double a[3], const double b[3]) noexcept;
+
 class MagMap
 {
       public:

@@ -134,11 +134,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 			continue;
 		}
 		mine++;
-		double d2 = 0;
-		for (int k = 0; k < 3; k++) {
-			const double d = c.platform_bias[k] - e.c.platform_bias[k];
-			d2 += d * d;
-		}
+		const double d2 = platform_bias_d2(c.platform_bias, e.c.platform_bias);
 		if (d2 <= best) {
 			best = d2;
 			same = &c;
@@ -255,13 +251,9 @@ void MapService::handle(Event &e, std::uint64_t now)
 		// the token's device and its sub-devices ("ID:N") lose their calibrations
 		std::set<std::string> gone;
 		std::erase_if(cals_, [&](const auto &x) {
-			const std::string &d = x.first;
-			const bool of =
-				d == r->device || (d.size() > r->device.size() &&
-						   d.compare(0, r->device.size(), r->device) == 0 &&
-						   d[r->device.size()] == ':');
+			const bool of = store::is_device_or_sub(r->device, x.first);
 			if (of) {
-				gone.insert(d);
+				gone.insert(x.first);
 			}
 			return of;
 		});

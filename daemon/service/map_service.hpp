@@ -10,7 +10,7 @@
 //
 // Device calibrations. A session that ends with its device's residual hard iron fitted
 // (Worker) posts it here. Per device, one calibration per platform calibration state (platform
-// biases within `map.calibration_match_ut` are one state): a new fit is averaged into the one
+// biases within `estimator.mag_calibration_match_ut` are one state): a new fit is averaged into the one
 // it belongs to, weighted by observations (capped, so a phone whose residual changes follows
 // it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced).
 // They are stored, published with the map (MagMap::calibrations, so a session applies the one
@@ -63,8 +63,8 @@ class MapService
 	void post_end(std::uint64_t session);
 	void post_revoke(const std::string &device);
 	/// A device's residual hard iron as one session measured it: @p c.hard_iron is the whole
-	/// offset under platform bias @p c.platform_bias (what the session applied plus what its
-	/// observations still showed), @p c.observations how many observations constrained it.
+	/// offset under platform bias @p c.platform_bias (fitted from the field as the phone read
+	/// it), @p c.observations how many observations constrained it.
 	/// Posted before the session's post_end: a session the map rejected gives none.
 	void post_calibration(std::uint64_t session, const std::string &device,
 			      const DeviceCalibration &c);

@@ -1032,9 +1032,7 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 	} else if (name[0] == ':') {
 		name = d->id + name;
 	}
-	const bool own = name == d->id ||
-			 (name.size() > d->id.size() + 1 &&
-			  name.compare(0, d->id.size(), d->id) == 0 && name[d->id.size()] == ':');
+	const bool own = store::is_device_or_sub(d->id, name);
 	if (!own || name.size() > 32) {
 		auth_failures_++;
 		send_error(c, lodestone_v1_ErrorCode_ERROR_AUTH,

@@ -157,24 +157,22 @@ void Scenario::device_attitude(double q[4]) const noexcept
 	double a[4], b[4], c[4], t[4];
 	axis_quat(2, -theta0_, a);
 	axis_quat(2, heading_ - det::kPi / 2, b);
-	double tilt = 1.2;
-	if (wobble_) {
-		// room-hardiron: tilt ±0.35 rad over 7 s and roll (about device y) ±0.3 rad over 11 s
-		double s1 = 0, c1 = 0, s2 = 0, c2 = 0;
-		det::sincos(2 * det::kPi * t_walk_ / 7.0, s1, c1);
-		det::sincos(2 * det::kPi * t_walk_ / 11.0, s2, c2);
-		tilt += 0.35 * s1;
-		double r[4], u[4];
-		axis_quat(0, tilt, c);
-		axis_quat(1, 0.3 * s2, r);
+	if (!wobble_) {
+		axis_quat(0, 1.2, c);
 		quat_mul(a, b, t);
-		quat_mul(t, c, u);
-		quat_mul(u, r, q);
+		quat_mul(t, c, q);
 		return;
 	}
-	axis_quat(0, tilt, c);
+	// room-hardiron: tilt 1.2 ± 0.35 rad over 7 s, then roll (about device y) ± 0.3 rad
+	// over 11 s
+	double s1 = 0, c1 = 0, s2 = 0, c2 = 0, r[4], u[4];
+	det::sincos(2 * det::kPi * t_walk_ / 7.0, s1, c1);
+	det::sincos(2 * det::kPi * t_walk_ / 11.0, s2, c2);
+	axis_quat(0, 1.2 + 0.35 * s1, c);
+	axis_quat(1, 0.3 * s2, r);
 	quat_mul(a, b, t);
-	quat_mul(t, c, q);
+	quat_mul(t, c, u);
+	quat_mul(u, r, q);
 }
 
 void Scenario::truth(double &x, double &y, double &theta) const noexcept

@@ -330,6 +330,12 @@ Store::Stmt &Store::stmt(int id, const char *sql)
 
 // ---- helpers ---------------------------------------------------------------------------------
 
+bool is_device_or_sub(const std::string &id, const std::string &name)
+{
+	return name == id || (name.size() > id.size() + 1 && name.compare(0, id.size(), id) == 0 &&
+			      name[id.size()] == ':');
+}
+
 bool valid_device_id(const std::string &id)
 {
 	if (id.empty() || id.size() > 24) {

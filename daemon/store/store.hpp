@@ -62,6 +62,9 @@ struct SessionRecording {
 /// Devices ids: 1-24 characters of [A-Za-z0-9._-] (room for ":N" sub-devices in 32).
 bool valid_device_id(const std::string &id);
 
+/// @p name is device @p id itself or one of its sub-devices "ID:N" (one token, many phones).
+bool is_device_or_sub(const std::string &id, const std::string &name);
+
 /// SHA-256 of @p token, lowercase hex.
 std::string token_digest(const std::string &token);
 
