@@ -5,7 +5,8 @@
 //     token's SHA-256. A missing store is created.
 // lodestone device list --store FILE.db [--calibrations]
 //   --calibrations: the device calibrations lodestoned learned instead, one line per device and
-//   platform calibration state: device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations (µT)
+//   platform calibration state: device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin (µT;
+//   origin: empty for this gateway's own fits, else the gateway that shared it over MQTT)
 // lodestone device revoke --store FILE.db --id NAME
 //     The token stops working; a running lodestoned closes the device's sessions and takes its
 //     map contributions out within a second or two.
@@ -49,12 +50,19 @@ int cmd_device(int argc, char **argv)
 			     {{"store", true}, {"calibrations", false}});
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		if (a.has("calibrations")) {
-			std::printf("device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations\n");
-			for (const auto &[dev, c] : st.device_calibrations()) {
-				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f\n", dev.c_str(),
-					    c.platform_bias[0], c.platform_bias[1],
+			std::printf("device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin\n");
+			auto row = [](const std::string &dev, const DeviceCalibration &c,
+				      const std::string &origin) {
+				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f,%s\n",
+					    dev.c_str(), c.platform_bias[0], c.platform_bias[1],
 					    c.platform_bias[2], c.hard_iron[0], c.hard_iron[1],
-					    c.hard_iron[2], c.observations);
+					    c.hard_iron[2], c.observations, origin.c_str());
+			};
+			for (const auto &[dev, c] : st.device_calibrations()) {
+				row(dev, c, "");
+			}
+			for (const auto &r : st.remote_calibrations()) {
+				row(r.device, r.c, r.origin);
 			}
 			return 0;
 		}

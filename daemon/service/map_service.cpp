@@ -11,13 +11,22 @@ namespace lodestone::service
 {
 
 MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
-		       OnVersion on_version, OnContribution on_contribution)
+		       OnVersion on_version, OnContribution on_contribution,
+		       OnCalibrations on_calibrations)
     : cfg_(cfg), writer_(writer), on_version_(std::move(on_version)),
-      on_contribution_(std::move(on_contribution)), map_(cfg.map)
+      on_contribution_(std::move(on_contribution)), on_calibrations_(std::move(on_calibrations)),
+      map_(cfg.map)
 {
 	version_ = st.load_map(map_);
 	published_changes_ = map_.changes();
 	cals_ = st.device_calibrations();
+	for (auto &r : st.remote_calibrations()) {
+		auto &rs = remote_[{r.origin, r.device}];
+		rs.gateway = r.origin;
+		rs.device = r.device;
+		rs.revision = r.revision;
+		rs.slots.push_back(r.c);
+	}
 	auto m = snapshot();
 	m->set_version(version_);
 	snap_version_ = static_cast<std::uint32_t>(version_);
@@ -32,15 +41,53 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 			s.apply_map_delta(d, 0, cells, tw, store::now_us());
 		});
 	}
-	log(Level::info, "map: version %llu, %zu cells, weight %.1f, %zu device calibrations",
+	log(Level::info,
+	    "map: version %llu, %zu cells, weight %.1f, %zu device calibrations (%zu devices' "
+	    "from other gateways)",
 	    static_cast<unsigned long long>(version_), map_.cells(), map_.total_weight(),
-	    cals_.size());
+	    cals_.size(), remote_.size());
+}
+
+std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
+	const std::vector<std::pair<std::string, DeviceCalibration>> &own,
+	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	double reach_ut)
+{
+	auto all = own;
+	for (const auto &[key, rs] : remote) {
+		for (const auto &c : rs.slots) {
+			DeviceCalibration *same = nullptr;
+			double best = reach_ut * reach_ut;
+			for (auto &[dev, o] : all) {
+				const double d2 =
+					platform_bias_d2(o.platform_bias, c.platform_bias);
+				if (dev == key.second && d2 <= best) {
+					best = d2;
+					same = &o;
+				}
+			}
+			if (!same) {
+				all.emplace_back(key.second, c);
+				continue;
+			}
+			const double f = c.observations / (same->observations + c.observations);
+			for (int k = 0; k < 3; k++) {
+				same->hard_iron[k] += f * (c.hard_iron[k] - same->hard_iron[k]);
+				same->platform_bias[k] +=
+					f * (c.platform_bias[k] - same->platform_bias[k]);
+			}
+			same->observations += c.observations;
+		}
+	}
+	return all;
 }
 
 std::shared_ptr<MagMap> MapService::snapshot() const
 {
 	auto m = std::make_shared<MagMap>(map_.snapshot());
-	for (const auto &[dev, c] : cals_) {
+	const auto all =
+		merge_calibrations(cals_, remote_, cfg_.estimator.mag_calibration_match_ut);
+	for (const auto &[dev, c] : all) {
 		m->add_calibration(c);
 	}
 	return m;
@@ -170,17 +217,57 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	store_calibrations(e.device, now);
 }
 
-void MapService::store_calibrations(const std::string &device, std::uint64_t now)
+session::CalibrationState MapService::own_calibrations(const std::string &device,
+						       std::uint64_t now) const
 {
-	std::vector<DeviceCalibration> v;
+	session::CalibrationState st;
+	st.device = device;
+	st.revision = now;
 	for (const auto &[dev, c] : cals_) {
 		if (dev == device) {
-			v.push_back(c);
+			st.slots.push_back(c);
 		}
 	}
-	writer_.post([device, v = std::move(v), now](store::Store &s) {
+	return st;
+}
+
+void MapService::store_calibrations(const std::string &device, std::uint64_t now)
+{
+	auto st = own_calibrations(device, now);
+	if (on_calibrations_) {
+		on_calibrations_(st);
+	}
+	writer_.post([device, v = std::move(st.slots), now](store::Store &s) {
 		s.put_device_calibrations(device, v, now);
 	});
+}
+
+void MapService::post_remote_calibrations(session::CalibrationState &&st)
+{
+	{
+		std::lock_guard<std::mutex> lk(mu_);
+		queue_.emplace_back(std::move(st));
+	}
+	cv_.notify_one();
+}
+
+void MapService::remote_calibrations(session::CalibrationState &st, std::uint64_t now)
+{
+	const auto key = std::make_pair(st.gateway, st.device);
+	const auto it = remote_.find(key);
+	if (it != remote_.end() && it->second.revision >= st.revision) {
+		return; // the same state again (a reconnect), or an older one
+	}
+	if (it == remote_.end() && st.slots.empty()) {
+		return;
+	}
+	log(Level::info, "map: gateway %s: device %s has %zu calibration%s", st.gateway.c_str(),
+	    st.device.c_str(), st.slots.size(), st.slots.size() == 1 ? "" : "s");
+	writer_.post([g = st.gateway, d = st.device, r = st.revision, v = st.slots,
+		      now](store::Store &s) { s.put_remote_calibrations(g, d, r, v, now); });
+	// a device with none keeps its revision here, so an older state cannot bring them back
+	remote_[key] = std::move(st);
+	cals_changed_ = true;
 }
 
 void MapService::post_keep_snapshot(std::uint64_t version)
@@ -260,9 +347,22 @@ void MapService::handle(Event &e, std::uint64_t now)
 		for (const auto &d : gone) {
 			store_calibrations(d, now);
 		}
+		// and what other gateways said of them is not used here any more
+		for (auto &[key, rs] : remote_) {
+			if (!rs.slots.empty() && store::is_device_or_sub(r->device, key.second)) {
+				rs.slots.clear();
+				gone.insert(key.second);
+				writer_.post([g = key.first, d = key.second, rev = rs.revision,
+					      now](store::Store &s) {
+					s.put_remote_calibrations(g, d, rev, {}, now);
+				});
+			}
+		}
 		cals_changed_ = cals_changed_ || !gone.empty();
 	} else if (auto *cal = std::get_if<Calibrate>(&e)) {
 		calibrate(*cal, now);
+	} else if (auto *rc = std::get_if<session::CalibrationState>(&e)) {
+		remote_calibrations(*rc, now);
 	} else if (auto *st = std::get_if<session::SegmentState>(&e)) {
 		// the decay the origin would have applied since it took this state
 		const double age_s =
@@ -280,6 +380,15 @@ void MapService::handle(Event &e, std::uint64_t now)
 		}
 	} else if (std::get_if<Republish>(&e)) {
 		republish_all_ = true;
+		if (on_calibrations_) {
+			std::set<std::string> devs;
+			for (const auto &[dev, c] : cals_) {
+				devs.insert(dev);
+			}
+			for (const auto &d : devs) {
+				on_calibrations_(own_calibrations(d, now));
+			}
+		}
 	} else if (auto *k = std::get_if<Keep>(&e)) {
 		std::shared_ptr<const MagMap> m;
 		{

@@ -15,13 +15,17 @@
 // it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced).
 // They are stored, published with the map (MagMap::calibrations, so a session applies the one
 // matching its platform bias, and a recording's snapshot has what its session had), and
-// dropped with a revoked device.
+// dropped with a revoked device. With other gateways, each publishes the calibrations it fitted
+// itself (on_calibrations, one device at a time) and keeps the others' (post_remote_calibrations,
+// stored); the published map has, per device and calibration state, the average of them all,
+// weighted by observations. Only own fits go out, so nothing echoes.
 #pragma once
 
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -33,9 +37,17 @@
 #include "service/config.hpp"
 #include "service/store_writer.hpp"
 #include "session/crowd_map.hpp"
+#include "session/map_sync.hpp"
 
 namespace lodestone::service
 {
+
+/// The calibrations a map publishes: per device and calibration state (platform biases within
+/// @p reach_ut), this gateway's own fit and every other gateway's, averaged by observations.
+std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
+	const std::vector<std::pair<std::string, DeviceCalibration>> &own,
+	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	double reach_ut);
 
 class MapService
 {
@@ -48,8 +60,13 @@ class MapService
 	/// Called on the map thread with the state of one of this gateway's segments to publish.
 	using OnContribution = std::function<void(const session::SegmentState &)>;
 
+	/// Called on the map thread with this gateway's own calibrations of one device whenever
+	/// they changed (none: the device has none now), after they were handed to the writer.
+	using OnCalibrations = std::function<void(const session::CalibrationState &)>;
+
 	MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
-		   OnVersion on_version, OnContribution on_contribution = {});
+		   OnVersion on_version, OnContribution on_contribution = {},
+		   OnCalibrations on_calibrations = {});
 	~MapService();
 	MapService(const MapService &) = delete;
 	MapService &operator=(const MapService &) = delete;
@@ -76,7 +93,11 @@ class MapService
 	void post_keep_snapshot(std::uint64_t version);
 	/// Another gateway's segment state (MapContribution).
 	void post_remote(session::SegmentState &&st);
-	/// Hand every own segment to on_contribution again (after an MQTT reconnect).
+	/// Another gateway's calibrations of one device (DeviceCalibrations): replace what that
+	/// gateway said of the device before, when @p st is a newer revision.
+	void post_remote_calibrations(session::CalibrationState &&st);
+	/// Hand every own segment to on_contribution and every own device's calibrations to
+	/// on_calibrations again (after an MQTT reconnect).
 	void post_republish();
 
 	/// The current map for new sessions (null while it has no cells) and its version.
@@ -110,20 +131,25 @@ class MapService
 		std::string device;
 		DeviceCalibration c;
 	};
-	using Event = std::variant<session::MapChunk, Lost, End, Revoke, Keep,
-				   session::SegmentState, Republish, Calibrate>;
+	using Event =
+		std::variant<session::MapChunk, Lost, End, Revoke, Keep, session::SegmentState,
+			     Republish, Calibrate, session::CalibrationState>;
 
 	void run();
 	void handle(Event &e, std::uint64_t now);
 	void commit_delta(std::uint64_t now, bool publish);
 	void calibrate(const Calibrate &c, std::uint64_t now);
+	session::CalibrationState own_calibrations(const std::string &device,
+						   std::uint64_t now) const;
 	void store_calibrations(const std::string &device, std::uint64_t now);
+	void remote_calibrations(session::CalibrationState &st, std::uint64_t now);
 	std::shared_ptr<MagMap> snapshot() const;
 
 	ServiceConfig cfg_;
 	StoreWriter &writer_;
 	OnVersion on_version_;
 	OnContribution on_contribution_;
+	OnCalibrations on_calibrations_;
 	std::set<std::uint64_t> to_publish_; ///< own segments changed since the last publish
 	bool republish_all_ = false;
 	session::CrowdMap map_;
@@ -131,6 +157,8 @@ class MapService
 	std::uint64_t published_changes_ = 0;
 	/// device calibrations by device, as stored
 	std::vector<std::pair<std::string, DeviceCalibration>> cals_;
+	/// other gateways' calibrations, by (origin gateway, device)
+	std::map<std::pair<std::string, std::string>, session::CalibrationState> remote_;
 	bool cals_changed_ = false; ///< since the last published version
 
 	mutable std::mutex mu_;

@@ -339,6 +339,7 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 		if (cfg.mqtt_sync) {
 			mqtt_->subscribe(topic("sync/content/+"), 1);
 			mqtt_->subscribe(topic("sync/map/+/+"), 1);
+			mqtt_->subscribe(topic("sync/cal/+/+"), 1);
 		}
 	}
 
@@ -374,6 +375,28 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 			}
 			std::string t =
 				topic("sync/map/" + gateway_ + "/" + std::to_string(st.segment));
+			writer_->post_after_commit(
+				[this, t = std::move(t), bytes = std::move(bytes)] {
+					mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
+				});
+		},
+		[this](const session::CalibrationState &own) {
+			// this gateway's calibrations of one device, for the others: retained, and
+			// published once the store has them
+			if (!mqtt_ || !cfg_.mqtt_sync) {
+				return;
+			}
+			session::CalibrationState st = own;
+			st.gateway = gateway_;
+			std::vector<std::uint8_t> bytes;
+			if (!session::encode_calibrations(st, bytes)) {
+				log(Level::error,
+				    "map: the calibrations of device %s do not fit a "
+				    "DeviceCalibrations",
+				    st.device.c_str());
+				return;
+			}
+			std::string t = topic("sync/cal/" + gateway_ + "/" + st.device);
 			writer_->post_after_commit(
 				[this, t = std::move(t), bytes = std::move(bytes)] {
 					mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
@@ -1434,10 +1457,48 @@ void Server::on_mqtt_map(const std::string &t, const std::vector<std::uint8_t> &
 	map_->post_remote(std::move(st));
 }
 
+void Server::on_mqtt_calibrations(const std::string &t, const std::vector<std::uint8_t> &p)
+{
+	// PREFIX/sync/cal/GATEWAY/DEVICE; an empty payload clears a retained message
+	if (p.empty()) {
+		return;
+	}
+	session::CalibrationState st;
+	if (!session::decode_calibrations(p.data(), p.size(), st)) {
+		map_sync_bad_++;
+		log(Level::error, "mqtt: %s: not a DeviceCalibrations", t.c_str());
+		return;
+	}
+	if (st.gateway == gateway_) {
+		map_sync_echoes_++;
+		return;
+	}
+	if (t != topic("sync/cal/" + st.gateway + "/" + st.device)) {
+		map_sync_bad_++;
+		log(Level::error, "mqtt: %s: DeviceCalibrations of gateway %s device %s", t.c_str(),
+		    st.gateway.c_str(), st.device.c_str());
+		return;
+	}
+	// a device revoked here uses nothing another gateway says of it (its token is dead here,
+	// and its calibration would only be matched, by platform bias, to some other phone)
+	const auto d = read_->device(st.device.substr(0, st.device.find(':')));
+	if (d && d->revoked_us != 0) {
+		log(Level::debug, "mqtt: %s: device %s is revoked here", t.c_str(),
+		    st.device.c_str());
+		return;
+	}
+	map_sync_in_++;
+	map_->post_remote_calibrations(std::move(st));
+}
+
 void Server::on_mqtt_message(const std::string &t, const std::vector<std::uint8_t> &p)
 {
 	if (t.rfind(topic("sync/map/"), 0) == 0) {
 		on_mqtt_map(t, p);
+		return;
+	}
+	if (t.rfind(topic("sync/cal/"), 0) == 0) {
+		on_mqtt_calibrations(t, p);
 		return;
 	}
 	const std::string prefix = topic("sync/content/");

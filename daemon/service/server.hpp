@@ -102,6 +102,7 @@ class Server
 	void on_mqtt_connected();
 	void on_mqtt_message(const std::string &topic, const std::vector<std::uint8_t> &p);
 	void on_mqtt_map(const std::string &topic, const std::vector<std::uint8_t> &p);
+	void on_mqtt_calibrations(const std::string &topic, const std::vector<std::uint8_t> &p);
 	void reload_beacons();
 	void poll_revocations();
 	void end_session(const std::shared_ptr<Session> &s);

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "session/map_sync.hpp"
 
+#include <cmath>
 #include <cstring>
 #include <memory>
 
@@ -101,6 +102,86 @@ bool decode_contribution(const std::uint8_t *p, std::size_t n, SegmentState &st)
 			c.sector[j] = o.sector[j];
 		}
 		st.cells.emplace_back(cell_key(o.ix, o.iy), c);
+	}
+	return true;
+}
+
+bool encode_calibrations(const CalibrationState &st, std::vector<std::uint8_t> &out)
+{
+	lodestone_v1_DeviceCalibrations m = lodestone_v1_DeviceCalibrations_init_zero;
+	constexpr std::size_t cap = sizeof(m.slots) / sizeof(m.slots[0]);
+	if (st.slots.size() > cap || !copy_string(m.gateway, st.gateway) ||
+	    !copy_string(m.device, st.device)) {
+		return false;
+	}
+	for (const auto &c : st.slots) {
+		for (int k = 0; k < 3; k++) {
+			if (!(std::fabs(c.platform_bias[k]) < 1e30) ||
+			    !(std::fabs(c.hard_iron[k]) < 1e30)) {
+				return false; // not a float32
+			}
+		}
+	}
+	m.revision = st.revision;
+	m.slots_count = static_cast<pb_size_t>(st.slots.size());
+	for (std::size_t i = 0; i < st.slots.size(); i++) {
+		const auto &c = st.slots[i];
+		auto &o = m.slots[i];
+		o.has_platform_bias_ut = o.has_hard_iron_ut = true;
+		o.platform_bias_ut = {static_cast<float>(c.platform_bias[0]),
+				      static_cast<float>(c.platform_bias[1]),
+				      static_cast<float>(c.platform_bias[2])};
+		o.hard_iron_ut = {static_cast<float>(c.hard_iron[0]),
+				  static_cast<float>(c.hard_iron[1]),
+				  static_cast<float>(c.hard_iron[2])};
+		o.observations = c.observations;
+	}
+	std::size_t need = 0;
+	if (!pb_get_encoded_size(&need, lodestone_v1_DeviceCalibrations_fields, &m)) {
+		return false;
+	}
+	out.resize(need);
+	pb_ostream_t os = pb_ostream_from_buffer(out.data(), out.size());
+	if (!pb_encode(&os, lodestone_v1_DeviceCalibrations_fields, &m)) {
+		return false;
+	}
+	out.resize(os.bytes_written);
+	return true;
+}
+
+bool decode_calibrations(const std::uint8_t *p, std::size_t n, CalibrationState &st)
+{
+	lodestone_v1_DeviceCalibrations m = lodestone_v1_DeviceCalibrations_init_zero;
+	pb_istream_t is = pb_istream_from_buffer(p, n);
+	if (!pb_decode(&is, lodestone_v1_DeviceCalibrations_fields, &m) || m.gateway[0] == 0 ||
+	    m.device[0] == 0) {
+		return false;
+	}
+	st = CalibrationState{};
+	st.gateway = m.gateway;
+	st.device = m.device;
+	st.revision = m.revision;
+	for (pb_size_t i = 0; i < m.slots_count; i++) {
+		const auto &o = m.slots[i];
+		DeviceCalibration c;
+		const float v[6] = {o.platform_bias_ut.x, o.platform_bias_ut.y,
+				    o.platform_bias_ut.z, o.hard_iron_ut.x,
+				    o.hard_iron_ut.y,     o.hard_iron_ut.z};
+		for (int k = 0; k < 6; k++) {
+			if (!std::isfinite(v[k])) {
+				return false;
+			}
+		}
+		if (!o.has_platform_bias_ut || !o.has_hard_iron_ut ||
+		    !std::isfinite(o.observations) || !(o.observations > 0)) {
+			return false;
+		}
+		for (int k = 0; k < 3; k++) {
+			c.platform_bias[k] = v[k];
+			c.hard_iron[k] = v[3 + k];
+		}
+		c.observations = o.observations;
+		st.slots.push_back(c);
 	}
 	return true;
 }

@@ -133,7 +133,22 @@ CREATE TABLE IF NOT EXISTS device_calibrations(
   PRIMARY KEY (device_id, slot));
 )SQL";
 
-constexpr int kSchemaVersion = 3;
+// Schema version 4: the device calibrations other gateways fitted (DeviceCalibrations over MQTT),
+// by origin gateway and device, with the origin's revision of that state.
+constexpr const char *kSchema4 = R"SQL(
+CREATE TABLE IF NOT EXISTS remote_calibrations(
+  origin TEXT NOT NULL,
+  device_id TEXT NOT NULL,
+  slot INTEGER NOT NULL,
+  revision INTEGER NOT NULL,
+  pb_x REAL NOT NULL, pb_y REAL NOT NULL, pb_z REAL NOT NULL,
+  b_x REAL NOT NULL, b_y REAL NOT NULL, b_z REAL NOT NULL,
+  observations REAL NOT NULL,
+  updated_us INTEGER NOT NULL,
+  PRIMARY KEY (origin, device_id, slot));
+)SQL";
+
+constexpr int kSchemaVersion = 4;
 
 // ids of cached statements
 enum : int {
@@ -148,6 +163,9 @@ enum : int {
 	q_cal_del,
 	q_cal_put,
 	q_cal_all,
+	q_rcal_del,
+	q_rcal_put,
+	q_rcal_all,
 	q_beacon_put,
 	q_beacon_all,
 	q_health_put,
@@ -531,13 +549,18 @@ void Store::migrate()
 		if (!v) {
 			exec(kSchema2);
 			exec(kSchema3);
+			exec(kSchema4);
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 			set_meta("map_version", "0");
-		} else if (*v == "1" || *v == "2") {
+		} else if (*v == "1" || *v == "2" || *v == "3") {
+			// each step adds a table
 			if (*v == "1") {
-				exec(kSchema2); // 1 -> 2: a table added
+				exec(kSchema2);
 			}
-			exec(kSchema3); // 2 -> 3: a table added
+			if (*v == "1" || *v == "2") {
+				exec(kSchema3);
+			}
+			exec(kSchema4);
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 		} else if (*v != std::to_string(kSchemaVersion)) {
 			throw StoreError(path_ + ": store schema version " + *v +
@@ -713,6 +736,58 @@ std::vector<std::pair<std::string, DeviceCalibration>> Store::device_calibration
 		}
 		c.observations = s.dbl(7);
 		v.emplace_back(s.text(0), c);
+	}
+	s.reset();
+	return v;
+}
+
+void Store::put_remote_calibrations(const std::string &origin, const std::string &device,
+				    std::uint64_t revision,
+				    const std::vector<DeviceCalibration> &cals, std::uint64_t at_us)
+{
+	stmt(q_rcal_del, "DELETE FROM remote_calibrations WHERE origin = ? AND device_id = ?")
+		.bind(origin)
+		.bind(device)
+		.run();
+	std::int64_t slot = 0;
+	for (const auto &c : cals) {
+		stmt(q_rcal_put, "INSERT INTO remote_calibrations(origin, device_id, slot, "
+				 "revision, pb_x, pb_y, "
+				 "pb_z, b_x, b_y, b_z, observations, updated_us) "
+				 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+			.bind(origin)
+			.bind(device)
+			.bind(slot++)
+			.bind(static_cast<std::int64_t>(revision))
+			.bind(c.platform_bias[0])
+			.bind(c.platform_bias[1])
+			.bind(c.platform_bias[2])
+			.bind(c.hard_iron[0])
+			.bind(c.hard_iron[1])
+			.bind(c.hard_iron[2])
+			.bind(c.observations)
+			.bind(static_cast<std::int64_t>(at_us))
+			.run();
+	}
+}
+
+std::vector<RemoteCalibration> Store::remote_calibrations()
+{
+	auto &s = stmt(q_rcal_all,
+		       "SELECT origin, device_id, revision, pb_x, pb_y, pb_z, b_x, b_y, b_z, "
+		       "observations FROM remote_calibrations ORDER BY origin, device_id, slot");
+	std::vector<RemoteCalibration> v;
+	while (s.step()) {
+		RemoteCalibration r;
+		r.origin = s.text(0);
+		r.device = s.text(1);
+		r.revision = static_cast<std::uint64_t>(s.i64(2));
+		for (int k = 0; k < 3; k++) {
+			r.c.platform_bias[k] = s.dbl(3 + k);
+			r.c.hard_iron[k] = s.dbl(6 + k);
+		}
+		r.c.observations = s.dbl(9);
+		v.push_back(std::move(r));
 	}
 	s.reset();
 	return v;

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
-// The daemon's store: one SQLite database in WAL mode (schema in store.cpp, version 3). What
+// The daemon's store: one SQLite database in WAL mode (schema in store.cpp, version 4). What
 // lives there: devices and their tokens (SHA-256 only, never the token itself) and their
 // magnetometers' calibrations, beacons and their latest health, the shared AR content, the
 // crowd-sourced magnetic map — its cells, the (segment, cell) contributions that sum to them,
@@ -48,6 +48,13 @@ struct Device {
 	std::uint64_t created_us = 0;
 	std::uint64_t revoked_us = 0; ///< 0: valid
 	double weight = -1;           ///< map trust; < 0: not judged yet
+};
+
+/// A device calibration another gateway fitted and shared (DeviceCalibrations over MQTT).
+struct RemoteCalibration {
+	std::string origin, device;
+	std::uint64_t revision = 0; ///< the origin's revision of that device's state
+	DeviceCalibration c;
 };
 
 struct SessionRecording {
@@ -120,6 +127,14 @@ class Store
 				     std::uint64_t at_us);
 	/// Every stored device calibration with its device, by device.
 	std::vector<std::pair<std::string, DeviceCalibration>> device_calibrations();
+	/// Replace what gateway @p origin last said of @p device's calibrations (its state
+	/// @p revision); empty removes them.
+	void put_remote_calibrations(const std::string &origin, const std::string &device,
+				     std::uint64_t revision,
+				     const std::vector<DeviceCalibration> &cals,
+				     std::uint64_t at_us);
+	/// Every calibration other gateways shared, by origin and device.
+	std::vector<RemoteCalibration> remote_calibrations();
 
 	// ---- beacons
 	void put_beacon(const lodestone_v1_BeaconInfo &b, std::uint64_t at_us);

@@ -11,6 +11,12 @@ removed from every sample, and its own fit (made from the field as the phone rea
 the same offset again, which is averaged in. A phone that
 does not report a platform bias gets no calibration, and a revoked device loses its own.
 
+Between gateways (one mosquitto): what gateway 1 fitted reaches gateway 2 as gateway 1's
+(`remote_calibrations`, a DeviceCalibrations on lodestone/sync/cal/gw1/DEVICE), the phone's
+first session on gateway 2 applies it, gateway 2's own fit stays its own, a malformed or
+misaddressed message is counted and skipped, and revoking the device on gateway 1 takes
+gateway 1's calibration out of gateway 2.
+
 Usage: test_calibration.py --build BUILD --source SRC --work DIR
 """
 import math
@@ -34,6 +40,15 @@ def calibrations(store):
     out = [(r[0], r[1:4], r[4:7], r[7]) for r in db.execute(
         "SELECT device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations "
         "FROM device_calibrations ORDER BY device_id, slot")]
+    db.close()
+    return out
+
+
+def remote_calibrations(store):
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    out = [(r[0], r[1], r[2:5], r[5:8], r[8]) for r in db.execute(
+        "SELECT origin, device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations "
+        "FROM remote_calibrations ORDER BY origin, device_id, slot")]
     db.close()
     return out
 
@@ -102,7 +117,7 @@ class DeviceCalibrations(unittest.TestCase):
             # and `lodestone device list --calibrations` shows it
             rows = ENV.run("device", "list", "--store", store,
                            "--calibrations").stdout.strip().splitlines()
-            self.assertEqual(rows[0], "device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations")
+            self.assertEqual(rows[0], "device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin")
             self.assertEqual(len(rows), 2)
             f = rows[1].split(",")
             self.assertEqual(f[0], "phone-a")
@@ -126,6 +141,89 @@ class DeviceCalibrations(unittest.TestCase):
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
+
+    def test_a_calibration_fitted_on_one_gateway_is_applied_on_another(self):
+        broker = svc.Broker(ENV, "cal")
+        stores = [os.path.join(ENV.tmpdir(f"calgw{k}"), "s.db") for k in (1, 2)]
+        toks = [ENV.device(s, "phone-a") for s in stores]
+        for s in stores:
+            ENV.run("beacon", "import", "--store", s, "--scenario", "room")
+        conf = {"rate.messages_per_s": 0, "map.publish_s": 0.5, "session.linger_s": 0.3,
+                "estimator.particles": 1000}
+        g1 = svc.Daemon(ENV, stores[0], mqtt=broker.port, name="calgw1",
+                        config=dict(conf, **{"mqtt.gateway_id": "gw1"}))
+        g2 = svc.Daemon(ENV, stores[1], mqtt=broker.port, name="calgw2",
+                        config=dict(conf, **{"mqtt.gateway_id": "gw2"}))
+        watch = svc.Mqtt(broker.port, ["lodestone/sync/cal/#"])
+        try:
+            g1.wait_log("mqtt: connected")
+            g2.wait_log("mqtt: connected")
+            r, _ = svc.phone(ENV, g1, toks[0], "--scenario", "room-hardiron", "--speed", "10",
+                             "--duration", "90", "--seed", "21")
+            self.assertEqual(r["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(stores[0])) == 1),
+                            f"gateway 1 kept no calibration:\n{g1.text()[-3000:]}")
+            _, pb1, b1, n1 = calibrations(stores[0])[0]
+            # gateway 2 has it as gateway 1's, exactly as fitted there (float32 on the wire)
+            self.assertTrue(svc.wait_for(lambda: len(remote_calibrations(stores[1])) == 1),
+                            f"gateway 2 got no calibration:\n{g2.text()[-3000:]}")
+            origin, dev, pb2, b2, n2 = remote_calibrations(stores[1])[0]
+            self.assertEqual((origin, dev), ("gw1", "phone-a"))
+            self.assertLess(math.dist(b2, b1), 1e-5)
+            self.assertLess(math.dist(pb2, pb1), 1e-4)
+            self.assertEqual(n2, n1)
+            self.assertEqual(calibrations(stores[1]), [])  # not gateway 2's own
+            rows = ENV.run("device", "list", "--store", stores[1],
+                           "--calibrations").stdout.strip().splitlines()
+            self.assertEqual(len(rows), 2)
+            self.assertEqual(rows[1].split(",")[0], "phone-a")
+            self.assertEqual(rows[1].split(",")[-1], "gw1")
+            # the phone's first session on gateway 2 (whose map came from gateway 1 too)
+            # applies gateway 1's fit, and gateway 2's own fit stays gateway 2's
+            time.sleep(1.5)
+            r, _ = svc.phone(ENV, g2, toks[1], "--scenario", "room-hardiron", "--speed", "10",
+                             "--duration", "90", "--seed", "22")
+            self.assertEqual(r["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: len(fits(g2.text())) == 1),
+                            f"gateway 2's session made no fit:\n{g2.text()[-3000:]}")
+            fitted, applied, corrected = fits(g2.text())[0]
+            self.assertLess(math.dist(applied, b1), 0.011, f"applied {applied}, shared {b1}")
+            self.assertGreater(corrected, 1000)
+            self.assertLess(math.dist(fitted, TRUTH), 0.5, f"gateway 2's fit {fitted}")
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(stores[1])) == 1))
+            # which gateway 1 gets in turn, while its own is unchanged
+            self.assertTrue(svc.wait_for(lambda: len(remote_calibrations(stores[0])) == 1))
+            self.assertEqual(remote_calibrations(stores[0])[0][:2], ("gw2", "phone-a"))
+            self.assertEqual(calibrations(stores[0])[0][3], n1)
+            # malformed and misaddressed: counted, logged, skipped
+            watch.publish("lodestone/sync/cal/gw9/phone-z", b"\xff\x01garbage", retain=False)
+            g2.wait_log("not a DeviceCalibrations")
+            g1.wait_log("not a DeviceCalibrations")
+            m = ENV.pb.DeviceCalibrations(gateway="gw9", device="phone-q", revision=1)
+            sl = m.slots.add()
+            sl.platform_bias_ut.x, sl.hard_iron_ut.x, sl.observations = 31.0, 9.0, 500
+            watch.publish("lodestone/sync/cal/gw9/phone-z", m.SerializeToString())
+            g2.wait_log("DeviceCalibrations of gateway gw9 device phone-q")
+            sl.observations = -1  # a fit from nothing
+            watch.publish("lodestone/sync/cal/gw9/phone-q", m.SerializeToString())
+            self.assertTrue(svc.wait_for(
+                lambda: g2.text().count("not a DeviceCalibrations") == 2))
+            self.assertEqual([c[0] for c in remote_calibrations(stores[1])], ["gw1"])
+            # revoking the device on gateway 1 takes gateway 1's calibration out of gateway 2
+            ENV.run("device", "revoke", "--store", stores[0], "--id", "phone-a")
+            self.assertTrue(svc.wait_for(lambda: remote_calibrations(stores[1]) == []),
+                            "gateway 2 kept a calibration gateway 1 revoked")
+            self.assertEqual(len(calibrations(stores[1])), 1)  # gateway 2's own stays
+            print(f"\n  calibration over MQTT: gateway 1 fitted "
+                  f"[{', '.join('%.2f' % v for v in b1)}] uT, gateway 2 applied it to "
+                  f"{corrected} samples of the phone's first session there", file=sys.stderr)
+        finally:
+            watch.close()
+            g1.stop()
+            g2.stop()
+            broker.stop()
+        for st in stores:
+            self.assertEqual(svc.check_store(st), [])
 
 
 if __name__ == "__main__":

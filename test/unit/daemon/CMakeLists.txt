@@ -46,6 +46,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     LIBS lodestone_service LABELS daemon)
   lodestone_cmocka_test(NAME test_daemon_worker SOURCES service/test_worker.cpp
     LIBS lodestone_service LABELS daemon)
+  lodestone_cmocka_test(NAME test_daemon_map_service SOURCES service/test_map_service.cpp
+    LIBS lodestone_service LABELS daemon)
   lodestone_cmocka_test(NAME test_daemon_hw_links SOURCES service/test_hw_links.cpp
     LIBS lodestone_service LABELS daemon transport)
   lodestone_cmocka_test(NAME test_daemon_store SOURCES store/test_store.cpp

@@ -7,12 +7,15 @@
 // revocation on one is one on the other.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <vector>
 
 #include "core/fixed.hpp"
 #include "session/crowd_map.hpp"
 #include "session/map_sync.hpp"
+#include "lodestone.pb.h"
+#include "pb_encode.h"
 #include "cmocka_cpp.hpp"
 
 using namespace lodestone;
@@ -412,6 +415,82 @@ void test_states_out_of_order_and_malformed_ones_change_nothing(void **)
 	assert_false(decode_contribution(junk, sizeof(junk), j));
 }
 
+void test_device_calibrations_cross_as_a_message_and_bad_ones_are_refused(void **)
+{
+	CalibrationState st;
+	st.gateway = "gw1";
+	st.device = "phone-a:2";
+	st.revision = 1234567;
+	DeviceCalibration c;
+	c.platform_bias[0] = 31, c.platform_bias[1] = -18, c.platform_bias[2] = 24.5;
+	c.hard_iron[0] = 2.0, c.hard_iron[1] = -1.5, c.hard_iron[2] = 0.25;
+	c.observations = 4321;
+	st.slots = {c, c};
+	st.slots[1].hard_iron[0] = -3;
+	std::vector<std::uint8_t> bytes;
+	assert_true(encode_calibrations(st, bytes));
+	CalibrationState back;
+	assert_true(decode_calibrations(bytes.data(), bytes.size(), back));
+	assert_string_equal(back.gateway.c_str(), "gw1");
+	assert_string_equal(back.device.c_str(), "phone-a:2");
+	assert_int_equal(back.revision, 1234567);
+	assert_int_equal(back.slots.size(), 2);
+	for (int k = 0; k < 3; k++) { // these values are exact in float32
+		assert_true(back.slots[0].platform_bias[k] == c.platform_bias[k]);
+		assert_true(back.slots[0].hard_iron[k] == c.hard_iron[k]);
+	}
+	assert_true(back.slots[1].hard_iron[0] == -3 && back.slots[1].observations == 4321);
+	// none: a device that has no calibration (revoked) is a message too
+	st.slots.clear();
+	assert_true(encode_calibrations(st, bytes));
+	assert_true(decode_calibrations(bytes.data(), bytes.size(), back));
+	assert_true(back.slots.empty());
+	// more slots than a message holds, a device id too long: not encoded
+	st.slots.assign(5, c);
+	assert_false(encode_calibrations(st, bytes));
+	st.slots = {c};
+	st.device = std::string(65, 'x');
+	assert_false(encode_calibrations(st, bytes));
+	st.device = "p";
+	// refused on the way in: no origin, not finite, a fit from no observations, junk
+	auto refused = [&](CalibrationState bad) {
+		std::vector<std::uint8_t> b;
+		assert_true(encode_calibrations(bad, b));
+		CalibrationState x;
+		return !decode_calibrations(b.data(), b.size(), x);
+	};
+	CalibrationState bad = st;
+	bad.gateway.clear();
+	assert_true(refused(bad));
+	bad = st;
+	bad.slots[0].hard_iron[1] = std::nan("");
+	assert_false(encode_calibrations(bad, bytes));
+	bad.slots[0].hard_iron[1] = 1e300; // infinite as float32
+	assert_false(encode_calibrations(bad, bytes));
+	// ... and a message that carries one anyway is refused
+	lodestone_v1_DeviceCalibrations m = lodestone_v1_DeviceCalibrations_init_zero;
+	std::strcpy(m.gateway, "gw9");
+	std::strcpy(m.device, "p");
+	m.slots_count = 1;
+	m.slots[0].has_platform_bias_ut = m.slots[0].has_hard_iron_ut = true;
+	m.slots[0].hard_iron_ut.y = HUGE_VALF;
+	m.slots[0].observations = 10;
+	std::uint8_t raw[256];
+	pb_ostream_t os = pb_ostream_from_buffer(raw, sizeof(raw));
+	assert_true(pb_encode(&os, lodestone_v1_DeviceCalibrations_fields, &m));
+	assert_false(decode_calibrations(raw, os.bytes_written, back));
+	m.slots[0].hard_iron_ut.y = 0;
+	os = pb_ostream_from_buffer(raw, sizeof(raw));
+	assert_true(pb_encode(&os, lodestone_v1_DeviceCalibrations_fields, &m));
+	assert_true(decode_calibrations(raw, os.bytes_written, back));
+	bad = st;
+	bad.slots[0].observations = 0;
+	assert_true(refused(bad));
+	assert_false(refused(st));
+	const std::uint8_t junk[] = {0xff, 0xff, 0xff};
+	assert_false(decode_calibrations(junk, sizeof(junk), back));
+}
+
 void test_a_segment_holds_at_most_one_message_of_cells(void **)
 {
 	CrowdMapParams p;
@@ -480,6 +559,8 @@ int main(void)
 		cmocka_unit_test(
 			test_a_rollback_and_a_revocation_on_one_gateway_roll_back_on_the_other),
 		cmocka_unit_test(test_states_out_of_order_and_malformed_ones_change_nothing),
+		cmocka_unit_test(
+			test_device_calibrations_cross_as_a_message_and_bad_ones_are_refused),
 		cmocka_unit_test(test_a_segment_holds_at_most_one_message_of_cells),
 		cmocka_unit_test(test_remote_segments_load_back_from_the_store),
 	};

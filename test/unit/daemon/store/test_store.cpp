@@ -171,7 +171,7 @@ void test_a_version_1_store_is_migrated(void **)
 	assert_true(threw);
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "3");
+		assert_string_equal(s.meta("schema_version")->c_str(), "4");
 	}
 	Store s(p, Store::Mode::existing);
 	session::CrowdMap m;
@@ -191,12 +191,59 @@ void test_a_version_2_store_gains_device_calibrations(void **)
 	}
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "3");
+		assert_string_equal(s.meta("schema_version")->c_str(), "4");
 	}
 	Store s(p, Store::Mode::existing);
 	DeviceCalibration c;
 	c.platform_bias[0] = 30, c.hard_iron[2] = -1.5, c.observations = 400;
 	s.put_device_calibrations("phone-1", {c}, 5);
+	assert_int_equal(s.device_calibrations().size(), 1);
+}
+
+void test_a_version_3_store_gains_remote_calibrations(void **)
+{
+	const std::string p = temp_path();
+	DeviceCalibration c;
+	c.platform_bias[0] = 30, c.hard_iron[2] = -1.5, c.observations = 400;
+	{
+		Store s(p, Store::Mode::create);
+		s.put_device_calibrations("phone-1", {c}, 5);
+		assert_int_equal(sqlite3_exec(s.db(), "DROP TABLE remote_calibrations", nullptr,
+					      nullptr, nullptr),
+				 SQLITE_OK);
+		s.set_meta("schema_version", "3");
+	}
+	{
+		Store s(p, Store::Mode::create);
+		assert_string_equal(s.meta("schema_version")->c_str(), "4");
+	}
+	Store s(p, Store::Mode::existing);
+	assert_int_equal(s.device_calibrations().size(), 1); // what version 3 had stays
+	assert_true(s.remote_calibrations().empty());
+}
+
+void test_remote_calibrations_are_replaced_per_origin_and_device(void **)
+{
+	const std::string p = temp_path();
+	Store s(p, Store::Mode::create);
+	DeviceCalibration a, b;
+	a.platform_bias[0] = 10, a.hard_iron[0] = 1.25, a.observations = 100;
+	b.platform_bias[1] = -20, b.hard_iron[1] = -2.5, b.observations = 200;
+	s.put_remote_calibrations("gw1", "p", 7, {a, b}, 1);
+	s.put_remote_calibrations("gw2", "p", 3, {b}, 1);
+	s.put_device_calibrations("p", {a}, 1); // own ones are a table of their own
+	auto v = s.remote_calibrations();
+	assert_int_equal(v.size(), 3);
+	assert_string_equal(v[0].origin.c_str(), "gw1");
+	assert_string_equal(v[0].device.c_str(), "p");
+	assert_int_equal(v[0].revision, 7);
+	assert_true(v[0].c.hard_iron[0] == 1.25 && v[0].c.observations == 100);
+	assert_true(v[1].c.hard_iron[1] == -2.5 && v[1].c.platform_bias[1] == -20);
+	assert_string_equal(v[2].origin.c_str(), "gw2");
+	s.put_remote_calibrations("gw1", "p", 9, {}, 2); // gw1 says p has none now
+	v = s.remote_calibrations();
+	assert_int_equal(v.size(), 1);
+	assert_string_equal(v[0].origin.c_str(), "gw2");
 	assert_int_equal(s.device_calibrations().size(), 1);
 }
 
@@ -365,6 +412,8 @@ int main(void)
 		cmocka_unit_test(test_another_gateways_segments_load_back_as_theirs),
 		cmocka_unit_test(test_a_version_1_store_is_migrated),
 		cmocka_unit_test(test_a_version_2_store_gains_device_calibrations),
+		cmocka_unit_test(test_a_version_3_store_gains_remote_calibrations),
+		cmocka_unit_test(test_remote_calibrations_are_replaced_per_origin_and_device),
 		cmocka_unit_test(test_device_calibrations_are_replaced_per_device),
 		cmocka_unit_test(test_a_snapshot_keeps_the_maps_device_calibrations),
 		cmocka_unit_test(test_recordings_come_back_in_chunk_order),
