@@ -699,25 +699,43 @@ void Store::set_device_weight(const std::string &id, double w)
 	stmt(q_dev_weight, "UPDATE devices SET weight = ? WHERE id = ?").bind(w).bind(id).run();
 }
 
+namespace
+{
+// A calibration's columns pb_x, pb_y, pb_z, b_x, b_y, b_z, observations: bound in that order,
+// and read back from column @p c on.
+template <class S> S &bind_calibration(S &s, const DeviceCalibration &c)
+{
+	for (int k = 0; k < 3; k++) {
+		s.bind(c.platform_bias[k]);
+	}
+	for (int k = 0; k < 3; k++) {
+		s.bind(c.hard_iron[k]);
+	}
+	return s.bind(c.observations);
+}
+template <class S> DeviceCalibration calibration_row(const S &s, int c)
+{
+	DeviceCalibration d;
+	for (int k = 0; k < 3; k++) {
+		d.platform_bias[k] = s.dbl(c + k);
+		d.hard_iron[k] = s.dbl(c + 3 + k);
+	}
+	d.observations = s.dbl(c + 6);
+	return d;
+}
+} // namespace
+
 void Store::put_device_calibrations(const std::string &device,
 				    const std::vector<DeviceCalibration> &cals, std::uint64_t at_us)
 {
 	stmt(q_cal_del, "DELETE FROM device_calibrations WHERE device_id = ?").bind(device).run();
 	std::int64_t slot = 0;
 	for (const auto &c : cals) {
-		stmt(q_cal_put,
-		     "INSERT INTO device_calibrations(device_id, slot, pb_x, pb_y, pb_z, "
-		     "b_x, b_y, b_z, observations, updated_us) "
-		     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
-			.bind(device)
-			.bind(slot++)
-			.bind(c.platform_bias[0])
-			.bind(c.platform_bias[1])
-			.bind(c.platform_bias[2])
-			.bind(c.hard_iron[0])
-			.bind(c.hard_iron[1])
-			.bind(c.hard_iron[2])
-			.bind(c.observations)
+		auto &q = stmt(q_cal_put,
+			       "INSERT INTO device_calibrations(device_id, slot, pb_x, pb_y, "
+			       "pb_z, b_x, b_y, b_z, observations, updated_us) "
+			       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+		bind_calibration(q.bind(device).bind(slot++), c)
 			.bind(static_cast<std::int64_t>(at_us))
 			.run();
 	}
@@ -729,13 +747,7 @@ std::vector<std::pair<std::string, DeviceCalibration>> Store::device_calibration
 				  "FROM device_calibrations ORDER BY device_id, slot");
 	std::vector<std::pair<std::string, DeviceCalibration>> v;
 	while (s.step()) {
-		DeviceCalibration c;
-		for (int k = 0; k < 3; k++) {
-			c.platform_bias[k] = s.dbl(1 + k);
-			c.hard_iron[k] = s.dbl(4 + k);
-		}
-		c.observations = s.dbl(7);
-		v.emplace_back(s.text(0), c);
+		v.emplace_back(s.text(0), calibration_row(s, 1));
 	}
 	s.reset();
 	return v;
@@ -751,23 +763,12 @@ void Store::put_remote_calibrations(const std::string &origin, const std::string
 		.run();
 	std::int64_t slot = 0;
 	for (const auto &c : cals) {
-		stmt(q_rcal_put, "INSERT INTO remote_calibrations(origin, device_id, slot, "
-				 "revision, pb_x, pb_y, "
-				 "pb_z, b_x, b_y, b_z, observations, updated_us) "
-				 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
-			.bind(origin)
-			.bind(device)
-			.bind(slot++)
-			.bind(static_cast<std::int64_t>(revision))
-			.bind(c.platform_bias[0])
-			.bind(c.platform_bias[1])
-			.bind(c.platform_bias[2])
-			.bind(c.hard_iron[0])
-			.bind(c.hard_iron[1])
-			.bind(c.hard_iron[2])
-			.bind(c.observations)
-			.bind(static_cast<std::int64_t>(at_us))
-			.run();
+		auto &q = stmt(q_rcal_put,
+			       "INSERT INTO remote_calibrations(origin, device_id, slot, revision, "
+			       "pb_x, pb_y, pb_z, b_x, b_y, b_z, observations, updated_us) "
+			       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+		q.bind(origin).bind(device).bind(slot++).bind(static_cast<std::int64_t>(revision));
+		bind_calibration(q, c).bind(static_cast<std::int64_t>(at_us)).run();
 	}
 }
 
@@ -782,11 +783,7 @@ std::vector<RemoteCalibration> Store::remote_calibrations()
 		r.origin = s.text(0);
 		r.device = s.text(1);
 		r.revision = static_cast<std::uint64_t>(s.i64(2));
-		for (int k = 0; k < 3; k++) {
-			r.c.platform_bias[k] = s.dbl(3 + k);
-			r.c.hard_iron[k] = s.dbl(6 + k);
-		}
-		r.c.observations = s.dbl(9);
+		r.c = calibration_row(s, 3);
 		v.push_back(std::move(r));
 	}
 	s.reset();

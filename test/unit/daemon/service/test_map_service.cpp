@@ -33,7 +33,7 @@ void test_one_state_of_one_device_is_averaged_across_gateways_by_observations(vo
 	std::map<std::pair<std::string, std::string>, session::CalibrationState> remote;
 	auto &r = remote[{"gw1", "phone-a"}];
 	r.gateway = "gw1", r.device = "phone-a";
-	r.slots = {cal(33, 3.0, 1000),   // 2 uT from the own one's platform bias: the same state
+	r.slots = {cal(33, 3.0, 1000),  // 2 uT from the own one's platform bias: the same state
 		   cal(50, -4.0, 500)}; // 19 uT away: another state
 	auto &o = remote[{"gw2", "phone-b"}];
 	o.gateway = "gw2", o.device = "phone-b";
