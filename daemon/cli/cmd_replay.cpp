@@ -192,7 +192,7 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 int replay_lodestone(const Args &a, const std::string &out)
 {
 	std::vector<std::uint8_t> data;
-	std::string config;
+	std::string config, device;
 	std::function<std::shared_ptr<MagMap>(std::uint32_t)> map_of;
 	std::shared_ptr<MagMap> file_map;
 	if (a.has("map")) {
@@ -229,6 +229,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 		}
 		data = std::move(rec->frames);
 		config = rec->config;
+		device = rec->device; // the session's device: its calibrations, as live
 		map_of = [st, file_map](std::uint32_t v) -> std::shared_ptr<MagMap> {
 			if (file_map) {
 				return file_map;
@@ -254,6 +255,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 	}
 	// settings: the daemon's (recorded), then this command line's
 	EstimatorConfig cfg;
+	cfg.mag_device = device;
 	session::SessionOptions so;
 	std::size_t b = 0;
 	while (b < config.size()) {

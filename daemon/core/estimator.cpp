@@ -568,7 +568,8 @@ struct Estimator::Impl {
 			return;
 		}
 		cal_decided = true;
-		if (const auto *c = map->find_calibration(cal_med, cfg.mag_calibration_match_ut)) {
+		if (const auto *c = map->find_calibration(cal_med, cfg.mag_calibration_match_ut,
+							  cfg.mag_device)) {
 			for (int k = 0; k < 3; k++) {
 				cal_b[k] = c->hard_iron[k];
 			}

@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/magmap.hpp"
@@ -150,6 +151,9 @@ struct EstimatorConfig {
 	/// Apply the map's device calibration (MagMap::calibrations) whose platform bias is
 	/// within mag_calibration_match_ut of the session's (median of its first samples).
 	bool mag_map_calibration = true;
+	/// The session's device ("ID" or "ID:N"): only its own calibrations and those fitted for no
+	/// particular device apply (empty: any; not a config key, the session sets it).
+	std::string mag_device;
 	double mag_calibration_match_ut = 5;
 	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;

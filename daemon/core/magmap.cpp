@@ -226,19 +226,27 @@ double platform_bias_d2(const double a[3], const double b[3]) noexcept
 	return d2;
 }
 
-const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3],
-						  double max_ut) const noexcept
+const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3], double max_ut,
+						  const std::string &device) const noexcept
 {
-	const DeviceCalibration *best = nullptr;
-	double best_d2 = max_ut * max_ut;
-	for (const auto &c : calibrations_) {
-		const double d2 = platform_bias_d2(c.platform_bias, platform_bias);
-		if (d2 <= best_d2) {
-			best_d2 = d2;
-			best = &c;
+	// pass 0: the device's own (or any, without a device); pass 1: those of no device
+	for (int pass = 0; pass < 2; pass++) {
+		const DeviceCalibration *best = nullptr;
+		double best_d2 = max_ut * max_ut;
+		for (const auto &c : calibrations_) {
+			const bool eligible =
+				pass == 0 ? device.empty() || c.device == device : c.device.empty();
+			const double d2 = platform_bias_d2(c.platform_bias, platform_bias);
+			if (eligible && d2 <= best_d2) {
+				best_d2 = d2;
+				best = &c;
+			}
+		}
+		if (best || device.empty()) {
+			return best;
 		}
 	}
-	return best;
+	return nullptr;
 }
 
 namespace

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -86,6 +87,9 @@ struct DeviceCalibration {
 	double platform_bias[3] = {0, 0, 0}; ///< uncalibrated − calibrated [µT] F_DEV
 	double hard_iron[3] = {0, 0, 0};     ///< [µT] F_DEV, subtract from the calibrated field
 	double observations = 0;             ///< map observations it was fitted from
+	/// The device it was fitted for ("ID" or "ID:N"; empty: no particular one, as `lodestone
+	/// map build` fits it for the phone of a recording).
+	std::string device;
 };
 
 /// Squared distance between two platform biases [µT²] (calibration states within a match
@@ -171,9 +175,12 @@ class MagMap
 		calibrations_.push_back(c);
 	}
 	/// The calibration whose platform bias is nearest @p platform_bias, if within
-	/// @p max_ut; else nullptr.
-	const DeviceCalibration *find_calibration(const double platform_bias[3],
-						  double max_ut) const noexcept;
+	/// @p max_ut; else nullptr. Of @p device's own first, then of those fitted for no
+	/// particular device; never another device's (two phones whose platform biases happen to be
+	/// close do not share a residual). An empty @p device (a replay that does not know the
+	/// phone) takes any.
+	const DeviceCalibration *find_calibration(const double platform_bias[3], double max_ut,
+						  const std::string &device = {}) const noexcept;
 
 	/// Circular mean and circular standard deviation of one cell.
 	static bool cell_direction(const MagCell &c, double &mean, double &sigma);

@@ -87,7 +87,8 @@ std::shared_ptr<MagMap> MapService::snapshot() const
 	auto m = std::make_shared<MagMap>(map_.snapshot());
 	const auto all =
 		merge_calibrations(cals_, remote_, cfg_.estimator.mag_calibration_match_ut);
-	for (const auto &[dev, c] : all) {
+	for (auto [dev, c] : all) {
+		c.device = dev;
 		m->add_calibration(c);
 	}
 	return m;

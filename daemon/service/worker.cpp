@@ -133,8 +133,10 @@ void Worker::flush_recording(Session &s, bool force)
 void Worker::create_core(Session &s)
 {
 	s.w.map = map_.current(s.w.map_version);
-	s.w.core = std::make_unique<session::SessionCore>(cfg_.estimator, s.beacons, s.w.map.get(),
-							  cfg_.session);
+	EstimatorConfig ec = cfg_.estimator;
+	ec.mag_device = s.device; // its own calibrations only
+	s.w.core =
+		std::make_unique<session::SessionCore>(ec, s.beacons, s.w.map.get(), cfg_.session);
 	s.w.chunk = std::make_unique<session::ChunkBuilder>(cfg_.map.cell_m);
 	if (!s.record) {
 		return;

@@ -415,6 +415,12 @@ std::vector<std::uint8_t> encode_map(const MagMap &m)
 			put_le<double>(v, d);
 		}
 	}
+	// and, after them, whose each calibration is (a second trailer: the blobs of schema 3
+	// end before it)
+	for (const auto &c : m.calibrations()) {
+		put_le<std::uint16_t>(v, static_cast<std::uint16_t>(c.device.size()));
+		v.insert(v.end(), c.device.begin(), c.device.end());
+	}
 	return v;
 }
 
@@ -449,6 +455,7 @@ MagMap decode_map(const std::vector<std::uint8_t> &v)
 		m.put(ix, iy, c);
 	}
 	if (off < v.size()) {
+		std::vector<DeviceCalibration> cals;
 		const auto ncal = get_le<std::uint32_t>(v, off);
 		for (std::uint32_t i = 0; i < ncal; i++) {
 			DeviceCalibration c;
@@ -459,6 +466,22 @@ MagMap decode_map(const std::vector<std::uint8_t> &v)
 				d = get_le<double>(v, off);
 			}
 			c.observations = get_le<double>(v, off);
+			cals.push_back(c);
+		}
+		// whose they are: a second trailer (the snapshots of schema 3 end before it), whole
+		// once it starts
+		if (off < v.size()) {
+			for (auto &c : cals) {
+				const auto len = get_le<std::uint16_t>(v, off);
+				if (len > v.size() - off) {
+					throw StoreError("map snapshot: truncated");
+				}
+				c.device.assign(reinterpret_cast<const char *>(v.data() + off),
+						len);
+				off += len;
+			}
+		}
+		for (const auto &c : cals) {
 			m.add_calibration(c);
 		}
 	}

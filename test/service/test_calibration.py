@@ -9,7 +9,8 @@ from its map observations (cells it saw with the phone turned) and stored for th
 that platform bias. Its second session matches the platform bias, has the stored residual
 removed from every sample, and its own fit (made from the field as the phone read it) finds
 the same offset again, which is averaged in. A phone that
-does not report a platform bias gets no calibration, and a revoked device loses its own.
+does not report a platform bias gets no calibration, another phone with the same platform bias
+does not get this one's, and a revoked device loses its own.
 
 Between gateways (one mosquitto): what gateway 1 fitted reaches gateway 2 as gateway 1's
 (`remote_calibrations`, a DeviceCalibrations on lodestone/sync/cal/gw1/DEVICE), the phone's
@@ -128,10 +129,21 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual(r["lost"], 0)
             time.sleep(1.0)
             self.assertEqual([c[0] for c in calibrations(store)], ["phone-a"])
+            # another phone whose platform bias is the same (the same simulated unit, under
+            # another device id) does not get phone-a's residual: it fits its own
+            other = ENV.device(store, "phone-c")
+            r, _ = svc.phone(ENV, dm, other, "--scenario", "room-hardiron", "--speed", "10",
+                             "--duration", "90", "--seed", "14")
+            self.assertEqual(r["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: len(fits(dm.text())) == 3))
+            self.assertEqual(fits(dm.text())[2][1:], ((0.0, 0.0, 0.0), 0))
+            self.assertTrue(svc.wait_for(
+                lambda: [c[0] for c in calibrations(store)] == ["phone-a", "phone-c"]))
             # a revoked device's calibrations go with its contributions
             ENV.run("device", "revoke", "--store", store, "--id", "phone-a")
-            self.assertTrue(svc.wait_for(lambda: calibrations(store) == []),
-                            "a revoked device kept its calibration")
+            self.assertTrue(svc.wait_for(
+                lambda: [c[0] for c in calibrations(store)] == ["phone-c"]),
+                "a revoked device kept its calibration")
             print(f"\n  calibration: first session fitted "
                   f"[{', '.join('%.2f' % v for v in first[0][0])}] uT (truth "
                   f"{list(TRUTH)}), the second applied it to {corrected} samples and fitted "

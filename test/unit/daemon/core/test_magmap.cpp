@@ -630,10 +630,35 @@ static void test_a_calibration_matches_the_nearest_platform_bias_within_reach(vo
 	assert_null(m.find_calibration(none, 5)); // another device altogether
 }
 
+static void test_a_device_gets_its_own_calibration_or_an_unattributed_one_never_anothers(void **)
+{
+	MagMap m;
+	DeviceCalibration mine, other, anyone;
+	for (auto *c : {&mine, &other, &anyone}) {
+		c->platform_bias[0] = 31, c->platform_bias[1] = -18, c->platform_bias[2] = 24.5;
+	}
+	other.platform_bias[0] = 30; // nearer the query than mine
+	mine.hard_iron[0] = 1, other.hard_iron[0] = 2, anyone.hard_iron[0] = 3;
+	mine.device = "phone-a", other.device = "phone-b:2";
+	const double pb[3] = {30.2, -18, 24.5};
+	m.add_calibration(other);
+	assert_null(m.find_calibration(pb, 5, "phone-a"));         // phone-b's is not phone-a's
+	assert_true(m.find_calibration(pb, 5)->hard_iron[0] == 2); // without a device: any
+	m.add_calibration(anyone);
+	assert_true(m.find_calibration(pb, 5, "phone-a")->hard_iron[0] == 3); // unattributed
+	m.add_calibration(mine);
+	assert_true(m.find_calibration(pb, 5, "phone-a")->hard_iron[0] == 1); // its own first
+	assert_true(m.find_calibration(pb, 5, "phone-b:2")->hard_iron[0] == 2);
+	assert_true(m.find_calibration(pb, 5, "phone-b")->hard_iron[0] == 3); // not its ":2"
+	assert_null(m.find_calibration(pb, 0.1, "phone-a")); // and only within reach
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_cell_mean_of_179_and_minus_179_degrees_is_180_not_0),
+		cmocka_unit_test(
+			test_a_device_gets_its_own_calibration_or_an_unattributed_one_never_anothers),
 		cmocka_unit_test(test_cell_sigma_is_the_circular_standard_deviation),
 		cmocka_unit_test(test_counts_and_sums_are_the_observations_weights),
 		cmocka_unit_test(test_sessions_and_heading_sectors_are_counted_per_cell),

@@ -282,17 +282,43 @@ void test_a_snapshot_keeps_the_maps_device_calibrations(void **)
 	DeviceCalibration c;
 	c.platform_bias[0] = 12.5, c.platform_bias[1] = -3, c.platform_bias[2] = 7;
 	c.hard_iron[0] = 1.5, c.hard_iron[1] = -0.25, c.hard_iron[2] = 2, c.observations = 321;
+	c.device = "phone-a:2";
 	m.add_calibration(c);
+	DeviceCalibration u = c; // fitted for no device in particular (map build)
+	u.device.clear();
+	u.hard_iron[0] = -4;
+	m.add_calibration(u);
 	const auto blob = encode_map(m);
 	const MagMap back = decode_map(blob);
 	assert_int_equal(back.cells(), 1);
-	assert_int_equal(back.calibrations().size(), 1);
+	assert_int_equal(back.calibrations().size(), 2);
 	const auto &b = back.calibrations()[0];
 	for (int k = 0; k < 3; k++) {
 		assert_true(b.platform_bias[k] == c.platform_bias[k]);
 		assert_true(b.hard_iron[k] == c.hard_iron[k]);
 	}
 	assert_true(b.observations == 321);
+	assert_string_equal(b.device.c_str(), "phone-a:2");
+	assert_true(back.calibrations()[1].device.empty() &&
+		    back.calibrations()[1].hard_iron[0] == -4);
+	// a snapshot of schema 3 (calibrations, no devices: 2 + 9 and 2 bytes less) reads, as
+	// calibrations of no particular device
+	auto v3 = blob;
+	v3.resize(v3.size() - 13);
+	const MagMap b3 = decode_map(v3);
+	assert_int_equal(b3.calibrations().size(), 2);
+	assert_true(b3.calibrations()[0].device.empty() &&
+		    b3.calibrations()[0].hard_iron[0] == 1.5);
+	// and one cut inside the devices is damage
+	auto cutdev = blob;
+	cutdev.resize(cutdev.size() - 5);
+	bool threw_dev = false;
+	try {
+		(void)decode_map(cutdev);
+	} catch (const StoreError &) {
+		threw_dev = true;
+	}
+	assert_true(threw_dev);
 	// a snapshot from before calibrations (no trailer) still reads, without any
 	MagMap plain;
 	plain.add(o);
