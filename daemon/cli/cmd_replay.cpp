@@ -315,6 +315,9 @@ int replay_lodestone(const Args &a, const std::string &out)
 				     "the recording has no beacon map");
 	}
 	std::shared_ptr<MagMap> map = map_of(info.map_version);
+	if (cfg.mag_device.empty()) {
+		cfg.mag_device = info.device; // an exported recording: its Hello
+	}
 	session::SessionCore core(cfg, info.beacons, map ? map.get() : nullptr, so);
 	io::PoseCsv csv(out);
 	WireRun run{core, csv, !a.has("exact"), a.has("wire")};

@@ -150,6 +150,12 @@ void Worker::create_core(Session &s)
 	writer_.post([id, mv, cfgtext, now](store::Store &st) {
 		st.put_recording(id, cfgtext, mv, now);
 	});
+	ls_envelope hello{};
+	hello.which_body = lodestone_v1_Envelope_hello_tag;
+	hello.body.hello.protocol_version = 1;
+	session::copy_str(hello.body.hello.device_id, sizeof(hello.body.hello.device_id),
+			  s.device.c_str()); // the device only: a recording never holds a token
+	record(s, hello);
 	ls_envelope env{};
 	env.which_body = lodestone_v1_Envelope_welcome_tag;
 	env.body.welcome.protocol_version = 1;

@@ -49,6 +49,11 @@ RecordingInfo read_recording(const std::uint8_t *data, std::size_t len,
 		}
 		info.frames++;
 		switch (env.which_body) {
+		case lodestone_v1_Envelope_hello_tag:
+			if (!inputs_started && info.device.empty()) {
+				info.device = env.body.hello.device_id;
+			}
+			break;
 		case lodestone_v1_Envelope_welcome_tag:
 			if (!have_welcome) {
 				info.session_id = env.body.welcome.session_id;

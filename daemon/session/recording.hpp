@@ -3,6 +3,8 @@
 // Session recordings: everything a session received, as a stream of frames (proto/PROTOCOL.md
 // framing) that `lodestone replay --format lodestone` plays back through the same SessionCore
 // the daemon runs:
+//   hello         the session's device (device_id only, never a token), so a replay applies
+//                 the device calibrations the session did (recordings before it have none)
 //   welcome       session id and the map version the session starts from; again later when
 //                 the session switched to a newer map
 //   beacon_info   the beacon map the session was created with, one frame per beacon
@@ -31,6 +33,7 @@ bool append_frame(std::vector<std::uint8_t> &out, const ls_envelope &env);
 
 struct RecordingInfo {
 	std::string session_id;
+	std::string device; ///< the session's device ("ID" or "ID:N"; empty: not recorded)
 	std::uint32_t map_version = 0;
 	std::vector<BeaconPos> beacons;
 	std::uint64_t frames = 0, inputs = 0, bad_frames = 0;

@@ -73,7 +73,7 @@ class DeviceCalibrations(unittest.TestCase):
         plain = ENV.device(store, "phone-b")
         ENV.run("beacon", "import", "--store", store, "--scenario", "room")
         dm = svc.Daemon(ENV, store, config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
-                                            "session.linger_s": 0.3,
+                                            "session.linger_s": 0.3, "store.record": 1,
                                             "estimator.particles": 1000})
         try:
             r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
@@ -112,6 +112,13 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertLess(math.dist(fitted, TRUTH), 0.5, f"second fit {fitted}")
             self.assertTrue(svc.wait_for(lambda: calibrations(store)[0][3] > n),
                             "the second session's fit was not averaged in")
+            # its recording replays with the calibration it had: the map version's snapshot
+            # keeps whose each calibration is, the recording its device
+            out = ENV.run("replay", "--format", "lodestone", "--store", store, "--session",
+                          r["session"], "--out", os.path.join(d, "second.csv"))
+            m = re.search(r"(\d+) corrected by the map's device calibration", out.stderr)
+            self.assertIsNotNone(m, out.stderr)
+            self.assertEqual(int(m.group(1)), corrected, out.stderr)
             cals = calibrations(store)
             self.assertEqual(len(cals), 1)  # the same calibration state: one, averaged
             self.assertLess(math.dist(cals[0][2], TRUTH), 0.5)
@@ -137,6 +144,11 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual(r["lost"], 0)
             self.assertTrue(svc.wait_for(lambda: len(fits(dm.text())) == 3))
             self.assertEqual(fits(dm.text())[2][1:], ((0.0, 0.0, 0.0), 0))
+            # and its recording replays as another device's: none applied (a replay that did
+            # not know the device would take phone-a's)
+            out = ENV.run("replay", "--format", "lodestone", "--store", store, "--session",
+                          r["session"], "--out", os.path.join(d, "other.csv"))
+            self.assertIn(" 0 corrected by the map's device calibration", out.stderr)
             self.assertTrue(svc.wait_for(
                 lambda: [c[0] for c in calibrations(store)] == ["phone-a", "phone-c"]))
             # a revoked device's calibrations go with its contributions

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "session/recording.hpp"
 #include "session/session_core.hpp"
 #include "session/wire.hpp"
 #include "sim/scenario.hpp"
@@ -174,6 +175,55 @@ void test_a_range_before_the_first_phone_time_is_counted_not_used(void **)
 	assert_int_equal(core.counters().inputs, 1); // the range, not the hello
 }
 
+void test_a_recording_names_its_device_session_map_and_beacons(void **)
+{
+	std::vector<std::uint8_t> rec;
+	ls_envelope e{};
+	e.which_body = lodestone_v1_Envelope_hello_tag;
+	copy_str(e.body.hello.device_id, sizeof(e.body.hello.device_id), "phone-a:2");
+	assert_true(append_frame(rec, e));
+	e = ls_envelope{};
+	e.which_body = lodestone_v1_Envelope_welcome_tag;
+	copy_str(e.body.welcome.session_id, sizeof(e.body.welcome.session_id), "s7");
+	e.body.welcome.map_version = 12;
+	assert_true(append_frame(rec, e));
+	e = ls_envelope{};
+	e.which_body = lodestone_v1_Envelope_beacon_info_tag;
+	e.body.beacon_info.id = 3;
+	e.body.beacon_info.has_position = true;
+	e.body.beacon_info.position.x = 1.5f;
+	assert_true(append_frame(rec, e));
+	e = ls_envelope{};
+	e.which_body = lodestone_v1_Envelope_vio_tag;
+	e.body.vio.time_us = 1000;
+	assert_true(append_frame(rec, e));
+	int inputs = 0;
+	auto info = read_recording(rec.data(), rec.size(), [&](const ls_envelope &) { inputs++; });
+	assert_string_equal(info.device.c_str(), "phone-a:2");
+	assert_string_equal(info.session_id.c_str(), "s7");
+	assert_int_equal(info.map_version, 12);
+	assert_int_equal(info.beacons.size(), 1);
+	assert_true(info.beacons[0].id == 3 && info.beacons[0].x == 1.5);
+	assert_int_equal(inputs, 1);
+	assert_int_equal(info.bad_frames, 0);
+	// a recording from before the device was recorded: no Hello, no device
+	std::vector<std::uint8_t> old;
+	std::size_t first = 0;
+	{
+		std::vector<std::uint8_t> h;
+		ls_envelope x{};
+		x.which_body = lodestone_v1_Envelope_hello_tag;
+		copy_str(x.body.hello.device_id, sizeof(x.body.hello.device_id), "phone-a:2");
+		assert_true(append_frame(h, x));
+		first = h.size();
+	}
+	old.assign(rec.begin() + static_cast<std::ptrdiff_t>(first), rec.end());
+	info = read_recording(old.data(), old.size(), [](const ls_envelope &) {});
+	assert_true(info.device.empty());
+	assert_string_equal(info.session_id.c_str(), "s7");
+	assert_int_equal(info.bad_frames, 0);
+}
+
 } // namespace
 
 int main(void)
@@ -184,6 +234,7 @@ int main(void)
 		cmocka_unit_test(test_poses_answer_vio_and_ranges_once_initialized),
 		cmocka_unit_test(test_options_switch_the_answers_off),
 		cmocka_unit_test(test_a_range_before_the_first_phone_time_is_counted_not_used),
+		cmocka_unit_test(test_a_recording_names_its_device_session_map_and_beacons),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
