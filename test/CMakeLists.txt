@@ -42,7 +42,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
               --out ${_eval_out}/scalar_scott --max-p80 0.03 ${_slam3d_root}/scott/0)
     add_test(NAME eval_scalar_diff_cic
       COMMAND ${LODESTONE_PYTHON} ${_eval}/scalar_diff.py --bin $<TARGET_FILE:lodestone>
-              --out ${_eval_out}/scalar_cic --seed-floor --max-ratio 1.5 ${_slam3d_root}/cic/0)
+              --out ${_eval_out}/scalar_cic --seed-floor --seeds 3 --max-ratio 1.5
+              ${_slam3d_root}/cic/0)
     # heading 2 s after fresh starts, maps from other data of the same site (the estimator
     # goal: >= 80% within 10°). cic's map from the other half meets it narrowly (80.6% at seed
     # 1, 81% at seed 2, with the maps' device calibrations: see daemon/core/README.md)

@@ -12,7 +12,7 @@ equally valid runs of the production filter show. With --max-ratio R it exits 1 
 fixed-vs-double p80 reaches R times that floor (where N particles cannot resolve a smaller
 difference, this is the bound that means something).
 
-usage: scalar_diff.py --bin build/bin/lodestone --out DIR [--seed S] [--particles N]
+usage: scalar_diff.py --bin build/bin/lodestone --out DIR [--seed S] [--seeds K] [--particles N]
                       [--max-p80 M] [--seed-floor [--max-ratio R]] [--json FILE]
                       [--set KEY=VALUE ...] TRACE_DIR ...
 """
@@ -57,6 +57,8 @@ def main():
     ap.add_argument("--bin", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", default="1")
+    ap.add_argument("--seeds", type=int, default=1, metavar="K",
+                    help="seeds S..S+K-1, reporting each and their means")
     ap.add_argument("--particles", default="10000")
     ap.add_argument("--max-p80", type=float)
     ap.add_argument("--seed-floor", action="store_true",
@@ -72,17 +74,29 @@ def main():
         ap.error("--max-ratio needs --seed-floor")
     os.makedirs(a.out, exist_ok=True)
 
-    runs = [("fixed", a.seed, "fixed"), ("double", a.seed, "double")]
+    if a.seeds < 1:
+        ap.error("--seeds: at least 1")
+    seeds = [str(int(a.seed) + i) for i in range(a.seeds)]
+
+    def tag(kind, i):
+        """A run's file tag; one seed keeps the names it always had."""
+        if a.seeds == 1:
+            return {"fixed": "fixed", "double": "double"}[kind] if i == 0 else "fixed_seed2"
+        return f"{kind}_s{int(a.seed) + i}"
+
+    runs = []
+    for i, sd in enumerate(seeds):
+        runs += [(tag("fixed", i), sd, "fixed"), (tag("double", i), sd, "double")]
     if a.seed_floor:
-        runs.append(("fixed_seed2", str(int(a.seed) + 1), "fixed"))
+        runs.append((tag("fixed", a.seeds), str(int(a.seed) + a.seeds), "fixed"))
     jobs = []
     for tr in a.traces:
         name = os.path.basename(os.path.dirname(tr.rstrip("/"))) + "_" + os.path.basename(tr.rstrip("/"))
-        for tag, seed, sc in runs:
-            out = os.path.join(a.out, f"{name}_{tag}.csv")
-            jobs.append((name, tag, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
-                                          "--particles", a.particles, "--seed", seed,
-                                          "--scalar", sc, "--out", out] +
+        for tg, seed, sc in runs:
+            out = os.path.join(a.out, f"{name}_{tg}.csv")
+            jobs.append((name, tg, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
+                                         "--particles", a.particles, "--seed", seed,
+                                         "--scalar", sc, "--out", out] +
                          [x for kv in a.set for x in ("--set", kv)]))
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for (name, sc, out, cmd), r in zip(jobs, ex.map(
@@ -93,26 +107,40 @@ def main():
     summary, ok = {}, True
     for tr in a.traces:
         name = os.path.basename(os.path.dirname(tr.rstrip("/"))) + "_" + os.path.basename(tr.rstrip("/"))
-        f = read(os.path.join(a.out, f"{name}_fixed.csv"))
-        d = read(os.path.join(a.out, f"{name}_double.csv"))
-        s = compare(f, d)
-        summary[name] = s
-        print(f"{name}: fixed vs double: rows {s['rows']}  3-D p50 {s['p50_3d']:.4f}  "
-              f"p80 {s['p80_3d']:.4f}  max {s['max_3d']:.3f} m   xy p80 {s['p80_xy']:.4f} m")
-        if a.max_p80 is not None and not s["p80_3d"] < a.max_p80:
-            print(f"scalar_diff: FAIL {name} p80 {s['p80_3d']:.4f} m is not below {a.max_p80} m")
+        def csv(tg):
+            return read(os.path.join(a.out, f"{name}_{tg}.csv"))
+        per = []
+        for i, sd in enumerate(seeds):
+            f = csv(tag("fixed", i))
+            s = compare(f, csv(tag("double", i)))
+            print(f"{name}: fixed vs double: rows {s['rows']}  3-D p50 {s['p50_3d']:.4f}  "
+                  f"p80 {s['p80_3d']:.4f}  max {s['max_3d']:.3f} m   xy p80 {s['p80_xy']:.4f} m"
+                  + (f"   (seed {sd})" if a.seeds > 1 else ""))
+            if a.seed_floor:
+                fl = compare(f, csv(tag("fixed", i + 1)))
+                s["seed_floor"] = fl
+                print(f"{name}: fixed seed {sd} vs seed {int(sd) + 1}: rows {fl['rows']}  "
+                      f"3-D p50 {fl['p50_3d']:.4f}  p80 {fl['p80_3d']:.4f}  max {fl['max_3d']:.3f} m"
+                      f"   (fixed vs double p80 = {s['p80_3d'] / fl['p80_3d']:.2f} x the floor)")
+            per.append(s)
+        p80 = sum(x["p80_3d"] for x in per) / len(per)
+        floor = (sum(x["seed_floor"]["p80_3d"] for x in per) / len(per)) if a.seed_floor else None
+        if a.seeds == 1:
+            summary[name] = per[0]
+        else:
+            summary[name] = {"seeds": per, "mean_p80_3d": p80, "mean_seed_floor_p80_3d": floor}
+            xy = sum(x["p80_xy"] for x in per) / len(per)
+            print(f"{name}: seeds {seeds[0]}-{seeds[-1]}: fixed vs double p80 mean {p80:.4f} m "
+                  f"(xy {xy:.4f} m)" + (f", seed floor p80 mean {floor:.4f} m "
+                                       f"({p80 / floor:.2f} x)" if floor else ""))
+        what = "p80" if a.seeds == 1 else "mean p80"
+        if a.max_p80 is not None and not p80 < a.max_p80:
+            print(f"scalar_diff: FAIL {name} {what} {p80:.4f} m is not below {a.max_p80} m")
             ok = False
-        if a.seed_floor:
-            f2 = read(os.path.join(a.out, f"{name}_fixed_seed2.csv"))
-            fl = compare(f, f2)
-            s["seed_floor"] = fl
-            print(f"{name}: fixed seed {a.seed} vs seed {int(a.seed) + 1}: rows {fl['rows']}  "
-                  f"3-D p50 {fl['p50_3d']:.4f}  p80 {fl['p80_3d']:.4f}  max {fl['max_3d']:.3f} m"
-                  f"   (fixed vs double p80 = {s['p80_3d'] / fl['p80_3d']:.2f} x the floor)")
-            if a.max_ratio is not None and not s["p80_3d"] < a.max_ratio * fl["p80_3d"]:
-                print(f"scalar_diff: FAIL {name} fixed vs double p80 {s['p80_3d']:.4f} m is not "
-                      f"below {a.max_ratio} x the seed floor {fl['p80_3d']:.4f} m")
-                ok = False
+        if floor and a.max_ratio is not None and not p80 < a.max_ratio * floor:
+            print(f"scalar_diff: FAIL {name} fixed vs double {what} {p80:.4f} m is not "
+                  f"below {a.max_ratio} x the seed floor {floor:.4f} m")
+            ok = False
     if a.json:
         with open(a.json, "w") as fj:
             json.dump(summary, fj, indent=1)
