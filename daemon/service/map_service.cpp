@@ -235,6 +235,11 @@ session::CalibrationState MapService::own_calibrations(const std::string &device
 void MapService::store_calibrations(const std::string &device, std::uint64_t now)
 {
 	auto st = own_calibrations(device, now);
+	if (st.slots.empty()) {
+		emptied_.insert(device); // others must hear it, even after a broker outage
+	} else {
+		emptied_.erase(device);
+	}
 	if (on_calibrations_) {
 		on_calibrations_(st);
 	}
@@ -382,7 +387,7 @@ void MapService::handle(Event &e, std::uint64_t now)
 	} else if (std::get_if<Republish>(&e)) {
 		republish_all_ = true;
 		if (on_calibrations_) {
-			std::set<std::string> devs;
+			std::set<std::string> devs = emptied_; // none now: say so again
 			for (const auto &[dev, c] : cals_) {
 				devs.insert(dev);
 			}

@@ -159,6 +159,9 @@ class MapService
 	std::vector<std::pair<std::string, DeviceCalibration>> cals_;
 	/// other gateways' calibrations, by (origin gateway, device)
 	std::map<std::pair<std::string, std::string>, session::CalibrationState> remote_;
+	/// own devices whose calibrations were all removed (revoked) while this process ran: a
+	/// reconnect republishes their "none", which an outage may have dropped
+	std::set<std::string> emptied_;
 	bool cals_changed_ = false; ///< since the last published version
 
 	mutable std::mutex mu_;

@@ -150,9 +150,9 @@ class Proc:
 class Broker(Proc):
     """A mosquitto on 127.0.0.1 (anonymous, for tests only), optionally TLS and a bridge."""
 
-    def __init__(self, env, name, bridge_to=None, tls=None):
+    def __init__(self, env, name, bridge_to=None, tls=None, port=None):
         self.dir = env.tmpdir("mqtt-" + name)
-        self.port = free_port()
+        self.port = port or free_port()
         conf = os.path.join(self.dir, "mosquitto.conf")
         with open(conf, "w") as f:
             f.write("persistence false\nlog_dest stdout\nlog_type error\nlog_type warning\n"

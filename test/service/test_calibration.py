@@ -233,8 +233,19 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertTrue(svc.wait_for(
                 lambda: g2.text().count("not a DeviceCalibrations") == 2))
             self.assertEqual([c[0] for c in remote_calibrations(stores[1])], ["gw1"])
-            # revoking the device on gateway 1 takes gateway 1's calibration out of gateway 2
+            # revoking the device on gateway 1 takes gateway 1's calibration out of gateway 2,
+            # even when the broker is away at the time (and comes back without its retained
+            # messages): gateway 1 says "none" again when it reconnects
+            port = broker.port
+            watch.close()
+            broker.stop()
             ENV.run("device", "revoke", "--store", stores[0], "--id", "phone-a")
+            g1.wait_log("contributions of revoked device phone-a rolled back")
+            broker = svc.Broker(ENV, "cal2", port=port)
+            for g in (g1, g2):
+                self.assertTrue(svc.wait_for(lambda: g.text().count("mqtt: connected") >= 2,
+                                             timeout=30), g.text()[-2000:])
+            watch = svc.Mqtt(broker.port, [])
             self.assertTrue(svc.wait_for(lambda: remote_calibrations(stores[1]) == []),
                             "gateway 2 kept a calibration gateway 1 revoked")
             self.assertEqual(len(calibrations(stores[1])), 1)  # gateway 2's own stays
