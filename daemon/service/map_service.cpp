@@ -31,7 +31,8 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 	m->set_version(version_);
 	snap_version_ = static_cast<std::uint32_t>(version_);
 	snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
-	stats_ = {version_, map_.cells(), map_.total_weight(), map_.counters()};
+	stats_ = {version_, map_.cells(), map_.total_weight(), map_.counters(),
+		  m->calibrations().size()};
 	// open segments of the previous run are closed now
 	const auto d = map_.take_delta();
 	if (!d.empty()) {
@@ -462,7 +463,7 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 			std::lock_guard<std::mutex> lk(snap_mu_);
 			snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
 			snap_version_ = static_cast<std::uint32_t>(v);
-			stats_ = {v, cells, tw, map_.counters()};
+			stats_ = {v, cells, tw, map_.counters(), m->calibrations().size()};
 		}
 		if (on_version_) {
 			on_version_(v, cells, tw);

@@ -108,6 +108,8 @@ class MapService
 		std::size_t cells;
 		double total_weight;
 		session::CrowdCounters counters;
+		/// device calibrations the version publishes (own and other gateways', merged)
+		std::size_t calibrations = 0;
 	};
 	Stats stats() const;
 

@@ -1602,7 +1602,7 @@ void Server::publish_gateway_stats()
 		      "\"content_conflicts\":%llu,\"content_remote_conflicts\":%llu,"
 		      "\"map_sync_in\":%llu,\"map_sync_echoes\":%llu,\"map_sync_bad\":%llu,"
 		      "\"map_remote_applied\":%llu,\"map_remote_stale\":%llu,"
-		      "\"map_remote_rejected\":%llu,\"link\":",
+		      "\"map_remote_rejected\":%llu,\"map_calibrations\":%zu,\"link\":",
 		      json_escape(gateway_).c_str(),
 		      static_cast<double>(store::now_us() - started_us_) / 1e6, conns_.size(),
 		      authed, by_id_.size(), static_cast<unsigned long long>(inputs_),
@@ -1617,7 +1617,8 @@ void Server::publish_gateway_stats()
 		      static_cast<unsigned long long>(map_sync_bad_),
 		      static_cast<unsigned long long>(ms.counters.remote_applied),
 		      static_cast<unsigned long long>(ms.counters.remote_stale),
-		      static_cast<unsigned long long>(ms.counters.remote_rejected));
+		      static_cast<unsigned long long>(ms.counters.remote_rejected),
+		      ms.calibrations);
 	std::string tr;
 	if (hw_) {
 		tr = ",\"transports\":" + hw_->stats_json();

@@ -20,6 +20,7 @@ gateway 1's calibration out of gateway 2.
 
 Usage: test_calibration.py --build BUILD --source SRC --work DIR
 """
+import json
 import math
 import os
 import re
@@ -173,12 +174,22 @@ class DeviceCalibrations(unittest.TestCase):
         for s in stores:
             ENV.run("beacon", "import", "--store", s, "--scenario", "room")
         conf = {"rate.messages_per_s": 0, "map.publish_s": 0.5, "session.linger_s": 0.3,
-                "estimator.particles": 1000}
+                "estimator.particles": 1000, "mqtt.stats_s": 0.5}
         g1 = svc.Daemon(ENV, stores[0], mqtt=broker.port, name="calgw1",
                         config=dict(conf, **{"mqtt.gateway_id": "gw1"}))
         g2 = svc.Daemon(ENV, stores[1], mqtt=broker.port, name="calgw2",
                         config=dict(conf, **{"mqtt.gateway_id": "gw2"}))
-        watch = svc.Mqtt(broker.port, ["lodestone/sync/cal/#"])
+        watch = svc.Mqtt(broker.port, ["lodestone/sync/cal/#", "lodestone/gateway/+/stats"])
+
+        def map_calibrations(gw):
+            """How many device calibrations gateway @p gw's map applies, from its next stats
+            (after a map publish has had time to happen)."""
+            time.sleep(1.5)
+            with watch.lock:
+                watch.msgs.clear()
+            m = watch.wait(lambda t, p, r: t == f"lodestone/gateway/{gw}/stats", timeout=15)
+            return json.loads(m[1])["map_calibrations"]
+
         try:
             g1.wait_log("mqtt: connected")
             g2.wait_log("mqtt: connected")
@@ -197,6 +208,7 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertLess(math.dist(pb2, pb1), 1e-4)
             self.assertEqual(n2, n1)
             self.assertEqual(calibrations(stores[1]), [])  # not gateway 2's own
+            self.assertEqual(map_calibrations("gw2"), 1)
             rows = ENV.run("device", "list", "--store", stores[1],
                            "--calibrations").stdout.strip().splitlines()
             self.assertEqual(len(rows), 2)
@@ -219,6 +231,9 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertTrue(svc.wait_for(lambda: len(remote_calibrations(stores[0])) == 1))
             self.assertEqual(remote_calibrations(stores[0])[0][:2], ("gw2", "phone-a"))
             self.assertEqual(calibrations(stores[0])[0][3], n1)
+            # one calibration state of one device: each map applies one, the two fits merged
+            self.assertEqual(map_calibrations("gw1"), 1)
+            self.assertEqual(map_calibrations("gw2"), 1)
             # malformed and misaddressed: counted, logged, skipped
             watch.publish("lodestone/sync/cal/gw9/phone-z", b"\xff\x01garbage", retain=False)
             g2.wait_log("not a DeviceCalibrations")
