@@ -525,7 +525,8 @@ int cmd_demo(int argc, char **argv)
 		map_err_p50 = errs.empty() ? NAN : world::percentile(errs, 0.5);
 		// the device calibrations lodestoned learned, against the phones' residual hard
 		// iron: mapper:k is walker k's phone, the visitor walker mappers + 1's
-		for (const auto &[dev, c] : st.device_calibrations()) {
+		for (const auto &c : st.device_calibrations()) {
+			const std::string &dev = c.device;
 			long walker = 0;
 			if (dev == "visitor") {
 				walker = mappers + 1;

@@ -51,18 +51,18 @@ int cmd_device(int argc, char **argv)
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		if (a.has("calibrations")) {
 			std::printf("device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin\n");
-			auto row = [](const std::string &dev, const DeviceCalibration &c,
-				      const std::string &origin) {
+			auto row = [](const DeviceCalibration &c, const std::string &origin) {
 				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f,%s\n",
-					    dev.c_str(), c.platform_bias[0], c.platform_bias[1],
-					    c.platform_bias[2], c.hard_iron[0], c.hard_iron[1],
-					    c.hard_iron[2], c.observations, origin.c_str());
+					    c.device.c_str(), c.platform_bias[0],
+					    c.platform_bias[1], c.platform_bias[2], c.hard_iron[0],
+					    c.hard_iron[1], c.hard_iron[2], c.observations,
+					    origin.c_str());
 			};
-			for (const auto &[dev, c] : st.device_calibrations()) {
-				row(dev, c, "");
+			for (const auto &c : st.device_calibrations()) {
+				row(c, "");
 			}
 			for (const auto &r : st.remote_calibrations()) {
-				row(r.device, r.c, r.origin);
+				row(r.c, r.origin);
 			}
 			return 0;
 		}

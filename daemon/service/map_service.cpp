@@ -21,9 +21,9 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 	published_changes_ = map_.changes();
 	cals_ = st.device_calibrations();
 	for (auto &r : st.remote_calibrations()) {
-		auto &rs = remote_[{r.origin, r.device}];
+		auto &rs = remote_[{r.origin, r.c.device}];
 		rs.gateway = r.origin;
-		rs.device = r.device;
+		rs.device = r.c.device;
 		rs.revision = r.revision;
 		rs.slots.push_back(r.c);
 	}
@@ -49,8 +49,8 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 	    cals_.size(), remote_.size());
 }
 
-std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
-	const std::vector<std::pair<std::string, DeviceCalibration>> &own,
+std::vector<DeviceCalibration> merge_calibrations(
+	const std::vector<DeviceCalibration> &own,
 	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
 	double reach_ut)
 {
@@ -59,16 +59,16 @@ std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
 		for (const auto &c : rs.slots) {
 			DeviceCalibration *same = nullptr;
 			double best = reach_ut * reach_ut;
-			for (auto &[dev, o] : all) {
+			for (auto &o : all) {
 				const double d2 =
 					platform_bias_d2(o.platform_bias, c.platform_bias);
-				if (dev == key.second && d2 <= best) {
+				if (o.device == c.device && d2 <= best) {
 					best = d2;
 					same = &o;
 				}
 			}
 			if (!same) {
-				all.emplace_back(key.second, c);
+				all.push_back(c);
 				continue;
 			}
 			const double f = c.observations / (same->observations + c.observations);
@@ -86,10 +86,8 @@ std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
 std::shared_ptr<MagMap> MapService::snapshot() const
 {
 	auto m = std::make_shared<MagMap>(map_.snapshot());
-	const auto all =
-		merge_calibrations(cals_, remote_, cfg_.estimator.mag_calibration_match_ut);
-	for (auto [dev, c] : all) {
-		c.device = dev;
+	for (const auto &c :
+	     merge_calibrations(cals_, remote_, cfg_.estimator.mag_calibration_match_ut)) {
 		m->add_calibration(c);
 	}
 	return m;
@@ -156,12 +154,11 @@ void MapService::post_revoke(const std::string &device)
 	cv_.notify_one();
 }
 
-void MapService::post_calibration(std::uint64_t session, const std::string &device,
-				  const DeviceCalibration &c)
+void MapService::post_calibration(std::uint64_t session, const DeviceCalibration &c)
 {
 	{
 		std::lock_guard<std::mutex> lk(mu_);
-		queue_.emplace_back(Calibrate{session, device, c});
+		queue_.emplace_back(Calibrate{session, c});
 	}
 	cv_.notify_one();
 }
@@ -178,8 +175,9 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	DeviceCalibration *same = nullptr, *least = nullptr;
 	std::size_t mine = 0;
 	double best = reach * reach;
-	for (auto &[dev, c] : cals_) {
-		if (dev != e.device) {
+	const std::string &device = e.c.device;
+	for (auto &c : cals_) {
+		if (c.device != device) {
 			continue;
 		}
 		mine++;
@@ -206,17 +204,17 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		*least = e.c;
 		to = least;
 	} else {
-		cals_.emplace_back(e.device, e.c);
-		to = &cals_.back().second;
+		cals_.push_back(e.c);
+		to = &cals_.back();
 	}
 	log(Level::info,
 	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "
 	    "[%.1f, %.1f, %.1f] uT (%.0f observations%s)",
-	    e.device.c_str(), to->hard_iron[0], to->hard_iron[1], to->hard_iron[2],
+	    device.c_str(), to->hard_iron[0], to->hard_iron[1], to->hard_iron[2],
 	    to->platform_bias[0], to->platform_bias[1], to->platform_bias[2], to->observations,
 	    same ? ", averaged" : ", new");
 	cals_changed_ = true;
-	store_calibrations(e.device, now);
+	store_calibrations(device, now);
 }
 
 session::CalibrationState MapService::own_calibrations(const std::string &device,
@@ -225,8 +223,8 @@ session::CalibrationState MapService::own_calibrations(const std::string &device
 	session::CalibrationState st;
 	st.device = device;
 	st.revision = now;
-	for (const auto &[dev, c] : cals_) {
-		if (dev == device) {
+	for (const auto &c : cals_) {
+		if (c.device == device) {
 			st.slots.push_back(c);
 		}
 	}
@@ -344,10 +342,10 @@ void MapService::handle(Event &e, std::uint64_t now)
 		    r->device.c_str());
 		// the token's device and its sub-devices ("ID:N") lose their calibrations
 		std::set<std::string> gone;
-		std::erase_if(cals_, [&](const auto &x) {
-			const bool of = store::is_device_or_sub(r->device, x.first);
+		std::erase_if(cals_, [&](const DeviceCalibration &c) {
+			const bool of = store::is_device_or_sub(r->device, c.device);
 			if (of) {
-				gone.insert(x.first);
+				gone.insert(c.device);
 			}
 			return of;
 		});
@@ -389,8 +387,8 @@ void MapService::handle(Event &e, std::uint64_t now)
 		republish_all_ = true;
 		if (on_calibrations_) {
 			std::set<std::string> devs = emptied_; // none now: say so again
-			for (const auto &[dev, c] : cals_) {
-				devs.insert(dev);
+			for (const auto &c : cals_) {
+				devs.insert(c.device);
 			}
 			for (const auto &d : devs) {
 				on_calibrations_(own_calibrations(d, now));

@@ -44,8 +44,8 @@ namespace lodestone::service
 
 /// The calibrations a map publishes: per device and calibration state (platform biases within
 /// @p reach_ut), this gateway's own fit and every other gateway's, averaged by observations.
-std::vector<std::pair<std::string, DeviceCalibration>> merge_calibrations(
-	const std::vector<std::pair<std::string, DeviceCalibration>> &own,
+std::vector<DeviceCalibration> merge_calibrations(
+	const std::vector<DeviceCalibration> &own,
 	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
 	double reach_ut);
 
@@ -81,10 +81,9 @@ class MapService
 	void post_revoke(const std::string &device);
 	/// A device's residual hard iron as one session measured it: @p c.hard_iron is the whole
 	/// offset under platform bias @p c.platform_bias (fitted from the field as the phone read
-	/// it), @p c.observations how many observations constrained it.
-	/// Posted before the session's post_end: a session the map rejected gives none.
-	void post_calibration(std::uint64_t session, const std::string &device,
-			      const DeviceCalibration &c);
+	/// it), @p c.observations how many observations constrained it, @p c.device the session's
+	/// device. Posted before the session's post_end: a session the map rejected gives none.
+	void post_calibration(std::uint64_t session, const DeviceCalibration &c);
 
 	static constexpr std::size_t kMaxCalibrationsPerDevice = 4;
 	/// Observations a calibration's average counts at most.
@@ -130,7 +129,6 @@ class MapService
 	};
 	struct Calibrate {
 		std::uint64_t session;
-		std::string device;
 		DeviceCalibration c;
 	};
 	using Event =
@@ -157,8 +155,8 @@ class MapService
 	session::CrowdMap map_;
 	std::uint64_t version_ = 0;
 	std::uint64_t published_changes_ = 0;
-	/// device calibrations by device, as stored
-	std::vector<std::pair<std::string, DeviceCalibration>> cals_;
+	/// own device calibrations, as stored
+	std::vector<DeviceCalibration> cals_;
 	/// other gateways' calibrations, by (origin gateway, device)
 	std::map<std::pair<std::string, std::string>, session::CalibrationState> remote_;
 	/// own devices whose calibrations were all removed (revoked) while this process ran: a

@@ -360,7 +360,8 @@ void Worker::calibrate(Session &s)
 	    "residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu samples",
 	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after, applied[0],
 	    applied[1], applied[2], corrected);
-	map_.post_calibration(s.id, s.device, c);
+	c.device = s.device;
+	map_.post_calibration(s.id, c);
 }
 
 void Worker::finish(Session &s)

@@ -114,18 +114,16 @@ bool encode_calibrations(const CalibrationState &st, std::vector<std::uint8_t> &
 	    !copy_string(m.device, st.device)) {
 		return false;
 	}
-	for (const auto &c : st.slots) {
+	m.revision = st.revision;
+	m.slots_count = static_cast<pb_size_t>(st.slots.size());
+	for (std::size_t i = 0; i < st.slots.size(); i++) {
+		const auto &c = st.slots[i];
 		for (int k = 0; k < 3; k++) {
 			if (!(std::fabs(c.platform_bias[k]) < 1e30) ||
 			    !(std::fabs(c.hard_iron[k]) < 1e30)) {
 				return false; // not a float32
 			}
 		}
-	}
-	m.revision = st.revision;
-	m.slots_count = static_cast<pb_size_t>(st.slots.size());
-	for (std::size_t i = 0; i < st.slots.size(); i++) {
-		const auto &c = st.slots[i];
 		auto &o = m.slots[i];
 		o.has_platform_bias_ut = o.has_hard_iron_ut = true;
 		o.platform_bias_ut = {static_cast<float>(c.platform_bias[0]),
@@ -164,6 +162,7 @@ bool decode_calibrations(const std::uint8_t *p, std::size_t n, CalibrationState 
 	for (pb_size_t i = 0; i < m.slots_count; i++) {
 		const auto &o = m.slots[i];
 		DeviceCalibration c;
+		c.device = st.device;
 		const float v[6] = {o.platform_bias_ut.x, o.platform_bias_ut.y,
 				    o.platform_bias_ut.z, o.hard_iron_ut.x,
 				    o.hard_iron_ut.y,     o.hard_iron_ut.z};

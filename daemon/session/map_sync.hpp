@@ -24,8 +24,8 @@ bool decode_contribution(const std::uint8_t *p, std::size_t n, SegmentState &st)
 /// The calibrations one gateway fitted for one device (none: the device has none).
 struct CalibrationState {
 	std::string gateway, device;
-	std::uint64_t revision = 0; ///< origin's clock [us]
-	std::vector<DeviceCalibration> slots;
+	std::uint64_t revision = 0;           ///< origin's clock [us]
+	std::vector<DeviceCalibration> slots; ///< each of @c device
 };
 
 /// Protobuf bytes of @p st (false: a string too long, more slots than the message holds, or a

@@ -736,9 +736,10 @@ template <class S> S &bind_calibration(S &s, const DeviceCalibration &c)
 	}
 	return s.bind(c.observations);
 }
-template <class S> DeviceCalibration calibration_row(const S &s, int c)
+template <class S> DeviceCalibration calibration_row(const S &s, int c, std::string device)
 {
 	DeviceCalibration d;
+	d.device = std::move(device);
 	for (int k = 0; k < 3; k++) {
 		d.platform_bias[k] = s.dbl(c + k);
 		d.hard_iron[k] = s.dbl(c + 3 + k);
@@ -764,13 +765,13 @@ void Store::put_device_calibrations(const std::string &device,
 	}
 }
 
-std::vector<std::pair<std::string, DeviceCalibration>> Store::device_calibrations()
+std::vector<DeviceCalibration> Store::device_calibrations()
 {
 	auto &s = stmt(q_cal_all, "SELECT device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations "
 				  "FROM device_calibrations ORDER BY device_id, slot");
-	std::vector<std::pair<std::string, DeviceCalibration>> v;
+	std::vector<DeviceCalibration> v;
 	while (s.step()) {
-		v.emplace_back(s.text(0), calibration_row(s, 1));
+		v.push_back(calibration_row(s, 1, s.text(0)));
 	}
 	s.reset();
 	return v;
@@ -804,9 +805,8 @@ std::vector<RemoteCalibration> Store::remote_calibrations()
 	while (s.step()) {
 		RemoteCalibration r;
 		r.origin = s.text(0);
-		r.device = s.text(1);
 		r.revision = static_cast<std::uint64_t>(s.i64(2));
-		r.c = calibration_row(s, 3);
+		r.c = calibration_row(s, 3, s.text(1));
 		v.push_back(std::move(r));
 	}
 	s.reset();

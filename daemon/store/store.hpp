@@ -52,9 +52,9 @@ struct Device {
 
 /// A device calibration another gateway fitted and shared (DeviceCalibrations over MQTT).
 struct RemoteCalibration {
-	std::string origin, device;
+	std::string origin;
 	std::uint64_t revision = 0; ///< the origin's revision of that device's state
-	DeviceCalibration c;
+	DeviceCalibration c;        ///< with its device
 };
 
 struct SessionRecording {
@@ -125,8 +125,8 @@ class Store
 	void put_device_calibrations(const std::string &device,
 				     const std::vector<DeviceCalibration> &cals,
 				     std::uint64_t at_us);
-	/// Every stored device calibration with its device, by device.
-	std::vector<std::pair<std::string, DeviceCalibration>> device_calibrations();
+	/// Every stored device calibration (DeviceCalibration::device set), by device.
+	std::vector<DeviceCalibration> device_calibrations();
 	/// Replace what gateway @p origin last said of @p device's calibrations (its state
 	/// @p revision); empty removes them.
 	void put_remote_calibrations(const std::string &origin, const std::string &device,

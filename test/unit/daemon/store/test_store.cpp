@@ -235,7 +235,7 @@ void test_remote_calibrations_are_replaced_per_origin_and_device(void **)
 	auto v = s.remote_calibrations();
 	assert_int_equal(v.size(), 3);
 	assert_string_equal(v[0].origin.c_str(), "gw1");
-	assert_string_equal(v[0].device.c_str(), "p");
+	assert_string_equal(v[0].c.device.c_str(), "p");
 	assert_int_equal(v[0].revision, 7);
 	assert_true(v[0].c.hard_iron[0] == 1.25 && v[0].c.observations == 100);
 	assert_true(v[1].c.hard_iron[1] == -2.5 && v[1].c.platform_bias[1] == -20);
@@ -259,14 +259,14 @@ void test_device_calibrations_are_replaced_per_device(void **)
 	s.put_device_calibrations("q", {c}, 1);
 	auto v = s.device_calibrations();
 	assert_int_equal(v.size(), 3);
-	assert_string_equal(v[0].first.c_str(), "p:2");
-	assert_true(v[0].second.hard_iron[0] == 1.25 && v[0].second.platform_bias[0] == 10);
-	assert_true(v[1].second.hard_iron[1] == -2.5 && v[1].second.observations == 200);
-	assert_string_equal(v[2].first.c_str(), "q");
+	assert_string_equal(v[0].device.c_str(), "p:2");
+	assert_true(v[0].hard_iron[0] == 1.25 && v[0].platform_bias[0] == 10);
+	assert_true(v[1].hard_iron[1] == -2.5 && v[1].observations == 200);
+	assert_string_equal(v[2].device.c_str(), "q");
 	s.put_device_calibrations("p:2", {c}, 2); // replaces both of p:2's
 	v = s.device_calibrations();
 	assert_int_equal(v.size(), 2);
-	assert_true(v[0].first == "p:2" && v[0].second.hard_iron[2] == 0.75);
+	assert_true(v[0].device == "p:2" && v[0].hard_iron[2] == 0.75);
 	s.put_device_calibrations("q", {}, 3);
 	assert_int_equal(s.device_calibrations().size(), 1);
 }
