@@ -154,11 +154,12 @@ void MapService::post_revoke(const std::string &device)
 	cv_.notify_one();
 }
 
-void MapService::post_calibration(std::uint64_t session, const DeviceCalibration &c)
+void MapService::post_calibration(std::uint64_t session, const DeviceCalibration &c,
+				  std::vector<session::TimedObservation> obs)
 {
 	{
 		std::lock_guard<std::mutex> lk(mu_);
-		queue_.emplace_back(Calibrate{session, c});
+		queue_.emplace_back(Calibrate{session, c, std::move(obs)});
 	}
 	cv_.notify_one();
 }
@@ -215,6 +216,21 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	    same ? ", averaged" : ", new");
 	cals_changed_ = true;
 	store_calibrations(device, now);
+	if (e.obs.empty()) {
+		return;
+	}
+	// What the session contributed went in with whatever it applied (its first session:
+	// nothing); its observations, corrected with what the map keeps now, replace it.
+	std::vector<session::TimedObservation> fixed(e.obs.size());
+	for (std::size_t i = 0; i < fixed.size(); i++) {
+		fixed[i] = {e.obs[i].t, remove_hard_iron(e.obs[i].o, to->hard_iron)};
+	}
+	const session::Recalibration r = map_.recalibrate_session(e.session, fixed, now);
+	log(Level::info,
+	    "map: session s%llu: %zu rows of its contributions recalibrated from %zu "
+	    "observations (direction changed %.2f deg on average)",
+	    static_cast<unsigned long long>(e.session), r.rows, r.observations,
+	    r.mean_change_rad * 180.0 / 3.14159265358979323846);
 }
 
 session::CalibrationState MapService::own_calibrations(const std::string &device,

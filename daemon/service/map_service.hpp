@@ -12,7 +12,9 @@
 // (Worker) posts it here. Per device, one calibration per platform calibration state (platform
 // biases within `estimator.mag_calibration_match_ut` are one state): a new fit is averaged into the one
 // it belongs to, weighted by observations (capped, so a phone whose residual changes follows
-// it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced).
+// it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced);
+// the session's contributions are then recalibrated with the result (its observations come
+// with the fit).
 // They are stored, published with the map (MagMap::calibrations, so a session applies the one
 // matching its platform bias, and a recording's snapshot has what its session had), and
 // dropped with a revoked device. With other gateways, each publishes the calibrations it fitted
@@ -83,7 +85,12 @@ class MapService
 	/// offset under platform bias @p c.platform_bias (fitted from the field as the phone read
 	/// it), @p c.observations how many observations constrained it, @p c.device the session's
 	/// device. Posted before the session's post_end: a session the map rejected gives none.
-	void post_calibration(std::uint64_t session, const DeviceCalibration &c);
+	/// @p obs are the session's map observations as the phone read them (no calibration
+	/// applied; thinned): its contributions are recalibrated with the calibration the map
+	/// keeps for the state (CrowdMap::recalibrate_session), so that a device's first session,
+	/// which had none to apply, leaves a map without its hard iron.
+	void post_calibration(std::uint64_t session, const DeviceCalibration &c,
+			      std::vector<session::TimedObservation> obs = {});
 
 	static constexpr std::size_t kMaxCalibrationsPerDevice = 4;
 	/// Observations a calibration's average counts at most.
@@ -130,6 +137,7 @@ class MapService
 	struct Calibrate {
 		std::uint64_t session;
 		DeviceCalibration c;
+		std::vector<session::TimedObservation> obs;
 	};
 	using Event =
 		std::variant<session::MapChunk, Lost, End, Revoke, Keep, session::SegmentState,

@@ -91,8 +91,9 @@ struct Session {
 		std::uint64_t rec_flushed_us = 0;
 		bool no_beacons_told = false;
 		double t_last = 0; ///< session time of the newest input [s]
-		/// the session's map observations, for its device calibration (Worker::calibrate)
-		std::vector<MagObservation> cal_obs;
+		/// the session's map observations (thinned), for its device calibration and the
+		/// recalibration of its contributions (Worker::calibrate)
+		std::vector<session::TimedObservation> cal_obs;
 		std::uint64_t cal_seen = 0;   ///< observations offered
 		std::uint64_t cal_stride = 1; ///< keep every cal_stride-th
 	} w;

@@ -276,8 +276,12 @@ void Worker::process(Session &s, const InputSlot &in)
 		}
 	}
 	auto obs = s.w.core->take_contributions();
-	if (cfg_.map_calibrate) {
-		keep_thinned(s.w.cal_obs, obs, s.w.cal_seen, s.w.cal_stride,
+	if (cfg_.map_calibrate && !obs.empty()) {
+		std::vector<session::TimedObservation> timed(obs.size());
+		for (std::size_t i = 0; i < obs.size(); i++) {
+			timed[i] = {p.t, obs[i]};
+		}
+		keep_thinned(s.w.cal_obs, timed, s.w.cal_seen, s.w.cal_stride,
 			     kCalibrationObservations);
 	}
 	if (cfg_.map_contribute && !obs.empty()) {
@@ -330,13 +334,17 @@ void Worker::calibrate(Session &s)
 	for (int k = 0; k < 3; k++) {
 		back[k] = -applied[k];
 	}
-	if (applied[0] != 0 || applied[1] != 0 || applied[2] != 0) {
-		for (auto &o : s.w.cal_obs) {
+	std::vector<MagObservation> raw(s.w.cal_obs.size());
+	const bool put_back = applied[0] != 0 || applied[1] != 0 || applied[2] != 0;
+	for (std::size_t i = 0; i < raw.size(); i++) {
+		auto &o = s.w.cal_obs[i].o;
+		if (put_back) {
 			o = remove_hard_iron(o, back);
 		}
+		raw[i] = o;
 	}
-	const HardIronFit f = fit_hard_iron(s.w.cal_obs, cfg_.map.cell_m);
-	s.w.cal_obs.clear();
+	const HardIronFit f = fit_hard_iron(raw, cfg_.map.cell_m);
+	raw = {};
 	const double weakest = std::min({f.info[0], f.info[1], f.info[2]});
 	const double gain = f.rms_before > 0 ? 1 - f.rms_after / f.rms_before : 0;
 	const unsigned long long corrected = est.counters().mag_map_calibrated;
@@ -349,6 +357,7 @@ void Worker::calibrate(Session &s)
 		    "samples",
 		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after, applied[0],
 		    applied[1], applied[2], corrected);
+		s.w.cal_obs.clear();
 		return;
 	}
 	for (int k = 0; k < 3; k++) {
@@ -361,13 +370,16 @@ void Worker::calibrate(Session &s)
 	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after, applied[0],
 	    applied[1], applied[2], corrected);
 	c.device = s.device;
-	map_.post_calibration(s.id, c);
+	// The map corrects what this session contributed with the calibration it keeps (its
+	// observations are handed over as the phone read them).
+	map_.post_calibration(s.id, c, std::move(s.w.cal_obs));
+	s.w.cal_obs.clear();
 }
 
 void Worker::finish(Session &s)
 {
+	flush_chunk(s); // first: the calibration recalibrates every contribution, the last too
 	calibrate(s);
-	flush_chunk(s);
 	flush_recording(s, true);
 	map_.post_end(s.id);
 	OutSlot o;

@@ -432,6 +432,96 @@ void CrowdMap::rollback_segment(std::uint64_t seg, std::uint64_t now_us)
 	changes_++;
 }
 
+Recalibration CrowdMap::recalibrate_session(std::uint64_t session,
+					    const std::vector<TimedObservation> &obs,
+					    std::uint64_t now_us)
+{
+	Recalibration out;
+	const auto ss = sessions_.find(session);
+	if (ss == sessions_.end() || ss->second.bad || ss->second.segments.empty()) {
+		return out;
+	}
+	// The session's segments in the order they were opened, which is the order of their
+	// start times: an observation belongs to the last one that started at or before it.
+	const std::vector<std::uint64_t> &ids = ss->second.segments;
+	std::vector<double> starts;
+	starts.reserve(ids.size());
+	for (std::uint64_t id : ids) {
+		const auto g = segs_.find(id);
+		starts.push_back(g == segs_.end() ? -1e300 : g->second.t_start);
+	}
+	struct Acc {
+		double n = 0, c = 0, s = 0, mag = 0, mag2 = 0, inc = 0, inc2 = 0;
+	};
+	std::map<std::pair<std::uint64_t, CellKey>, Acc> acc;
+	for (const TimedObservation &to : obs) {
+		const MagObservation &o = to.o;
+		if (!std::isfinite(o.x) || !std::isfinite(o.y) || std::fabs(o.x) > 1e6 ||
+		    std::fabs(o.y) > 1e6 || !std::isfinite(o.dir_rad) ||
+		    !std::isfinite(o.magnitude_ut) || !std::isfinite(o.inclination_rad)) {
+			continue;
+		}
+		const auto at = std::upper_bound(starts.begin(), starts.end(), to.t);
+		if (at == starts.begin()) {
+			continue;
+		}
+		const std::uint64_t id = ids[static_cast<std::size_t>(at - starts.begin()) - 1];
+		const CellKey k = cell_key(static_cast<std::int32_t>(std::floor(o.x / p_.cell_m)),
+					   static_cast<std::int32_t>(std::floor(o.y / p_.cell_m)));
+		Acc &a = acc[{id, k}];
+		double sn = 0, cs = 0;
+		det::sincos(o.dir_rad, sn, cs);
+		a.n += 1;
+		a.c += cs;
+		a.s += sn;
+		a.mag += o.magnitude_ut;
+		a.mag2 += o.magnitude_ut * o.magnitude_ut;
+		a.inc += o.inclination_rad;
+		a.inc2 += o.inclination_rad * o.inclination_rad;
+	}
+	double wsum = 0, change = 0;
+	std::set<std::uint64_t> touched;
+	for (const auto &[where, a] : acc) {
+		const auto &[id, k] = where;
+		const auto g = segs_.find(id);
+		const auto e = entries_.find(k);
+		if (g == segs_.end() || g->second.state == 2 || !g->second.origin.empty() ||
+		    e == entries_.end()) {
+			continue;
+		}
+		for (Entry &x : e->second) {
+			if (x.segment != id || !(x.sums.n > 0)) {
+				continue;
+			}
+			CellSums &r = x.sums;
+			const double f = r.n / a.n;
+			const double before = det::atan2(r.s, r.c), after = det::atan2(a.s, a.c);
+			change += r.n * std::fabs(wrap_pi(after - before));
+			wsum += r.n;
+			r.c = f * a.c;
+			r.s = f * a.s;
+			r.mag = f * a.mag;
+			r.mag2 = f * a.mag2;
+			r.inc = f * a.inc;
+			r.inc2 = f * a.inc2;
+			dirty_rows_.insert({id, k});
+			recompute_cell(k);
+			touched.insert(id);
+			out.rows++;
+			out.observations += static_cast<std::size_t>(a.n);
+		}
+	}
+	for (std::uint64_t id : touched) {
+		touch(id, segs_.at(id), now_us);
+	}
+	if (out.rows > 0) {
+		out.mean_change_rad = change / wsum;
+		c_.rows_recalibrated += out.rows;
+		changes_++;
+	}
+	return out;
+}
+
 void CrowdMap::session_lost(std::uint64_t session, std::uint64_t now_us)
 {
 	auto it = sessions_.find(session);

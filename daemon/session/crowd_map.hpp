@@ -31,6 +31,11 @@
 //
 // Rollback is exact: a cell is recomputed as the sum of its remaining rows.
 //
+// Recalibration. A session whose device calibration was fitted as it ended contributed its
+// field with the hard iron in it (a device's first session has none to apply):
+// recalibrate_session() replaces the field statistics of its rows with those of its corrected
+// observations, keeping each row's weight.
+//
 // Other gateways. A building's gateways share one map: each publishes the whole current state
 // of every segment its own sessions changed (export_segment(): the weighted, capped rows as
 // they are here, or a tombstone once rolled back), and applies the others' (put_remote()) as
@@ -141,6 +146,21 @@ struct CrowdCounters {
 	std::uint64_t segments_rolled_back = 0, devices_revoked = 0, cells_healed = 0;
 	std::uint64_t decays = 0;
 	std::uint64_t remote_applied = 0, remote_stale = 0, remote_rejected = 0;
+	std::uint64_t rows_recalibrated = 0;
+};
+
+/// A map observation with the session time of the chunk it went into (Worker: the pose time
+/// when the estimator handed it over, the time ChunkBuilder::add was given).
+struct TimedObservation {
+	double t = 0;
+	MagObservation o;
+};
+
+/// What recalibrate_session() changed.
+struct Recalibration {
+	std::size_t rows = 0;         ///< (segment, cell) rows whose statistics were replaced
+	std::size_t observations = 0; ///< observations that landed in one of them
+	double mean_change_rad = 0;   ///< weighted mean |direction change| of those rows
 };
 
 /// One segment's whole state as the gateway it belongs to publishes it (MapContribution).
@@ -214,6 +234,17 @@ class CrowdMap
 	void session_lost(std::uint64_t session, std::uint64_t now_us);
 	/// The session is over: judge it (device weight), close its segment.
 	void session_end(std::uint64_t session, std::uint64_t now_us);
+	/// Replace the field statistics of a live session's contributions with those of @p obs,
+	/// the same observations corrected (a device calibration fitted as the session ended:
+	/// its first session's observations went in with the hard iron still in them). Each
+	/// observation goes to the segment its time falls in (segments rolled back stay rolled
+	/// back) and to its cell's row; a row keeps its weight n and its heading sectors (device
+	/// weight, cap, decay and healing stay as applied) and takes the corrected observations'
+	/// mean direction vector, magnitude and inclination. A row none of @p obs fall in (a
+	/// thinned list) keeps what it had. The session's judgement so far is not redone.
+	Recalibration recalibrate_session(std::uint64_t session,
+					  const std::vector<TimedObservation> &obs,
+					  std::uint64_t now_us);
 	/// Take every contribution of @p device out of the map.
 	void revoke_device(const std::string &device, std::uint64_t now_us);
 	/// Age everything by @p factor in (0, 1].

@@ -6,7 +6,9 @@ The phone of the `room-hardiron` scenario reports its platform calibration state
 bias, [31, -18, 24.5] uT) with every sample, and that calibration leaves a hard-iron residual
 of [2.0, -1.5, 1.0] uT in its "calibrated" field. Its first session ends with the residual fitted
 from its map observations (cells it saw with the phone turned) and stored for the device under
-that platform bias. Its second session matches the platform bias, has the stored residual
+that platform bias, and what it contributed to the map is recalibrated with it: the map comes
+out closer to the simulated field than the same session's map on a gateway that keeps no
+calibrations. Its second session matches the platform bias, has the stored residual
 removed from every sample, and its own fit (made from the field as the phone read it) finds
 the same offset again, which is averaged in. A phone that
 does not report a platform bias gets no calibration, another phone with the same platform bias
@@ -44,6 +46,26 @@ def calibrations(store):
         "FROM device_calibrations ORDER BY device_id, slot")]
     db.close()
     return out
+
+
+def room_field(x, y):
+    """The room scenario's field direction in F_BEAC (daemon/sim/scenario.cpp)."""
+    return (0.3 + 0.35 * math.sin(0.9 * x + 0.3) * math.cos(0.7 * y)
+            + 0.15 * math.sin(1.7 * y + 2.1 * x))
+
+
+def map_error_deg(store, cell=0.3):
+    """The stored map's cells against the simulated field at their centres: the weighted
+    mean |difference| [deg] (the field turns within a cell too: both runs share that part)."""
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    rows = db.execute("SELECT ix, iy, n, c, s FROM map_cells WHERE n > 0").fetchall()
+    db.close()
+    w = e = 0.0
+    for ix, iy, n, c, s in rows:
+        d = math.atan2(s, c) - room_field((ix + 0.5) * cell, (iy + 0.5) * cell)
+        e += n * abs(math.remainder(d, 2 * math.pi))
+        w += n
+    return math.degrees(e / w) if w else float("nan")
 
 
 def remote_calibrations(store):
@@ -96,6 +118,22 @@ class DeviceCalibrations(unittest.TestCase):
             first = fits(dm.text())
             self.assertEqual(len(first), 1)
             self.assertEqual(first[0][2], 0)  # nothing to apply yet
+            # what the session contributed went in with the residual in it (it had nothing
+            # to apply); the map recalibrated it with the fit, and it is now closer to the
+            # field than the same session's map made without calibrations (the baseline)
+            dm.wait_log("rows of its contributions recalibrated", timeout=20)
+            m = re.search(r"(\d+) rows of its contributions recalibrated from (\d+) "
+                          r"observations \(direction changed ([0-9.]+) deg", dm.text())
+            self.assertGreater(int(m.group(1)), 50)
+            changed = float(m.group(3))
+            time.sleep(1.5)  # the recalibrated rows are written with the next delta (0.5 s)
+            recalibrated = map_error_deg(store)
+            baseline = self.baseline_map_error()
+            # |b| = 2.7 uT against a 22 uT horizontal field turns a direction by up to 7 deg
+            self.assertGreater(changed, 0.5, dm.text()[-2000:])
+            self.assertLess(recalibrated, baseline - 0.5 * changed,
+                            f"map error {recalibrated:.2f} deg recalibrated, {baseline:.2f} "
+                            f"without calibrations (directions changed {changed:.2f} deg)")
             # the map publishes it (map.publish_s 0.5); the next session starts from that
             time.sleep(1.5)
             r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
@@ -157,6 +195,9 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertTrue(svc.wait_for(
                 lambda: [c[0] for c in calibrations(store)] == ["phone-c"]),
                 "a revoked device kept its calibration")
+            print(f"\n  calibration: the first session's map {baseline:.2f} deg from the field "
+                  f"without calibrations, {recalibrated:.2f} deg recalibrated with its fit "
+                  f"(directions changed {changed:.2f} deg)", file=sys.stderr)
             print(f"\n  calibration: first session fitted "
                   f"[{', '.join('%.2f' % v for v in first[0][0])}] uT (truth "
                   f"{list(TRUTH)}), the second applied it to {corrected} samples and fitted "
@@ -166,6 +207,28 @@ class DeviceCalibrations(unittest.TestCase):
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
+
+    def baseline_map_error(self):
+        """The first session of test_a_phones_residual..., on a gateway that keeps no
+        calibrations (map.calibrate 0): its map error against the field [deg]."""
+        d = ENV.tmpdir("cal-baseline")
+        store = os.path.join(d, "s.db")
+        tok = ENV.device(store, "phone-a")
+        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
+        dm = svc.Daemon(ENV, store, name="baseline",
+                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
+                                "session.linger_s": 0.3, "map.calibrate": 0,
+                                "estimator.particles": 1000})
+        try:
+            r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
+                             "--duration", "90", "--seed", "11")
+            self.assertEqual(r["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: not math.isnan(map_error_deg(store))))
+            time.sleep(1.5)  # the session's last chunk is written with the next delta
+            self.assertNotIn("recalibrated", dm.text())
+        finally:
+            dm.stop()
+        return map_error_deg(store)
 
     def test_a_calibration_fitted_on_one_gateway_is_applied_on_another(self):
         broker = svc.Broker(ENV, "cal")

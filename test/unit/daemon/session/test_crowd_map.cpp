@@ -2,7 +2,8 @@
 //
 // CrowdMap: contributions add up, an inconsistent session is rolled back exactly, trust is
 // earned and lost, one session cannot dominate a cell, decay ages and prunes, a changed room
-// heals, and the store's view (deltas) stays the sum of its rows. Two gateways that exchange
+// heals, a session recalibrated with its device's hard iron holds what the corrected field would
+// have made, and the store's view (deltas) stays the sum of its rows. Two gateways that exchange
 // their segments' states (as MapContribution bytes) hold the same map, and a rollback or a
 // revocation on one is one on the other.
 #include <algorithm>
@@ -86,6 +87,90 @@ std::map<std::pair<int, int>, MagCell> cells_of(const CrowdMap &m)
 	return out;
 }
 
+// A phone that reads the room's field (horizontal 20 µT along field(), 40 µT down) through a
+// hard iron @p b fixed in its own frame, turned a different way at every sample: the
+// observations ChunkBuilder gets, with dev, q and θ kept (the estimator's rotation:
+// F_BEAC = Rz(θ) R(q) F_DEV), each with the session time of its chunk.
+std::vector<TimedObservation> read_through(const double b[3], double t0 = 0)
+{
+	std::vector<TimedObservation> out;
+	const double zero[3] = {0, 0, 0};
+	for (int i = 0; i < 26; i++) {
+		const double x = 0.15 + 0.3 * i;
+		const double t = t0 + 0.2 * i; // one chunk per cell
+		for (int k = 0; k < 12; k++) {
+			MagObservation o;
+			o.x = x + 0.01 * k;
+			o.y = 1.5;
+			// attitude: yaw ψ, then a tilt φ about the device x axis
+			// (a walker: the heading changes slowly along the walk)
+			const double psi = 0.12 * k + 0.25 * i, phi = 0.4 * std::sin(1.3 * k);
+			const double q_yaw[4] = {std::cos(psi / 2), 0, 0, std::sin(psi / 2)};
+			const double q_tilt[4] = {std::cos(phi / 2), std::sin(phi / 2), 0, 0};
+			o.q[0] = q_yaw[0] * q_tilt[0];
+			o.q[1] = q_yaw[0] * q_tilt[1];
+			o.q[2] = q_yaw[3] * q_tilt[1];
+			o.q[3] = q_yaw[3] * q_tilt[0];
+			o.theta = 0.7;
+			// R = Rz(θ) R(q); the phone reads R^T F + b
+			const double w = o.q[0], qx = o.q[1], qy = o.q[2], qz = o.q[3];
+			const double a[3][3] = {{1 - 2 * (qy * qy + qz * qz),
+						 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)},
+						{2 * (qx * qy + w * qz),
+						 1 - 2 * (qx * qx + qz * qz),
+						 2 * (qy * qz - w * qx)},
+						{2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx),
+						 1 - 2 * (qx * qx + qy * qy)}};
+			double r[3][3];
+			for (int j = 0; j < 3; j++) {
+				r[0][j] = std::cos(o.theta) * a[0][j] - std::sin(o.theta) * a[1][j];
+				r[1][j] = std::sin(o.theta) * a[0][j] + std::cos(o.theta) * a[1][j];
+				r[2][j] = a[2][j];
+			}
+			const double d = field(o.x, o.y);
+			const double f[3] = {20 * std::cos(d), 20 * std::sin(d), -40};
+			for (int j = 0; j < 3; j++) {
+				o.dev[j] = r[0][j] * f[0] + r[1][j] * f[1] + r[2][j] * f[2] + b[j];
+			}
+			o.device_yaw_rad = psi + o.theta;
+			out.push_back({t, remove_hard_iron(o, zero)}); // dir, |B|, inclination
+		}
+	}
+	return out;
+}
+
+std::vector<MapChunk> chunks_of(std::uint64_t session, const char *device,
+				const std::vector<TimedObservation> &obs)
+{
+	std::vector<MapChunk> out;
+	ChunkBuilder b(0.30);
+	auto flush = [&] {
+		MapChunk c;
+		c.session = session;
+		c.device = device;
+		c.t_start = b.t_start();
+		c.seq = static_cast<std::uint32_t>(out.size() + 1);
+		c.cells = b.take();
+		out.push_back(std::move(c));
+	};
+	for (std::size_t i = 0; i < obs.size(); i++) {
+		if (i > 0 && obs[i].t != obs[i - 1].t) {
+			flush();
+		}
+		b.add(obs[i].o, obs[i].t);
+	}
+	flush();
+	return out;
+}
+
+std::vector<TimedObservation> corrected(std::vector<TimedObservation> obs, const double b[3])
+{
+	for (auto &x : obs) {
+		x.o = remove_hard_iron(x.o, b);
+	}
+	return obs;
+}
+
 void test_converged_sessions_build_a_map_of_the_field(void **)
 {
 	CrowdMap m;
@@ -167,6 +252,94 @@ void test_a_collapsed_session_loses_its_recent_segments(void **)
 	const double left = m.total_weight();
 	assert_true(left < full && left > 0.4 * full);
 	assert_int_equal(m.counters().segments_rolled_back, 2);
+}
+
+void test_a_recalibrated_session_is_the_one_that_read_the_corrected_field(void **)
+{
+	const double b[3] = {2.0, -1.5, 1.0}; // µT, about 7° of a 20 µT horizontal field
+	const auto raw = read_through(b);
+	CrowdMapParams p;
+	p.segment_s = 1.0; // 6 segments
+	CrowdMap m(p), truth(p);
+	(void)feed(m, chunks_of(1, "a", raw));
+	(void)feed(truth, chunks_of(1, "a", corrected(raw, b)));
+	// the hard iron turns each sample's direction by a different angle: the cells are off
+	double off = 0;
+	for (const auto &[k, c] : cells_of(m)) {
+		const double x = (k.first + 0.5) * 0.3;
+		off = std::max(off, std::fabs(std::remainder(std::atan2(c.s, c.c) - field(x, 1.5),
+							     2 * kPi)));
+	}
+	assert_true(off > 2 * kPi / 180);
+	(void)m.take_delta();
+	SegmentState s0;
+	assert_true(m.export_segment(1, s0));
+	const Recalibration r = m.recalibrate_session(1, corrected(raw, b), 9000);
+	assert_int_equal(r.rows, 26);
+	assert_int_equal(r.observations, raw.size());
+	assert_true(r.mean_change_rad > 1 * kPi / 180 && r.mean_change_rad < off);
+	assert_int_equal(m.counters().rows_recalibrated, 26);
+	// the map is now the one the corrected field would have made, to rounding
+	const auto got = cells_of(m), want = cells_of(truth);
+	assert_int_equal(got.size(), want.size());
+	for (const auto &[k, c] : want) {
+		const MagCell &d = got.at(k);
+		assert_true(c.n == d.n);
+		assert_true(std::fabs(c.c - d.c) < 1e-9 && std::fabs(c.s - d.s) < 1e-9);
+		assert_true(std::fabs(c.mag - d.mag) < 1e-9 && std::fabs(c.inc - d.inc) < 1e-9);
+	}
+	// the store and the other gateways hear it: rows rewritten, segment states newer
+	const MapDelta d = m.take_delta();
+	assert_int_equal(d.rows.size(), 26);
+	SegmentState s1;
+	assert_true(m.export_segment(1, s1));
+	assert_true(s1.revision > s0.revision);
+	// again with the same observations: nothing moves
+	const Recalibration again = m.recalibrate_session(1, corrected(raw, b), 9100);
+	assert_true(again.mean_change_rad < 1e-9);
+}
+
+void test_recalibration_leaves_rolled_back_and_ended_sessions_alone(void **)
+{
+	const double b[3] = {2.0, -1.5, 1.0};
+	const auto raw = read_through(b);
+	CrowdMapParams p;
+	p.segment_s = 1.0;
+	p.lost_rollback_segments = 2;
+	CrowdMap m(p);
+	(void)feed(m, chunks_of(1, "a", raw));
+	m.session_lost(1, 5000); // the last two segments (6 cells) leave the map
+	const auto left = cells_of(m);
+	const double w = m.total_weight();
+	const Recalibration r = m.recalibrate_session(1, corrected(raw, b), 6000);
+	assert_int_equal(r.rows, left.size());                   // the live segments' rows only
+	assert_true(std::fabs(m.total_weight() - w) < 1e-9 * w); // weights stay as applied
+	const auto after = cells_of(m);
+	assert_int_equal(after.size(), left.size());
+	for (const auto &[k, c] : left) {
+		assert_true(after.count(k) == 1 && after.at(k).n == c.n);
+	}
+	// a thinned list: rows it has nothing for keep what they had
+	std::vector<TimedObservation> few(raw.begin(), raw.begin() + 12); // the first cell
+	const auto before = cells_of(m);
+	const Recalibration r1 = m.recalibrate_session(1, few, 6500);
+	assert_int_equal(r1.rows, 1);
+	const auto now = cells_of(m);
+	for (const auto &[k, c] : before) {
+		assert_true(k.first == 0 || (now.at(k).c == c.c && now.at(k).s == c.s));
+	}
+	// an ended or unknown session has nothing to recalibrate
+	m.session_end(1, 7000);
+	assert_int_equal(m.recalibrate_session(1, corrected(raw, b), 8000).rows, 0);
+	assert_int_equal(m.recalibrate_session(99, corrected(raw, b), 8000).rows, 0);
+	// nor has a rejected one
+	CrowdMap m2;
+	(void)feed(m2, walk(1, "a", 0));
+	(void)feed(m2, walk(2, "b", 0));
+	assert_int_equal(feed(m2, walk(3, "bad", 60 * kPi / 180)), CrowdMap::session_inconsistent);
+	const double w2 = m2.total_weight();
+	assert_int_equal(m2.recalibrate_session(3, corrected(raw, b), 9000).rows, 0);
+	assert_true(m2.total_weight() == w2);
 }
 
 void test_decay_ages_the_map_and_prunes_what_is_left(void **)
@@ -551,6 +724,9 @@ int main(void)
 		cmocka_unit_test(test_an_inconsistent_session_is_rolled_back_exactly),
 		cmocka_unit_test(test_one_session_adds_at_most_its_cap_to_a_cell),
 		cmocka_unit_test(test_a_collapsed_session_loses_its_recent_segments),
+		cmocka_unit_test(
+			test_a_recalibrated_session_is_the_one_that_read_the_corrected_field),
+		cmocka_unit_test(test_recalibration_leaves_rolled_back_and_ended_sessions_alone),
 		cmocka_unit_test(test_decay_ages_the_map_and_prunes_what_is_left),
 		cmocka_unit_test(test_a_rearranged_room_heals),
 		cmocka_unit_test(test_revoking_a_device_takes_all_of_it_out),
