@@ -17,6 +17,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -382,11 +383,11 @@ int app_main(enum node_role role, int argc, char **argv)
 			wake = can_backbone_next_us(&can);
 		}
 		/* Level-held IRQ still high: service again without sleeping (unless the chip is
-		 * failing, when the node's retry time paces us). */
-		if (node.dev.up && node.spi_error_run == 0 &&
-		    hal_linux_ops.irq_wait(&hal, 0) == 0) {
-			continue;
-		}
+		 * failing, when the node's retry time paces us). The poll below still runs, with
+		 * no timeout: an IRQ line that never drops (a chip with events back to back, a
+		 * stuck line) must not starve SIGTERM or the relay clients. */
+		const bool busy = node.dev.up && node.spi_error_run == 0 &&
+				  hal_linux_ops.irq_wait(&hal, 0) == 0;
 		p[np++] = (struct pollfd){.fd = sfd, .events = POLLIN};
 		p[np++] = (struct pollfd){.fd = hal_linux_irq_fd(&hal), .events = POLLIN};
 		if (relay_open) {
@@ -398,7 +399,9 @@ int app_main(enum node_role role, int argc, char **argv)
 		}
 		int timeout_ms = -1;
 
-		if (wake != UINT64_MAX) {
+		if (busy) {
+			timeout_ms = 0;
+		} else if (wake != UINT64_MAX) {
 			timeout_ms = wake <= now ? 0 : (int)((wake - now + 999) / 1000);
 		}
 		if (poll(p, (nfds_t)np, timeout_ms) < 0 && errno != EINTR) {

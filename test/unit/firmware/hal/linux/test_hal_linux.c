@@ -28,6 +28,7 @@
 #include <umockdev.h>
 
 #include <signal.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 
@@ -57,6 +58,7 @@ struct fake {
 	uint64_t slow, fast;
 	uint64_t fail_at; /* make that transfer fail with EIO */
 	volatile bool stop;
+	volatile bool storm; /* an IRQ edge every pump round: a line that never drops */
 	pthread_t pump;
 };
 
@@ -76,7 +78,13 @@ static void pump_locked(void)
 	sim_sched_run_until(&F.sched, now_ps());
 	bool irq = dw1000_model_irq(&F.chip);
 
-	if (irq && !F.irq_prev) {
+	int queued = 0;
+
+	if (F.storm && F.irq_pipe[0] >= 0 && ioctl(F.irq_pipe[0], FIONREAD, &queued) == 0 &&
+	    queued < 16 * (int)sizeof(struct gpio_v2_line_event)) {
+		F.irq_prev = false; /* (never more than 16 queued: the write must not block) */
+	}
+	if ((irq || F.storm) && !F.irq_prev) {
 		struct gpio_v2_line_event e;
 
 		memset(&e, 0, sizeof(e));
@@ -89,7 +97,7 @@ static void pump_locked(void)
 			(void)w;
 		}
 	}
-	F.irq_prev = irq;
+	F.irq_prev = irq || F.storm;
 }
 
 static void *pump(void *arg)
@@ -586,13 +594,17 @@ static void test_tag_program_notifies_relays_and_stops_cleanly_on_sigterm(void *
 	assert_int_equal(env.which_body, lodestone_v1_Envelope_hello_tag);
 	assert_string_equal(env.body.hello.device_id, "tag-256");
 	free(dec);
-	/* SIGTERM to the program's thread: STOPPING=1, exit status 0, socket file removed. */
+	/* SIGTERM to the program's thread: STOPPING=1, exit status 0, socket file removed —
+	 * with the IRQ line never dropping (events back to back, a stuck line), so the loop
+	 * always has an event to service: it must still look at its signalfd. */
+	F.storm = true;
 	/* The program's thread blocks SIGTERM and reads it from its signalfd, as the process
 	 * does under `systemctl stop`; nothing is terminated by the signal itself. */
 	// NOLINTNEXTLINE(bugprone-bad-signal-to-kill-thread)
 	assert_int_equal(pthread_kill(th, SIGTERM), 0);
 	assert_true(notified(nfd, "STOPPING=1", 5000));
 	assert_int_equal(pthread_join(th, NULL), 0);
+	F.storm = false;
 	assert_int_equal(run.status, 0);
 	assert_int_equal(access(sock, F_OK), -1);
 	close(c);
