@@ -6,8 +6,9 @@
 #   make demo       the whole system in simulation on one machine, then the report (build/demo/)
 #   make            native build: build/bin/
 #   make eval       the paper's evaluation, full sweep: build/eval/eval.json and plots/
-#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), the data tests
-#                   (test-eval), plus the ARMv6 unit tests under qemu
+#   make test       unit, protocol, interop and end-to-end tests (ASan+UBSan), the unit tests
+#                   again as the release build (test-release), the data tests (test-eval),
+#                   plus the ARMv6 unit tests under qemu
 #   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
 #   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
@@ -53,7 +54,7 @@ define configure
 	fi
 endef
 
-.PHONY: all deps sources test test-native test-eval test-vm cross test-armv6 lint format fuzz \
+.PHONY: all deps sources test test-native test-release test-eval test-vm cross test-armv6 lint format fuzz \
 	bench load install clean distclean demo eval
 
 all: deps sources
@@ -80,7 +81,7 @@ sources: deps
 
 # --- tests -------------------------------------------------------------------------------------
 
-test: test-native test-eval test-armv6 test-vm lint-format
+test: test-native test-release test-eval test-armv6 test-vm lint-format
 	@echo "make test: all passed"
 
 test-native: deps sources
@@ -92,6 +93,12 @@ test-native: deps sources
 # The VM rig (test/vm/README.md): about a minute; VM_TIMEOUT bounds it (default 300 s).
 test-vm: all
 	@test/vm/run.sh $(BUILD)/bin $(BUILD)/vm
+
+# The unit and firmware tests in the release tree as well (about 20 s): optimized code is what
+# ships, and timing it changes (a loop that starved its signalfd under -O2) hides under ASan.
+test-release: all
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 300 \
+		-L 'unit|firmware|transport|umockdev' -LE 'eval|service|integration'
 
 # Data tests (ctest label eval) in the release tree: the sanitized one would take minutes.
 test-eval: all
