@@ -226,6 +226,9 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		fixed[i] = {e.obs[i].t, remove_hard_iron(e.obs[i].o, to->hard_iron)};
 	}
 	const session::Recalibration r = map_.recalibrate_session(e.session, fixed, now);
+	if (r.rows == 0) {
+		return; // it contributed nothing that is still in the map
+	}
 	log(Level::info,
 	    "map: session s%llu: %zu rows of its contributions recalibrated from %zu "
 	    "observations (direction changed %.2f deg on average)",

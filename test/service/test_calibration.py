@@ -68,6 +68,14 @@ def map_error_deg(store, cell=0.3):
     return math.degrees(e / w) if w else float("nan")
 
 
+def walk(test, dm, tok, scenario, duration, seed):
+    """A simulated phone's session through @p dm at 10x; it must not get lost."""
+    r, _ = svc.phone(ENV, dm, tok, "--scenario", scenario, "--speed", "10",
+                     "--duration", str(duration), "--seed", str(seed))
+    test.assertEqual(r["lost"], 0)
+    return r
+
+
 def remote_calibrations(store):
     db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
     out = [(r[0], r[1], r[2:5], r[5:8], r[8]) for r in db.execute(
@@ -99,9 +107,7 @@ class DeviceCalibrations(unittest.TestCase):
                                             "session.linger_s": 0.3, "store.record": 1,
                                             "estimator.particles": 1000})
         try:
-            r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "11")
-            self.assertEqual(r["lost"], 0)
+            walk(self, dm, tok, "room-hardiron", 90, 11)
             self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1),
                             f"no calibration stored:\n{dm.text()[-3000:]}")
             dev, pb, b, n = calibrations(store)[0]
@@ -136,9 +142,7 @@ class DeviceCalibrations(unittest.TestCase):
                             f"without calibrations (directions changed {changed:.2f} deg)")
             # the map publishes it (map.publish_s 0.5); the next session starts from that
             time.sleep(1.5)
-            r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "12")
-            self.assertEqual(r["lost"], 0)
+            r = walk(self, dm, tok, "room-hardiron", 90, 12)
             dm.wait_log("observations, averaged)", timeout=20)
             second = fits(dm.text())
             self.assertEqual(len(second), 2)
@@ -170,17 +174,13 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual(f[0], "phone-a")
             self.assertLess(math.dist([float(v) for v in f[4:7]], cals[0][2]), 0.002)
             # a phone that does not say how its platform calibrated gets none
-            r, _ = svc.phone(ENV, dm, plain, "--scenario", "room", "--speed", "10",
-                             "--duration", "60", "--seed", "13")
-            self.assertEqual(r["lost"], 0)
+            walk(self, dm, plain, "room", 60, 13)
             time.sleep(1.0)
             self.assertEqual([c[0] for c in calibrations(store)], ["phone-a"])
             # another phone whose platform bias is the same (the same simulated unit, under
             # another device id) does not get phone-a's residual: it fits its own
             other = ENV.device(store, "phone-c")
-            r, _ = svc.phone(ENV, dm, other, "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "14")
-            self.assertEqual(r["lost"], 0)
+            r = walk(self, dm, other, "room-hardiron", 90, 14)
             self.assertTrue(svc.wait_for(lambda: len(fits(dm.text())) == 3))
             self.assertEqual(fits(dm.text())[2][1:], ((0.0, 0.0, 0.0), 0))
             # and its recording replays as another device's: none applied (a replay that did
@@ -220,9 +220,7 @@ class DeviceCalibrations(unittest.TestCase):
                                 "session.linger_s": 0.3, "map.calibrate": 0,
                                 "estimator.particles": 1000})
         try:
-            r, _ = svc.phone(ENV, dm, tok, "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "11")
-            self.assertEqual(r["lost"], 0)
+            walk(self, dm, tok, "room-hardiron", 90, 11)
             self.assertTrue(svc.wait_for(lambda: not math.isnan(map_error_deg(store))))
             time.sleep(1.5)  # the session's last chunk is written with the next delta
             self.assertNotIn("recalibrated", dm.text())
@@ -256,9 +254,7 @@ class DeviceCalibrations(unittest.TestCase):
         try:
             g1.wait_log("mqtt: connected")
             g2.wait_log("mqtt: connected")
-            r, _ = svc.phone(ENV, g1, toks[0], "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "21")
-            self.assertEqual(r["lost"], 0)
+            walk(self, g1, toks[0], "room-hardiron", 90, 21)
             self.assertTrue(svc.wait_for(lambda: len(calibrations(stores[0])) == 1),
                             f"gateway 1 kept no calibration:\n{g1.text()[-3000:]}")
             _, pb1, b1, n1 = calibrations(stores[0])[0]
@@ -280,9 +276,7 @@ class DeviceCalibrations(unittest.TestCase):
             # the phone's first session on gateway 2 (whose map came from gateway 1 too)
             # applies gateway 1's fit, and gateway 2's own fit stays gateway 2's
             time.sleep(1.5)
-            r, _ = svc.phone(ENV, g2, toks[1], "--scenario", "room-hardiron", "--speed", "10",
-                             "--duration", "90", "--seed", "22")
-            self.assertEqual(r["lost"], 0)
+            walk(self, g2, toks[1], "room-hardiron", 90, 22)
             self.assertTrue(svc.wait_for(lambda: len(fits(g2.text())) == 1),
                             f"gateway 2's session made no fit:\n{g2.text()[-3000:]}")
             fitted, applied, corrected = fits(g2.text())[0]

@@ -33,6 +33,19 @@ double field(double x, double y, bool changed = false)
 	return 0.3 + 0.2 * std::sin(x) * std::cos(0.5 * y) + (changed && x > 6 ? 1.2 : 0.0);
 }
 
+// What @p b holds, as the session's next chunk.
+void take_chunk(std::vector<MapChunk> &out, ChunkBuilder &b, std::uint64_t session,
+		const char *device)
+{
+	MapChunk c;
+	c.session = session;
+	c.device = device;
+	c.t_start = b.t_start();
+	c.seq = static_cast<std::uint32_t>(out.size() + 1);
+	c.cells = b.take();
+	out.push_back(std::move(c));
+}
+
 // A walk along y = 1.5 from x = 0.1 to 7.9: `per_cell` observations in each 30 cm cell, the
 // session's view of the field rotated by `bias` (a wrong heading, a bad magnetometer).
 std::vector<MapChunk> walk(std::uint64_t session, const char *device, double bias,
@@ -54,13 +67,7 @@ std::vector<MapChunk> walk(std::uint64_t session, const char *device, double bia
 			b.add(o, t);
 			t += 0.02;
 		}
-		MapChunk c;
-		c.session = session;
-		c.device = device;
-		c.t_start = b.t_start();
-		c.seq = static_cast<std::uint32_t>(out.size() + 1);
-		c.cells = b.take();
-		out.push_back(std::move(c));
+		take_chunk(out, b, session, device);
 	}
 	return out;
 }
@@ -144,22 +151,13 @@ std::vector<MapChunk> chunks_of(std::uint64_t session, const char *device,
 {
 	std::vector<MapChunk> out;
 	ChunkBuilder b(0.30);
-	auto flush = [&] {
-		MapChunk c;
-		c.session = session;
-		c.device = device;
-		c.t_start = b.t_start();
-		c.seq = static_cast<std::uint32_t>(out.size() + 1);
-		c.cells = b.take();
-		out.push_back(std::move(c));
-	};
 	for (std::size_t i = 0; i < obs.size(); i++) {
 		if (i > 0 && obs[i].t != obs[i - 1].t) {
-			flush();
+			take_chunk(out, b, session, device);
 		}
 		b.add(obs[i].o, obs[i].t);
 	}
-	flush();
+	take_chunk(out, b, session, device);
 	return out;
 }
 
