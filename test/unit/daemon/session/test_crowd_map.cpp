@@ -624,7 +624,7 @@ void test_device_calibrations_cross_as_a_message_and_bad_ones_are_refused(void *
 	assert_false(encode_calibrations(st, bytes));
 	st.device = "p";
 	// refused on the way in: no origin, not finite, a fit from no observations, junk
-	auto refused = [&](CalibrationState bad) {
+	auto refused = [&](const CalibrationState &bad) {
 		std::vector<std::uint8_t> b;
 		assert_true(encode_calibrations(bad, b));
 		CalibrationState x;
