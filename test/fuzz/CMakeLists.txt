@@ -20,3 +20,6 @@ endif()
 # lodestoned's session input path: link layer, session logic, content edits, recordings.
 lodestone_fuzzer(fuzz_session_input fuzz_session_input.cpp)
 target_link_libraries(fuzz_session_input PRIVATE lodestone_session)
+# Other gateways' MQTT payloads: map segments and device calibrations, into a CrowdMap.
+lodestone_fuzzer(fuzz_map_sync fuzz_map_sync.cpp)
+target_link_libraries(fuzz_map_sync PRIVATE lodestone_session)
