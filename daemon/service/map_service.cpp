@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "core/fixed.hpp"
 #include "service/log.hpp"
 
 namespace lodestone::service
@@ -233,7 +234,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	    "map: session s%llu: %zu rows of its contributions recalibrated from %zu "
 	    "observations (direction changed %.2f deg on average)",
 	    static_cast<unsigned long long>(e.session), r.rows, r.observations,
-	    r.mean_change_rad * 180.0 / 3.14159265358979323846);
+	    r.mean_change_rad * 180.0 / fx::det::kPi);
 }
 
 session::CalibrationState MapService::own_calibrations(const std::string &device,

@@ -276,13 +276,11 @@ void Worker::process(Session &s, const InputSlot &in)
 		}
 	}
 	auto obs = s.w.core->take_contributions();
-	if (cfg_.map_calibrate && !obs.empty()) {
-		std::vector<session::TimedObservation> timed(obs.size());
-		for (std::size_t i = 0; i < obs.size(); i++) {
-			timed[i] = {p.t, obs[i]};
-		}
-		keep_thinned(s.w.cal_obs, timed, s.w.cal_seen, s.w.cal_stride,
-			     kCalibrationObservations);
+	if (cfg_.map_calibrate) {
+		keep_thinned(s.w.cal_obs, obs, s.w.cal_seen, s.w.cal_stride,
+			     kCalibrationObservations, [&](const MagObservation &o) {
+				     return session::TimedObservation{p.t, o};
+			     });
 	}
 	if (cfg_.map_contribute && !obs.empty()) {
 		if (s.w.chunk->empty()) {

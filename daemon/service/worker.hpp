@@ -27,12 +27,13 @@ namespace lodestone::service
 
 /**
  * Append @p in to @p v keeping at most @p cap items spread evenly over everything offered:
- * every @p stride-th offered item is kept, and when @p v is full every other kept item goes
- * and @p stride doubles. @p seen counts the items offered so far.
+ * every @p stride-th offered item is kept (as @p keep makes it of the offered one), and when
+ * @p v is full every other kept item goes and @p stride doubles. @p seen counts the items
+ * offered so far.
  */
-template <class T>
-void keep_thinned(std::vector<T> &v, const std::vector<T> &in, std::uint64_t &seen,
-		  std::uint64_t &stride, std::size_t cap)
+template <class T, class In, class Keep>
+void keep_thinned(std::vector<T> &v, const std::vector<In> &in, std::uint64_t &seen,
+		  std::uint64_t &stride, std::size_t cap, Keep keep)
 {
 	for (const auto &o : in) {
 		if (seen++ % stride != 0) {
@@ -49,8 +50,15 @@ void keep_thinned(std::vector<T> &v, const std::vector<T> &in, std::uint64_t &se
 				continue; // not on the new stride
 			}
 		}
-		v.push_back(o);
+		v.push_back(keep(o));
 	}
+}
+
+template <class T>
+void keep_thinned(std::vector<T> &v, const std::vector<T> &in, std::uint64_t &seen,
+		  std::uint64_t &stride, std::size_t cap)
+{
+	keep_thinned(v, in, seen, stride, cap, [](const T &o) { return o; });
 }
 
 class Worker

@@ -25,6 +25,17 @@ std::string temp_path()
 	return std::string(dir) + "/s.db";
 }
 
+// Whether @p f throws a StoreError.
+template <class F> bool throws_store_error(F f)
+{
+	try {
+		f();
+	} catch (const StoreError &) {
+		return true;
+	}
+	return false;
+}
+
 void test_tokens_authenticate_their_device_and_are_stored_as_digests(void **)
 {
 	const std::string p = temp_path();
@@ -46,13 +57,8 @@ void test_tokens_authenticate_their_device_and_are_stored_as_digests(void **)
 	assert_string_equal(token_digest("abc").c_str(),
 			    "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
 	// ids: taken, invalid
-	bool threw = false;
-	try {
-		(void)s.add_device("phone-1", session::Role::phone);
-	} catch (const StoreError &) {
-		threw = true;
-	}
-	assert_true(threw);
+	assert_true(
+		throws_store_error([&] { (void)s.add_device("phone-1", session::Role::phone); }));
 	assert_false(valid_device_id("has space"));
 	assert_false(valid_device_id("a:b"));
 	assert_false(valid_device_id(std::string(25, 'a')));
@@ -104,13 +110,7 @@ void test_the_map_goes_through_a_delta_and_loads_back(void **)
 	assert_int_equal(snap->version(), 0); // the snapshot blob keeps the MagMap's own counter
 	assert_false(s.map_snapshot(8).has_value());
 	// and the blob decoder refuses damage
-	bool threw = false;
-	try {
-		(void)decode_map({'L', 'S', 'M', '1', 1, 2});
-	} catch (const StoreError &) {
-		threw = true;
-	}
-	assert_true(threw);
+	assert_true(throws_store_error([&] { (void)decode_map({'L', 'S', 'M', '1', 1, 2}); }));
 }
 
 void test_another_gateways_segments_load_back_as_theirs(void **)
@@ -312,13 +312,7 @@ void test_a_snapshot_keeps_the_maps_device_calibrations(void **)
 	// and one cut inside the devices is damage
 	auto cutdev = blob;
 	cutdev.resize(cutdev.size() - 5);
-	bool threw_dev = false;
-	try {
-		(void)decode_map(cutdev);
-	} catch (const StoreError &) {
-		threw_dev = true;
-	}
-	assert_true(threw_dev);
+	assert_true(throws_store_error([&] { (void)decode_map(cutdev); }));
 	// a snapshot from before calibrations (no trailer) still reads, without any
 	MagMap plain;
 	plain.add(o);
@@ -329,13 +323,7 @@ void test_a_snapshot_keeps_the_maps_device_calibrations(void **)
 	// a cut trailer is damage
 	auto cut = blob;
 	cut.resize(cut.size() - 8);
-	bool threw = false;
-	try {
-		(void)decode_map(cut);
-	} catch (const StoreError &) {
-		threw = true;
-	}
-	assert_true(threw);
+	assert_true(throws_store_error([&] { (void)decode_map(cut); }));
 }
 
 void test_recordings_come_back_in_chunk_order(void **)
