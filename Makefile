@@ -133,6 +133,7 @@ SOURCES = $(shell git ls-files '*.c' '*.h' '*.cc' '*.hh' '*.cpp' '*.hpp' 2>/dev/
 lint-format: deps
 	@clang-format --dry-run --Werror $(SOURCES)
 	@echo "clang-format: $(words $(SOURCES)) files clean"
+	@scripts/check-exec.sh
 
 format: deps
 	@clang-format -i $(SOURCES)
