@@ -138,6 +138,9 @@ const std::vector<Key> &table()
 		TEXTK("mqtt.password", mqtt_password, "broker password"),
 		FLAGK("mqtt.sync", mqtt_sync,
 		      "share content and the map with other gateways over MQTT"),
+		NUMK("mqtt.sync_settle_s", 0, 600, mqtt_sync_settle_s,
+		     "after a connect, wait this long for the broker's retained copies of our "
+		     "states, then republish what it lacks [s]"),
 		TEXTK("beacons.file", beacons_file, "deploy.csv (id,x,y,z) imported at start"),
 		FLAGK("log.map_chunks", log_map_chunks, "log every map chunk committed (tests)"),
 		INTK("log.level", 0, 2, log_level, "0 errors, 1 info, 2 debug"),

@@ -74,6 +74,9 @@ struct ServiceConfig {
 	double mqtt_stats_s = 2;
 	std::string mqtt_ca, mqtt_cert, mqtt_key, mqtt_username, mqtt_password;
 	bool mqtt_sync = true; ///< share content and the map with other gateways
+	/// after a connect, how long to collect the broker's retained copies of our own states
+	/// before republishing what it lacks [s]
+	double mqtt_sync_settle_s = 2;
 
 	std::string beacons_file; ///< deploy.csv (id,x,y,z) imported into the store at start
 	bool log_map_chunks = false;

@@ -261,6 +261,7 @@ void MapService::store_calibrations(const std::string &device, std::uint64_t now
 	}
 	if (on_calibrations_) {
 		on_calibrations_(st);
+		cal_published_[device] = st.revision;
 	}
 	writer_.post([device, v = std::move(st.slots), now](store::Store &s) {
 		s.put_device_calibrations(device, v, now);
@@ -313,11 +314,11 @@ void MapService::post_remote(session::SegmentState &&st)
 	cv_.notify_one();
 }
 
-void MapService::post_republish()
+void MapService::post_republish(BrokerHolds held)
 {
 	{
 		std::lock_guard<std::mutex> lk(mu_);
-		queue_.emplace_back(Republish{});
+		queue_.emplace_back(Republish{std::move(held)});
 	}
 	cv_.notify_one();
 }
@@ -403,16 +404,28 @@ void MapService::handle(Event &e, std::uint64_t now)
 			    st->gateway.c_str(), static_cast<unsigned long long>(st->segment),
 			    st->state);
 		}
-	} else if (std::get_if<Republish>(&e)) {
-		republish_all_ = true;
+	} else if (auto *rp = std::get_if<Republish>(&e)) {
+		republish_ = true; // the segments: at the next publish
+		held_ = std::move(rp->held);
 		if (on_calibrations_) {
 			std::set<std::string> devs = emptied_; // none now: say so again
 			for (const auto &c : cals_) {
 				devs.insert(c.device);
 			}
 			for (const auto &d : devs) {
-				on_calibrations_(own_calibrations(d, now));
+				const auto pub = cal_published_.find(d);
+				const auto h = held_.calibrations.find(d);
+				if (pub != cal_published_.end() && h != held_.calibrations.end() &&
+				    h->second == pub->second) {
+					broker_held_++;
+					continue;
+				}
+				const auto st = own_calibrations(d, now);
+				on_calibrations_(st);
+				cal_published_[d] = st.revision;
+				republished_++;
 			}
+			sync_counts();
 		}
 	} else if (auto *k = std::get_if<Keep>(&e)) {
 		std::shared_ptr<const MagMap> m;
@@ -427,6 +440,13 @@ void MapService::handle(Event &e, std::uint64_t now)
 			writer_.post([m, ver](store::Store &s) { s.put_map_snapshot(ver, *m); });
 		}
 	}
+}
+
+void MapService::sync_counts()
+{
+	std::lock_guard<std::mutex> lk(snap_mu_);
+	stats_.republished = republished_;
+	stats_.broker_held = broker_held_;
 }
 
 void MapService::commit_delta(std::uint64_t now, bool publish)
@@ -444,13 +464,25 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 		}
 	}
 	if (publish && on_contribution_) {
-		if (republish_all_) {
-			for (std::uint64_t id : map_.own_segments()) {
-				to_publish_.insert(id);
-			}
-			republish_all_ = false;
-		}
 		session::SegmentState st;
+		if (republish_) {
+			// what changed since the last publish goes out below anyway
+			for (std::uint64_t id : map_.own_segments()) {
+				if (to_publish_.count(id) != 0 || !map_.export_segment(id, st)) {
+					continue;
+				}
+				const auto h = held_.segments.find(id);
+				if (h != held_.segments.end() && h->second == st.revision) {
+					broker_held_++;
+					continue;
+				}
+				on_contribution_(st);
+				republished_++;
+			}
+			republish_ = false;
+			held_ = {};
+			sync_counts();
+		}
 		for (std::uint64_t id : to_publish_) {
 			if (map_.export_segment(id, st)) {
 				on_contribution_(st);
@@ -481,7 +513,13 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 			std::lock_guard<std::mutex> lk(snap_mu_);
 			snap_ = m->cells() > 0 ? std::shared_ptr<const MagMap>(m) : nullptr;
 			snap_version_ = static_cast<std::uint32_t>(v);
-			stats_ = {v, cells, tw, map_.counters(), m->calibrations().size()};
+			stats_ = {v,
+				  cells,
+				  tw,
+				  map_.counters(),
+				  m->calibrations().size(),
+				  republished_,
+				  broker_held_};
 		}
 		if (on_version_) {
 			on_version_(v, cells, tw);

@@ -102,9 +102,18 @@ class MapService
 	/// Another gateway's calibrations of one device (DeviceCalibrations): replace what that
 	/// gateway said of the device before, when @p st is a newer revision.
 	void post_remote_calibrations(session::CalibrationState &&st);
-	/// Hand every own segment to on_contribution and every own device's calibrations to
-	/// on_calibrations again (after an MQTT reconnect).
-	void post_republish();
+	/// What the broker still holds of this gateway's own states (its retained messages, heard
+	/// back after a reconnect): revision by segment, and by device.
+	struct BrokerHolds {
+		std::map<std::uint64_t, std::uint64_t> segments;
+		std::map<std::string, std::uint64_t> calibrations;
+	};
+	/// After an MQTT reconnect: hand to on_contribution every own segment whose current state
+	/// the broker does not hold (@p held), and to on_calibrations every own device's
+	/// calibrations (or their "none") that it does not hold as last published. A broker that
+	/// kept its retained messages gets only what changed while it was away; one that lost them
+	/// gets everything.
+	void post_republish(BrokerHolds held = {});
 
 	/// The current map for new sessions (null while it has no cells) and its version.
 	std::shared_ptr<const MagMap> current(std::uint32_t &version) const;
@@ -116,6 +125,9 @@ class MapService
 		session::CrowdCounters counters;
 		/// device calibrations the version publishes (own and other gateways', merged)
 		std::size_t calibrations = 0;
+		/// own states (segments and devices' calibrations) handed out again after
+		/// reconnects, and those the broker still held and so were not
+		std::uint64_t republished = 0, broker_held = 0;
 	};
 	Stats stats() const;
 
@@ -133,6 +145,7 @@ class MapService
 		std::uint64_t version;
 	};
 	struct Republish {
+		BrokerHolds held;
 	};
 	struct Calibrate {
 		std::uint64_t session;
@@ -146,6 +159,7 @@ class MapService
 	void run();
 	void handle(Event &e, std::uint64_t now);
 	void commit_delta(std::uint64_t now, bool publish);
+	void sync_counts(); ///< republished_ and broker_held_ into stats_
 	void calibrate(const Calibrate &c, std::uint64_t now);
 	session::CalibrationState own_calibrations(const std::string &device,
 						   std::uint64_t now) const;
@@ -159,7 +173,12 @@ class MapService
 	OnContribution on_contribution_;
 	OnCalibrations on_calibrations_;
 	std::set<std::uint64_t> to_publish_; ///< own segments changed since the last publish
-	bool republish_all_ = false;
+	/// a reconnect's republish is pending; what the broker holds of ours
+	bool republish_ = false;
+	BrokerHolds held_;
+	std::uint64_t republished_ = 0, broker_held_ = 0;
+	/// the revision of each own device's calibrations as last handed to on_calibrations
+	std::map<std::string, std::uint64_t> cal_published_;
 	session::CrowdMap map_;
 	std::uint64_t version_ = 0;
 	std::uint64_t published_changes_ = 0;

@@ -1427,7 +1427,13 @@ void Server::on_mqtt_connected()
 	mqtt_->publish(topic("map/version"), b, 1, true);
 	content_.for_each([&](const lodestone_v1_ContentAnchor &a) { publish_content(a, true); });
 	if (cfg_.mqtt_sync) {
-		map_->post_republish(); // what was published while the broker was away was dropped
+		// What was published while the broker was away was dropped, and a broker that
+		// restarted without persistence holds nothing: hear back what it still holds of ours
+		// (retained, delivered on subscribing), then republish the rest (tick()).
+		sync_settling_ = true;
+		sync_held_ = {};
+		sync_settle_until_us_ =
+			mono_us() + static_cast<std::uint64_t>(cfg_.mqtt_sync_settle_s * 1e6);
 	}
 }
 
@@ -1444,7 +1450,13 @@ void Server::on_mqtt_map(const std::string &t, const std::vector<std::uint8_t> &
 		return;
 	}
 	if (st.gateway == gateway_) {
-		map_sync_echoes_++; // our own, back through a bridge
+		// our own: retained on the broker (heard after a connect), or back through a bridge
+		map_sync_echoes_++;
+		if (sync_settling_ &&
+		    t == topic("sync/map/" + gateway_ + "/" + std::to_string(st.segment))) {
+			auto &r = sync_held_.segments[st.segment];
+			r = r > st.revision ? r : st.revision;
+		}
 		return;
 	}
 	if (t != topic("sync/map/" + st.gateway + "/" + std::to_string(st.segment))) {
@@ -1471,6 +1483,10 @@ void Server::on_mqtt_calibrations(const std::string &t, const std::vector<std::u
 	}
 	if (st.gateway == gateway_) {
 		map_sync_echoes_++;
+		if (sync_settling_ && t == topic("sync/cal/" + gateway_ + "/" + st.device)) {
+			auto &r = sync_held_.calibrations[st.device];
+			r = r > st.revision ? r : st.revision;
+		}
 		return;
 	}
 	if (t != topic("sync/cal/" + st.gateway + "/" + st.device)) {
@@ -1593,7 +1609,7 @@ void Server::publish_gateway_stats()
 	ls_envelope e{};
 	e.which_body = lodestone_v1_Envelope_stats_tag;
 	e.body.stats = all;
-	char b[1024];
+	char b[1536];
 	std::snprintf(b, sizeof(b),
 		      "{\"gateway\":\"%s\",\"uptime_s\":%.1f,\"connections\":%zu,\"devices\":%zu,"
 		      "\"sessions\":%zu,\"inputs\":%llu,\"poses\":%llu,\"auth_failures\":%llu,"
@@ -1602,7 +1618,8 @@ void Server::publish_gateway_stats()
 		      "\"content_conflicts\":%llu,\"content_remote_conflicts\":%llu,"
 		      "\"map_sync_in\":%llu,\"map_sync_echoes\":%llu,\"map_sync_bad\":%llu,"
 		      "\"map_remote_applied\":%llu,\"map_remote_stale\":%llu,"
-		      "\"map_remote_rejected\":%llu,\"map_calibrations\":%zu,\"link\":",
+		      "\"map_remote_rejected\":%llu,\"map_calibrations\":%zu,"
+		      "\"map_sync_republished\":%llu,\"map_sync_broker_held\":%llu,\"link\":",
 		      json_escape(gateway_).c_str(),
 		      static_cast<double>(store::now_us() - started_us_) / 1e6, conns_.size(),
 		      authed, by_id_.size(), static_cast<unsigned long long>(inputs_),
@@ -1617,8 +1634,9 @@ void Server::publish_gateway_stats()
 		      static_cast<unsigned long long>(map_sync_bad_),
 		      static_cast<unsigned long long>(ms.counters.remote_applied),
 		      static_cast<unsigned long long>(ms.counters.remote_stale),
-		      static_cast<unsigned long long>(ms.counters.remote_rejected),
-		      ms.calibrations);
+		      static_cast<unsigned long long>(ms.counters.remote_rejected), ms.calibrations,
+		      static_cast<unsigned long long>(ms.republished),
+		      static_cast<unsigned long long>(ms.broker_held));
 	std::string tr;
 	if (hw_) {
 		tr = ",\"transports\":" + hw_->stats_json();
@@ -1708,6 +1726,15 @@ void Server::tick()
 	for (auto &s : expired) {
 		idle_since.erase(s->id);
 		end_session(s);
+	}
+	if (sync_settling_ && now >= sync_settle_until_us_) {
+		sync_settling_ = false;
+		log(Level::info,
+		    "mqtt: the broker holds %zu of our map segment states and %zu device "
+		    "calibrations; republishing what it lacks",
+		    sync_held_.segments.size(), sync_held_.calibrations.size());
+		map_->post_republish(std::move(sync_held_));
+		sync_held_ = {};
 	}
 	if (now - last_revoke_poll_us_ >= 1000000) {
 		last_revoke_poll_us_ = now;

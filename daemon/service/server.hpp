@@ -138,6 +138,11 @@ class Server
 	std::deque<std::pair<std::string, std::vector<std::uint8_t>>> mqtt_in_;
 	bool mqtt_connected_event_ = false;
 	std::uint64_t map_sync_in_ = 0, map_sync_echoes_ = 0, map_sync_bad_ = 0;
+	/// After a connect, for mqtt.sync_settle_s: the broker's retained copies of our own
+	/// states are collected, then only what it lacks is republished.
+	bool sync_settling_ = false;
+	std::uint64_t sync_settle_until_us_ = 0;
+	MapService::BrokerHolds sync_held_;
 	std::deque<lodestone_v1_RangeReport> hid_in_;     ///< from the HID thread (task_mu_)
 	std::deque<lodestone_v1_BeaconHealth> health_in_; ///< from the CAN thread (task_mu_)
 	std::uint64_t hid_ranges_ = 0, hid_no_session_ = 0, hid_dropped_ = 0, can_healths_ = 0;

@@ -150,13 +150,19 @@ class Proc:
 class Broker(Proc):
     """A mosquitto on 127.0.0.1 (anonymous, for tests only), optionally TLS and a bridge."""
 
-    def __init__(self, env, name, bridge_to=None, tls=None, port=None):
+    def __init__(self, env, name, bridge_to=None, tls=None, port=None, persist=None):
+        """@p persist: a directory where the broker keeps its retained messages across a
+        restart (mosquitto writes them there when it stops); None: it keeps nothing."""
         self.dir = env.tmpdir("mqtt-" + name)
         self.port = port or free_port()
         conf = os.path.join(self.dir, "mosquitto.conf")
         with open(conf, "w") as f:
-            f.write("persistence false\nlog_dest stdout\nlog_type error\nlog_type warning\n"
-                    "log_type notice\n")
+            if persist:
+                os.chmod(persist, 0o777)  # mosquitto started as root writes as user mosquitto
+                f.write(f"persistence true\npersistence_location {persist}/\n")
+            else:
+                f.write("persistence false\n")
+            f.write("log_dest stdout\nlog_type error\nlog_type warning\nlog_type notice\n")
             f.write(f"listener {self.port} 127.0.0.1\nallow_anonymous true\n")
             if tls:
                 f.write(f"certfile {tls['cert']}\nkeyfile {tls['key']}\n")

@@ -8,8 +8,12 @@ rotated by 60° walks the same room: converged on ranges, it offers map contribu
 disagree with everyone else's, its session is found inconsistent, everything it contributed is
 rolled back (the map's cells are exactly what they were), and its device's weight falls.
 
+And a gateway's own segment states on the broker survive outages without a flood: after a
+reconnect it republishes only what the broker does not hold as it is now.
+
 Usage: test_map.py --build BUILD --source SRC --work DIR
 """
+import json
 import math
 import os
 import sqlite3
@@ -113,6 +117,105 @@ class CrowdMap(unittest.TestCase):
                   file=sys.stderr)
         finally:
             dm.stop()
+        self.assertEqual(svc.check_store(store), [])
+
+
+    def test_a_reconnect_republishes_only_what_the_broker_lacks(self):
+        """After a broker outage a gateway hears back its own retained segment states and
+        republishes only the ones the broker does not hold as they are now: none that did not
+        change to a broker that kept its retained messages, every one to a broker that lost
+        them."""
+        d = ENV.tmpdir("resync")
+        store = os.path.join(d, "s.db")
+        keep, gone = ENV.device(store, "keep"), ENV.device(store, "gone")
+        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
+        kept = ENV.tmpdir("mqtt-kept")
+        broker = svc.Broker(ENV, "resync", persist=kept)
+        port = broker.port
+        dm = svc.Daemon(ENV, store, mqtt=port, name="resync",
+                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
+                                "session.linger_s": 0.3, "estimator.particles": 1000,
+                                "mqtt.gateway_id": "gwr", "mqtt.stats_s": 0.5,
+                                "mqtt.sync_settle_s": 2})
+
+        def segments(device=None):
+            """This gateway's own segments in its store: {id: state}."""
+            db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+            q = ("SELECT g.id, g.state FROM map_segments g WHERE NOT EXISTS "
+                 "(SELECT 1 FROM map_remote r WHERE r.segment_id = g.id)")
+            rows = db.execute(q + (" AND g.device_id = ?" if device else ""),
+                              (device,) if device else ()).fetchall()
+            db.close()
+            return dict(rows)
+
+        def retained():
+            """What a new subscriber gets of gwr's segments: {segment: state}."""
+            w = svc.Mqtt(port, ["lodestone/sync/map/gwr/#"], name="retained")
+            time.sleep(1.0)
+            with w.lock:
+                out = {ENV.pb.MapContribution.FromString(p).segment:
+                       ENV.pb.MapContribution.FromString(p).state for _, p, _ in w.msgs if p}
+            w.close()
+            return out
+
+        def stats():
+            w = svc.Mqtt(port, ["lodestone/gateway/gwr/stats"], name="stats")
+            try:
+                m = w.wait(lambda t, p, r: not r, timeout=15)  # a fresh one, not the retained
+                return json.loads(m[1])
+            finally:
+                w.close()
+
+        try:
+            dm.wait_log("mqtt: connected")
+            phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", "10",
+                                "--duration", "60", "--seed", str(40 + k), name=f"resync{k}")
+                      for k, t in enumerate((keep, gone))]
+            for p in phones:
+                self.assertEqual(p.result(120)["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: open_segments(store) == 0))
+            own, of_gone = segments(), segments("gone")
+            self.assertGreater(len(of_gone), 0)
+            self.assertGreater(len(own), len(of_gone))
+            self.assertTrue(svc.wait_for(lambda: retained() == own),
+                            f"the broker holds {retained()}, the store {own}")
+            s0 = stats()
+            # Outage 1: the broker keeps its retained messages; meanwhile one device is
+            # revoked, so its segments become rollbacks the broker has not heard of.
+            broker.stop()
+            ENV.run("device", "revoke", "--store", store, "--id", "gone")
+            dm.wait_log("contributions of revoked device gone rolled back")
+            self.assertTrue(svc.wait_for(lambda: all(v == 2 for v in segments("gone").values())))
+            broker = svc.Broker(ENV, "resync2", persist=kept, port=port)
+            self.assertTrue(svc.wait_for(lambda: dm.text().count("republishing what it lacks") >= 2,
+                                         timeout=30), dm.text()[-2000:])
+            held = dm.text().split("republishing what it lacks")[-2].rsplit("the broker holds", 1)[1]
+            self.assertEqual(int(held.split()[0]), len(own), held)  # it heard all of them back
+            own = segments()
+            self.assertTrue(svc.wait_for(lambda: retained() == own),
+                            f"the broker holds {retained()}, the store {own}")
+            s1 = stats()
+            again = s1["map_sync_republished"] - s0["map_sync_republished"]
+            # only the revoked device's segments may go out again (if the client library
+            # did not already send them on reconnecting), never one that did not change
+            self.assertLessEqual(again, len(of_gone))
+            self.assertGreaterEqual(s1["map_sync_broker_held"] - s0["map_sync_broker_held"],
+                                    len(own) - len(of_gone))
+            # Outage 2: a broker that comes back empty gets every state again.
+            broker.stop()
+            broker = svc.Broker(ENV, "resync3", port=port)
+            self.assertTrue(svc.wait_for(lambda: dm.text().count("republishing what it lacks") >= 3,
+                                         timeout=30), dm.text()[-2000:])
+            self.assertTrue(svc.wait_for(lambda: retained() == own),
+                            f"the broker holds {retained()}, the store {own}")
+            s2 = stats()
+            self.assertEqual(s2["map_sync_republished"] - s1["map_sync_republished"], len(own))
+            print(f"\n  map sync after reconnects: {len(own)} own segments; a broker that kept "
+                  f"them was sent {again} again (the revoked device's {len(of_gone)} rollbacks), "
+                  f"an empty one all {len(own)}", file=sys.stderr)
+        finally:
+            dm.stop()
+            broker.stop()
         self.assertEqual(svc.check_store(store), [])
 
 
