@@ -91,6 +91,8 @@ const std::vector<Key> &table()
 		     "new map version at most every [s]"),
 		NUMK("map.segment_s", 1, 3600, map.segment_s, "contribution segment length [s]"),
 		NUMK("map.decay_every_s", 1, 1e7, map_decay_every_s, "decay interval [s]"),
+		NUMK("map.tombstone_days", 0.0001, 1e5, map_tombstone_days,
+		     "a rolled-back segment's retained state leaves the broker after [days]"),
 		NUMK("map.half_life_days", 0.0001, 1e5, map_half_life_days,
 		     "half-life of a contribution [days]"),
 		NUMK("map.new_device_weight", 0, 1, map.new_device_weight,

@@ -50,6 +50,9 @@ struct ServiceConfig {
 	double map_publish_s = 2;           ///< a new map version at most this often
 	double map_decay_every_s = 600;
 	double map_half_life_days = 30;
+	/// a rolled-back segment's state (tombstone) leaves the broker this long after the
+	/// rollback; gateways keep their own record of it [days]
+	double map_tombstone_days = 180;
 	std::size_t map_snapshots_keep = 16;
 	/// Fit each session's residual hard iron from its map observations (fit_hard_iron) and
 	/// keep it as a device calibration: accepted when at least this many cells saw the phone

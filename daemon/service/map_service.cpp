@@ -13,12 +13,17 @@ namespace lodestone::service
 
 MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
 		       OnVersion on_version, OnContribution on_contribution,
-		       OnCalibrations on_calibrations)
+		       OnCalibrations on_calibrations, OnRetract on_retract)
     : cfg_(cfg), writer_(writer), on_version_(std::move(on_version)),
       on_contribution_(std::move(on_contribution)), on_calibrations_(std::move(on_calibrations)),
-      map_(cfg.map)
+      on_retract_(std::move(on_retract)), map_(cfg.map)
 {
 	version_ = st.load_map(map_);
+	// Tombstones that expired before this start were taken off the broker then (one the
+	// broker still holds is retracted when the first connect hears it back).
+	for (std::uint64_t id : expired_tombstones(store::now_us())) {
+		retracted_.insert(id);
+	}
 	published_changes_ = map_.changes();
 	cals_ = st.device_calibrations();
 	for (auto &r : st.remote_calibrations()) {
@@ -447,6 +452,34 @@ void MapService::sync_counts()
 	std::lock_guard<std::mutex> lk(snap_mu_);
 	stats_.republished = republished_;
 	stats_.broker_held = broker_held_;
+	stats_.retracted = retracted_n_;
+}
+
+std::vector<std::uint64_t> MapService::expired_tombstones(std::uint64_t now) const
+{
+	const auto ttl = static_cast<std::uint64_t>(cfg_.map_tombstone_days * 86400e6);
+	return now > ttl ? map_.own_tombstones_before(now - ttl) : std::vector<std::uint64_t>{};
+}
+
+void MapService::retract_expired(std::uint64_t now)
+{
+	if (!on_retract_) {
+		return;
+	}
+	std::size_t k = 0;
+	for (std::uint64_t id : expired_tombstones(now)) {
+		if (retracted_.insert(id).second) {
+			on_retract_(id);
+			retracted_n_++;
+			k++;
+		}
+	}
+	if (k > 0) {
+		log(Level::info,
+		    "map: %zu rolled-back segment%s past map.tombstone_days taken off the broker",
+		    k, k == 1 ? "" : "s");
+		sync_counts();
+	}
 }
 
 void MapService::commit_delta(std::uint64_t now, bool publish)
@@ -467,11 +500,25 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 		session::SegmentState st;
 		if (republish_) {
 			// what changed since the last publish goes out below anyway
+			const auto expired = expired_tombstones(now);
 			for (std::uint64_t id : map_.own_segments()) {
-				if (to_publish_.count(id) != 0 || !map_.export_segment(id, st)) {
+				if (to_publish_.count(id) != 0) {
 					continue;
 				}
 				const auto h = held_.segments.find(id);
+				if (std::binary_search(expired.begin(), expired.end(), id)) {
+					// an old tombstone is not published again; one the broker still
+					// holds (its retraction was lost in an outage) is retracted again
+					retracted_.insert(id);
+					if (h != held_.segments.end() && on_retract_) {
+						on_retract_(id);
+						retracted_n_++;
+					}
+					continue;
+				}
+				if (!map_.export_segment(id, st)) {
+					continue;
+				}
 				if (h != held_.segments.end() && h->second == st.revision) {
 					broker_held_++;
 					continue;
@@ -519,7 +566,8 @@ void MapService::commit_delta(std::uint64_t now, bool publish)
 				  map_.counters(),
 				  m->calibrations().size(),
 				  republished_,
-				  broker_held_};
+				  broker_held_,
+				  retracted_n_};
 		}
 		if (on_version_) {
 			on_version_(v, cells, tw);
@@ -558,6 +606,7 @@ void MapService::run()
 		const auto t = clock::now();
 		if (t >= next_decay) {
 			map_.decay(factor);
+			retract_expired(now);
 			next_decay =
 				t + std::chrono::duration_cast<clock::duration>(
 					    std::chrono::duration<double>(cfg_.map_decay_every_s));

@@ -66,9 +66,13 @@ class MapService
 	/// they changed (none: the device has none now), after they were handed to the writer.
 	using OnCalibrations = std::function<void(const session::CalibrationState &)>;
 
+	/// Called on the map thread with one of this gateway's segments whose published state
+	/// (a tombstone older than map.tombstone_days) is to leave the broker.
+	using OnRetract = std::function<void(std::uint64_t segment)>;
+
 	MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &writer,
 		   OnVersion on_version, OnContribution on_contribution = {},
-		   OnCalibrations on_calibrations = {});
+		   OnCalibrations on_calibrations = {}, OnRetract on_retract = {});
 	~MapService();
 	MapService(const MapService &) = delete;
 	MapService &operator=(const MapService &) = delete;
@@ -128,6 +132,8 @@ class MapService
 		/// own states (segments and devices' calibrations) handed out again after
 		/// reconnects, and those the broker still held and so were not
 		std::uint64_t republished = 0, broker_held = 0;
+		/// own tombstones taken off the broker (map.tombstone_days)
+		std::uint64_t retracted = 0;
 	};
 	Stats stats() const;
 
@@ -159,7 +165,11 @@ class MapService
 	void run();
 	void handle(Event &e, std::uint64_t now);
 	void commit_delta(std::uint64_t now, bool publish);
-	void sync_counts(); ///< republished_ and broker_held_ into stats_
+	void sync_counts(); ///< republished_, broker_held_, retracted_n_ into stats_
+	/// Own tombstones that are past map.tombstone_days at @p now, ascending.
+	std::vector<std::uint64_t> expired_tombstones(std::uint64_t now) const;
+	/// Take the tombstones that expired since the last call off the broker.
+	void retract_expired(std::uint64_t now);
 	void calibrate(const Calibrate &c, std::uint64_t now);
 	session::CalibrationState own_calibrations(const std::string &device,
 						   std::uint64_t now) const;
@@ -172,6 +182,10 @@ class MapService
 	OnVersion on_version_;
 	OnContribution on_contribution_;
 	OnCalibrations on_calibrations_;
+	OnRetract on_retract_;
+	/// own tombstones off the broker already (or never to be published again)
+	std::set<std::uint64_t> retracted_;
+	std::uint64_t retracted_n_ = 0;
 	std::set<std::uint64_t> to_publish_; ///< own segments changed since the last publish
 	/// a reconnect's republish is pending; what the broker holds of ours
 	bool republish_ = false;

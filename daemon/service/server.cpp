@@ -401,6 +401,18 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 				[this, t = std::move(t), bytes = std::move(bytes)] {
 					mqtt_->publish(t, bytes.data(), bytes.size(), 1, true);
 				});
+		},
+		[this](std::uint64_t segment) {
+			// an old tombstone leaves the broker: an empty retained message clears it (in
+			// order after the states published before it)
+			if (!mqtt_ || !cfg_.mqtt_sync) {
+				return;
+			}
+			std::string t =
+				topic("sync/map/" + gateway_ + "/" + std::to_string(segment));
+			writer_->post_after_commit([this, t = std::move(t)] {
+				mqtt_->publish(t, nullptr, 0, 1, true);
+			});
 		});
 	int nw = cfg.workers > 0 ? cfg.workers
 				 : static_cast<int>(std::thread::hardware_concurrency());
@@ -1619,7 +1631,8 @@ void Server::publish_gateway_stats()
 		      "\"map_sync_in\":%llu,\"map_sync_echoes\":%llu,\"map_sync_bad\":%llu,"
 		      "\"map_remote_applied\":%llu,\"map_remote_stale\":%llu,"
 		      "\"map_remote_rejected\":%llu,\"map_calibrations\":%zu,"
-		      "\"map_sync_republished\":%llu,\"map_sync_broker_held\":%llu,\"link\":",
+		      "\"map_sync_republished\":%llu,\"map_sync_broker_held\":%llu,"
+		      "\"map_sync_retracted\":%llu,\"link\":",
 		      json_escape(gateway_).c_str(),
 		      static_cast<double>(store::now_us() - started_us_) / 1e6, conns_.size(),
 		      authed, by_id_.size(), static_cast<unsigned long long>(inputs_),
@@ -1636,7 +1649,8 @@ void Server::publish_gateway_stats()
 		      static_cast<unsigned long long>(ms.counters.remote_stale),
 		      static_cast<unsigned long long>(ms.counters.remote_rejected), ms.calibrations,
 		      static_cast<unsigned long long>(ms.republished),
-		      static_cast<unsigned long long>(ms.broker_held));
+		      static_cast<unsigned long long>(ms.broker_held),
+		      static_cast<unsigned long long>(ms.retracted));
 	std::string tr;
 	if (hw_) {
 		tr = ",\"transports\":" + hw_->stats_json();

@@ -819,6 +819,18 @@ std::vector<std::uint64_t> CrowdMap::own_segments() const
 	return ids;
 }
 
+std::vector<std::uint64_t> CrowdMap::own_tombstones_before(std::uint64_t cutoff_us) const
+{
+	std::vector<std::uint64_t> ids;
+	for (const auto &[id, g] : segs_) {
+		if (g.origin.empty() && g.state == 2 && g.updated_us < cutoff_us) {
+			ids.push_back(id);
+		}
+	}
+	std::sort(ids.begin(), ids.end());
+	return ids;
+}
+
 CrowdMap::RemoteVerdict CrowdMap::put_remote(const SegmentState &st, double factor,
 					     std::uint64_t now_us)
 {

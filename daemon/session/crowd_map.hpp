@@ -278,6 +278,9 @@ class CrowdMap
 	bool export_segment(std::uint64_t id, SegmentState &out) const;
 	/// Ids of this gateway's own segments (rolled back ones included), ascending.
 	std::vector<std::uint64_t> own_segments() const;
+	/// Ids of this gateway's own rolled-back segments (tombstones) last changed before
+	/// @p cutoff_us, ascending.
+	std::vector<std::uint64_t> own_tombstones_before(std::uint64_t cutoff_us) const;
 	enum RemoteVerdict {
 		remote_applied,
 		remote_stale,    ///< not newer than what is here already

@@ -9,7 +9,8 @@ disagree with everyone else's, its session is found inconsistent, everything it 
 rolled back (the map's cells are exactly what they were), and its device's weight falls.
 
 And a gateway's own segment states on the broker survive outages without a flood: after a
-reconnect it republishes only what the broker does not hold as it is now.
+reconnect it republishes only what the broker does not hold as it is now, and a rolled-back
+segment's state leaves the broker after map.tombstone_days.
 
 Usage: test_map.py --build BUILD --source SRC --work DIR
 """
@@ -213,6 +214,87 @@ class CrowdMap(unittest.TestCase):
             print(f"\n  map sync after reconnects: {len(own)} own segments; a broker that kept "
                   f"them was sent {again} again (the revoked device's {len(of_gone)} rollbacks), "
                   f"an empty one all {len(own)}", file=sys.stderr)
+        finally:
+            dm.stop()
+            broker.stop()
+        self.assertEqual(svc.check_store(store), [])
+
+
+    def test_an_old_tombstone_leaves_the_broker(self):
+        """A rolled-back segment's state (tombstone) stays retained for map.tombstone_days,
+        then the gateway clears it, whether the time passes while it is connected or while the
+        broker is away (then it is cleared when the gateway hears it back). The store keeps
+        its record of the rollback."""
+        d = ENV.tmpdir("tomb")
+        store = os.path.join(d, "s.db")
+        toks = [ENV.device(store, f"tomb-{k}") for k in range(2)]
+        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
+        kept = ENV.tmpdir("mqtt-tomb-kept")
+        broker = svc.Broker(ENV, "tomb", persist=kept)
+        port = broker.port
+        ttl = 12.0
+        dm = svc.Daemon(ENV, store, mqtt=port, name="tomb",
+                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
+                                "session.linger_s": 0.3, "estimator.particles": 1000,
+                                "mqtt.gateway_id": "gwt", "mqtt.stats_s": 0.5,
+                                "mqtt.sync_settle_s": 2, "map.decay_every_s": 1,
+                                "map.tombstone_days": ttl / 86400})
+
+        def segments(device):
+            db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+            rows = db.execute("SELECT id, state FROM map_segments WHERE device_id = ?",
+                              (device,)).fetchall()
+            db.close()
+            return dict(rows)
+
+        def retained():
+            w = svc.Mqtt(port, ["lodestone/sync/map/gwt/#"], name="retained")
+            time.sleep(1.0)
+            with w.lock:
+                out = {ENV.pb.MapContribution.FromString(p).segment:
+                       ENV.pb.MapContribution.FromString(p).state for _, p, _ in w.msgs if p}
+            w.close()
+            return out
+
+        def walk_and_revoke(k):
+            r, _ = svc.phone(ENV, dm, toks[k], "--scenario", "room", "--speed", "10",
+                             "--duration", "60", "--seed", str(60 + k))
+            self.assertEqual(r["lost"], 0)
+            self.assertTrue(svc.wait_for(lambda: open_segments(store) == 0))
+            segs = segments(f"tomb-{k}")
+            self.assertGreater(len(segs), 0)
+            self.assertTrue(svc.wait_for(lambda: retained() == segs))
+            ENV.run("device", "revoke", "--store", store, "--id", f"tomb-{k}")
+            t0 = time.time()
+            self.assertTrue(svc.wait_for(lambda: retained() == {i: 2 for i in segs}),
+                            f"the broker holds {retained()}")
+            return segs, t0
+
+        try:
+            dm.wait_log("mqtt: connected")
+            # while connected: the tombstones are retained, then cleared after the TTL
+            segs, t0 = walk_and_revoke(0)
+            self.assertTrue(svc.wait_for(lambda: retained() == {}, timeout=ttl + 30),
+                            f"the broker still holds {retained()}")
+            self.assertGreater(time.time() - t0, ttl - 1)  # not before it
+            self.assertEqual(segments("tomb-0"), {i: 2 for i in segs})  # the store keeps them
+            # while the broker is away: it keeps the tombstones over its restart, and the
+            # gateway clears them when it hears them back
+            segs1, t1 = walk_and_revoke(1)
+            broker.stop()
+            time.sleep(max(0.0, t1 + ttl + 2 - time.time()))
+            broker = svc.Broker(ENV, "tomb2", persist=kept, port=port)
+            self.assertTrue(svc.wait_for(lambda: dm.text().count("republishing what it lacks") >= 2,
+                                         timeout=30), dm.text()[-2000:])
+            self.assertTrue(svc.wait_for(lambda: retained() == {}),
+                            f"the broker still holds {retained()}")
+            w = svc.Mqtt(port, ["lodestone/gateway/gwt/stats"], name="stats")
+            st = json.loads(w.wait(lambda t, p, r: not r, timeout=15)[1])
+            w.close()
+            self.assertEqual(st["map_sync_republished"], 0)  # nothing live to send again
+            self.assertGreaterEqual(st["map_sync_retracted"], len(segs) + len(segs1))
+            print(f"\n  tombstones: {len(segs)} rollbacks left the broker after "
+                  f"{ttl:.0f} s while connected, {len(segs1)} after an outage", file=sys.stderr)
         finally:
             dm.stop()
             broker.stop()

@@ -393,6 +393,43 @@ void test_revoking_a_device_takes_all_of_it_out(void **)
 	}
 }
 
+void test_tombstones_are_listed_by_the_time_of_their_rollback(void **)
+{
+	CrowdMap m;
+	(void)feed(m, walk(1, "keep", 0));
+	(void)feed(m, walk(2, "gone", 0));
+	m.revoke_device("gone", 100000); // chunks went in at t = 1000 us
+	(void)feed(m, walk(3, "late", 0));
+	m.revoke_device("late", 500000);
+	std::vector<std::uint64_t> gone, late;
+	for (std::uint64_t id : m.own_segments()) {
+		SegmentState st;
+		assert_true(m.export_segment(id, st));
+		if (st.device == "gone") {
+			gone.push_back(id);
+		} else if (st.device == "late") {
+			late.push_back(id);
+		}
+	}
+	assert_false(gone.empty());
+	assert_false(late.empty());
+	// live segments never; a tombstone once its rollback is older than the cutoff
+	assert_true(m.own_tombstones_before(100000).empty());
+	assert_true(m.own_tombstones_before(100001) == gone);
+	assert_true(m.own_tombstones_before(500000) == gone);
+	std::vector<std::uint64_t> both = gone;
+	both.insert(both.end(), late.begin(), late.end());
+	std::sort(both.begin(), both.end());
+	assert_true(m.own_tombstones_before(~std::uint64_t{0}) == both);
+	// another gateway's tombstones are its to retract, not ours
+	CrowdMap b;
+	SegmentState st;
+	assert_true(m.export_segment(gone.front(), st));
+	st.gateway = "gw-other";
+	assert_int_equal(b.put_remote(st, 1.0, 600000), CrowdMap::remote_applied);
+	assert_true(b.own_tombstones_before(~std::uint64_t{0}).empty());
+}
+
 void test_the_stores_rows_sum_to_its_cells_and_load_back(void **)
 {
 	// Apply every delta to a model of the two tables, as Store::apply_map_delta does.
@@ -719,6 +756,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_converged_sessions_build_a_map_of_the_field),
+		cmocka_unit_test(test_tombstones_are_listed_by_the_time_of_their_rollback),
 		cmocka_unit_test(test_an_inconsistent_session_is_rolled_back_exactly),
 		cmocka_unit_test(test_one_session_adds_at_most_its_cap_to_a_cell),
 		cmocka_unit_test(test_a_collapsed_session_loses_its_recent_segments),
