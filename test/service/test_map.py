@@ -50,6 +50,16 @@ def weights(store):
     return out
 
 
+def retained_segments(port, gateway):
+    """What a new subscriber gets of @p gateway's segment states: {segment: state}."""
+    w = svc.Mqtt(port, [f"lodestone/sync/map/{gateway}/#"], name="retained")
+    time.sleep(1.0)
+    with w.lock:
+        states = [ENV.pb.MapContribution.FromString(p) for _, p, _ in w.msgs if p]
+    w.close()
+    return {m.segment: m.state for m in states}
+
+
 class CrowdMap(unittest.TestCase):
     def test_good_phones_build_the_map_and_a_bad_one_is_rolled_back(self):
         d = ENV.tmpdir("map")
@@ -150,14 +160,7 @@ class CrowdMap(unittest.TestCase):
             return dict(rows)
 
         def retained():
-            """What a new subscriber gets of gwr's segments: {segment: state}."""
-            w = svc.Mqtt(port, ["lodestone/sync/map/gwr/#"], name="retained")
-            time.sleep(1.0)
-            with w.lock:
-                out = {ENV.pb.MapContribution.FromString(p).segment:
-                       ENV.pb.MapContribution.FromString(p).state for _, p, _ in w.msgs if p}
-            w.close()
-            return out
+            return retained_segments(port, "gwr")
 
         def stats():
             w = svc.Mqtt(port, ["lodestone/gateway/gwr/stats"], name="stats")
@@ -248,13 +251,7 @@ class CrowdMap(unittest.TestCase):
             return dict(rows)
 
         def retained():
-            w = svc.Mqtt(port, ["lodestone/sync/map/gwt/#"], name="retained")
-            time.sleep(1.0)
-            with w.lock:
-                out = {ENV.pb.MapContribution.FromString(p).segment:
-                       ENV.pb.MapContribution.FromString(p).state for _, p, _ in w.msgs if p}
-            w.close()
-            return out
+            return retained_segments(port, "gwt")
 
         def walk_and_revoke(k):
             r, _ = svc.phone(ENV, dm, toks[k], "--scenario", "room", "--speed", "10",
