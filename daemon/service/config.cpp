@@ -123,6 +123,8 @@ const std::vector<Key> &table()
 		     "information of a fit's weakest direction before it counts"),
 		NUMK("map.calibration_min_gain", 0, 1, map_calibration_min_gain,
 		     "share of the field residual a fit must remove to count"),
+		INTK("map.calibration_observations", 1, 10000000, map_calibration_observations,
+		     "map observations a session keeps for its calibration, at most"),
 		INTK("store.flush_ms", 1, 60000, store_flush_ms, "store commit interval [ms]"),
 		FLAGK("store.synchronous_full", store_sync_full,
 		      "fsync every commit (survives power loss, slower)"),

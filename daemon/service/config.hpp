@@ -64,6 +64,9 @@ struct ServiceConfig {
 	int map_calibration_min_cells = 10;
 	double map_calibration_min_information = 20;
 	double map_calibration_min_gain = 0.25;
+	/// A session's map observations kept for its fit and recalibration, at most (144 bytes
+	/// each with its row index: 1.7 MB); past that, thinned within each chunk's cell (RowThinned).
+	std::size_t map_calibration_observations = 12000;
 
 	int store_flush_ms = 200; ///< commit interval of the store writer
 	bool store_sync_full = false;

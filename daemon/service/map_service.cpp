@@ -236,9 +236,9 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		return; // it contributed nothing that is still in the map
 	}
 	log(Level::info,
-	    "map: session s%llu: %zu rows of its contributions recalibrated from %zu "
+	    "map: session s%llu: %zu of the %zu rows of its contributions recalibrated from %zu "
 	    "observations (direction changed %.2f deg on average)",
-	    static_cast<unsigned long long>(e.session), r.rows, r.observations,
+	    static_cast<unsigned long long>(e.session), r.rows, r.rows_held, r.observations,
 	    r.mean_change_rad * 180.0 / fx::det::kPi);
 }
 

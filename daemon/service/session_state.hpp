@@ -15,6 +15,7 @@
 #include "core/estimator.hpp"
 #include "core/magmap.hpp"
 #include "ls_msg.h"
+#include "service/row_thinned.hpp"
 #include "service/spsc.hpp"
 #include "session/content_book.hpp"
 #include "session/crowd_map.hpp"
@@ -91,11 +92,10 @@ struct Session {
 		std::uint64_t rec_flushed_us = 0;
 		bool no_beacons_told = false;
 		double t_last = 0; ///< session time of the newest input [s]
-		/// the session's map observations (thinned), for its device calibration and the
-		/// recalibration of its contributions (Worker::calibrate)
-		std::vector<session::TimedObservation> cal_obs;
-		std::uint64_t cal_seen = 0;   ///< observations offered
-		std::uint64_t cal_stride = 1; ///< keep every cal_stride-th
+		/// the session's map observations (thinned within each chunk's cell, so that every
+		/// row it contributed keeps some), for its device calibration and the recalibration
+		/// of its contributions (Worker::calibrate); capped at map.calibration_observations
+		RowThinned<session::TimedObservation, session::CellKey> cal{1};
 	} w;
 };
 

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
+#include <limits>
 #include <poll.h>
 #include <sys/eventfd.h>
 #include <time.h>
@@ -138,6 +140,7 @@ void Worker::create_core(Session &s)
 	s.w.core =
 		std::make_unique<session::SessionCore>(ec, s.beacons, s.w.map.get(), cfg_.session);
 	s.w.chunk = std::make_unique<session::ChunkBuilder>(cfg_.map.cell_m);
+	s.w.cal = decltype(s.w.cal)(cfg_.map_calibration_observations);
 	if (!s.record) {
 		return;
 	}
@@ -189,6 +192,7 @@ void Worker::flush_chunk(Session &s)
 	c.t_start = s.w.chunk->t_start();
 	c.seq = ++s.w.chunk_seq;
 	c.cells = s.w.chunk->take();
+	s.w.cal.forget_rows(); // the next chunk's rows are new rows of the map
 	if (cfg_.log_map_chunks) {
 		log(Level::info, "map: chunk produced session=%llu seq=%u at_us=%llu",
 		    static_cast<unsigned long long>(s.id), c.seq,
@@ -277,10 +281,18 @@ void Worker::process(Session &s, const InputSlot &in)
 	}
 	auto obs = s.w.core->take_contributions();
 	if (cfg_.map_calibrate) {
-		keep_thinned(s.w.cal_obs, obs, s.w.cal_seen, s.w.cal_stride,
-			     kCalibrationObservations, [&](const MagObservation &o) {
-				     return session::TimedObservation{p.t, o};
-			     });
+		// a row of the map: this chunk's observations in one cell
+		const double cell = cfg_.map.cell_m;
+		for (const auto &o : obs) {
+			const bool where = std::isfinite(o.x) && std::isfinite(o.y) &&
+					   std::fabs(o.x) < 1e6 && std::fabs(o.y) < 1e6;
+			const session::CellKey k =
+				where ? session::cell_key(
+						static_cast<std::int32_t>(std::floor(o.x / cell)),
+						static_cast<std::int32_t>(std::floor(o.y / cell)))
+				      : std::numeric_limits<session::CellKey>::min();
+			s.w.cal.offer(k, [&] { return session::TimedObservation{p.t, o}; });
+		}
 	}
 	if (cfg_.map_contribute && !obs.empty()) {
 		if (s.w.chunk->empty()) {
@@ -316,7 +328,7 @@ bool Worker::serve(Session &s)
 
 void Worker::calibrate(Session &s)
 {
-	if (!cfg_.map_calibrate || !s.w.core || s.w.cal_obs.empty()) {
+	if (!cfg_.map_calibrate || !s.w.core || s.w.cal.items().empty()) {
 		return;
 	}
 	const Estimator &est = s.w.core->estimator();
@@ -332,10 +344,19 @@ void Worker::calibrate(Session &s)
 	for (int k = 0; k < 3; k++) {
 		back[k] = -applied[k];
 	}
-	std::vector<MagObservation> raw(s.w.cal_obs.size());
+	std::vector<session::TimedObservation> &kept = s.w.cal.items();
+	if (s.w.cal.stride() > 1) {
+		log(Level::info,
+		    "session %s: %zu of its %llu map observations kept for its device calibration "
+		    "(every %llu-th of each chunk's cell; %llu cells kept none)",
+		    s.name.c_str(), kept.size(), static_cast<unsigned long long>(s.w.cal.offered()),
+		    static_cast<unsigned long long>(s.w.cal.stride()),
+		    static_cast<unsigned long long>(s.w.cal.rows_dropped()));
+	}
+	std::vector<MagObservation> raw(kept.size());
 	const bool put_back = applied[0] != 0 || applied[1] != 0 || applied[2] != 0;
 	for (std::size_t i = 0; i < raw.size(); i++) {
-		auto &o = s.w.cal_obs[i].o;
+		auto &o = kept[i].o;
 		if (put_back) {
 			o = remove_hard_iron(o, back);
 		}
@@ -355,7 +376,7 @@ void Worker::calibrate(Session &s)
 		    "samples",
 		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after, applied[0],
 		    applied[1], applied[2], corrected);
-		s.w.cal_obs.clear();
+		s.w.cal.clear();
 		return;
 	}
 	for (int k = 0; k < 3; k++) {
@@ -370,8 +391,8 @@ void Worker::calibrate(Session &s)
 	c.device = s.device;
 	// The map corrects what this session contributed with the calibration it keeps (its
 	// observations are handed over as the phone read them).
-	map_.post_calibration(s.id, c, std::move(s.w.cal_obs));
-	s.w.cal_obs.clear();
+	map_.post_calibration(s.id, c, std::move(kept));
+	s.w.cal.clear();
 }
 
 void Worker::finish(Session &s)

@@ -25,50 +25,10 @@
 namespace lodestone::service
 {
 
-/**
- * Append @p in to @p v keeping at most @p cap items spread evenly over everything offered:
- * every @p stride-th offered item is kept (as @p keep makes it of the offered one), and when
- * @p v is full every other kept item goes and @p stride doubles. @p seen counts the items
- * offered so far.
- */
-template <class T, class In, class Keep>
-void keep_thinned(std::vector<T> &v, const std::vector<In> &in, std::uint64_t &seen,
-		  std::uint64_t &stride, std::size_t cap, Keep keep)
-{
-	for (const auto &o : in) {
-		if (seen++ % stride != 0) {
-			continue;
-		}
-		if (v.size() >= cap) {
-			std::size_t j = 0;
-			for (std::size_t i = 0; i < v.size(); i += 2) {
-				v[j++] = v[i];
-			}
-			v.resize(j);
-			stride *= 2;
-			if ((seen - 1) % stride != 0) {
-				continue; // not on the new stride
-			}
-		}
-		v.push_back(keep(o));
-	}
-}
-
-template <class T>
-void keep_thinned(std::vector<T> &v, const std::vector<T> &in, std::uint64_t &seen,
-		  std::uint64_t &stride, std::size_t cap)
-{
-	keep_thinned(v, in, seen, stride, cap, [](const T &o) { return o; });
-}
-
 class Worker
 {
       public:
 	static constexpr int kBatch = 64;
-	/// A session's map observations kept for its device calibration, at most (128 bytes
-	/// each: 1.5 MB).
-	static constexpr std::size_t kCalibrationObservations = 12000;
-
 	/// @param io_wake eventfd of the I/O thread, written when output is ready
 	Worker(int index, const ServiceConfig &cfg, MapService &map, StoreWriter &writer,
 	       int io_wake);

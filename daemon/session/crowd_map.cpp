@@ -514,6 +514,21 @@ Recalibration CrowdMap::recalibrate_session(std::uint64_t session,
 	for (std::uint64_t id : touched) {
 		touch(id, segs_.at(id), now_us);
 	}
+	for (std::uint64_t id : ids) {
+		const auto g = segs_.find(id);
+		if (g == segs_.end() || g->second.state == 2 || !g->second.origin.empty()) {
+			continue;
+		}
+		for (const CellKey k : g->second.keys) {
+			const auto e = entries_.find(k);
+			if (e == entries_.end()) {
+				continue;
+			}
+			for (const Entry &x : e->second) {
+				out.rows_held += x.segment == id && x.sums.n > 0 ? 1 : 0;
+			}
+		}
+	}
 	if (out.rows > 0) {
 		out.mean_change_rad = change / wsum;
 		c_.rows_recalibrated += out.rows;

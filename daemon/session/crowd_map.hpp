@@ -159,6 +159,7 @@ struct TimedObservation {
 /// What recalibrate_session() changed.
 struct Recalibration {
 	std::size_t rows = 0;         ///< (segment, cell) rows whose statistics were replaced
+	std::size_t rows_held = 0;    ///< the session's rows in the map (rows: those it reached)
 	std::size_t observations = 0; ///< observations that landed in one of them
 	double mean_change_rad = 0;   ///< weighted mean |direction change| of those rows
 };

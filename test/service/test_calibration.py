@@ -10,7 +10,8 @@ that platform bias, and what it contributed to the map is recalibrated with it: 
 out closer to the simulated field than the same session's map on a gateway that keeps no
 calibrations. Its second session matches the platform bias, has the stored residual
 removed from every sample, and its own fit (made from the field as the phone read it) finds
-the same offset again, which is averaged in. A phone that
+the same offset again, which is averaged in. A session with more observations than it keeps
+for the fit still recalibrates every row it contributed. A phone that
 does not report a platform bias gets no calibration, another phone with the same platform bias
 does not get this one's, and a revoked device loses its own.
 
@@ -85,6 +86,14 @@ def remote_calibrations(store):
     return out
 
 
+def recalibration(log):
+    """The first recalibration in @p log: (rows recalibrated, rows the session had in the map,
+    mean direction change [deg])."""
+    m = re.search(r"(\d+) of the (\d+) rows of its contributions recalibrated from \d+ "
+                  r"observations \(direction changed ([0-9.]+) deg", log)
+    return int(m.group(1)), int(m.group(2)), float(m.group(3))
+
+
 def fits(log):
     """Per session that kept a fit, in order: (fitted, applied, samples corrected)."""
     num = r"([-0-9.]+), ([-0-9.]+), ([-0-9.]+)"
@@ -128,10 +137,9 @@ class DeviceCalibrations(unittest.TestCase):
             # to apply); the map recalibrated it with the fit, and it is now closer to the
             # field than the same session's map made without calibrations (the baseline)
             dm.wait_log("rows of its contributions recalibrated", timeout=20)
-            m = re.search(r"(\d+) rows of its contributions recalibrated from (\d+) "
-                          r"observations \(direction changed ([0-9.]+) deg", dm.text())
-            self.assertGreater(int(m.group(1)), 50)
-            changed = float(m.group(3))
+            rows, held, changed = recalibration(dm.text())
+            self.assertGreater(rows, 50)
+            self.assertEqual(rows, held)  # every row it contributed
             time.sleep(1.5)  # the recalibrated rows are written with the next delta (0.5 s)
             recalibrated = map_error_deg(store)
             baseline = self.baseline_map_error()
@@ -204,6 +212,46 @@ class DeviceCalibrations(unittest.TestCase):
                   f"[{', '.join('%.2f' % v for v in fitted)}] uT, stored "
                   f"[{', '.join('%.2f' % v for v in cals[0][2])}] uT from "
                   f"{cals[0][3]:.0f} observations", file=sys.stderr)
+        finally:
+            dm.stop()
+        self.assertEqual(svc.check_store(store), [])
+
+    def test_a_long_session_recalibrates_every_row_it_contributed(self):
+        """A session with more map observations than it keeps for the fit
+        (map.calibration_observations, here 1,500 of about 4,000) still recalibrates every
+        row it put in the map: each chunk's cell keeps its first observation and every k-th
+        after it. (Every k-th of the whole session missed the rows a walk crosses with one or
+        two samples.)"""
+        d = ENV.tmpdir("cal-thin")
+        store = os.path.join(d, "s.db")
+        tok = ENV.device(store, "phone-a")
+        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
+        dm = svc.Daemon(ENV, store, name="thin",
+                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
+                                "session.linger_s": 0.3, "estimator.particles": 1000,
+                                "map.calibration_observations": 1500})
+        try:
+            walk(self, dm, tok, "room-hardiron", 90, 11)
+            dm.wait_log("rows of its contributions recalibrated", timeout=20)
+            m = re.search(r"(\d+) of its (\d+) map observations kept for its device "
+                          r"calibration \(every (\d+)-th of each chunk's cell; (\d+) cells "
+                          r"kept none\)", dm.text())
+            self.assertIsNotNone(m, dm.text()[-3000:])
+            kept, offered, stride, none = (int(v) for v in m.groups())
+            self.assertLessEqual(kept, 1500)
+            self.assertGreater(offered, 2 * 1500)
+            self.assertGreaterEqual(stride, 2)
+            self.assertEqual(none, 0)
+            rows, held, changed = recalibration(dm.text())
+            self.assertGreater(rows, 50)
+            self.assertEqual(rows, held, dm.text()[-3000:])
+            self.assertGreater(changed, 0.5)
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1))
+            cal = calibrations(store)
+            self.assertLess(math.dist(cal[0][2], TRUTH), 0.5, f"fitted {cal[0][2]}")
+            print(f"\n  calibration: {kept} of {offered} observations kept (every "
+                  f"{stride}-th of a cell), {rows} of {held} rows recalibrated",
+                  file=sys.stderr)
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])

@@ -274,6 +274,7 @@ void test_a_recalibrated_session_is_the_one_that_read_the_corrected_field(void *
 	assert_true(m.export_segment(1, s0));
 	const Recalibration r = m.recalibrate_session(1, corrected(raw, b), 9000);
 	assert_int_equal(r.rows, 26);
+	assert_int_equal(r.rows_held, 26);
 	assert_int_equal(r.observations, raw.size());
 	assert_true(r.mean_change_rad > 1 * kPi / 180 && r.mean_change_rad < off);
 	assert_int_equal(m.counters().rows_recalibrated, 26);
@@ -310,7 +311,8 @@ void test_recalibration_leaves_rolled_back_and_ended_sessions_alone(void **)
 	const auto left = cells_of(m);
 	const double w = m.total_weight();
 	const Recalibration r = m.recalibrate_session(1, corrected(raw, b), 6000);
-	assert_int_equal(r.rows, left.size());                   // the live segments' rows only
+	assert_int_equal(r.rows, left.size()); // the live segments' rows only
+	assert_int_equal(r.rows_held, left.size());
 	assert_true(std::fabs(m.total_weight() - w) < 1e-9 * w); // weights stay as applied
 	const auto after = cells_of(m);
 	assert_int_equal(after.size(), left.size());
@@ -322,6 +324,7 @@ void test_recalibration_leaves_rolled_back_and_ended_sessions_alone(void **)
 	const auto before = cells_of(m);
 	const Recalibration r1 = m.recalibrate_session(1, few, 6500);
 	assert_int_equal(r1.rows, 1);
+	assert_int_equal(r1.rows_held, left.size()); // the rest keep what they had, and it says so
 	const auto now = cells_of(m);
 	for (const auto &[k, c] : before) {
 		assert_true(k.first == 0 || (now.at(k).c == c.c && now.at(k).s == c.s));
