@@ -240,6 +240,21 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	    "observations (direction changed %.2f deg on average)",
 	    static_cast<unsigned long long>(e.session), r.rows, r.rows_held, r.observations,
 	    r.mean_change_rad * 180.0 / fx::det::kPi);
+	if (r.rejudged) {
+		const double deg = 180.0 / fx::det::kPi;
+		log(Level::info,
+		    "map: session s%llu judged again with its recalibrated rows: bias against the "
+		    "others %.1f -> %.1f deg, %.0f%% -> %.0f%% of its compared observations "
+		    "disagree; "
+		    "%s",
+		    static_cast<unsigned long long>(e.session), r.bias_before_rad * deg,
+		    r.bias_after_rad * deg, 100 * r.disagree_before, 100 * r.disagree_after,
+		    r.consistent_after == r.consistent_before
+			    ? (r.consistent_after ? "consistent, as before"
+						  : "not consistent, as before")
+			    : (r.consistent_after ? "consistent now (it earns its device trust)"
+						  : "no longer consistent (it earns no trust)"));
+	}
 }
 
 session::CalibrationState MapService::own_calibrations(const std::string &device,

@@ -533,6 +533,7 @@ Recalibration CrowdMap::recalibrate_session(std::uint64_t session,
 		out.mean_change_rad = change / wsum;
 		c_.rows_recalibrated += out.rows;
 		changes_++;
+		(void)rejudge(session, ss->second, out);
 	}
 	return out;
 }
@@ -571,14 +572,80 @@ void CrowdMap::session_end(std::uint64_t session, std::uint64_t now_us)
 			touch(s, sg->second, now_us);
 		}
 	}
-	const double total = ss.N + ss.Nd;
-	if (!ss.bad && total >= p_.min_compare &&
-	    static_cast<int>(ss.compared.size()) >= p_.min_compare_cells && ss.N > 0 &&
-	    ss.Nd / total < 0.3 && std::fabs(det::atan2(ss.S, ss.C)) < p_.consistent_deg * kDeg) {
+	if (consistent(ss)) {
 		c_.sessions_consistent++;
 		set_weight(ss.device, weight_of(ss.device, -1) + p_.reward);
 	}
 	sessions_.erase(it);
+}
+
+bool CrowdMap::consistent(const Session &ss) const
+{
+	const double total = ss.N + ss.Nd;
+	return !ss.bad && total >= p_.min_compare &&
+	       static_cast<int>(ss.compared.size()) >= p_.min_compare_cells && ss.N > 0 &&
+	       ss.Nd / total < 0.3 && std::fabs(det::atan2(ss.S, ss.C)) < p_.consistent_deg * kDeg;
+}
+
+bool CrowdMap::rejudge(std::uint64_t session, Session &ss, Recalibration &out) const
+{
+	// The comparison add_chunk() makes, per cell the session was compared in, with the
+	// session's rows as they are now against everyone else's; a row counts its observations
+	// (its weight over its segment's).
+	const double max_sigma = p_.compare_max_sigma_deg * kDeg;
+	const double change = p_.change_deg * kDeg;
+	double C = 0, S = 0, N = 0, Nd = 0;
+	for (const CellKey k : ss.compared) {
+		const auto ci = cells_.find(k);
+		const auto e = entries_.find(k);
+		if (ci == cells_.end() || e == entries_.end()) {
+			continue;
+		}
+		CellSums mine;
+		double count = 0;
+		for (const Entry &x : e->second) {
+			const auto g = segs_.find(x.segment);
+			if (g != segs_.end() && g->second.session == session &&
+			    g->second.origin.empty() && g->second.weight > 0) {
+				mine.add(x.sums);
+				count += x.sums.n / g->second.weight;
+			}
+		}
+		CellSums others = ci->second;
+		others.add(mine, -1.0);
+		double mm = 0, ms = 0, om = 0, os = 0;
+		if (!(count > 0) || !direction(mine, mm, ms) ||
+		    others.n < p_.compare_min_n * p_.new_device_weight ||
+		    !direction(others, om, os) || os > max_sigma) {
+			continue;
+		}
+		const double res = wrap_pi(mm - om);
+		if (std::fabs(res) > change) {
+			Nd += count;
+			continue;
+		}
+		double sn = 0, cs = 0;
+		det::sincos(res, sn, cs);
+		C += count * cs;
+		S += count * sn;
+		N += count;
+	}
+	if (!(N + Nd > 0)) {
+		return false;
+	}
+	const auto bias = [](const Session &x) { return x.N > 0 ? det::atan2(x.S, x.C) : 0.0; };
+	out.rejudged = true;
+	out.bias_before_rad = bias(ss);
+	out.disagree_before = ss.N + ss.Nd > 0 ? ss.Nd / (ss.N + ss.Nd) : 0;
+	out.consistent_before = consistent(ss);
+	ss.C = C;
+	ss.S = S;
+	ss.N = N;
+	ss.Nd = Nd;
+	out.bias_after_rad = bias(ss);
+	out.disagree_after = Nd / (N + Nd);
+	out.consistent_after = consistent(ss);
+	return true;
 }
 
 void CrowdMap::revoke_device(const std::string &device, std::uint64_t now_us)

@@ -34,7 +34,11 @@
 // Recalibration. A session whose device calibration was fitted as it ended contributed its
 // field with the hard iron in it (a device's first session has none to apply):
 // recalibrate_session() replaces the field statistics of its rows with those of its corrected
-// observations, keeping each row's weight.
+// observations, keeping each row's weight, and judges the session again from them: its bias
+// and disagreement in the cells it was compared in, against what the others hold there now,
+// are what session_end() rewards (a phone whose hard iron made its first session look biased
+// earns trust once the calibration takes it out). A session already rejected stays rejected,
+// and one that the corrected rows would reject loses its reward, not its rows.
 //
 // Other gateways. A building's gateways share one map: each publishes the whole current state
 // of every segment its own sessions changed (export_segment(): the weighted, capped rows as
@@ -162,6 +166,12 @@ struct Recalibration {
 	std::size_t rows_held = 0;    ///< the session's rows in the map (rows: those it reached)
 	std::size_t observations = 0; ///< observations that landed in one of them
 	double mean_change_rad = 0;   ///< weighted mean |direction change| of those rows
+	/// The session judged again (false: nothing to compare with): its bias against the
+	/// others and the share of its compared observations that disagree, before and after.
+	bool rejudged = false;
+	double bias_before_rad = 0, bias_after_rad = 0;
+	double disagree_before = 0, disagree_after = 0;
+	bool consistent_before = false, consistent_after = false;
 };
 
 /// One segment's whole state as the gateway it belongs to publishes it (MapContribution).
@@ -242,7 +252,8 @@ class CrowdMap
 	/// back) and to its cell's row; a row keeps its weight n and its heading sectors (device
 	/// weight, cap, decay and healing stay as applied) and takes the corrected observations'
 	/// mean direction vector, magnitude and inclination. A row none of @p obs fall in (a
-	/// thinned list) keeps what it had. The session's judgement so far is not redone.
+	/// thinned list) keeps what it had. The session is then judged again from its rows
+	/// (the file comment).
 	Recalibration recalibrate_session(std::uint64_t session,
 					  const std::vector<TimedObservation> &obs,
 					  std::uint64_t now_us);
@@ -336,6 +347,8 @@ class CrowdMap
 	void touch(std::uint64_t seg, Segment &g, std::uint64_t now_us);
 	void recompute_cell(CellKey k);
 	CellSums session_sum(CellKey k, std::uint64_t session) const;
+	bool consistent(const Session &ss) const;
+	bool rejudge(std::uint64_t session, Session &ss, Recalibration &out) const;
 	double weight_of(const std::string &device, double hint);
 	void set_weight(const std::string &device, double w);
 	std::uint32_t cell_sessions(CellKey k) const;

@@ -163,6 +163,15 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertLess(math.dist(fitted, TRUTH), 0.5, f"second fit {fitted}")
             self.assertTrue(svc.wait_for(lambda: calibrations(store)[0][3] > n),
                             "the second session's fit was not averaged in")
+            # its rows, recalibrated with the average, are judged again against the first
+            # session's: no bias left to speak of (consistent means under 10 deg)
+            dm.wait_log("judged again with its recalibrated rows", timeout=20)
+            m = re.search(r"judged again with its recalibrated rows: bias against the others "
+                          r"([-0-9.]+) -> ([-0-9.]+) deg, \d+% -> (\d+)% of its compared "
+                          r"observations disagree; consistent", dm.text())
+            self.assertIsNotNone(m, dm.text()[-2000:])
+            self.assertLess(abs(float(m.group(2))), 3.0)
+            self.assertLess(int(m.group(3)), 30)
             # its recording replays with the calibration it had: the map version's snapshot
             # keeps whose each calibration is, the recording its device
             out = ENV.run("replay", "--format", "lodestone", "--store", store, "--session",

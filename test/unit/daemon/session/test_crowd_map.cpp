@@ -98,7 +98,7 @@ std::map<std::pair<int, int>, MagCell> cells_of(const CrowdMap &m)
 // hard iron @p b fixed in its own frame, turned a different way at every sample: the
 // observations ChunkBuilder gets, with dev, q and θ kept (the estimator's rotation:
 // F_BEAC = Rz(θ) R(q) F_DEV), each with the session time of its chunk.
-std::vector<TimedObservation> read_through(const double b[3], double t0 = 0)
+std::vector<TimedObservation> read_through(const double b[3], double t0 = 0, bool turning = true)
 {
 	std::vector<TimedObservation> out;
 	const double zero[3] = {0, 0, 0};
@@ -110,8 +110,11 @@ std::vector<TimedObservation> read_through(const double b[3], double t0 = 0)
 			o.x = x + 0.01 * k;
 			o.y = 1.5;
 			// attitude: yaw ψ, then a tilt φ about the device x axis
-			// (a walker: the heading changes slowly along the walk)
-			const double psi = 0.12 * k + 0.25 * i, phi = 0.4 * std::sin(1.3 * k);
+			// (a walker: the heading changes slowly along the walk; or it holds one, and
+			// the hard iron turns every direction about the same way)
+			const double psi = turning ? 0.12 * k + 0.25 * i
+						   : 0.3 + 0.05 * std::sin(1.1 * k),
+				     phi = 0.4 * std::sin(1.3 * k);
 			const double q_yaw[4] = {std::cos(psi / 2), 0, 0, std::sin(psi / 2)};
 			const double q_tilt[4] = {std::cos(phi / 2), std::sin(phi / 2), 0, 0};
 			o.q[0] = q_yaw[0] * q_tilt[0];
@@ -296,6 +299,63 @@ void test_a_recalibrated_session_is_the_one_that_read_the_corrected_field(void *
 	// again with the same observations: nothing moves
 	const Recalibration again = m.recalibrate_session(1, corrected(raw, b), 9100);
 	assert_true(again.mean_change_rad < 1e-9);
+}
+
+void test_a_recalibrated_session_is_judged_again(void **)
+{
+	// A phone held at one heading: its hard iron turns every direction it reads by about the
+	// same angle, a bias that keeps its session from counting as consistent (> 10°) though it
+	// is not rejected (< 25°).
+	const double b[3] = {3.5, 4.5, 1.0}; // µT: across the 20 µT horizontal field
+	const auto raw = read_through(b, 0, false);
+	const auto made = [&] {
+		CrowdMap m;
+		(void)feed(m, walk(1, "a", 0));
+		(void)feed(m, walk(2, "b", 0));
+		m.session_end(1, 2000);
+		m.session_end(2, 2000);
+		assert_int_equal(feed(m, chunks_of(3, "hard", raw)), CrowdMap::chunk_applied);
+		return m;
+	};
+	CrowdMap plain = made(), m = made();
+	double bias = 0, n = 0;
+	assert_true(m.session_bias(3, bias, n));
+	assert_true(std::fabs(bias) > 10 * kPi / 180 && std::fabs(bias) < 25 * kPi / 180);
+	const double w = m.device_weight("hard");
+	const auto c0 = plain.counters().sessions_consistent; // session 2 (1 had no reference)
+	assert_int_equal(c0, 1);
+	// as it read the field: it ends without earning trust
+	plain.session_end(3, 3000);
+	assert_true(plain.device_weight("hard") == w);
+	assert_int_equal(plain.counters().sessions_consistent, c0);
+	// recalibrated with its hard iron: judged again from its rows, consistent, and it earns
+	// its device's reward when it ends
+	const Recalibration r = m.recalibrate_session(3, corrected(raw, b), 2500);
+	assert_int_equal(r.rows, 26);
+	assert_true(r.rejudged);
+	assert_true(std::fabs(r.bias_before_rad - bias) < 1e-12);
+	assert_false(r.consistent_before);
+	assert_true(r.consistent_after);
+	assert_true(std::fabs(r.bias_after_rad) < 1 * kPi / 180); // the field as it is
+	assert_true(r.disagree_after == 0);
+	double after = 0;
+	assert_true(m.session_bias(3, after, n));
+	assert_true(after == r.bias_after_rad);
+	m.session_end(3, 3000);
+	assert_true(std::fabs(m.device_weight("hard") - (w + CrowdMapParams{}.reward)) < 1e-12);
+	assert_int_equal(m.counters().sessions_consistent, c0 + 1);
+	// and the other way: recalibrated with a wrong offset, a consistent session earns nothing
+	const double none[3] = {0, 0, 0}, wrong[3] = {-3.5, -4.5, -1.0};
+	CrowdMap m2;
+	(void)feed(m2, walk(1, "a", 0));
+	(void)feed(m2, walk(2, "b", 0));
+	const auto good = read_through(none, 0, false);
+	(void)feed(m2, chunks_of(3, "fine", good));
+	const double w2 = m2.device_weight("fine");
+	const Recalibration r2 = m2.recalibrate_session(3, corrected(good, wrong), 2500);
+	assert_true(r2.rejudged && r2.consistent_before && !r2.consistent_after);
+	m2.session_end(3, 3000);
+	assert_true(m2.device_weight("fine") == w2);
 }
 
 void test_recalibration_leaves_rolled_back_and_ended_sessions_alone(void **)
@@ -765,6 +825,7 @@ int main(void)
 		cmocka_unit_test(test_a_collapsed_session_loses_its_recent_segments),
 		cmocka_unit_test(
 			test_a_recalibrated_session_is_the_one_that_read_the_corrected_field),
+		cmocka_unit_test(test_a_recalibrated_session_is_judged_again),
 		cmocka_unit_test(test_recalibration_leaves_rolled_back_and_ended_sessions_alone),
 		cmocka_unit_test(test_decay_ages_the_map_and_prunes_what_is_left),
 		cmocka_unit_test(test_a_rearranged_room_heals),
