@@ -69,6 +69,19 @@ def map_error_deg(store, cell=0.3):
     return math.degrees(e / w) if w else float("nan")
 
 
+def room_gateway(name, config):
+    """A gateway on the room scenario's beacons with device phone-a: (store, token, daemon);
+    @p config on top of the settings these tests share."""
+    store = os.path.join(ENV.tmpdir(f"cal-{name}"), "s.db")
+    tok = ENV.device(store, "phone-a")
+    ENV.run("beacon", "import", "--store", store, "--scenario", "room")
+    dm = svc.Daemon(ENV, store, name=name,
+                    config=dict({"rate.messages_per_s": 0, "map.publish_s": 0.5,
+                                 "session.linger_s": 0.3, "estimator.particles": 1000},
+                                **config))
+    return store, tok, dm
+
+
 def walk(test, dm, tok, scenario, duration, seed):
     """A simulated phone's session through @p dm at 10x; it must not get lost."""
     r, _ = svc.phone(ENV, dm, tok, "--scenario", scenario, "--speed", "10",
@@ -231,14 +244,7 @@ class DeviceCalibrations(unittest.TestCase):
         row it put in the map: each chunk's cell keeps its first observation and every k-th
         after it. (Every k-th of the whole session missed the rows a walk crosses with one or
         two samples.)"""
-        d = ENV.tmpdir("cal-thin")
-        store = os.path.join(d, "s.db")
-        tok = ENV.device(store, "phone-a")
-        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
-        dm = svc.Daemon(ENV, store, name="thin",
-                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
-                                "session.linger_s": 0.3, "estimator.particles": 1000,
-                                "map.calibration_observations": 1500})
+        store, tok, dm = room_gateway("thin", {"map.calibration_observations": 1500})
         try:
             walk(self, dm, tok, "room-hardiron", 90, 11)
             dm.wait_log("rows of its contributions recalibrated", timeout=20)
@@ -268,14 +274,7 @@ class DeviceCalibrations(unittest.TestCase):
     def baseline_map_error(self):
         """The first session of test_a_phones_residual..., on a gateway that keeps no
         calibrations (map.calibrate 0): its map error against the field [deg]."""
-        d = ENV.tmpdir("cal-baseline")
-        store = os.path.join(d, "s.db")
-        tok = ENV.device(store, "phone-a")
-        ENV.run("beacon", "import", "--store", store, "--scenario", "room")
-        dm = svc.Daemon(ENV, store, name="baseline",
-                        config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
-                                "session.linger_s": 0.3, "map.calibrate": 0,
-                                "estimator.particles": 1000})
+        store, tok, dm = room_gateway("baseline", {"map.calibrate": 0})
         try:
             walk(self, dm, tok, "room-hardiron", 90, 11)
             self.assertTrue(svc.wait_for(lambda: not math.isnan(map_error_deg(store))))
