@@ -45,14 +45,28 @@ function(lodestone_find_cmocka)
   endif()
 endfunction()
 
-# lodestone_cmocka_test(NAME name SOURCES a.c ... LIBS lib ... [ARGS arg ...] [LABELS l ...])
+# lodestone_cmocka_test(NAME name SOURCES a.c ... LIBS lib ... [ARGS arg ...] [LABELS l ...]
+#                       [SHARDS n])
 # Builds into ${CMAKE_BINARY_DIR}/tests; cross builds run under CMAKE_CROSSCOMPILING_EMULATOR.
+# SHARDS n registers the binary as n tests, name_1ofn ... name_nofn, that ctest can run side by
+# side, each with `--shard I/n` (the test's main takes it: test/unit/cmocka_shard.hpp).
 function(lodestone_cmocka_test)
-  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;ARGS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "" "NAME;SHARDS" "SOURCES;LIBS;ARGS;LABELS" ${ARGN})
   lodestone_find_cmocka()
   add_executable(${T_NAME} ${T_SOURCES})
   target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} lodestone::cmocka)
   set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  add_test(NAME ${T_NAME} COMMAND ${T_NAME} ${T_ARGS})
-  set_tests_properties(${T_NAME} PROPERTIES LABELS "unit;${T_LABELS}" TIMEOUT 300)
+  if(NOT T_SHARDS)
+    add_test(NAME ${T_NAME} COMMAND ${T_NAME} ${T_ARGS})
+    set_tests_properties(${T_NAME} PROPERTIES LABELS "unit;${T_LABELS}" TIMEOUT 300)
+    return()
+  endif()
+  math(EXPR last "${T_SHARDS} - 1")
+  foreach(i RANGE ${last})
+    math(EXPR k "${i} + 1")
+    add_test(NAME ${T_NAME}_${k}of${T_SHARDS}
+             COMMAND ${T_NAME} ${T_ARGS} --shard ${i}/${T_SHARDS})
+    set_tests_properties(${T_NAME}_${k}of${T_SHARDS} PROPERTIES LABELS "unit;${T_LABELS}"
+                         TIMEOUT 300)
+  endforeach()
 endfunction()

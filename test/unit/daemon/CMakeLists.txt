@@ -1,9 +1,13 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # daemon/ unit tests, mirroring the source folders. The core's run natively and as ARMv6 code.
-foreach(t fixed particle_filter magmap estimator)
+foreach(t fixed particle_filter magmap)
   lodestone_cmocka_test(NAME test_daemon_${t} SOURCES core/test_${t}.cpp LIBS lodestone_core
     LABELS daemon)
 endforeach()
+# The estimator's in three shards that ctest runs side by side (under qemu they take three
+# minutes in one, the double ones 90% of it): test_daemon_estimator_1of3 and so on.
+lodestone_cmocka_test(NAME test_daemon_estimator SOURCES core/test_estimator.cpp
+  LIBS lodestone_core LABELS daemon SHARDS 3)
 
 # Hardware transports (daemon/transport/): native only.
 if(TARGET lodestone_transport)

@@ -17,7 +17,7 @@
 #include "core/magmap.hpp"
 
 // last: CMocka defines fail() and friends as macros
-#include "../../cmocka.hpp"
+#include "../../cmocka_shard.hpp"
 
 using namespace lodestone;
 
@@ -1100,7 +1100,7 @@ static void test_attitude_at_a_magnetometer_sample_follows_a_constant_rate_turn(
 	}
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
 	const struct CMUnitTest tests[] = {
 		BOTH(test_converges_to_the_true_position_heading_and_scale),
@@ -1122,5 +1122,5 @@ int main(void)
 		cmocka_unit_test(
 			test_attitude_at_a_magnetometer_sample_follows_a_constant_rate_turn),
 	};
-	return cmocka_run_group_tests(tests, nullptr, nullptr);
+	return lodestone::test::run_shard("estimator", tests, argc, argv, 2); // BOTH: 2 each
 }
