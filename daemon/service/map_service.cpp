@@ -245,8 +245,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		log(Level::info,
 		    "map: session s%llu judged again with its recalibrated rows: bias against the "
 		    "others %.1f -> %.1f deg, %.0f%% -> %.0f%% of its compared observations "
-		    "disagree; "
-		    "%s",
+		    "disagree; %s",
 		    static_cast<unsigned long long>(e.session), r.bias_before_rad * deg,
 		    r.bias_after_rad * deg, 100 * r.disagree_before, 100 * r.disagree_after,
 		    r.consistent_after == r.consistent_before

@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <cmath>
 #include <limits>
 #include <poll.h>
 #include <sys/eventfd.h>
@@ -282,15 +281,10 @@ void Worker::process(Session &s, const InputSlot &in)
 	auto obs = s.w.core->take_contributions();
 	if (cfg_.map_calibrate) {
 		// a row of the map: this chunk's observations in one cell
-		const double cell = cfg_.map.cell_m;
 		for (const auto &o : obs) {
-			const bool where = std::isfinite(o.x) && std::isfinite(o.y) &&
-					   std::fabs(o.x) < 1e6 && std::fabs(o.y) < 1e6;
-			const session::CellKey k =
-				where ? session::cell_key(
-						static_cast<std::int32_t>(std::floor(o.x / cell)),
-						static_cast<std::int32_t>(std::floor(o.y / cell)))
-				      : std::numeric_limits<session::CellKey>::min();
+			session::CellKey k =
+				std::numeric_limits<session::CellKey>::min(); // nowhere
+			(void)session::cell_of(o.x, o.y, cfg_.map.cell_m, k);
 			s.w.cal.offer(k, [&] { return session::TimedObservation{p.t, o}; });
 		}
 	}

@@ -96,6 +96,16 @@ CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept
 		static_cast<std::uint32_t>(iy));
 }
 
+bool cell_of(double x, double y, double cell_m, CellKey &k) noexcept
+{
+	if (!std::isfinite(x) || !std::isfinite(y) || std::fabs(x) > 1e6 || std::fabs(y) > 1e6) {
+		return false;
+	}
+	k = cell_key(static_cast<std::int32_t>(std::floor(x / cell_m)),
+		     static_cast<std::int32_t>(std::floor(y / cell_m)));
+	return true;
+}
+
 std::int32_t key_ix(CellKey k) noexcept
 {
 	return static_cast<std::int32_t>(
@@ -112,15 +122,13 @@ std::int32_t key_iy(CellKey k) noexcept
 
 void ChunkBuilder::add(const MagObservation &o, double t)
 {
-	if (!std::isfinite(o.x) || !std::isfinite(o.y) || std::fabs(o.x) > 1e6 ||
-	    std::fabs(o.y) > 1e6) {
+	CellKey k = 0;
+	if (!cell_of(o.x, o.y, cell_m_, k)) {
 		return;
 	}
 	if (cells_.empty()) {
 		t_start_ = t;
 	}
-	const CellKey k = cell_key(static_cast<std::int32_t>(std::floor(o.x / cell_m_)),
-				   static_cast<std::int32_t>(std::floor(o.y / cell_m_)));
 	CellSums *c = nullptr;
 	for (auto &e : cells_) {
 		if (e.first == k) {
@@ -456,8 +464,8 @@ Recalibration CrowdMap::recalibrate_session(std::uint64_t session,
 	std::map<std::pair<std::uint64_t, CellKey>, Acc> acc;
 	for (const TimedObservation &to : obs) {
 		const MagObservation &o = to.o;
-		if (!std::isfinite(o.x) || !std::isfinite(o.y) || std::fabs(o.x) > 1e6 ||
-		    std::fabs(o.y) > 1e6 || !std::isfinite(o.dir_rad) ||
+		CellKey k = 0;
+		if (!cell_of(o.x, o.y, p_.cell_m, k) || !std::isfinite(o.dir_rad) ||
 		    !std::isfinite(o.magnitude_ut) || !std::isfinite(o.inclination_rad)) {
 			continue;
 		}
@@ -466,8 +474,6 @@ Recalibration CrowdMap::recalibrate_session(std::uint64_t session,
 			continue;
 		}
 		const std::uint64_t id = ids[static_cast<std::size_t>(at - starts.begin()) - 1];
-		const CellKey k = cell_key(static_cast<std::int32_t>(std::floor(o.x / p_.cell_m)),
-					   static_cast<std::int32_t>(std::floor(o.y / p_.cell_m)));
 		Acc &a = acc[{id, k}];
 		double sn = 0, cs = 0;
 		det::sincos(o.dir_rad, sn, cs);

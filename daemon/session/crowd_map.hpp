@@ -79,6 +79,9 @@ struct CellSums {
 
 using CellKey = std::int64_t;
 CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept;
+/// The key of the cell of @p cell_m holding (x, y); false (and @p k untouched) where the
+/// position is not finite or lies beyond ±1e6 m.
+bool cell_of(double x, double y, double cell_m, CellKey &k) noexcept;
 std::int32_t key_ix(CellKey k) noexcept;
 std::int32_t key_iy(CellKey k) noexcept;
 
