@@ -19,8 +19,15 @@ set(CMAKE_AR "${LODESTONE_ZIG_BIN}/zig-ar" CACHE FILEPATH "" FORCE)
 set(CMAKE_RANLIB "${LODESTONE_ZIG_BIN}/zig-ranlib" CACHE FILEPATH "" FORCE)
 
 set(_lodestone_target "-target arm-linux-musleabihf -mcpu=arm1176jzf_s")
-set(CMAKE_C_FLAGS_INIT "${_lodestone_target}")
-set(CMAKE_CXX_FLAGS_INIT "${_lodestone_target}")
+# zig builds musl, compiler-rt and libc++ on the first link that needs them, and again for every
+# other kind of link: another optimization mode (no -O: Debug), dynamic, or LTO, which zig
+# turns on for a release build that compiles and links in one command. Each costs 1-3 minutes
+# on 2 cores, in every fresh tree. CMake identifies the compiler with just such a command and
+# these flags alone, so they say what every link here is: -O3, static, no LTO. Without them that
+# one check built a second runtime that nothing links (a Debug one; with -O3 alone, an LTO one).
+# They change no object: -static and -fno-lto do nothing to a -c compile, and -O3 is Release's.
+set(CMAKE_C_FLAGS_INIT "${_lodestone_target} -O3 -static -fno-lto")
+set(CMAKE_CXX_FLAGS_INIT "${_lodestone_target} -O3 -static -fno-lto")
 set(CMAKE_EXE_LINKER_FLAGS_INIT "${_lodestone_target} -static")
 
 # Tests built here run on this machine under qemu user mode, emulating the Pi Zero's CPU.
