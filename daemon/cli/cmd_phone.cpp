@@ -285,11 +285,13 @@ class TagRelay
 					"\"short\":%llu,\"oversize\":%llu,\"malformed\":%llu,"
 					"\"other_handle\":%llu,\"duplicate\":%llu,"
 					"\"out_of_order\":%llu,\"lost\":%llu,\"connects\":%llu,"
-					"\"disconnects\":%llu,\"mtu\":%u}",
+					"\"disconnects\":%llu,\"connect_failures\":%llu,"
+					"\"connect_error\":%d,\"mtu\":%u}",
 					u(ranges_), u(dropped_), u(s.short_pdus), u(s.oversize),
 					u(s.malformed), u(s.other_handle), u(s.duplicate),
 					u(s.out_of_order), u(s.lost), u(s.connects),
-					u(s.disconnects), ble_tag_->mtu());
+					u(s.disconnects), u(s.connect_failures),
+					s.last_connect_error, ble_tag_->mtu());
 			} else {
 				const auto &s = hid_tag_->stats();
 				std::snprintf(

@@ -257,11 +257,17 @@ int BleTag::attach(int fd, int timeout_ms) noexcept
 
 	if (r != 0) {
 		drop();
-		stats_.connect_failures++;
-		return r < -0x100 ? -EPROTO : r;
+		return connect_failed(r < -0x100 ? -EPROTO : r);
 	}
 	stats_.connects++;
 	return 0;
+}
+
+int BleTag::connect_failed(int err) noexcept
+{
+	stats_.connect_failures++;
+	stats_.last_connect_error = err;
+	return err;
 }
 
 int BleTag::connect_now() noexcept
@@ -270,13 +276,13 @@ int BleTag::connect_now() noexcept
 	std::uint8_t peer[6];
 
 	if (idx < 0 || bt_addr_parse(o_.tag.c_str(), peer) != 0) {
-		return -EINVAL;
+		return connect_failed(-EINVAL);
 	}
 	bt_mgmt m{};
 	int r = bt_mgmt_open(&m, static_cast<std::uint16_t>(idx), 2000);
 
 	if (r != 0) {
-		return r;
+		return connect_failed(r);
 	}
 	r = bt_mgmt_power(&m, true, 2000);
 	std::uint8_t local[6];
@@ -284,25 +290,25 @@ int BleTag::connect_now() noexcept
 	std::memcpy(local, m.addr, 6);
 	bt_mgmt_close(&m);
 	if (r != 0) {
-		return r;
+		return connect_failed(r);
 	}
 	int fd = bt_att_connect(local, peer,
 				o_.random_address ? BT_ADDR_LE_RANDOM : BT_ADDR_LE_PUBLIC);
 
 	if (fd < 0) {
-		return fd;
+		return connect_failed(fd);
 	}
 	pollfd p{fd, POLLOUT, 0};
 
 	if (::poll(&p, 1, o_.connect_timeout_ms) <= 0) {
 		close(fd);
-		return -ETIMEDOUT;
+		return connect_failed(-ETIMEDOUT);
 	}
 	if ((r = bt_att_connect_result(fd)) != 0) {
 		close(fd);
-		return r;
+		return connect_failed(r);
 	}
-	return attach(fd, o_.connect_timeout_ms);
+	return attach(fd, o_.connect_timeout_ms); // counts its own failure
 }
 
 bool BleTag::on_notification(const std::vector<std::uint8_t> &pdu, ls_envelope &env) noexcept
@@ -348,11 +354,8 @@ bool BleTag::read(ls_envelope &env, int timeout_ms, std::uint64_t now_us) noexce
 			return false;
 		}
 		next_try_us_ = now_us + std::uint64_t{o_.retry_ms} * 1000u;
-		int r = connect_now();
-
-		if (r != 0) {
-			stats_.connect_failures++;
-			return false;
+		if (connect_now() != 0) {
+			return false; // counted, with its reason
 		}
 	}
 	while (!pending_.empty()) {

@@ -45,6 +45,10 @@ struct BleTagStats {
 	std::uint64_t short_pdus = 0, oversize = 0, other_handle = 0, malformed = 0;
 	std::uint64_t duplicate = 0, out_of_order = 0, lost = 0;
 	std::uint64_t att_errors = 0; ///< error responses to our requests
+	/// Why the last connect failed: -errno (-ETIMEDOUT: the link did not come up within
+	/// connect_timeout_ms, or the tag did not answer discovery; -ENOENT: no Lodestone service
+	/// there; -EPROTO: another ATT error); 0 before any failure
+	int last_connect_error = 0;
 };
 
 class BleTag
@@ -85,6 +89,7 @@ class BleTag
 
       private:
 	int connect_now() noexcept;
+	int connect_failed(int err) noexcept; ///< count a failed connect; @return err
 	int discover(int timeout_ms) noexcept;
 	int request(const std::vector<std::uint8_t> &req, std::uint8_t rsp_op,
 		    std::vector<std::uint8_t> &rsp, int timeout_ms) noexcept;

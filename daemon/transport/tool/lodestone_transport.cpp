@@ -16,7 +16,9 @@
 //
 // Each prints one JSON line of counters at exit (and can-gateway one line per health
 // message); exit status 0 when the goal (--count, --until-acked) was met or --seconds ran out
-// without one, 1 when a goal was set and not met, 2 on bad usage.
+// without one, 1 when a goal was set and not met, 2 on bad usage. ble's "config_write" is 0
+// when --write-config was written and read back, a negative errno when that failed, and 1 when
+// it was not tried (no --write-config, or no connection).
 #include <cerrno>
 #include <chrono>
 #include <csignal>
@@ -519,15 +521,17 @@ int cmd_ble(Args &a)
 		"{\"ranges\": %llu, \"hellos\": %llu, \"mtu\": %u, \"notifications\": %llu, "
 		"\"short\": %llu, \"oversize\": %llu, \"malformed\": %llu, \"duplicate\": %llu, "
 		"\"out_of_order\": %llu, \"lost\": %llu, \"connects\": %llu, \"disconnects\": "
-		"%llu, \"connect_failures\": %llu, \"config_write\": %d}\n",
+		"%llu, \"connect_failures\": %llu, \"connect_error\": %d, \"config_write\": %d}\n",
 		(unsigned long long)ranges, (unsigned long long)hellos, tag.mtu(),
 		(unsigned long long)s.notifications, (unsigned long long)s.short_pdus,
 		(unsigned long long)s.oversize, (unsigned long long)s.malformed,
 		(unsigned long long)s.duplicate, (unsigned long long)s.out_of_order,
 		(unsigned long long)s.lost, (unsigned long long)s.connects,
 		(unsigned long long)s.disconnects, (unsigned long long)s.connect_failures,
-		config_write == 1 ? 0 : config_write);
-	return (count != 0 && ranges < count) || config_write < 0 ? 1 : 0;
+		s.last_connect_error, config_write);
+	const bool write_missed = a.get("--write-config") != nullptr && config_write != 0;
+
+	return (count != 0 && ranges < count) || write_missed ? 1 : 0;
 }
 
 } // namespace

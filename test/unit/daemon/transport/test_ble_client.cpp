@@ -294,6 +294,10 @@ void test_a_server_without_the_service_is_refused(void **)
 
 	assert_int_equal(c.attach(p.a, 1000), -ENOENT);
 	assert_false(c.connected());
+	// one failed connect, counted once, with its reason
+	assert_int_equal(c.stats().connect_failures, 1);
+	assert_int_equal(c.stats().last_connect_error, -ENOENT);
+	assert_int_equal(c.stats().connects, 0);
 	shutdown(p.b, SHUT_RDWR);
 	t.join();
 	close(p.b);
