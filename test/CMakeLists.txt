@@ -58,6 +58,9 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
       eval_scalar_diff_cic eval_heading_scott eval_heading_cic
       PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
+    # the two long ones first (ctest -j; see test/service/CMakeLists.txt), seconds each took
+    set_tests_properties(eval_heading_cic PROPERTIES COST 144)
+    set_tests_properties(eval_heading_scott PROPERTIES COST 127)
   endif()
   # the gateway service, end to end (daemon/service, daemon/cli phone, daemon/client)
   add_subdirectory(service)
@@ -104,12 +107,12 @@ if(TARGET lodestone_eval)
   add_test(NAME eval_cli_smoke
     COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_eval_cli.py
             --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/eval-cli)
-  set_tests_properties(eval_cli_smoke PROPERTIES LABELS "world;python" TIMEOUT 900)
+  set_tests_properties(eval_cli_smoke PROPERTIES LABELS "world;python" TIMEOUT 900 COST 64)
 endif()
 # `make demo` shortened: lodestoned, the phones, the crowd map, a relocalizing phone, the report.
 if(TARGET lodestone_eval AND TARGET lodestoned)
   add_test(NAME demo_quick
     COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_demo.py
             --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/demo)
-  set_tests_properties(demo_quick PROPERTIES LABELS "world;service;python" TIMEOUT 900)
+  set_tests_properties(demo_quick PROPERTIES LABELS "world;service;python" TIMEOUT 900 COST 45)
 endif()

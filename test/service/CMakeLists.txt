@@ -23,6 +23,15 @@ lodestone_service_test(service_map test_map.py 600)
 lodestone_service_test(service_calibration test_calibration.py 300)
 lodestone_service_test(service_replay test_replay.py 600 --trace ${_trace})
 lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds 10)
+# ctest -j starts the costliest tests first. A fresh tree has no CTestCostData.txt to learn it
+# from, so it ran these last, in number order, and the sanitized run ended on one of them with
+# the other core idle. COST: seconds each took in the sanitized tree (fresh-clone CI, 2 cores).
+set_tests_properties(service_map PROPERTIES COST 133)
+set_tests_properties(service_calibration PROPERTIES COST 112)
+set_tests_properties(service_replay PROPERTIES COST 77)
+set_tests_properties(service_kill9 PROPERTIES COST 56)
+set_tests_properties(service_bad_input PROPERTIES COST 45)
+set_tests_properties(service_bridge PROPERTIES COST 43)
 
 add_test(NAME service_client_install
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_client_install.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}
