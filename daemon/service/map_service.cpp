@@ -172,12 +172,7 @@ void MapService::post_calibration(std::uint64_t session, const DeviceCalibration
 
 void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 {
-	if (map_.session_rejected(e.session)) {
-		log(Level::info,
-		    "map: session s%llu was rejected: its device calibration is not kept",
-		    static_cast<unsigned long long>(e.session));
-		return;
-	}
+	const bool rejected = map_.session_rejected(e.session);
 	const double reach = cfg_.estimator.mag_calibration_match_ut;
 	DeviceCalibration *same = nullptr, *least = nullptr;
 	std::size_t mine = 0;
@@ -197,8 +192,30 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 			least = &c;
 		}
 	}
+	if (rejected) {
+		// The fit is the phone's own (the offset that makes its field agree with itself in
+		// each cell it saw turned), whatever the map made of its directions, and a residual
+		// can be what made the session disagree: one it ran uncorrected with, or one it
+		// ran with a stale calibration for (a phone taken out of its magnetic case). So it
+		// counts as any fit does; the session's rows stay out.
+		log(Level::info,
+		    "map: session s%llu was rejected: its device calibration fit is kept, its rows "
+		    "are not",
+		    static_cast<unsigned long long>(e.session));
+	}
 	DeviceCalibration *to = same;
-	if (to) {
+	const double moved = same ? std::sqrt(platform_bias_d2(same->hard_iron, e.c.hard_iron)) : 0;
+	if (to && moved > reach) {
+		// The residual itself changed under the same platform state (a magnetic case put
+		// on or taken off): an average with the old offset would fit neither, and every
+		// session corrected by it would be off. The new fit replaces it.
+		log(Level::info,
+		    "map: device %s: its fit is %.1f uT from its calibration [%.2f, %.2f, %.2f] uT "
+		    "(over estimator.mag_calibration_match_ut): the residual changed, the fit "
+		    "replaces it",
+		    device.c_str(), moved, to->hard_iron[0], to->hard_iron[1], to->hard_iron[2]);
+		*to = e.c;
+	} else if (to) {
 		// the average of the fits of one calibration state, by observations
 		const double n0 = std::min(to->observations, kCalibrationMemory),
 			     n1 = e.c.observations, f = n1 / (n0 + n1);
@@ -214,16 +231,17 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		cals_.push_back(e.c);
 		to = &cals_.back();
 	}
+	const char *how = !same ? ", new" : moved > reach ? ", replaced" : ", averaged";
 	log(Level::info,
 	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "
 	    "[%.1f, %.1f, %.1f] uT (%.0f observations%s)",
 	    device.c_str(), to->hard_iron[0], to->hard_iron[1], to->hard_iron[2],
 	    to->platform_bias[0], to->platform_bias[1], to->platform_bias[2], to->observations,
-	    same ? ", averaged" : ", new");
+	    how);
 	cals_changed_ = true;
 	store_calibrations(device, now);
-	if (e.obs.empty()) {
-		return;
+	if (e.obs.empty() || rejected) {
+		return; // (a rejected session's rows were rolled back: none to recalibrate)
 	}
 	// What the session contributed went in with whatever it applied (its first session:
 	// nothing); its observations, corrected with what the map keeps now, replace it.

@@ -12,9 +12,11 @@
 // (Worker) posts it here. Per device, one calibration per platform calibration state (platform
 // biases within `estimator.mag_calibration_match_ut` are one state): a new fit is averaged into the one
 // it belongs to, weighted by observations (capped, so a phone whose residual changes follows
-// it), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed replaced);
-// the session's contributions are then recalibrated with the result (its observations come
-// with the fit).
+// it), replaces it when the two are further apart than that same radius (the residual itself
+// changed), or starts a new one (at most kMaxCalibrationsPerDevice, the least observed
+// replaced); the session's contributions are then recalibrated with the result (its
+// observations come with the fit). A session the map rejected gives its fit as well (the fit is
+// the phone's own, and a residual can be why it was rejected); its rows stay rolled back.
 // They are stored, published with the map (MagMap::calibrations, so a session applies the one
 // matching its platform bias, and a recording's snapshot has what its session had), and
 // dropped with a revoked device. With other gateways, each publishes the calibrations it fitted
@@ -88,9 +90,9 @@ class MapService
 	/// A device's residual hard iron as one session measured it: @p c.hard_iron is the whole
 	/// offset under platform bias @p c.platform_bias (fitted from the field as the phone read
 	/// it), @p c.observations how many observations constrained it, @p c.device the session's
-	/// device. Posted before the session's post_end: a session the map rejected gives none.
-	/// @p obs are the session's map observations as the phone read them (no calibration
-	/// applied; thinned): its contributions are recalibrated with the calibration the map
+	/// device. Posted before the session's post_end (a rejected session's too). @p obs are the
+	/// session's map observations as the phone read them (no calibration applied; thinned):
+	/// its contributions are recalibrated with the calibration the map
 	/// keeps for the state (CrowdMap::recalibrate_session), so that a device's first session,
 	/// which had none to apply, leaves a map without its hard iron.
 	void post_calibration(std::uint64_t session, const DeviceCalibration &c,

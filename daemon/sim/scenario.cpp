@@ -55,6 +55,7 @@ const std::vector<ScenarioName> &scenario_names()
 		{"room", "12 x 8 m room, 5 beacons, a walker (60 Hz VIO, 50 Hz mag, 50 ranges/s)"},
 		{"room-badmag", "room, with a magnetometer that reads the field rotated by 60 deg"},
 		{"room-hardiron", "room, one phone whose calibration leaves a hard-iron residual"},
+		{"room-magcase", "room-hardiron's phone in a magnetic case: a 26 uT residual"},
 		{"room-rearranged", "room, with the field beyond x = 8 m turned by 70 deg"},
 		{"idle", "room, the phone standing still in the middle"},
 	};
@@ -83,9 +84,13 @@ Scenario::Scenario(const std::string &name, std::uint64_t seed)
 	stand_ = name == "idle";
 	mag_rot_ = name == "room-badmag" ? 60.0 * det::kPi / 180.0 : 0.0;
 	rearranged_ = name == "room-rearranged";
-	if (name == "room-hardiron") {
-		// |b| = 2.7 µT, within the 0.5-3 µT of the world model's phones (hw/sim/world)
-		const double b[3] = {2.0, -1.5, 1.0}, pb[3] = {31.0, -18.0, 24.5};
+	if (name == "room-hardiron" || name == "room-magcase") {
+		// |b| = 2.7 µT, within the 0.5-3 µT of the world model's phones (hw/sim/world); in
+		// the case, 26 µT more than the platform calibrated out (a magnetic clasp or mount
+		// plate adds tens of µT), as much as the horizontal field
+		const bool cased = name == "room-magcase";
+		const double b[3] = {cased ? 20.0 : 2.0, cased ? -14.0 : -1.5, cased ? 8.0 : 1.0},
+			     pb[3] = {31.0, -18.0, 24.5};
 		for (int k = 0; k < 3; k++) {
 			hard_iron_[k] = b[k];
 			platform_bias_[k] = pb[k];

@@ -27,6 +27,9 @@
 //                    residual of [2.0, −1.5, 1.0] µT, and it is held as people hold phones,
 //                    tilting ±20° and rolling ±17° as it goes (so the residual shows in every
 //                    axis); the same phone whatever the seed
+//   room-magcase     room-hardiron's phone in a magnetic case its platform calibration has not
+//                    caught up with: a residual of [20, −14, 8] µT (26 µT, as much as the
+//                    horizontal field), under the same platform bias
 //   idle             the phone stands still in the middle of the room
 //
 // Pure and deterministic for (name, seed): no clock, no I/O.

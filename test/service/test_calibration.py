@@ -11,9 +11,11 @@ out closer to the simulated field than the same session's map on a gateway that 
 calibrations. Its second session matches the platform bias, has the stored residual
 removed from every sample, and its own fit (made from the field as the phone read it) finds
 the same offset again, which is averaged in. A session with more observations than it keeps
-for the fit still recalibrates every row it contributed. A phone that
-does not report a platform bias gets no calibration, another phone with the same platform bias
-does not get this one's, and a revoked device loses its own.
+for the fit still recalibrates every row it contributed. A phone in a magnetic case
+(`room-magcase`), rejected for its residual while it ran uncorrected, keeps its fit and passes
+next time; out of the case, its next fit replaces the stale calibration. A phone that does not
+report a platform bias gets no calibration, another phone with the same platform bias does not
+get this one's, and a revoked device loses its own.
 
 Between gateways (one mosquitto): what gateway 1 fitted reaches gateway 2 as gateway 1's
 (`remote_calibrations`, a DeviceCalibrations on lodestone/sync/cal/gw1/DEVICE), the phone's
@@ -38,6 +40,7 @@ import svc  # noqa: E402
 ENV = None
 TRUTH = (2.0, -1.5, 1.0)     # daemon/sim/scenario.cpp, room-hardiron
 PLATFORM = (31.0, -18.0, 24.5)
+CASE = (20.0, -14.0, 8.0)    # room-magcase
 
 
 def calibrations(store):
@@ -67,6 +70,13 @@ def map_error_deg(store, cell=0.3):
         e += n * abs(math.remainder(d, 2 * math.pi))
         w += n
     return math.degrees(e / w) if w else float("nan")
+
+
+def device_weight(store, device):
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    row = db.execute("SELECT weight FROM devices WHERE id = ?", (device,)).fetchone()
+    db.close()
+    return row[0]
 
 
 def room_gateway(name, config):
@@ -267,6 +277,60 @@ class DeviceCalibrations(unittest.TestCase):
             print(f"\n  calibration: {kept} of {offered} observations kept (every "
                   f"{stride}-th of a cell), {rows} of {held} rows recalibrated",
                   file=sys.stderr)
+        finally:
+            dm.stop()
+        self.assertEqual(svc.check_store(store), [])
+
+    def test_a_phone_rejected_for_its_residual_is_corrected_next_time(self):
+        """A phone in a magnetic case (room-magcase: a 26 uT residual, as much as the
+        horizontal field) reads directions the map disagrees with, and its first session is
+        rejected. Its residual may be what made it disagree, and the fit is the phone's own:
+        the fit is kept (its rows are not). The next session applies it and is consistent:
+        the device earns back weight. Out of the case (room-hardiron, the same platform
+        state) the calibration is 24 uT off: that session is rejected too, and its fit
+        replaces the calibration instead of being averaged with it."""
+        store, tok, dm = room_gateway("case", {})
+        other = ENV.device(store, "phone-b")
+        try:
+            for seed in (21, 22):  # a map to compare with, from a phone with no residual
+                walk(self, dm, other, "room", 90, seed)
+            first = walk(self, dm, tok, "room-magcase", 90, 23)
+            rejected = (f"session {first['session']} of phone-a is inconsistent with the "
+                        f"map")
+            dm.wait_log("its device calibration fit is kept, its rows are not", timeout=20)
+            self.assertIn(rejected, dm.text())
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1))
+            cal = calibrations(store)[0]
+            self.assertEqual(cal[0], "phone-a")
+            self.assertLess(math.dist(cal[2], CASE), 1.0, f"fitted {cal[2]}, truth {CASE}")
+            w1 = device_weight(store, "phone-a")
+            time.sleep(1.5)  # published with the next map version (map.publish_s 0.5)
+            second = walk(self, dm, tok, "room-magcase", 90, 24)
+            dm.wait_log("observations, averaged)", timeout=20)
+            f = fits(dm.text())
+            self.assertLess(math.dist(f[-1][1], cal[2]), 0.011, f"applied {f[-1][1]}")
+            self.assertGreater(f[-1][2], 1000)
+            self.assertNotIn(f"session {second['session']} of phone-a is inconsistent",
+                             dm.text())
+            self.assertTrue(svc.wait_for(lambda: device_weight(store, "phone-a") > w1),
+                            f"weight {w1} after the rejection, "
+                            f"{device_weight(store, 'phone-a')} after the corrected session")
+            w2 = device_weight(store, "phone-a")
+            # out of its case: corrected by 24 uT too much, rejected, and its fit replaces
+            # the stale calibration
+            time.sleep(1.5)
+            third = walk(self, dm, tok, "room-hardiron", 90, 25)
+            dm.wait_log("the residual changed, the fit replaces it", timeout=20)
+            self.assertIn(f"session {third['session']} of phone-a is inconsistent", dm.text())
+            self.assertTrue(svc.wait_for(
+                lambda: math.dist(calibrations(store)[0][2], TRUTH) < 0.5),
+                f"stored {calibrations(store)[0][2]} out of the case, truth {TRUTH}")
+            out = calibrations(store)[0][2]
+            print(f"\n  calibration: magnetic case: first session rejected, fit "
+                  f"[{', '.join('%.2f' % v for v in cal[2])}] uT kept (truth {list(CASE)}); "
+                  f"second session consistent, device weight {w1:.3f} -> {w2:.3f}; out of "
+                  f"the case rejected, fit [{', '.join('%.2f' % v for v in out)}] uT replaces "
+                  f"it (truth {list(TRUTH)})", file=sys.stderr)
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
