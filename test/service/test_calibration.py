@@ -72,6 +72,11 @@ def map_error_deg(store, cell=0.3):
     return math.degrees(e / w) if w else float("nan")
 
 
+def vec(v):
+    """A 3-vector as the daemon logs it: [x, y, z], two decimals."""
+    return "[" + ", ".join("%.2f" % x for x in v) + "]"
+
+
 def device_weight(store, device):
     db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
     row = db.execute("SELECT weight FROM devices WHERE id = ?", (device,)).fetchone()
@@ -238,12 +243,10 @@ class DeviceCalibrations(unittest.TestCase):
             print(f"\n  calibration: the first session's map {baseline:.2f} deg from the field "
                   f"without calibrations, {recalibrated:.2f} deg recalibrated with its fit "
                   f"(directions changed {changed:.2f} deg)", file=sys.stderr)
-            print(f"\n  calibration: first session fitted "
-                  f"[{', '.join('%.2f' % v for v in first[0][0])}] uT (truth "
+            print(f"\n  calibration: first session fitted {vec(first[0][0])} uT (truth "
                   f"{list(TRUTH)}), the second applied it to {corrected} samples and fitted "
-                  f"[{', '.join('%.2f' % v for v in fitted)}] uT, stored "
-                  f"[{', '.join('%.2f' % v for v in cals[0][2])}] uT from "
-                  f"{cals[0][3]:.0f} observations", file=sys.stderr)
+                  f"{vec(fitted)} uT, stored {vec(cals[0][2])} uT from {cals[0][3]:.0f} "
+                  f"observations", file=sys.stderr)
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
@@ -325,12 +328,11 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertTrue(svc.wait_for(
                 lambda: math.dist(calibrations(store)[0][2], TRUTH) < 0.5),
                 f"stored {calibrations(store)[0][2]} out of the case, truth {TRUTH}")
-            out = calibrations(store)[0][2]
-            print(f"\n  calibration: magnetic case: first session rejected, fit "
-                  f"[{', '.join('%.2f' % v for v in cal[2])}] uT kept (truth {list(CASE)}); "
-                  f"second session consistent, device weight {w1:.3f} -> {w2:.3f}; out of "
-                  f"the case rejected, fit [{', '.join('%.2f' % v for v in out)}] uT replaces "
-                  f"it (truth {list(TRUTH)})", file=sys.stderr)
+            print(f"\n  calibration: magnetic case: first session rejected, fit {vec(cal[2])} "
+                  f"uT kept (truth {list(CASE)}); second session consistent, device weight "
+                  f"{w1:.3f} -> {w2:.3f}; out of the case rejected, fit "
+                  f"{vec(calibrations(store)[0][2])} uT replaces it (truth {list(TRUTH)})",
+                  file=sys.stderr)
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
@@ -442,7 +444,7 @@ class DeviceCalibrations(unittest.TestCase):
                             "gateway 2 kept a calibration gateway 1 revoked")
             self.assertEqual(len(calibrations(stores[1])), 1)  # gateway 2's own stays
             print(f"\n  calibration over MQTT: gateway 1 fitted "
-                  f"[{', '.join('%.2f' % v for v in b1)}] uT, gateway 2 applied it to "
+                  f"{vec(b1)} uT, gateway 2 applied it to "
                   f"{corrected} samples of the phone's first session there", file=sys.stderr)
         finally:
             watch.close()
