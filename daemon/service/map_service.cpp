@@ -204,6 +204,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		    static_cast<unsigned long long>(e.session));
 	}
 	DeviceCalibration *to = same;
+	const char *how = ", new";
 	const double moved = same ? std::sqrt(platform_bias_d2(same->hard_iron, e.c.hard_iron)) : 0;
 	if (to && moved > reach) {
 		// The residual itself changed under the same platform state (a magnetic case put
@@ -215,6 +216,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		    "replaces it",
 		    device.c_str(), moved, to->hard_iron[0], to->hard_iron[1], to->hard_iron[2]);
 		*to = e.c;
+		how = ", replaced";
 	} else if (to) {
 		// the average of the fits of one calibration state, by observations
 		const double n0 = std::min(to->observations, kCalibrationMemory),
@@ -224,6 +226,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 			to->platform_bias[k] += f * (e.c.platform_bias[k] - to->platform_bias[k]);
 		}
 		to->observations = n0 + n1;
+		how = ", averaged";
 	} else if (mine >= kMaxCalibrationsPerDevice) {
 		*least = e.c;
 		to = least;
@@ -231,7 +234,6 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		cals_.push_back(e.c);
 		to = &cals_.back();
 	}
-	const char *how = !same ? ", new" : moved > reach ? ", replaced" : ", averaged";
 	log(Level::info,
 	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "
 	    "[%.1f, %.1f, %.1f] uT (%.0f observations%s)",
