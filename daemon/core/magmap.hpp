@@ -87,6 +87,10 @@ struct DeviceCalibration {
 	double platform_bias[3] = {0, 0, 0}; ///< uncalibrated − calibrated [µT] F_DEV
 	double hard_iron[3] = {0, 0, 0};     ///< [µT] F_DEV, subtract from the calibrated field
 	double observations = 0;             ///< map observations it was fitted from
+	/// Since when this residual holds: the time of the fit that made the calibration, or that
+	/// replaced it when the residual changed (averaged fits keep it), on the fitting gateway's
+	/// clock [µs]. 0: not known (a map file's, a store from before it was kept).
+	std::uint64_t since_us = 0;
 	/// The device it was fitted for ("ID" or "ID:N"; empty: no particular one, as `lodestone
 	/// map build` fits it for the phone of a recording).
 	std::string device;

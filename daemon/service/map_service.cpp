@@ -77,6 +77,15 @@ std::vector<DeviceCalibration> merge_calibrations(
 				all.push_back(c);
 				continue;
 			}
+			if (platform_bias_d2(same->hard_iron, c.hard_iron) > reach_ut * reach_ut) {
+				// The residual changed between the two fits (a magnetic case put on or
+				// taken off): an average would fit neither, and the older one is what
+				// the phone was before. The newer residual holds.
+				if (c.since_us > same->since_us) {
+					*same = c;
+				}
+				continue;
+			}
 			const double f = c.observations / (same->observations + c.observations);
 			for (int k = 0; k < 3; k++) {
 				same->hard_iron[k] += f * (c.hard_iron[k] - same->hard_iron[k]);
@@ -84,6 +93,7 @@ std::vector<DeviceCalibration> merge_calibrations(
 					f * (c.platform_bias[k] - same->platform_bias[k]);
 			}
 			same->observations += c.observations;
+			same->since_us = std::max(same->since_us, c.since_us);
 		}
 	}
 	return all;
@@ -216,6 +226,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		    "replaces it",
 		    device.c_str(), moved, to->hard_iron[0], to->hard_iron[1], to->hard_iron[2]);
 		*to = e.c;
+		to->since_us = now;
 		how = ", replaced";
 	} else if (to) {
 		// the average of the fits of one calibration state, by observations
@@ -230,9 +241,11 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	} else if (mine >= kMaxCalibrationsPerDevice) {
 		*least = e.c;
 		to = least;
+		to->since_us = now;
 	} else {
 		cals_.push_back(e.c);
 		to = &cals_.back();
+		to->since_us = now;
 	}
 	log(Level::info,
 	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "

@@ -48,6 +48,9 @@ namespace lodestone::service
 
 /// The calibrations a map publishes: per device and calibration state (platform biases within
 /// @p reach_ut), this gateway's own fit and every other gateway's, averaged by observations.
+/// Fits whose residuals lie more than @p reach_ut apart are not averaged: the one with the
+/// later since_us holds (the residual changed; on a tie, the one met first: the own fit).
+/// Own fits come first, then the others' in key order.
 std::vector<DeviceCalibration> merge_calibrations(
 	const std::vector<DeviceCalibration> &own,
 	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,

@@ -133,6 +133,7 @@ bool encode_calibrations(const CalibrationState &st, std::vector<std::uint8_t> &
 				  static_cast<float>(c.hard_iron[1]),
 				  static_cast<float>(c.hard_iron[2])};
 		o.observations = c.observations;
+		o.since_us = c.since_us;
 	}
 	std::size_t need = 0;
 	if (!pb_get_encoded_size(&need, lodestone_v1_DeviceCalibrations_fields, &m)) {
@@ -180,6 +181,7 @@ bool decode_calibrations(const std::uint8_t *p, std::size_t n, CalibrationState 
 			c.hard_iron[k] = v[3 + k];
 		}
 		c.observations = o.observations;
+		c.since_us = o.since_us;
 		st.slots.push_back(c);
 	}
 	return true;

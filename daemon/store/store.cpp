@@ -148,7 +148,13 @@ CREATE TABLE IF NOT EXISTS remote_calibrations(
   PRIMARY KEY (origin, device_id, slot));
 )SQL";
 
-constexpr int kSchemaVersion = 4;
+// Schema version 5: since when each calibration's residual holds (DeviceCalibration::since_us),
+// so that between gateways a newer residual wins over an older one it differs from, instead of
+// being averaged with it. Rows from before have 0: not known.
+constexpr const char *kSchema5Tables[] = {"device_calibrations", "remote_calibrations"};
+constexpr const char *kSchema5Column = "since_us INTEGER NOT NULL DEFAULT 0";
+
+constexpr int kSchemaVersion = 5;
 
 // ids of cached statements
 enum : int {
@@ -563,6 +569,28 @@ void Store::exec(const char *sql)
 	}
 }
 
+// Version 5's columns, on tables that lack them (a table that an earlier step just created
+// from its own version's schema does).
+void Store::schema5()
+{
+	for (const char *t : kSchema5Tables) {
+		sqlite3_stmt *q = nullptr;
+		const std::string probe = std::string("SELECT 1 FROM pragma_table_info('") + t +
+					  "') WHERE name = 'since_us'";
+		if (sqlite3_prepare_v2(db_, probe.c_str(), -1, &q, nullptr) != SQLITE_OK) {
+			throw StoreError(path_ + ": " + sqlite3_errmsg(db_) + " in: " + probe);
+		}
+		const int rc = sqlite3_step(q);
+		sqlite3_finalize(q);
+		if (rc == SQLITE_DONE) {
+			exec((std::string("ALTER TABLE ") + t + " ADD COLUMN " + kSchema5Column)
+				     .c_str());
+		} else if (rc != SQLITE_ROW) {
+			throw StoreError(path_ + ": " + sqlite3_errmsg(db_) + " in: " + probe);
+		}
+	}
+}
+
 void Store::migrate()
 {
 	begin();
@@ -573,17 +601,22 @@ void Store::migrate()
 			exec(kSchema2);
 			exec(kSchema3);
 			exec(kSchema4);
+			schema5();
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 			set_meta("map_version", "0");
-		} else if (*v == "1" || *v == "2" || *v == "3") {
-			// each step adds a table
-			if (*v == "1") {
+		} else if (*v == "1" || *v == "2" || *v == "3" || *v == "4") {
+			// each step adds a table or columns, in order
+			const int from = (*v)[0] - '0';
+			if (from < 2) {
 				exec(kSchema2);
 			}
-			if (*v == "1" || *v == "2") {
+			if (from < 3) {
 				exec(kSchema3);
 			}
-			exec(kSchema4);
+			if (from < 4) {
+				exec(kSchema4);
+			}
+			schema5();
 			set_meta("schema_version", std::to_string(kSchemaVersion));
 		} else if (*v != std::to_string(kSchemaVersion)) {
 			throw StoreError(path_ + ": store schema version " + *v +
@@ -724,8 +757,8 @@ void Store::set_device_weight(const std::string &id, double w)
 
 namespace
 {
-// A calibration's columns pb_x, pb_y, pb_z, b_x, b_y, b_z, observations: bound in that order,
-// and read back from column @p c on.
+// A calibration's columns pb_x, pb_y, pb_z, b_x, b_y, b_z, observations, since_us: bound in
+// that order, and read back from column @p c on.
 template <class S> S &bind_calibration(S &s, const DeviceCalibration &c)
 {
 	for (int k = 0; k < 3; k++) {
@@ -734,7 +767,7 @@ template <class S> S &bind_calibration(S &s, const DeviceCalibration &c)
 	for (int k = 0; k < 3; k++) {
 		s.bind(c.hard_iron[k]);
 	}
-	return s.bind(c.observations);
+	return s.bind(c.observations).bind(static_cast<std::int64_t>(c.since_us));
 }
 template <class S> DeviceCalibration calibration_row(const S &s, int c, std::string device)
 {
@@ -745,6 +778,8 @@ template <class S> DeviceCalibration calibration_row(const S &s, int c, std::str
 		d.hard_iron[k] = s.dbl(c + 3 + k);
 	}
 	d.observations = s.dbl(c + 6);
+	const std::int64_t since = s.i64(c + 7);
+	d.since_us = since > 0 ? static_cast<std::uint64_t>(since) : 0;
 	return d;
 }
 } // namespace
@@ -757,8 +792,8 @@ void Store::put_device_calibrations(const std::string &device,
 	for (const auto &c : cals) {
 		auto &q = stmt(q_cal_put,
 			       "INSERT INTO device_calibrations(device_id, slot, pb_x, pb_y, "
-			       "pb_z, b_x, b_y, b_z, observations, updated_us) "
-			       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+			       "pb_z, b_x, b_y, b_z, observations, since_us, updated_us) "
+			       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
 		bind_calibration(q.bind(device).bind(slot++), c)
 			.bind(static_cast<std::int64_t>(at_us))
 			.run();
@@ -767,8 +802,9 @@ void Store::put_device_calibrations(const std::string &device,
 
 std::vector<DeviceCalibration> Store::device_calibrations()
 {
-	auto &s = stmt(q_cal_all, "SELECT device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations "
-				  "FROM device_calibrations ORDER BY device_id, slot");
+	auto &s = stmt(q_cal_all,
+		       "SELECT device_id, pb_x, pb_y, pb_z, b_x, b_y, b_z, observations, since_us "
+		       "FROM device_calibrations ORDER BY device_id, slot");
 	std::vector<DeviceCalibration> v;
 	while (s.step()) {
 		v.push_back(calibration_row(s, 1, s.text(0)));
@@ -787,10 +823,11 @@ void Store::put_remote_calibrations(const std::string &origin, const std::string
 		.run();
 	std::int64_t slot = 0;
 	for (const auto &c : cals) {
-		auto &q = stmt(q_rcal_put,
-			       "INSERT INTO remote_calibrations(origin, device_id, slot, revision, "
-			       "pb_x, pb_y, pb_z, b_x, b_y, b_z, observations, updated_us) "
-			       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+		auto &q =
+			stmt(q_rcal_put,
+			     "INSERT INTO remote_calibrations(origin, device_id, slot, revision, "
+			     "pb_x, pb_y, pb_z, b_x, b_y, b_z, observations, since_us, updated_us) "
+			     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
 		q.bind(origin).bind(device).bind(slot++).bind(static_cast<std::int64_t>(revision));
 		bind_calibration(q, c).bind(static_cast<std::int64_t>(at_us)).run();
 	}
@@ -798,9 +835,10 @@ void Store::put_remote_calibrations(const std::string &origin, const std::string
 
 std::vector<RemoteCalibration> Store::remote_calibrations()
 {
-	auto &s = stmt(q_rcal_all,
-		       "SELECT origin, device_id, revision, pb_x, pb_y, pb_z, b_x, b_y, b_z, "
-		       "observations FROM remote_calibrations ORDER BY origin, device_id, slot");
+	auto &s = stmt(
+		q_rcal_all,
+		"SELECT origin, device_id, revision, pb_x, pb_y, pb_z, b_x, b_y, b_z, "
+		"observations, since_us FROM remote_calibrations ORDER BY origin, device_id, slot");
 	std::vector<RemoteCalibration> v;
 	while (s.step()) {
 		RemoteCalibration r;

@@ -188,6 +188,7 @@ class Store
 	class Stmt;
 	Stmt &stmt(int id, const char *sql);
 	void exec(const char *sql);
+	void schema5();
 	void migrate();
 
 	std::string path_;

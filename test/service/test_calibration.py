@@ -19,9 +19,10 @@ get this one's, and a revoked device loses its own.
 
 Between gateways (one mosquitto): what gateway 1 fitted reaches gateway 2 as gateway 1's
 (`remote_calibrations`, a DeviceCalibrations on lodestone/sync/cal/gw1/DEVICE), the phone's
-first session on gateway 2 applies it, gateway 2's own fit stays its own, a malformed or
-misaddressed message is counted and skipped, and revoking the device on gateway 1 takes
-gateway 1's calibration out of gateway 2.
+first session on gateway 2 applies it, gateway 2's own fit stays its own, a residual that
+changed on gateway 1 (the phone in its case) holds on gateway 2 over gateway 2's older fit, a
+malformed or misaddressed message is counted and skipped, and revoking the device on gateway 1
+takes gateway 1's calibration out of gateway 2.
 
 Usage: test_calibration.py --build BUILD --source SRC --work DIR
 """
@@ -413,6 +414,32 @@ class DeviceCalibrations(unittest.TestCase):
             # one calibration state of one device: each map applies one, the two fits merged
             self.assertEqual(map_calibrations("gw1"), 1)
             self.assertEqual(map_calibrations("gw2"), 1)
+            # The phone goes into its magnetic case and visits gateway 1: that session's fit
+            # replaces gateway 1's (the residual changed). Gateway 2 still holds its own fit
+            # from before the case, in the same calibration state: the newer residual holds
+            # in its map, not an average of the two, so the phone's next session there is
+            # corrected by the case's.
+            time.sleep(1.5)
+            walk(self, g1, toks[0], "room-magcase", 90, 23)
+            g1.wait_log("the residual changed, the fit replaces it")
+            self.assertTrue(svc.wait_for(
+                lambda: math.dist(calibrations(stores[0])[0][2], CASE) < 1.0),
+                f"gateway 1 kept {calibrations(stores[0])}")
+            case1 = calibrations(stores[0])[0][2]
+            self.assertTrue(svc.wait_for(lambda: any(
+                math.dist(c[3], case1) < 1e-4 for c in remote_calibrations(stores[1]))),
+                f"gateway 2 did not get gateway 1's new fit: {remote_calibrations(stores[1])}")
+            own2 = calibrations(stores[1])[0][2]
+            self.assertLess(math.dist(own2, TRUTH), 0.5)  # gateway 2's own: out of the case
+            time.sleep(1.5)
+            walk(self, g2, toks[1], "room-magcase", 90, 24)
+            self.assertTrue(svc.wait_for(lambda: len(fits(g2.text())) == 2),
+                            f"gateway 2's second session made no fit:\n{g2.text()[-3000:]}")
+            _, applied_case, corrected_case = fits(g2.text())[1]
+            self.assertLess(math.dist(applied_case, case1), 0.011,
+                            f"gateway 2 applied {applied_case}, gateway 1's new fit {case1}, "
+                            f"its own {own2}")
+            self.assertGreater(corrected_case, 1000)
             # malformed and misaddressed: counted, logged, skipped
             watch.publish("lodestone/sync/cal/gw9/phone-z", b"\xff\x01garbage", retain=False)
             g2.wait_log("not a DeviceCalibrations")
@@ -445,7 +472,10 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual(len(calibrations(stores[1])), 1)  # gateway 2's own stays
             print(f"\n  calibration over MQTT: gateway 1 fitted "
                   f"{vec(b1)} uT, gateway 2 applied it to "
-                  f"{corrected} samples of the phone's first session there", file=sys.stderr)
+                  f"{corrected} samples of the phone's first session there; in its case, "
+                  f"gateway 1's fit {vec(case1)} uT replaced it, and gateway 2 applied that "
+                  f"(not an average with its own {vec(own2)} uT) to {corrected_case} samples",
+                  file=sys.stderr)
         finally:
             watch.close()
             g1.stop()

@@ -696,8 +696,10 @@ void test_device_calibrations_cross_as_a_message_and_bad_ones_are_refused(void *
 	c.platform_bias[0] = 31, c.platform_bias[1] = -18, c.platform_bias[2] = 24.5;
 	c.hard_iron[0] = 2.0, c.hard_iron[1] = -1.5, c.hard_iron[2] = 0.25;
 	c.observations = 4321;
+	c.since_us = 1766500000123456; // a gateway clock [us]: exact in uint64
 	st.slots = {c, c};
 	st.slots[1].hard_iron[0] = -3;
+	st.slots[1].since_us = 0; // not known
 	std::vector<std::uint8_t> bytes;
 	assert_true(encode_calibrations(st, bytes));
 	CalibrationState back;
@@ -711,6 +713,7 @@ void test_device_calibrations_cross_as_a_message_and_bad_ones_are_refused(void *
 		assert_true(back.slots[0].hard_iron[k] == c.hard_iron[k]);
 	}
 	assert_true(back.slots[1].hard_iron[0] == -3 && back.slots[1].observations == 4321);
+	assert_true(back.slots[0].since_us == c.since_us && back.slots[1].since_us == 0);
 	// none: a device that has no calibration (revoked) is a message too
 	st.slots.clear();
 	assert_true(encode_calibrations(st, bytes));

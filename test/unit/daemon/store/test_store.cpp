@@ -171,7 +171,7 @@ void test_a_version_1_store_is_migrated(void **)
 	assert_true(threw);
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "4");
+		assert_string_equal(s.meta("schema_version")->c_str(), "5");
 	}
 	Store s(p, Store::Mode::existing);
 	session::CrowdMap m;
@@ -191,7 +191,7 @@ void test_a_version_2_store_gains_device_calibrations(void **)
 	}
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "4");
+		assert_string_equal(s.meta("schema_version")->c_str(), "5");
 	}
 	Store s(p, Store::Mode::existing);
 	DeviceCalibration c;
@@ -215,11 +215,46 @@ void test_a_version_3_store_gains_remote_calibrations(void **)
 	}
 	{
 		Store s(p, Store::Mode::create);
-		assert_string_equal(s.meta("schema_version")->c_str(), "4");
+		assert_string_equal(s.meta("schema_version")->c_str(), "5");
 	}
 	Store s(p, Store::Mode::existing);
 	assert_int_equal(s.device_calibrations().size(), 1); // what version 3 had stays
 	assert_true(s.remote_calibrations().empty());
+}
+
+void test_a_version_4_store_gains_calibration_times(void **)
+{
+	const std::string p = temp_path();
+	DeviceCalibration c;
+	c.platform_bias[0] = 30, c.hard_iron[2] = -1.5, c.observations = 400;
+	c.since_us = 99; // not kept by version 4
+	{
+		Store s(p, Store::Mode::create);
+		s.put_device_calibrations("phone-1", {c}, 5);
+		s.put_remote_calibrations("gw1", "phone-1", 7, {c}, 5);
+		for (const char *t : {"device_calibrations", "remote_calibrations"}) {
+			const std::string q =
+				std::string("ALTER TABLE ") + t + " DROP COLUMN since_us";
+			assert_int_equal(sqlite3_exec(s.db(), q.c_str(), nullptr, nullptr, nullptr),
+					 SQLITE_OK);
+		}
+		s.set_meta("schema_version", "4");
+	}
+	{
+		Store s(p, Store::Mode::create);
+		assert_string_equal(s.meta("schema_version")->c_str(), "5");
+	}
+	Store s(p, Store::Mode::existing);
+	// the rows stay, their time not known
+	const auto own = s.device_calibrations();
+	assert_int_equal(own.size(), 1);
+	assert_true(own[0].hard_iron[2] == -1.5 && own[0].since_us == 0);
+	const auto rem = s.remote_calibrations();
+	assert_int_equal(rem.size(), 1);
+	assert_true(rem[0].revision == 7 && rem[0].c.since_us == 0);
+	// and a time is kept from now on
+	s.put_device_calibrations("phone-1", {c}, 6);
+	assert_true(s.device_calibrations()[0].since_us == 99);
 }
 
 void test_remote_calibrations_are_replaced_per_origin_and_device(void **)
@@ -228,6 +263,7 @@ void test_remote_calibrations_are_replaced_per_origin_and_device(void **)
 	Store s(p, Store::Mode::create);
 	DeviceCalibration a, b;
 	a.platform_bias[0] = 10, a.hard_iron[0] = 1.25, a.observations = 100;
+	a.since_us = 1766500000123456;
 	b.platform_bias[1] = -20, b.hard_iron[1] = -2.5, b.observations = 200;
 	s.put_remote_calibrations("gw1", "p", 7, {a, b}, 1);
 	s.put_remote_calibrations("gw2", "p", 3, {b}, 1);
@@ -238,6 +274,7 @@ void test_remote_calibrations_are_replaced_per_origin_and_device(void **)
 	assert_string_equal(v[0].c.device.c_str(), "p");
 	assert_int_equal(v[0].revision, 7);
 	assert_true(v[0].c.hard_iron[0] == 1.25 && v[0].c.observations == 100);
+	assert_true(v[0].c.since_us == a.since_us && v[1].c.since_us == 0);
 	assert_true(v[1].c.hard_iron[1] == -2.5 && v[1].c.platform_bias[1] == -20);
 	assert_string_equal(v[2].origin.c_str(), "gw2");
 	s.put_remote_calibrations("gw1", "p", 9, {}, 2); // gw1 says p has none now
@@ -426,6 +463,7 @@ int main(void)
 		cmocka_unit_test(test_another_gateways_segments_load_back_as_theirs),
 		cmocka_unit_test(test_a_version_1_store_is_migrated),
 		cmocka_unit_test(test_a_version_2_store_gains_device_calibrations),
+		cmocka_unit_test(test_a_version_4_store_gains_calibration_times),
 		cmocka_unit_test(test_a_version_3_store_gains_remote_calibrations),
 		cmocka_unit_test(test_remote_calibrations_are_replaced_per_origin_and_device),
 		cmocka_unit_test(test_device_calibrations_are_replaced_per_device),
