@@ -27,7 +27,7 @@ lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds
 # from, so it ran these last, in number order, and the sanitized run ended on one of them with
 # the other core idle. COST: seconds each took in the sanitized tree (fresh-clone CI, 2 cores).
 set_tests_properties(service_map PROPERTIES COST 133)
-set_tests_properties(service_calibration PROPERTIES COST 160) # 112 before room-magcase
+set_tests_properties(service_calibration PROPERTIES COST 180) # 112 before room-magcase, 160 before the case between gateways
 set_tests_properties(service_replay PROPERTIES COST 77)
 set_tests_properties(service_kill9 PROPERTIES COST 56)
 set_tests_properties(service_bad_input PROPERTIES COST 45)
