@@ -30,6 +30,14 @@ ready() { for i in $(seq 1 60); do grep -q '"ready": true' "$1" && return 0; sle
 f0() { v=$(field "$1" "$2"); echo "${v:-0}"; }
 
 load() { for m in "$@"; do modprobe "$m" || echo "vm: modprobe $m failed"; done; }
+# bt_diag: after a failed BLE check, what the kernel and btvirt said (a link that went wrong in
+# the stack, not in our code, shows here: the one flake seen had MTU 23 from the first link on)
+bt_diag() {
+	echo "    -- kernel (bluetooth):"
+	dmesg | grep -iE 'bluetooth|hci|l2cap' | tail -15 | sed 's/^/    /'
+	echo "    -- btvirt:"
+	tail -15 $T/btvirt.log | sed 's/^/    /'
+}
 
 # ---- CAN ---------------------------------------------------------------------------------
 check_can() {
@@ -192,6 +200,7 @@ check_ble() {
 	else
 		fail ble "ranges=$ranges mtu=$mtu config_write=$cw bad=$bad connects=$connects disconnects=$disconnects hellos=$hellos"
 		show $T/ble.log $T/ble-sim.log | tail -20
+		bt_diag
 	fi
 }
 
@@ -373,6 +382,7 @@ check_svc_ble() {
 	else
 		fail svc-ble "phone exit=$prc lodestoned exit=$drc tag ranges=$tranges forwarded=$sent_range poses=$received lost=$lost mtu=$mtu bad=$tbad"
 		show $T/svc-ble-phone.log $T/svc-ble.log $T/svc-ble-sim.log | tail -20
+		bt_diag
 	fi
 }
 
