@@ -341,6 +341,30 @@ void MapService::remote_calibrations(session::CalibrationState &st, std::uint64_
 	}
 	log(Level::info, "map: gateway %s: device %s has %zu calibration%s", st.gateway.c_str(),
 	    st.device.c_str(), st.slots.size(), st.slots.size() == 1 ? "" : "s");
+	// Where the other gateway's residual and ours (of one calibration state) disagree, the
+	// map takes the newer instead of averaging them (merge_calibrations): say which.
+	const double reach = cfg_.estimator.mag_calibration_match_ut;
+	for (const auto &c : st.slots) {
+		for (const auto &o : cals_) {
+			if (o.device != c.device ||
+			    platform_bias_d2(o.platform_bias, c.platform_bias) > reach * reach) {
+				continue;
+			}
+			const double d = std::sqrt(platform_bias_d2(o.hard_iron, c.hard_iron));
+			if (d > reach) {
+				log(Level::info,
+				    "map: device %s: gateway %s's calibration [%.2f, %.2f, %.2f] "
+				    "uT is "
+				    "%.1f uT from ours [%.2f, %.2f, %.2f] uT: the residual "
+				    "changed, and "
+				    "the map takes %s (the newer)",
+				    c.device.c_str(), st.gateway.c_str(), c.hard_iron[0],
+				    c.hard_iron[1], c.hard_iron[2], d, o.hard_iron[0],
+				    o.hard_iron[1], o.hard_iron[2],
+				    c.since_us > o.since_us ? "theirs" : "ours");
+			}
+		}
+	}
 	writer_.post([g = st.gateway, d = st.device, r = st.revision, v = st.slots,
 		      now](store::Store &s) { s.put_remote_calibrations(g, d, r, v, now); });
 	// a device with none keeps its revision here, so an older state cannot bring them back

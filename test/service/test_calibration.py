@@ -431,6 +431,14 @@ class DeviceCalibrations(unittest.TestCase):
                 f"gateway 2 did not get gateway 1's new fit: {remote_calibrations(stores[1])}")
             own2 = calibrations(stores[1])[0][2]
             self.assertLess(math.dist(own2, TRUTH), 0.5)  # gateway 2's own: out of the case
+            g2.wait_log("the residual changed, and the map takes theirs (the newer)")
+            num = r"([-0-9.]+), ([-0-9.]+), ([-0-9.]+)"
+            said = re.search(r"device phone-a: gateway gw1's calibration \[" + num +
+                             r"\] uT is [0-9.]+ uT from ours \[" + num + r"\] uT", g2.text())
+            self.assertIsNotNone(said, g2.text()[-3000:])
+            v = [float(x) for x in said.groups()]
+            self.assertLess(math.dist(v[0:3], case1), 0.011)
+            self.assertLess(math.dist(v[3:6], own2), 0.011)
             time.sleep(1.5)
             walk(self, g2, toks[1], "room-magcase", 90, 24)
             self.assertTrue(svc.wait_for(lambda: len(fits(g2.text())) == 2),
