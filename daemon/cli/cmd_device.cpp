@@ -5,7 +5,8 @@
 //     token's SHA-256. A missing store is created.
 // lodestone device list --store FILE.db [--calibrations]
 //   --calibrations: the device calibrations lodestoned learned instead, one line per device and
-//   platform calibration state: device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin (µT;
+//   platform calibration state: device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,since_us,origin
+//   (µT; since_us: since when the residual holds, the fitting gateway's clock, 0 if not known;
 //   origin: empty for this gateway's own fits, else the gateway that shared it over MQTT)
 // lodestone device revoke --store FILE.db --id NAME
 //     The token stops working; a running lodestoned closes the device's sessions and takes its
@@ -50,12 +51,14 @@ int cmd_device(int argc, char **argv)
 			     {{"store", true}, {"calibrations", false}});
 		store::Store st(a.required("store"), store::Store::Mode::read_only);
 		if (a.has("calibrations")) {
-			std::printf("device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin\n");
+			std::printf(
+				"device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,since_us,origin\n");
 			auto row = [](const DeviceCalibration &c, const std::string &origin) {
-				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f,%s\n",
+				std::printf("%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.0f,%llu,%s\n",
 					    c.device.c_str(), c.platform_bias[0],
 					    c.platform_bias[1], c.platform_bias[2], c.hard_iron[0],
 					    c.hard_iron[1], c.hard_iron[2], c.observations,
+					    static_cast<unsigned long long>(c.since_us),
 					    origin.c_str());
 			};
 			for (const auto &c : st.device_calibrations()) {

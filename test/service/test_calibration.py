@@ -214,10 +214,14 @@ class DeviceCalibrations(unittest.TestCase):
             # and `lodestone device list --calibrations` shows it
             rows = ENV.run("device", "list", "--store", store,
                            "--calibrations").stdout.strip().splitlines()
-            self.assertEqual(rows[0], "device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,origin")
+            self.assertEqual(rows[0], "device,pb_x,pb_y,pb_z,b_x,b_y,b_z,observations,"
+                                      "since_us,origin")
             self.assertEqual(len(rows), 2)
             f = rows[1].split(",")
             self.assertEqual(f[0], "phone-a")
+            # since when its residual holds: the first session's end, on this gateway's clock
+            self.assertLess(abs(int(f[8]) / 1e6 - time.time()), 600)
+            self.assertEqual(f[9], "")  # this gateway's own
             self.assertLess(math.dist([float(v) for v in f[4:7]], cals[0][2]), 0.002)
             # a phone that does not say how its platform calibrated gets none
             walk(self, dm, plain, "room", 60, 13)
@@ -396,6 +400,7 @@ class DeviceCalibrations(unittest.TestCase):
             self.assertEqual(len(rows), 2)
             self.assertEqual(rows[1].split(",")[0], "phone-a")
             self.assertEqual(rows[1].split(",")[-1], "gw1")
+            self.assertGreater(int(rows[1].split(",")[-2]), 0)  # since when it holds
             # the phone's first session on gateway 2 (whose map came from gateway 1 too)
             # applies gateway 1's fit, and gateway 2's own fit stays gateway 2's
             time.sleep(1.5)
