@@ -55,6 +55,15 @@ MapService::MapService(const ServiceConfig &cfg, store::Store &st, StoreWriter &
 	    cals_.size(), remote_.size());
 }
 
+namespace
+{
+/// How far apart two fits' residuals lie [µT]; past the match radius the residual changed.
+double residual_distance(const DeviceCalibration &a, const DeviceCalibration &b)
+{
+	return std::sqrt(platform_bias_d2(a.hard_iron, b.hard_iron));
+}
+} // namespace
+
 std::vector<DeviceCalibration> merge_calibrations(
 	const std::vector<DeviceCalibration> &own,
 	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
@@ -77,7 +86,7 @@ std::vector<DeviceCalibration> merge_calibrations(
 				all.push_back(c);
 				continue;
 			}
-			if (platform_bias_d2(same->hard_iron, c.hard_iron) > reach_ut * reach_ut) {
+			if (residual_distance(*same, c) > reach_ut) {
 				// The residual changed between the two fits (a magnetic case put on or
 				// taken off): an average would fit neither, and the older one is what
 				// the phone was before. The newer residual holds.
@@ -215,7 +224,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 	}
 	DeviceCalibration *to = same;
 	const char *how = ", new";
-	const double moved = same ? std::sqrt(platform_bias_d2(same->hard_iron, e.c.hard_iron)) : 0;
+	const double moved = same ? residual_distance(*same, e.c) : 0;
 	if (to && moved > reach) {
 		// The residual itself changed under the same platform state (a magnetic case put
 		// on or taken off): an average with the old offset would fit neither, and every
@@ -350,14 +359,13 @@ void MapService::remote_calibrations(session::CalibrationState &st, std::uint64_
 			    platform_bias_d2(o.platform_bias, c.platform_bias) > reach * reach) {
 				continue;
 			}
-			const double d = std::sqrt(platform_bias_d2(o.hard_iron, c.hard_iron));
+			const double d = residual_distance(o, c);
 			if (d > reach) {
 				log(Level::info,
-				    "map: device %s: gateway %s's calibration [%.2f, %.2f, %.2f] "
-				    "uT is "
-				    "%.1f uT from ours [%.2f, %.2f, %.2f] uT: the residual "
-				    "changed, and "
-				    "the map takes %s (the newer)",
+				    "map: device %s: gateway %s's calibration "
+				    "[%.2f, %.2f, %.2f] uT is %.1f uT from ours "
+				    "[%.2f, %.2f, %.2f] uT: the residual changed, "
+				    "and the map takes %s (the newer)",
 				    c.device.c_str(), st.gateway.c_str(), c.hard_iron[0],
 				    c.hard_iron[1], c.hard_iron[2], d, o.hard_iron[0],
 				    o.hard_iron[1], o.hard_iron[2],
