@@ -108,6 +108,50 @@ std::vector<DeviceCalibration> merge_calibrations(
 	return all;
 }
 
+std::uint64_t
+fit_since(const std::vector<DeviceCalibration> &own,
+	  const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	  const std::string &device, const double platform_bias[3], double reach_ut,
+	  std::uint64_t now_us)
+{
+	std::uint64_t since = now_us;
+	auto after = [&](const DeviceCalibration &c) {
+		if (c.device == device &&
+		    platform_bias_d2(c.platform_bias, platform_bias) <= reach_ut * reach_ut &&
+		    c.since_us >= since) {
+			// (saturating: a time at the end of the range stays there, not 0, "not known")
+			since = c.since_us == UINT64_MAX ? c.since_us : c.since_us + 1;
+		}
+	};
+	for (const auto &c : own) {
+		after(c);
+	}
+	for (const auto &[key, rs] : remote) {
+		for (const auto &c : rs.slots) {
+			after(c);
+		}
+	}
+	return since;
+}
+
+bool outranked(
+	const DeviceCalibration &fit,
+	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	double reach_ut)
+{
+	for (const auto &[key, rs] : remote) {
+		for (const auto &c : rs.slots) {
+			if (c.device == fit.device &&
+			    platform_bias_d2(c.platform_bias, fit.platform_bias) <=
+				    reach_ut * reach_ut &&
+			    residual_distance(c, fit) > reach_ut && c.since_us > fit.since_us) {
+				return true;
+			}
+		}
+	}
+	return false;
+}
+
 std::shared_ptr<MagMap> MapService::snapshot() const
 {
 	auto m = std::make_shared<MagMap>(map_.snapshot());
@@ -222,6 +266,23 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		    "are not",
 		    static_cast<unsigned long long>(e.session));
 	}
+	// (before the fit changes cals_: the fits it must come after)
+	const std::uint64_t since =
+		fit_since(cals_, remote_, device, e.c.platform_bias, reach, now);
+	auto stamp = [&](DeviceCalibration *c) {
+		c->since_us = since;
+		if (since > now) {
+			log(Level::error,
+			    "map: device %s: this gateway's clock (%llu us) is not past the newest "
+			    "fit "
+			    "of that calibration state it knows (%llu us): the new fit holds from "
+			    "%llu "
+			    "us, so that it is the newer (is the clock set?)",
+			    device.c_str(), static_cast<unsigned long long>(now),
+			    static_cast<unsigned long long>(since - 1),
+			    static_cast<unsigned long long>(since));
+		}
+	};
 	DeviceCalibration *to = same;
 	const char *how = ", new";
 	const double moved = same ? residual_distance(*same, e.c) : 0;
@@ -235,7 +296,7 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		    "replaces it",
 		    device.c_str(), moved, to->hard_iron[0], to->hard_iron[1], to->hard_iron[2]);
 		*to = e.c;
-		to->since_us = now;
+		stamp(to);
 		how = ", replaced";
 	} else if (to) {
 		// the average of the fits of one calibration state, by observations
@@ -247,14 +308,24 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		}
 		to->observations = n0 + n1;
 		how = ", averaged";
+		if (outranked(*to, remote_, reach)) {
+			// Another gateway saw the residual change (a magnetic case put on) after this
+			// fit's residual began; the phone here has it again (the case taken off), so it
+			// holds again from now, or the map would keep taking theirs.
+			log(Level::info,
+			    "map: device %s: another gateway's newer calibration of that state has "
+			    "another residual, and this fit agrees with ours: ours holds again",
+			    device.c_str());
+			stamp(to);
+		}
 	} else if (mine >= kMaxCalibrationsPerDevice) {
 		*least = e.c;
 		to = least;
-		to->since_us = now;
+		stamp(to);
 	} else {
 		cals_.push_back(e.c);
 		to = &cals_.back();
-		to->since_us = now;
+		stamp(to);
 	}
 	log(Level::info,
 	    "map: device %s calibration [%.2f, %.2f, %.2f] uT under platform bias "

@@ -56,6 +56,26 @@ std::vector<DeviceCalibration> merge_calibrations(
 	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
 	double reach_ut);
 
+/// Since when a fit of @p device made now under @p platform_bias holds: @p now_us, this
+/// gateway's clock, but never at or before a fit of the same device and state (platform bias
+/// within @p reach_ut) that the gateway already knows, its own or another gateway's. A fit made
+/// after another one was seen is then newer than it (as with a Lamport clock) even where this
+/// gateway's clock is behind: a Raspberry Pi has no real-time clock, and one that booted
+/// without network time counts from 1970.
+std::uint64_t
+fit_since(const std::vector<DeviceCalibration> &own,
+	  const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	  const std::string &device, const double platform_bias[3], double reach_ut,
+	  std::uint64_t now_us);
+
+/// Whether another gateway holds a fit of @p fit's device and state whose residual lies more
+/// than @p reach_ut from @p fit's and that is newer than @p fit (since_us): in the map
+/// (merge_calibrations) that one would hold over @p fit.
+bool outranked(
+	const DeviceCalibration &fit,
+	const std::map<std::pair<std::string, std::string>, session::CalibrationState> &remote,
+	double reach_ut);
+
 class MapService
 {
       public:
