@@ -273,11 +273,9 @@ void MapService::calibrate(const Calibrate &e, std::uint64_t now)
 		c->since_us = since;
 		if (since > now) {
 			log(Level::error,
-			    "map: device %s: this gateway's clock (%llu us) is not past the newest "
-			    "fit "
-			    "of that calibration state it knows (%llu us): the new fit holds from "
-			    "%llu "
-			    "us, so that it is the newer (is the clock set?)",
+			    "map: device %s: this gateway's clock (%llu us) is not past the "
+			    "newest fit of that calibration state it knows (%llu us): the new "
+			    "fit holds from %llu us, so that it is the newer (is the clock set?)",
 			    device.c_str(), static_cast<unsigned long long>(now),
 			    static_cast<unsigned long long>(since - 1),
 			    static_cast<unsigned long long>(since));
