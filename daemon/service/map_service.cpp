@@ -62,6 +62,14 @@ double residual_distance(const DeviceCalibration &a, const DeviceCalibration &b)
 {
 	return std::sqrt(platform_bias_d2(a.hard_iron, b.hard_iron));
 }
+
+/// Whether @p c is a fit of @p device under the calibration state of @p platform_bias.
+bool same_state(const DeviceCalibration &c, const std::string &device,
+		const double platform_bias[3], double reach_ut)
+{
+	return c.device == device &&
+	       platform_bias_d2(c.platform_bias, platform_bias) <= reach_ut * reach_ut;
+}
 } // namespace
 
 std::vector<DeviceCalibration> merge_calibrations(
@@ -116,9 +124,7 @@ fit_since(const std::vector<DeviceCalibration> &own,
 {
 	std::uint64_t since = now_us;
 	auto after = [&](const DeviceCalibration &c) {
-		if (c.device == device &&
-		    platform_bias_d2(c.platform_bias, platform_bias) <= reach_ut * reach_ut &&
-		    c.since_us >= since) {
+		if (same_state(c, device, platform_bias, reach_ut) && c.since_us >= since) {
 			// (saturating: a time at the end of the range stays there, not 0, "not known")
 			since = c.since_us == UINT64_MAX ? c.since_us : c.since_us + 1;
 		}
@@ -141,9 +147,7 @@ bool outranked(
 {
 	for (const auto &[key, rs] : remote) {
 		for (const auto &c : rs.slots) {
-			if (c.device == fit.device &&
-			    platform_bias_d2(c.platform_bias, fit.platform_bias) <=
-				    reach_ut * reach_ut &&
+			if (same_state(c, fit.device, fit.platform_bias, reach_ut) &&
 			    residual_distance(c, fit) > reach_ut && c.since_us > fit.since_us) {
 				return true;
 			}
@@ -424,8 +428,7 @@ void MapService::remote_calibrations(session::CalibrationState &st, std::uint64_
 	const double reach = cfg_.estimator.mag_calibration_match_ut;
 	for (const auto &c : st.slots) {
 		for (const auto &o : cals_) {
-			if (o.device != c.device ||
-			    platform_bias_d2(o.platform_bias, c.platform_bias) > reach * reach) {
+			if (!same_state(o, c.device, c.platform_bias, reach)) {
 				continue;
 			}
 			const double d = residual_distance(o, c);

@@ -37,6 +37,12 @@ DeviceCalibration cal(const char *device, double pbx, double bx, double n)
 	return c;
 }
 
+DeviceCalibration at(DeviceCalibration c, std::uint64_t since)
+{
+	c.since_us = since;
+	return c;
+}
+
 void test_one_state_of_one_device_is_averaged_across_gateways_by_observations(void **)
 {
 	const std::vector<DeviceCalibration> own = {cal("phone-a", 31, 2.0, 3000)};
@@ -77,10 +83,6 @@ void test_a_newer_residual_holds_over_an_older_one_it_differs_from(void **)
 	// A phone put in a magnetic case: gateway 1 saw it in the case (a residual 20 uT off
 	// the old one, under the same platform state) after this gateway and gateway 2 last fitted
 	// it out of the case. The average of 2 and 22 uT fits neither.
-	auto at = [](DeviceCalibration c, std::uint64_t since) {
-		c.since_us = since;
-		return c;
-	};
 	const std::vector<DeviceCalibration> own = {at(cal("phone-a", 31, 2.0, 3000), 100)};
 	std::map<std::pair<std::string, std::string>, session::CalibrationState> remote;
 	auto &g1 = remote[{"gw1", "phone-a"}];
@@ -110,10 +112,6 @@ void test_a_newer_residual_holds_over_an_older_one_it_differs_from(void **)
 
 void test_a_fit_made_after_another_is_newer_whatever_the_clock_says(void **)
 {
-	auto at = [](DeviceCalibration c, std::uint64_t since) {
-		c.since_us = since;
-		return c;
-	};
 	// Gateway 1 (its clock right: December 2025) fitted the phone in its case. This gateway
 	// is a Pi that booted without network time: its clock says 5 s after 1970.
 	const std::uint64_t gw1_t = 1766500000000000, now = 5000000;
@@ -184,10 +182,6 @@ void test_the_service_dates_its_fits_after_every_fit_of_the_state_it_knows(void 
 		assert_true(cv.wait_for(lk, std::chrono::seconds(10),
 					[&] { return said.size() >= k; }));
 		return said[k - 1];
-	};
-	auto at = [](DeviceCalibration c, std::uint64_t since) {
-		c.since_us = since;
-		return c;
 	};
 	// Gateway 1 fitted the phone in its case by a clock in 2100 (this machine's is behind
 	// it, as a Pi's without network time is behind everyone's).
