@@ -149,8 +149,27 @@ if(NOT LODESTONE_PORTABLE_ONLY)
 endif()
 
 if(NOT LODESTONE_PORTABLE_ONLY)
+  # The web console (`lodestone console`): the page compiled in, served from what the broker
+  # carries.
+  add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/console_page.cpp
+    COMMAND ${CMAKE_COMMAND} -DIN=${CMAKE_CURRENT_SOURCE_DIR}/console/console.html
+            -DOUT=${CMAKE_CURRENT_BINARY_DIR}/console_page.cpp
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/console/embed.cmake
+    DEPENDS console/console.html console/embed.cmake
+    COMMENT "Embedding the web console page")
+  add_library(lodestone_console_model STATIC console/model.cpp
+              ${CMAKE_CURRENT_BINARY_DIR}/console_page.cpp)
+  target_link_libraries(lodestone_console_model PUBLIC lodestone_session)
+  target_compile_options(lodestone_console_model PRIVATE -Wshadow -Wconversion
+                         -Wno-sign-conversion)
+  add_library(lodestone_console STATIC console/console.cpp)
+  target_link_libraries(lodestone_console PUBLIC lodestone_console_model lodestone_service)
+  target_compile_options(lodestone_console PRIVATE -Wshadow -Wconversion -Wno-sign-conversion)
+
   # the service's commands of the `lodestone` tool
-  target_sources(lodestone PRIVATE cli/cmd_device.cpp cli/cmd_phone.cpp cli/cmd_recording.cpp)
-  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static lodestone_transport)
+  target_sources(lodestone PRIVATE cli/cmd_device.cpp cli/cmd_phone.cpp cli/cmd_recording.cpp
+                 cli/cmd_console.cpp)
+  target_link_libraries(lodestone PRIVATE lodestone_store lodestone_client_static lodestone_transport
+                        lodestone_console)
   target_compile_definitions(lodestone PRIVATE LODESTONE_HAVE_STORE=1)
 endif()

@@ -1,10 +1,13 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
 // lodestone demo [--out DIR] [--speed X] [--reloc-speed X] [--mappers N] [--seed S]
-//                [--map-s T] [--reloc-s T] [--no-report] [--keep] [--quick] [--quiet]
+//                [--map-s T] [--reloc-s T] [--console HOST:PORT | --no-console] [--no-report]
+//                [--keep] [--quick] [--quiet]
 // The whole system on this machine, nothing to configure, on a live one-screen status:
 //   0. a temporary store with the cafe's beacons (deploy.csv) and two device tokens
-//      (`lodestone device add`), and `lodestoned` on a free localhost port;
+//      (`lodestone device add`), and `lodestoned` on a free localhost port; where mosquitto is
+//      installed, a broker on another and the web console (`lodestone console`) at --console
+//      (127.0.0.1:8080, or a free port when that one is taken), live while the demo runs;
 //   1. `lodestone phone --scenario cafe --count 3 --explore --radio`: three phones (--mappers)
 //      survey the cafe of the world model (hw/sim/world) for --map-s (180 s, at --speed 10);
 //      the five beacons and the tags run the real firmware on simulated DW1000s; their
@@ -14,7 +17,8 @@
 // Each phone compares the poses lodestoned sends back with the world's truth and writes its
 // state to a status file every 0.2 s; this command draws those on one screen. Then the
 // evaluation report (`lodestone eval` on the cafe and the office, one seed) is written to DIR
-// with the demo's own summary (demo.json, lodestoned.log), and the paths are printed. Virtual
+// with the demo's own summary (demo.json, lodestoned.log) and the console's last picture
+// (console.html, console.json), and the paths are printed. Virtual
 // time runs --speed times real time. --quick: shorter walks, a short cafe-only report (tests).
 // --keep: keep the temporary store and logs (their folder is printed).
 #include <algorithm>
@@ -259,7 +263,8 @@ struct Act {
 };
 
 void screen(FILE *f, bool tty, double elapsed, const world::Scenario &sc, int port,
-	    const std::string &dir, const std::vector<Act> &acts, int act)
+	    const std::string &dir, const std::string &console, const std::vector<Act> &acts,
+	    int act)
 {
 	if (tty) {
 		std::fprintf(f, "\033[H\033[2J");
@@ -269,6 +274,9 @@ void screen(FILE *f, bool tty, double elapsed, const world::Scenario &sc, int po
 		     "%.0f s\n",
 		     sc.name.c_str(), sc.area_m2(), sc.beacons.size(), port, elapsed);
 	std::fprintf(f, "store   %s/site.db (temporary)\n", dir.c_str());
+	if (!console.empty()) {
+		std::fprintf(f, "console %s (live: open it in a browser)\n", console.c_str());
+	}
 	std::fprintf(f,
 		     "radio   %zu beacons and each phone's tag run the firmware on simulated "
 		     "DW1000s\n",
@@ -331,6 +339,8 @@ int cmd_demo(int argc, char **argv)
 		      {"map-s", true},
 		      {"reloc-s", true},
 		      {"reloc-speed", true},
+		      {"console", true},
+		      {"no-console", false},
 		      {"mappers", true},
 		      {"no-report", false},
 		      {"keep", false},
@@ -383,6 +393,39 @@ int cmd_demo(int argc, char **argv)
 			c << key << " = " << value << "  # the site's (scenario file)\n";
 		}
 	}
+	// the broker and the web console, where mosquitto is installed
+	const bool want_console = !a.has("no-console");
+	std::string mosquitto;
+	for (const char *p : {"/usr/sbin/mosquitto", "/usr/local/sbin/mosquitto"}) {
+		if (mosquitto.empty() && ::access(p, X_OK) == 0) {
+			mosquitto = p;
+		}
+	}
+	if (want_console && mosquitto.empty() && !quiet) {
+		std::printf("demo: no mosquitto here (apt install mosquitto): running without the "
+			    "broker and the web console\n");
+	}
+	const bool with_console = want_console && !mosquitto.empty();
+	std::string console_listen = a.get("console", "127.0.0.1:8080");
+	int console_port = 0;
+	{
+		const auto colon = console_listen.rfind(':');
+		char *end = nullptr;
+		const long p = colon == std::string::npos
+				       ? -1
+				       : std::strtol(console_listen.c_str() + colon + 1, &end, 10);
+		if (p < 0 || p > 65535 || !end || *end) {
+			throw UsageError("lodestone demo: --console: expected HOST:PORT, got '" +
+					 console_listen + "'");
+		}
+		console_port = static_cast<int>(p);
+		if (with_console && (console_port == 0 || can_connect(console_port))) {
+			// taken (another console, a web server): a free one, said on the screen
+			console_port = free_port();
+			console_listen =
+				console_listen.substr(0, colon + 1) + std::to_string(console_port);
+		}
+	}
 	const std::string store = dir + "/site.db";
 	const std::string tok_mapper =
 		run_capture({lodestone, "device", "add", "--store", store, "--id", "mapper"}, dir);
@@ -392,9 +435,41 @@ int cmd_demo(int argc, char **argv)
 	const std::string addr = "127.0.0.1:" + std::to_string(port);
 	std::signal(SIGINT, on_signal);
 	std::signal(SIGTERM, on_signal);
+	Child mq, con;
+	std::vector<std::string> gw_args = {lodestoned, "--listen",        addr, "--store", store,
+					    "--config", dir + "/site.conf"};
+	std::string console_url;
+	if (with_console) {
+		const int mq_port = free_port();
+		{
+			std::ofstream c(dir + "/mosquitto.conf");
+			c << "# written by lodestone demo\nlistener " << mq_port
+			  << " 127.0.0.1\nallow_anonymous true\npersistence false\n"
+			  << "log_dest stdout\n";
+		}
+		mq.start({mosquitto, "-c", dir + "/mosquitto.conf"}, dir + "/mosquitto.log",
+			 dir + "/mosquitto.log");
+		for (int i = 0; !can_connect(mq_port); i++) {
+			if (i > 100 || mq.exited()) {
+				throw io::InputError(mosquitto, 0,
+						     "did not start: " +
+							     slurp(dir + "/mosquitto.log"));
+			}
+			std::this_thread::sleep_for(std::chrono::milliseconds(50));
+		}
+		const std::string mq_addr = "127.0.0.1:" + std::to_string(mq_port);
+		gw_args.insert(gw_args.end(), {"--mqtt", mq_addr});
+		con.start({lodestone, "console", "--mqtt", mq_addr, "--listen", console_listen,
+			   "--snapshot", out + "/console.json", "--snapshot-html",
+			   out + "/console.html"},
+			  dir + "/console.out", dir + "/console.log");
+		console_url = "http://" + console_listen + "/";
+		if (!quiet && !tty) {
+			std::printf("console %s\n", console_url.c_str());
+		}
+	}
 	Child gw;
-	gw.start({lodestoned, "--listen", addr, "--store", store, "--config", dir + "/site.conf"},
-		 dir + "/lodestoned.out", dir + "/lodestoned.log");
+	gw.start(gw_args, dir + "/lodestoned.out", dir + "/lodestoned.log");
 	for (int i = 0; !can_connect(port); i++) {
 		if (i > 100 || gw.exited()) {
 			throw io::InputError(lodestoned, 0,
@@ -467,8 +542,8 @@ int cmd_demo(int argc, char **argv)
 			done = ph.exited();
 			acts[k].last = lines_of(acts[k].status);
 			if (!quiet && tty) {
-				screen(stdout, tty, wall_now() - w0, sc, port, dir, acts,
-				       static_cast<int>(k));
+				screen(stdout, tty, wall_now() - w0, sc, port, dir, console_url,
+				       acts, static_cast<int>(k));
 			}
 			if (!done) {
 				std::this_thread::sleep_for(std::chrono::milliseconds(200));
@@ -476,7 +551,7 @@ int cmd_demo(int argc, char **argv)
 		}
 		acts[k].last = lines_of(acts[k].status);
 		if (!quiet && !tty) {
-			screen(stdout, false, wall_now() - w0, sc, port, dir, acts,
+			screen(stdout, false, wall_now() - w0, sc, port, dir, console_url, acts,
 			       static_cast<int>(k));
 		}
 		if (g_stop || ph.status() != 0) {
@@ -488,6 +563,19 @@ int cmd_demo(int argc, char **argv)
 		}
 	}
 	gw.stop();
+	if (with_console) {
+		// the gateway's last messages (sessions disconnected, its will) reach the console,
+		// which writes its last picture when it stops
+		std::this_thread::sleep_for(std::chrono::milliseconds(300));
+		con.stop();
+		mq.stop();
+		if (con.status() != 0 && !quiet) {
+			std::fprintf(stderr, "lodestone demo: the console exited %d\n%s",
+				     con.status(), slurp(dir + "/console.log").c_str());
+		}
+		std::ofstream f(out + "/console.log");
+		f << slurp(dir + "/console.log");
+	}
 	if (g_stop) {
 		std::fprintf(stderr, "lodestone demo: interrupted (temporary files in %s)\n",
 			     dir.c_str());
@@ -619,7 +707,8 @@ int cmd_demo(int argc, char **argv)
 		for (const char *n :
 		     {"deploy.csv", "site.conf", "site.db", "site.db-wal", "site.db-shm", "cmd.out",
 		      "cmd.err", "lodestoned.out", "lodestoned.log", "act1.status", "act2.status",
-		      "act1.out", "act1.err", "act2.out", "act2.err"}) {
+		      "act1.out", "act1.err", "act2.out", "act2.err", "mosquitto.conf",
+		      "mosquitto.log", "console.out", "console.log"}) {
 			::unlink((dir + "/" + n).c_str());
 		}
 		::rmdir(dir.c_str());
@@ -670,6 +759,11 @@ int cmd_demo(int argc, char **argv)
 	std::printf("\nreport: %s (demo), %s (evaluation)%s%s, %s/lodestoned.log\n",
 		    demo_json.c_str(), json.c_str(), drawn ? ", plots in " : "",
 		    drawn ? (plots + "/").c_str() : "", out.c_str());
+	if (with_console) {
+		std::printf("console: its last picture in %s/console.html (open it in a browser), "
+			    "the state in %s/console.json\n",
+			    out.c_str(), out.c_str());
+	}
 	std::printf("demo finished in %.0f s\n", wall_now() - w0);
 	return drawn ? 0 : 1;
 #endif

@@ -38,6 +38,7 @@ int cmd_device(int argc, char **argv);
 int cmd_beacon(int argc, char **argv);
 int cmd_phone(int argc, char **argv);
 int cmd_recording(int argc, char **argv);
+int cmd_console(int argc, char **argv);
 #endif
 
 } // namespace lodestone::cli

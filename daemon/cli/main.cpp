@@ -32,6 +32,9 @@ int usage(FILE *f)
 		"  beacon     import | list the beacon map: --store FILE.db\n"
 		"  phone      simulate phones against lodestoned: --connect HOST:PORT --token T\n"
 		"  recording  list | export session recordings: --store FILE.db\n"
+		"  console    the live web console of what the gateways publish: --mqtt "
+		"HOST:PORT\n"
+		"             --listen HOST:PORT (default 127.0.0.1:8080)\n"
 #endif
 	);
 	return f == stderr ? 2 : 0;
@@ -73,6 +76,9 @@ int main(int argc, char **argv)
 		}
 		if (std::strcmp(cmd, "recording") == 0) {
 			return cmd_recording(argc, argv);
+		}
+		if (std::strcmp(cmd, "console") == 0) {
+			return cmd_console(argc, argv);
 		}
 #endif
 		if (std::strcmp(cmd, "--help") == 0 || std::strcmp(cmd, "help") == 0) {

@@ -17,6 +17,8 @@ enum class Level {
 
 /// The level lines must reach to be printed (process-wide: the log is the one shared sink).
 void set_log_level(int level);
+/// The name each line starts with (default "lodestoned"); a string that outlives the process.
+void set_log_program(const char *name);
 bool log_enabled(Level l);
 /// Print one formatted line (no varargs: a template over snprintf).
 void log_line(Level l, const char *text);

@@ -7,6 +7,7 @@
 #include <csignal>
 #include <cstring>
 #include <fcntl.h>
+#include <map>
 #include <netdb.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -352,9 +353,9 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 				std::snprintf(
 					b, sizeof(b),
 					"{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,"
-					"\"gateway\":\"%s\"}",
+					"\"gateway\":\"%s\",\"cell_m\":%.6g}",
 					static_cast<unsigned long long>(v), cells, tw,
-					json_escape(gateway_).c_str());
+					json_escape(gateway_).c_str(), cfg_.map.cell_m);
 				mqtt_->publish(topic("map/version"), b, 1, true);
 			}
 		},
@@ -510,6 +511,37 @@ void Server::reload_beacons()
 	}
 	beacons_ = std::move(b);
 	push_beacon_configs();
+	publish_beacon_infos(false);
+}
+
+// PREFIX/beacon/ID/info, retained: the beacon map as the store holds it, for the web console
+// and anything else that draws the floor. Only what changed is published; a beacon taken out
+// of the store has its retained message cleared.
+void Server::publish_beacon_infos(bool all)
+{
+	if (!mqtt_) {
+		return;
+	}
+	std::map<std::uint32_t, std::string> now;
+	for (const auto &b : beacon_infos_) {
+		ls_envelope e{};
+		e.which_body = lodestone_v1_Envelope_beacon_info_tag;
+		e.body.beacon_info = b;
+		now[b.id] = body_json(e);
+	}
+	for (const auto &[id, j] : now) {
+		const auto it = beacon_pub_.find(id);
+		if (all || it == beacon_pub_.end() || it->second != j) {
+			mqtt_->publish(topic("beacon/" + std::to_string(id) + "/info"), j, 1, true);
+		}
+	}
+	for (const auto &[id, j] : beacon_pub_) {
+		if (!now.count(id)) {
+			mqtt_->publish(topic("beacon/" + std::to_string(id) + "/info"), "", 1,
+				       true);
+		}
+	}
+	beacon_pub_ = std::move(now);
 }
 
 // The beacons on CAN get their configuration from the store (position, antenna delays, TDMA
@@ -1433,10 +1465,12 @@ void Server::on_mqtt_connected()
 	const auto st = map_->stats();
 	char b[256];
 	std::snprintf(b, sizeof(b),
-		      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,\"gateway\":\"%s\"}",
+		      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,\"gateway\":\"%s\","
+		      "\"cell_m\":%.6g}",
 		      static_cast<unsigned long long>(st.version), st.cells, st.total_weight,
-		      json_escape(gateway_).c_str());
+		      json_escape(gateway_).c_str(), cfg_.map.cell_m);
 	mqtt_->publish(topic("map/version"), b, 1, true);
+	publish_beacon_infos(true);
 	content_.for_each([&](const lodestone_v1_ContentAnchor &a) { publish_content(a, true); });
 	if (cfg_.mqtt_sync) {
 		// What was published while the broker was away was dropped, and a broker that

@@ -20,6 +20,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -104,6 +105,7 @@ class Server
 	void on_mqtt_map(const std::string &topic, const std::vector<std::uint8_t> &p);
 	void on_mqtt_calibrations(const std::string &topic, const std::vector<std::uint8_t> &p);
 	void reload_beacons();
+	void publish_beacon_infos(bool all);
 	void poll_revocations();
 	void end_session(const std::shared_ptr<Session> &s);
 	std::string topic(const std::string &rest) const;
@@ -122,6 +124,7 @@ class Server
 	std::vector<lodestone_v1_BeaconInfo> beacon_infos_; ///< the store's, as last loaded
 	std::unique_ptr<HwLinks> hw_;                       ///< USB bridge, HID tag, CAN gateway
 	std::vector<lodestone_v1_BeaconConfig> pushed_;     ///< configs last handed to CAN
+	std::map<std::uint32_t, std::string> beacon_pub_;   ///< beacon/ID/info last published
 
 	int listen_fd_ = -1, epoll_fd_ = -1, signal_fd_ = -1, wake_fd_ = -1;
 	std::uint64_t next_conn_ = 1, next_session_ = 1, session_reserved_ = 0;

@@ -12,7 +12,9 @@ Checks (the bounds are the issue's definitions, not fitted numbers):
   (position within 0.5 m and heading within 10°, held 0.5 s), ended within those bounds, and
   its heading a second after its start was better than a constant-field map does (25°, the
   must-show's bound for "the map matters");
-- eval.json has the cafe, and the figures were drawn (PNG and SVG).
+- eval.json has the cafe, and the figures were drawn (PNG and SVG);
+- the web console's last picture (console.json, console.html): the five beacons, every phone
+  tracking, the map's cells, nothing malformed.
 
 usage: check_demo.py --bin build/bin/lodestone --work DIR
 """
@@ -80,6 +82,28 @@ def main():
                 sys.exit("FAIL: %s.%s not drawn" % (name, ext))
     if not os.path.getsize(os.path.join(a.work, "lodestoned.log")):
         sys.exit("FAIL: lodestoned.log is empty")
+    checks += 1
+    # the web console's last picture: what the gateway published reached it over MQTT
+    if "console http://127.0.0.1:" not in p.stdout:
+        sys.exit("FAIL: the demo did not say where its console is\n%s" % p.stdout)
+    with open(os.path.join(a.work, "console.json")) as f:
+        c = json.load(f)
+    t = c["topics"]
+    beacons = [k for k in t if k.startswith("lodestone/beacon/") and k.endswith("/info")]
+    if len(beacons) != 5 or c["console"]["malformed"] != 0:
+        sys.exit("FAIL: console.json: beacons %s, console %s" % (beacons, c["console"]))
+    for name in devs:
+        pose = t.get("lodestone/device/%s/pose" % name, {}).get("payload", {})
+        if pose.get("status") != "POSE_TRACKING":
+            sys.exit("FAIL: the console's last pose of %s: %s" % (name, pose))
+    if len(c["map"]["cells"]) < 10:
+        sys.exit("FAIL: the console's map has %d cells" % len(c["map"]["cells"]))
+    with open(os.path.join(a.work, "console.html")) as f:
+        page = f.read()
+    if '<script id="lodestone-snapshot" type="application/json">' not in page:
+        sys.exit("FAIL: console.html holds no snapshot")
+    print("console: %d beacons, %d devices tracking, %d map cells" %
+          (len(beacons), len(devs), len(c["map"]["cells"])))
     checks += 1
     print("%d passed, 0 failed" % checks)
 

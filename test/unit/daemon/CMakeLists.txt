@@ -56,4 +56,6 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     LIBS lodestone_service LABELS daemon transport)
   lodestone_cmocka_test(NAME test_daemon_store SOURCES store/test_store.cpp
     LIBS lodestone_store LABELS daemon)
+  lodestone_cmocka_test(NAME test_daemon_console_model SOURCES console/test_console_model.cpp
+    LIBS lodestone_console_model LABELS daemon)
 endif()

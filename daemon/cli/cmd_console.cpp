@@ -1,0 +1,70 @@
+// SPDX-License-Identifier: BSD-3-Clause
+//
+// lodestone console [--mqtt HOST:PORT] [--listen HOST:PORT] [--prefix P] [--cell M]
+//                   [--ca FILE [--cert FILE --key FILE]] [--user U [--password-file F]]
+//                   [--seconds S] [--snapshot FILE.json] [--snapshot-html FILE.html] [--quiet]
+//     The web console: a live page of what the gateways publish to the broker (beacons and
+//     their health, phones' poses and trails, the crowd map, shared content, gateways), served
+//     at http://LISTEN/ (default 127.0.0.1:8080; console/console.hpp for the HTTP API).
+//     --seconds: exit after that long (or at SIGTERM/SIGINT); then --snapshot writes /api/state
+//     into FILE.json and --snapshot-html the page with that state in it, to open from a file.
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "cli/common.hpp"
+#include "console/console.hpp"
+
+namespace lodestone::cli
+{
+
+int cmd_console(int argc, char **argv)
+{
+	const Args a("lodestone console", argc, argv, 2,
+		     {{"mqtt", true},
+		      {"listen", true},
+		      {"prefix", true},
+		      {"cell", true},
+		      {"ca", true},
+		      {"cert", true},
+		      {"key", true},
+		      {"user", true},
+		      {"password-file", true},
+		      {"seconds", true},
+		      {"snapshot", true},
+		      {"snapshot-html", true},
+		      {"quiet", false}});
+	console::ConsoleOptions o;
+	o.mqtt = a.get("mqtt", o.mqtt);
+	o.listen = a.get("listen", o.listen);
+	o.prefix = a.get("prefix", o.prefix);
+	if (o.prefix.empty() || o.prefix.find_first_of("#+") != std::string::npos) {
+		throw UsageError("lodestone console: --prefix: a topic level, without # or +");
+	}
+	o.cell_m = a.number("cell", o.cell_m);
+	if (!(o.cell_m > 0.01 && o.cell_m < 100)) {
+		throw UsageError("lodestone console: --cell: expected metres in (0.01, 100)");
+	}
+	o.ca_file = a.get("ca", "");
+	o.cert_file = a.get("cert", "");
+	o.key_file = a.get("key", "");
+	o.username = a.get("user", "");
+	if (a.has("password-file")) {
+		std::ifstream f(a.required("password-file"));
+		if (!f) {
+			throw UsageError("lodestone console: --password-file " +
+					 a.required("password-file") + ": cannot read");
+		}
+		std::getline(f, o.password);
+	}
+	o.seconds = a.number("seconds", 0);
+	if (o.seconds < 0) {
+		throw UsageError("lodestone console: --seconds: expected a duration >= 0");
+	}
+	o.snapshot = a.get("snapshot", "");
+	o.snapshot_html = a.get("snapshot-html", "");
+	o.quiet = a.has("quiet");
+	return console::run_console(o);
+}
+
+} // namespace lodestone::cli
