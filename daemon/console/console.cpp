@@ -275,9 +275,7 @@ class Console
 				"lodestone console: %llu messages (%llu malformed, %llu dropped), "
 				"%llu HTTP requests (%llu bad)\n",
 				static_cast<unsigned long long>(model_.messages()),
-				static_cast<unsigned long long>(model_.malformed()),
-				static_cast<unsigned long long>(model_.dropped() +
-								queue_dropped_.load()),
+				static_cast<unsigned long long>(model_.malformed()), dropped(),
 				static_cast<unsigned long long>(requests_),
 				static_cast<unsigned long long>(bad_requests_));
 		}
@@ -326,24 +324,27 @@ class Console
 		}
 	}
 
+	unsigned long long dropped() const
+	{
+		return static_cast<unsigned long long>(model_.dropped()) + queue_dropped_.load();
+	}
+
 	std::string console_json(double now) const
 	{
 		char b[512];
-		std::snprintf(
-			b, sizeof(b),
-			"{\"prefix\":%s,\"broker\":%s,\"connected\":%s,\"messages\":%llu,"
-			"\"malformed\":%llu,\"dropped\":%llu,\"topics\":%zu,\"segments\":%zu,"
-			"\"clients\":%zu,\"http_requests\":%llu,\"http_bad\":%llu,"
-			"\"slow_clients\":%llu,\"uptime_s\":%.1f}",
-			json_string(o_.prefix).c_str(), json_string(o_.mqtt).c_str(),
-			mqtt_->connected() ? "true" : "false",
-			static_cast<unsigned long long>(model_.messages()),
-			static_cast<unsigned long long>(model_.malformed()),
-			static_cast<unsigned long long>(model_.dropped() + queue_dropped_.load()),
-			model_.topics(), model_.segments(), streams(),
-			static_cast<unsigned long long>(requests_),
-			static_cast<unsigned long long>(bad_requests_),
-			static_cast<unsigned long long>(slow_clients_), now - started_);
+		std::snprintf(b, sizeof(b),
+			      "{\"prefix\":%s,\"broker\":%s,\"connected\":%s,\"messages\":%llu,"
+			      "\"malformed\":%llu,\"dropped\":%llu,\"topics\":%zu,\"segments\":%zu,"
+			      "\"clients\":%zu,\"http_requests\":%llu,\"http_bad\":%llu,"
+			      "\"slow_clients\":%llu,\"uptime_s\":%.1f}",
+			      json_string(o_.prefix).c_str(), json_string(o_.mqtt).c_str(),
+			      mqtt_->connected() ? "true" : "false",
+			      static_cast<unsigned long long>(model_.messages()),
+			      static_cast<unsigned long long>(model_.malformed()), dropped(),
+			      model_.topics(), model_.segments(), streams(),
+			      static_cast<unsigned long long>(requests_),
+			      static_cast<unsigned long long>(bad_requests_),
+			      static_cast<unsigned long long>(slow_clients_), now - started_);
 		return b;
 	}
 

@@ -34,9 +34,10 @@ bool json_valid(std::string_view s, int max_depth = 64);
 std::string json_string(std::string_view s);
 
 struct ModelLimits {
-	std::size_t max_topics = 20000;      ///< JSON topics kept; past that, new ones are dropped
-	std::size_t max_payload = 64 * 1024; ///< larger JSON payloads are counted, not kept
-	std::size_t max_segments = 100000;   ///< map segments kept
+	std::size_t max_topics = 20000; ///< JSON topics kept; past that, new ones are dropped
+	std::size_t max_payload =
+		std::size_t{64} * 1024;    ///< larger JSON payloads are counted, not kept
+	std::size_t max_segments = 100000; ///< map segments kept
 };
 
 class Model
