@@ -24,6 +24,7 @@
 #include <unistd.h>
 
 #include "console/console.hpp"
+#include "service/host_port.hpp"
 #include "service/log.hpp"
 #include "service/mqtt.hpp"
 
@@ -54,19 +55,6 @@ double mono_s()
 		.count();
 }
 
-void split_host_port(const std::string &s, std::string &host, std::string &port)
-{
-	const auto colon = s.rfind(':');
-	if (colon == std::string::npos || colon + 1 >= s.size()) {
-		throw std::runtime_error("expected HOST:PORT, got '" + s + "'");
-	}
-	host = s.substr(0, colon);
-	port = s.substr(colon + 1);
-	if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
-		host = host.substr(1, host.size() - 2);
-	}
-}
-
 struct Client {
 	int fd = -1;
 	std::string in;
@@ -85,7 +73,7 @@ class Console
 	explicit Console(const ConsoleOptions &o) : o_(o), model_(o.prefix, o.cell_m)
 	{
 		std::string host, port;
-		split_host_port(o.listen, host, port);
+		service::split_host_port(o.listen, host, port);
 		addrinfo hints{}, *res = nullptr;
 		hints.ai_family = AF_UNSPEC;
 		hints.ai_socktype = SOCK_STREAM;
@@ -131,7 +119,7 @@ class Console
 
 		service::MqttOptions mo;
 		std::string mport;
-		split_host_port(o.mqtt, mo.host, mport);
+		service::split_host_port(o.mqtt, mo.host, mport);
 		char *end = nullptr;
 		const long p = std::strtol(mport.c_str(), &end, 10);
 		if (*end || p < 1 || p > 65535) {
@@ -180,7 +168,7 @@ class Console
 		mqtt_->start();
 		if (!o_.quiet) {
 			std::string host, port;
-			split_host_port(o_.listen, host, port);
+			service::split_host_port(o_.listen, host, port);
 			if (host.find(':') != std::string::npos) {
 				host = "[" + host + "]";
 			}

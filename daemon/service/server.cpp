@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include "io/error.hpp"
+#include "service/host_port.hpp"
 #include "service/log.hpp"
 #include "session/map_sync.hpp"
 #include "session/wire.hpp"
@@ -41,19 +42,6 @@ std::uint64_t mono_us()
 	clock_gettime(CLOCK_MONOTONIC, &ts);
 	return static_cast<std::uint64_t>(ts.tv_sec) * 1000000u +
 	       static_cast<std::uint64_t>(ts.tv_nsec / 1000);
-}
-
-void split_host_port(const std::string &s, std::string &host, std::string &port)
-{
-	const auto colon = s.rfind(':');
-	if (colon == std::string::npos || colon + 1 >= s.size()) {
-		throw std::runtime_error("expected HOST:PORT, got '" + s + "'");
-	}
-	host = s.substr(0, colon);
-	port = s.substr(colon + 1);
-	if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
-		host = host.substr(1, host.size() - 2);
-	}
 }
 
 int set_nonblock(int fd)
