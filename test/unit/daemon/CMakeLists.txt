@@ -58,4 +58,10 @@ if(NOT LODESTONE_PORTABLE_ONLY)
     LIBS lodestone_store LABELS daemon)
   lodestone_cmocka_test(NAME test_daemon_console_model SOURCES console/test_console_model.cpp
     LIBS lodestone_console_model LABELS daemon)
+  # the web console page's script, its pure functions under node (scripts/deps.sh installs it)
+  find_program(LODESTONE_NODE NAMES node nodejs REQUIRED)
+  add_test(NAME test_console_page
+    COMMAND ${LODESTONE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/console/test_console_page.js
+            ${CMAKE_SOURCE_DIR}/daemon/console/console.html)
+  set_tests_properties(test_console_page PROPERTIES LABELS "daemon;unit")
 endif()
