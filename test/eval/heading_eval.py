@@ -87,8 +87,16 @@ def main():
                     help="comma-separated subset of halves, leaveout, nomap")
     ap.add_argument("--require", action="append", default=[], metavar="MODE=SHARE",
                     help="exit 1 when a mode's share of starts within 10° at 2 s is below SHARE")
+    ap.add_argument("--also-at", default="", metavar="T,T,...",
+                    help="with a map: the share within 10° at these times after a start too [s]")
     ap.add_argument("trace")
     a = ap.parse_args()
+    try:
+        also = [float(x) for x in a.also_at.split(",") if x]
+    except ValueError:
+        ap.error("--also-at: expected seconds, e.g. 3,4")
+    if any(not 0 < x <= 30 for x in also):
+        ap.error("--also-at: times in (0, 30] s")
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
     sets = [x for kv in a.set for x in ("--set", kv)] + (["--seed", a.seed] if a.seed else [])
@@ -121,7 +129,7 @@ def main():
     def one(job):
         T, mode = job
         out = os.path.join(a.out, f"start_{T:.1f}_{mode}.csv")
-        stop = T + (3.0 if mode != "nomap" else a.settle_window)
+        stop = T + (max([3.0] + [x + 0.5 for x in also]) if mode != "nomap" else a.settle_window)
         cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--start-at", f"{T:.3f}",
                "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"] + sets
         if mode == "halves":
@@ -147,7 +155,11 @@ def main():
             settle = (last_bad - T) if last_bad is not None else 0.0
             if rows and last_bad is not None and last_bad >= rows[-1][0] - 0.1:
                 settle = float("inf")
-        return T, mode, math.degrees(err2), pos2, settle
+        later = {}
+        for x in also:
+            rx, refx = at(rows, T + x), at(R, T + x)
+            later[x] = math.degrees(angdiff(rx[1], refx[1])) if rx and refx else float("inf")
+        return T, mode, math.degrees(err2), pos2, settle, later
 
     modes = tuple(m for m in a.modes.split(",") if m)
     if not modes or any(m not in ("halves", "leaveout", "nomap") for m in modes):
@@ -172,7 +184,7 @@ def main():
 
     with open(os.path.join(a.out, "starts.csv"), "w") as f:
         f.write("t_start,mode,err_deg_2s,pos_err_m_2s,settle_s\n")
-        for r in sorted(res):
+        for r in sorted(res, key=lambda r: (r[0], r[1])):
             f.write(f"{r[0]:.3f},{r[1]},{r[2]:.2f},{r[3]:.3f},{'' if r[4] is None else f'{r[4]:.2f}'}\n")
 
     def summary(mode):
@@ -180,9 +192,13 @@ def main():
         errs = sorted(r[2] for r in rs)
         within = sum(e <= 10.0 for e in errs) / len(errs)
         fix = sum(r[2] <= 10.0 and r[3] <= 0.5 for r in rs) / len(rs)
-        return {"starts": len(rs), "within_10deg_at_2s": within, "fix_at_2s": fix,
-                "median_err_deg_at_2s": errs[len(errs) // 2],
-                "p80_err_deg_at_2s": errs[int(0.8 * (len(errs) - 1))]}
+        o = {"starts": len(rs), "within_10deg_at_2s": within, "fix_at_2s": fix,
+             "median_err_deg_at_2s": errs[len(errs) // 2],
+             "p80_err_deg_at_2s": errs[int(0.8 * (len(errs) - 1))]}
+        if mode != "nomap":
+            for x in also:
+                o[f"within_10deg_at_{x:g}s"] = sum(r[5][x] <= 10.0 for r in rs) / len(rs)
+        return o
 
     out = {"trace": a.trace}
     for m in modes:
@@ -199,6 +215,9 @@ def main():
               f"{100 * s['within_10deg_at_2s']:.1f}% (and position within 0.5 m: "
               f"{100 * s['fix_at_2s']:.1f}%), median {s['median_err_deg_at_2s']:.1f}°, "
               f"p80 {s['p80_err_deg_at_2s']:.1f}°")
+        if m != "nomap" and also:
+            print(f"{a.trace} {names[m]:>26s}: θ within 10° " + ", ".join(
+                f"at {x:g} s: {100 * s[f'within_10deg_at_{x:g}s']:.1f}%" for x in also))
     if "nomap" in modes:
         print(f"{a.trace} {'no map':>26s}: heading within 10° for good after "
               f"{out['nomap']['settle_median_s']:.1f} s (median), {out['nomap']['settle_p80_s']:.1f} s (p80)")
