@@ -407,7 +407,6 @@ int cmd_demo(int argc, char **argv)
 	}
 	const bool with_console = want_console && !mosquitto.empty();
 	std::string console_listen = a.get("console", "127.0.0.1:8080");
-	int console_port = 0;
 	{
 		const auto colon = console_listen.rfind(':');
 		char *end = nullptr;
@@ -418,12 +417,10 @@ int cmd_demo(int argc, char **argv)
 			throw UsageError("lodestone demo: --console: expected HOST:PORT, got '" +
 					 console_listen + "'");
 		}
-		console_port = static_cast<int>(p);
-		if (with_console && (console_port == 0 || can_connect(console_port))) {
+		if (with_console && (p == 0 || can_connect(static_cast<int>(p)))) {
 			// taken (another console, a web server): a free one, said on the screen
-			console_port = free_port();
 			console_listen =
-				console_listen.substr(0, colon + 1) + std::to_string(console_port);
+				console_listen.substr(0, colon + 1) + std::to_string(free_port());
 		}
 	}
 	const std::string store = dir + "/site.db";

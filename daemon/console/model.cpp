@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "console/console.hpp"
+#include "service/json_escape.hpp"
 #include "session/map_sync.hpp"
 
 namespace lodestone::console
@@ -253,21 +254,7 @@ bool json_valid(std::string_view s, int max_depth)
 
 std::string json_string(std::string_view s)
 {
-	std::string o = "\"";
-	for (char ch : s) {
-		const auto c = static_cast<unsigned char>(ch);
-		if (ch == '"' || ch == '\\') {
-			o += '\\';
-			o += ch;
-		} else if (c < 0x20) {
-			char b[8];
-			std::snprintf(b, sizeof(b), "\\u%04x", c);
-			o += b;
-		} else {
-			o += ch;
-		}
-	}
-	return o + "\"";
+	return "\"" + service::json_escape(s) + "\"";
 }
 
 Model::Model(std::string prefix, double cell_m, ModelLimits lim)

@@ -22,6 +22,7 @@
 
 #include "io/error.hpp"
 #include "service/host_port.hpp"
+#include "service/json_escape.hpp"
 #include "service/log.hpp"
 #include "session/map_sync.hpp"
 #include "session/wire.hpp"
@@ -82,24 +83,6 @@ std::string random_id()
 		s += d[x & 15];
 	}
 	return s;
-}
-
-std::string json_escape(const std::string &s)
-{
-	std::string o;
-	for (char ch : s) {
-		if (ch == '"' || ch == '\\') {
-			o += '\\';
-			o += ch;
-		} else if (static_cast<unsigned char>(ch) < 0x20) {
-			char b[8];
-			std::snprintf(b, sizeof(b), "\\u%04x", ch);
-			o += b;
-		} else {
-			o += ch;
-		}
-	}
-	return o;
 }
 
 } // namespace
@@ -337,14 +320,8 @@ Server::Server(const ServiceConfig &cfg, const ServerOptions &opt) : cfg_(cfg), 
 		cfg, *read_, *writer_,
 		[this](std::uint64_t v, std::size_t cells, double tw) {
 			if (mqtt_) {
-				char b[256];
-				std::snprintf(
-					b, sizeof(b),
-					"{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,"
-					"\"gateway\":\"%s\",\"cell_m\":%.6g}",
-					static_cast<unsigned long long>(v), cells, tw,
-					json_escape(gateway_).c_str(), cfg_.map.cell_m);
-				mqtt_->publish(topic("map/version"), b, 1, true);
+				mqtt_->publish(topic("map/version"), map_version_json(v, cells, tw),
+					       1, true);
 			}
 		},
 		[this](const session::SegmentState &own) {
@@ -475,6 +452,19 @@ Server::~Server()
 			::close(fd);
 		}
 	}
+}
+
+// PREFIX/map/version's payload (daemon/README.md, "MQTT")
+std::string Server::map_version_json(std::uint64_t version, std::size_t cells,
+				     double total_weight) const
+{
+	char b[256];
+	std::snprintf(b, sizeof(b),
+		      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,\"gateway\":\"%s\","
+		      "\"cell_m\":%.6g}",
+		      static_cast<unsigned long long>(version), cells, total_weight,
+		      json_escape(gateway_).c_str(), cfg_.map.cell_m);
+	return b;
 }
 
 std::string Server::topic(const std::string &rest) const
@@ -1451,13 +1441,8 @@ void Server::on_mqtt_connected()
 		       "{\"gateway\":\"" + json_escape(gateway_) + "\",\"state\":\"online\"}", 1,
 		       true);
 	const auto st = map_->stats();
-	char b[256];
-	std::snprintf(b, sizeof(b),
-		      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,\"gateway\":\"%s\","
-		      "\"cell_m\":%.6g}",
-		      static_cast<unsigned long long>(st.version), st.cells, st.total_weight,
-		      json_escape(gateway_).c_str(), cfg_.map.cell_m);
-	mqtt_->publish(topic("map/version"), b, 1, true);
+	mqtt_->publish(topic("map/version"),
+		       map_version_json(st.version, st.cells, st.total_weight), 1, true);
 	publish_beacon_infos(true);
 	content_.for_each([&](const lodestone_v1_ContentAnchor &a) { publish_content(a, true); });
 	if (cfg_.mqtt_sync) {

@@ -109,6 +109,8 @@ class Server
 	void poll_revocations();
 	void end_session(const std::shared_ptr<Session> &s);
 	std::string topic(const std::string &rest) const;
+	std::string map_version_json(std::uint64_t version, std::size_t cells,
+				     double total_weight) const;
 
 	ServiceConfig cfg_;
 	ServerOptions opt_;
