@@ -6,7 +6,10 @@ add_compile_options(-Wall -Wextra -Werror)
 
 if(LODESTONE_SANITIZE)
   set(_san -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-  add_compile_options(${_san})
+  # -O1, as AddressSanitizer's documentation advises for usable speed: the sanitized tree runs
+  # every service test. At -O0 (a Debug tree's default) test_world took 122 s of a fresh-clone
+  # CI run, at -O1 25 s. Asserts stay on (Debug: no NDEBUG).
+  add_compile_options(${_san} -O1)
   add_link_options(${_san})
 endif()
 

@@ -107,12 +107,12 @@ if(TARGET lodestone_eval)
   add_test(NAME eval_cli_smoke
     COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_eval_cli.py
             --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/eval-cli)
-  set_tests_properties(eval_cli_smoke PROPERTIES LABELS "world;python" TIMEOUT 900 COST 64)
+  set_tests_properties(eval_cli_smoke PROPERTIES LABELS "world;python" TIMEOUT 900 COST 13)
 endif()
 # `make demo` shortened: lodestoned, the phones, the crowd map, a relocalizing phone, the report.
 if(TARGET lodestone_eval AND TARGET lodestoned)
   add_test(NAME demo_quick
     COMMAND ${LODESTONE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval/check_demo.py
             --bin $<TARGET_FILE:lodestone> --work ${CMAKE_CURRENT_BINARY_DIR}/demo)
-  set_tests_properties(demo_quick PROPERTIES LABELS "world;service;python" TIMEOUT 900 COST 45)
+  set_tests_properties(demo_quick PROPERTIES LABELS "world;service;python" TIMEOUT 900 COST 17)
 endif()

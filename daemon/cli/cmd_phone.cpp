@@ -1192,12 +1192,16 @@ int cmd_phone(int argc, char **argv)
 				pfds[n++] = {lsc_fd(p.c), ev, 0};
 			}
 		}
+		// Sleep until the next message is due, to the nanosecond: at --speed 10 a phone
+		// sends one every 0.6 ms, and a timeout rounded down to whole milliseconds spun.
 		const std::int64_t wait_ns = std::max<std::int64_t>(0, next_due - mono_ns());
-		const int ms = static_cast<int>(wait_ns / 1000000);
 		if (n > 0) {
-			(void)::poll(pfds.data(), n, ms);
-		} else if (ms > 0) {
-			std::this_thread::sleep_for(std::chrono::milliseconds(std::min(ms, 100)));
+			const timespec ts{static_cast<time_t>(wait_ns / 1000000000),
+					  static_cast<long>(wait_ns % 1000000000)};
+			(void)::ppoll(pfds.data(), n, &ts, nullptr);
+		} else if (wait_ns > 0) {
+			std::this_thread::sleep_for(std::chrono::nanoseconds(
+				std::min<std::int64_t>(wait_ns, 100000000)));
 		}
 		const std::int64_t t = mono_ns();
 		for (auto &p : phones) {

@@ -26,13 +26,13 @@ lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds
 lodestone_service_test(service_console test_console.py 300)
 # ctest -j starts the costliest tests first. A fresh tree has no CTestCostData.txt to learn it
 # from, so it ran these last, in number order, and the sanitized run ended on one of them with
-# the other core idle. COST: seconds each took in the sanitized tree (fresh-clone CI, 2 cores).
-set_tests_properties(service_map PROPERTIES COST 133)
-set_tests_properties(service_calibration PROPERTIES COST 180) # 112 before room-magcase, 160 before the case between gateways
-set_tests_properties(service_replay PROPERTIES COST 77)
-set_tests_properties(service_kill9 PROPERTIES COST 56)
+# the other core idle. COST: seconds each took in the sanitized tree (-O1, 2 cores).
+set_tests_properties(service_map PROPERTIES COST 78)
+set_tests_properties(service_calibration PROPERTIES COST 89)
+set_tests_properties(service_replay PROPERTIES COST 34)
+set_tests_properties(service_kill9 PROPERTIES COST 49)
 set_tests_properties(service_bad_input PROPERTIES COST 45)
-set_tests_properties(service_bridge PROPERTIES COST 43)
+set_tests_properties(service_bridge PROPERTIES COST 31)
 
 add_test(NAME service_client_install
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_client_install.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR}

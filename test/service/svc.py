@@ -55,6 +55,12 @@ def frame(payload: bytes, version: int = 1) -> bytes:
         "<I", crc32c(payload))
 
 
+# How fast the simulated phones of the tests that only need whole sessions walk (`lodestone
+# phone --speed`). The sanitized daemon keeps up: a 90-s walk of the room at 30x takes it
+# about 2.4 s of one core for 3 s of wall time.
+WALK_SPEED = "30"
+
+
 def free_port() -> int:
     s = socket.socket()
     s.bind(("127.0.0.1", 0))

@@ -206,7 +206,7 @@ class Bridge(unittest.TestCase):
             g2.wait_log("mqtt: connected")
             watch.wait(lambda t, p, r: t == "lodestone/gateway/gw1/stats", timeout=20)
             out1 = os.path.join(dirs[0], "walker.csv")
-            r, _ = svc.phone(ENV, g1, walker, "--scenario", "room", "--speed", "10",
+            r, _ = svc.phone(ENV, g1, walker, "--scenario", "room", "--speed", svc.WALK_SPEED,
                              "--duration", "90", "--seed", "10", "--out", out1)
             self.assertEqual(r["lost"], 0)
             g1.wait_log("session s1 of walker ended")
@@ -231,7 +231,7 @@ class Bridge(unittest.TestCase):
             # the map (Eq. 4), where the walker on gateway 1, which started with no map, had a
             # uniform one
             out2 = os.path.join(dirs[1], "fresh.csv")
-            r, _ = svc.phone(ENV, g2, fresh, "--scenario", "room", "--speed", "10",
+            r, _ = svc.phone(ENV, g2, fresh, "--scenario", "room", "--speed", svc.WALK_SPEED,
                              "--duration", "60", "--seed", "10", "--out", out2)
             self.assertEqual(r["lost"], 0)
             # The same walk (seed) as the walker's, whose session on gateway 1 started with no

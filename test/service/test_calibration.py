@@ -99,8 +99,8 @@ def room_gateway(name, config):
 
 
 def walk(test, dm, tok, scenario, duration, seed):
-    """A simulated phone's session through @p dm at 10x; it must not get lost."""
-    r, _ = svc.phone(ENV, dm, tok, "--scenario", scenario, "--speed", "10",
+    """A simulated phone's session through @p dm (svc.WALK_SPEED); it must not get lost."""
+    r, _ = svc.phone(ENV, dm, tok, "--scenario", scenario, "--speed", svc.WALK_SPEED,
                      "--duration", str(duration), "--seed", str(seed))
     test.assertEqual(r["lost"], 0)
     return r

@@ -76,7 +76,7 @@ class CrowdMap(unittest.TestCase):
             # one is compared depends on how the three interleave on a loaded machine; in the
             # second every session walks a room the first round mapped.
             for rnd in range(2):
-                phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", "10",
+                phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", svc.WALK_SPEED,
                                     "--duration", "90", "--seed", str(10 + 10 * rnd + k),
                                     name=f"good{k}-{rnd}")
                           for k, t in enumerate(toks)]
@@ -97,7 +97,7 @@ class CrowdMap(unittest.TestCase):
             self.assertGreater(len(before), 50)
             # the room's field, as the map has it, agrees with the world's (a sanity check
             # of the whole chain: F_BEAC directions from three sessions' estimates)
-            r, _ = svc.phone(ENV, dm, bad, "--scenario", "room-badmag", "--speed", "10",
+            r, _ = svc.phone(ENV, dm, bad, "--scenario", "room-badmag", "--speed", svc.WALK_SPEED,
                              "--duration", "90", "--seed", "99")
             self.assertEqual(r["lost"], 0)
             dm.wait_log("is inconsistent with the map: rolled back", timeout=20)
@@ -172,7 +172,7 @@ class CrowdMap(unittest.TestCase):
 
         try:
             dm.wait_log("mqtt: connected")
-            phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", "10",
+            phones = [svc.Phone(ENV, dm, t, "--scenario", "room", "--speed", svc.WALK_SPEED,
                                 "--duration", "60", "--seed", str(40 + k), name=f"resync{k}")
                       for k, t in enumerate((keep, gone))]
             for p in phones:
@@ -235,7 +235,7 @@ class CrowdMap(unittest.TestCase):
         kept = ENV.tmpdir("mqtt-tomb-kept")
         broker = svc.Broker(ENV, "tomb", persist=kept)
         port = broker.port
-        ttl = 12.0
+        ttl = 9.0  # map.tombstone_days is at least 1e-4 days (8.64 s)
         dm = svc.Daemon(ENV, store, mqtt=port, name="tomb",
                         config={"rate.messages_per_s": 0, "map.publish_s": 0.5,
                                 "session.linger_s": 0.3, "estimator.particles": 1000,
@@ -254,7 +254,7 @@ class CrowdMap(unittest.TestCase):
             return retained_segments(port, "gwt")
 
         def walk_and_revoke(k):
-            r, _ = svc.phone(ENV, dm, toks[k], "--scenario", "room", "--speed", "10",
+            r, _ = svc.phone(ENV, dm, toks[k], "--scenario", "room", "--speed", svc.WALK_SPEED,
                              "--duration", "60", "--seed", str(60 + k))
             self.assertEqual(r["lost"], 0)
             self.assertTrue(svc.wait_for(lambda: open_segments(store) == 0))

@@ -5,6 +5,6 @@ lodestone_cmocka_test(NAME test_dw1000_model SOURCES sim/test_dw1000_model.c
 if(TARGET lodestone_world)
   lodestone_cmocka_test(NAME test_world SOURCES sim/world/test_world.cpp
     LIBS lodestone_world LABELS hw sim world)
-  # started first by ctest -j (see test/service/CMakeLists.txt): 110 s sanitized
-  set_tests_properties(test_world PROPERTIES COST 110)
+  # started early by ctest -j (see test/service/CMakeLists.txt): 25 s sanitized
+  set_tests_properties(test_world PROPERTIES COST 25)
 endif()
