@@ -56,8 +56,8 @@ def frame(payload: bytes, version: int = 1) -> bytes:
 
 
 # How fast the simulated phones of the tests that only need whole sessions walk (`lodestone
-# phone --speed`). The sanitized daemon keeps up: a 90-s walk of the room at 30x takes it
-# about 2.4 s of one core for 3 s of wall time.
+# phone --speed`). A 90-s walk of the room takes the sanitized daemon about 2.4 s of CPU, so
+# at 30x (3 s of wall time) it keeps up with one phone.
 WALK_SPEED = "30"
 
 
