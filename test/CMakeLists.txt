@@ -45,22 +45,24 @@ if(NOT LODESTONE_PORTABLE_ONLY)
               --out ${_eval_out}/scalar_cic --seed-floor --seeds 3 --max-ratio 1.5
               ${_slam3d_root}/cic/0)
     # heading 2 s after fresh starts, maps from other data of the same site (the estimator
-    # goal: >= 80% within 10°). cic's map from the other half meets it narrowly (80.6% at seed
-    # 1, 81% at seed 2, with the maps' device calibrations: see daemon/core/README.md)
+    # goal: >= 80% within 10°). cic's map from the other half meets it narrowly (80.6% at seeds
+    # 1-3, 77.4% at seed 4: see daemon/core/README.md). The leave-out maps here serve 4 starts
+    # each (each map without every one of its starts' ±15 s, and up to 6 s more): a quarter
+    # of the map builds, cic/0 91.4% against 90.3% with one map per start.
     add_test(NAME eval_heading_scott
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
-              --out ${_eval_out}/heading_scott --modes halves,leaveout
+              --out ${_eval_out}/heading_scott --modes halves,leaveout --leave-out-group 4
               --require halves=0.8 --require leaveout=0.8 ${_slam3d_root}/scott/0)
     add_test(NAME eval_heading_cic
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
-              --out ${_eval_out}/heading_cic --modes halves,leaveout
+              --out ${_eval_out}/heading_cic --modes halves,leaveout --leave-out-group 4
               --require halves=0.8 --require leaveout=0.8 ${_slam3d_root}/cic/0)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
       eval_scalar_diff_cic eval_heading_scott eval_heading_cic
       PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
     # the two long ones first (ctest -j; see test/service/CMakeLists.txt), seconds each took
-    set_tests_properties(eval_heading_cic PROPERTIES COST 144)
-    set_tests_properties(eval_heading_scott PROPERTIES COST 127)
+    set_tests_properties(eval_heading_cic PROPERTIES COST 63)
+    set_tests_properties(eval_heading_scott PROPERTIES COST 47)
   endif()
   # the gateway service, end to end (daemon/service, daemon/cli phone, daemon/client)
   add_subdirectory(service)

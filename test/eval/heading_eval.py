@@ -16,7 +16,7 @@ For one trace:
      map-less start takes to settle within 10° of the reference for good.
 
 usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE]
-                       [--set KEY=VALUE ...] [--map-passes N] [--seed S]
+                       [--set KEY=VALUE ...] [--map-passes N] [--seed S] [--leave-out-group K]
                        [--modes halves,leaveout,nomap] [--require MODE=SHARE ...] TRACE
 (--set goes to every `lodestone replay` and `lodestone map build`: the estimator keys
 `lodestoned --config-keys` lists.)
@@ -77,6 +77,10 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--settle-window", type=float, default=40.0)
     ap.add_argument("--leave-out", type=float, default=15.0, help="W for the leave-out maps [s]")
+    ap.add_argument("--leave-out-group", type=int, default=1, metavar="K",
+                    help="one leave-out map per K consecutive starts, built without [first - W, "
+                         "last + W]: every start's ±W and up to (K - 1) steps more are out "
+                         "(K times fewer map builds)")
     ap.add_argument("--ref-nomap", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--map-passes", type=int, help="`lodestone map build --passes` (its default)")
@@ -126,6 +130,19 @@ def main():
             starts.append(T)
         T += a.step
 
+    # the leave-out maps: one per group of consecutive starts
+    if a.leave_out_group < 1:
+        ap.error("--leave-out-group: expected K >= 1")
+    groups = [starts[i:i + a.leave_out_group] for i in range(0, len(starts), a.leave_out_group)]
+    leaveout_map = {}
+
+    def build_leaveout(group):
+        m = os.path.join(a.out, f"leaveout_{group[0]:.1f}.map")
+        run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
+             f"{group[0] - a.leave_out:.3f}:{group[-1] + a.leave_out:.3f}", "--out", m,
+             "--quiet"] + msets)
+        return group, m
+
     def one(job):
         T, mode = job
         out = os.path.join(a.out, f"start_{T:.1f}_{mode}.csv")
@@ -135,10 +152,7 @@ def main():
         if mode == "halves":
             cmd += ["--map", maps["first"] if T > mid else maps["second"]]
         elif mode == "leaveout":
-            m = os.path.join(a.out, f"leaveout_{T:.1f}.map")
-            run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
-                 f"{T - a.leave_out:.3f}:{T + a.leave_out:.3f}", "--out", m, "--quiet"] + msets)
-            cmd += ["--map", m]
+            cmd += ["--map", leaveout_map[T]]
         run(cmd)
         rows = read_csv(out)
         r2, ref2 = at(rows, T + 2.0), at(R, T + 2.0)
@@ -176,6 +190,12 @@ def main():
     jobs = [(T, m) for m in modes for T in starts]
     res = []
     with cf.ThreadPoolExecutor(a.jobs) as ex:
+        if "leaveout" in modes:
+            for i, (group, m) in enumerate(ex.map(build_leaveout, groups)):
+                leaveout_map.update({T: m for T in group})
+                if sys.stderr.isatty():
+                    print(f"\rheading: {i + 1}/{len(groups)} leave-out maps", end="",
+                          file=sys.stderr, flush=True)
         for i, r in enumerate(ex.map(one, jobs)):
             res.append(r)
             if sys.stderr.isatty():
@@ -207,8 +227,9 @@ def main():
         settles = sorted(r[4] for r in res if r[1] == "nomap")
         out["nomap"]["settle_median_s"] = settles[len(settles) // 2]
         out["nomap"]["settle_p80_s"] = settles[int(0.8 * (len(settles) - 1))]
-    names = {"halves": "map from the other half", "leaveout": f"map leaving ±{a.leave_out:g} s out",
-             "nomap": "no map"}
+    leaveout_name = f"map leaving ±{a.leave_out:g} s out" + \
+        (f" (one per {a.leave_out_group} starts)" if a.leave_out_group > 1 else "")
+    names = {"halves": "map from the other half", "leaveout": leaveout_name, "nomap": "no map"}
     for m in modes:
         s = out[m]
         print(f"{a.trace} {names[m]:>26s}: {s['starts']} starts, θ within 10° at 2 s: "
