@@ -46,6 +46,8 @@ mkdir -p "$tools"
 		echo "zig: ziglang $ZIG_VERSION from $home (target runtimes cached there)"
 	fi
 ) 9>"$home/.lock"
+# a tree from before the shared home has its own venv here: the link replaces it
+[ -L "$tools/venv" ] || rm -rf "$tools/venv"
 ln -sfn "$venv" "$tools/venv"
 
 mkdir -p "$bin" "$tools/zig/cache" "$home/cache"

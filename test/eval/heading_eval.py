@@ -101,6 +101,8 @@ def main():
         ap.error("--also-at: expected seconds, e.g. 3,4")
     if any(not 0 < x <= 30 for x in also):
         ap.error("--also-at: times in (0, 30] s")
+    if a.leave_out_group < 1:
+        ap.error("--leave-out-group: expected K >= 1")
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
     sets = [x for kv in a.set for x in ("--set", kv)] + (["--seed", a.seed] if a.seed else [])
@@ -131,8 +133,6 @@ def main():
         T += a.step
 
     # the leave-out maps: one per group of consecutive starts
-    if a.leave_out_group < 1:
-        ap.error("--leave-out-group: expected K >= 1")
     groups = [starts[i:i + a.leave_out_group] for i in range(0, len(starts), a.leave_out_group)]
     leaveout_map = {}
 
