@@ -6,12 +6,22 @@ add_compile_options(-Wall -Wextra -Werror)
 
 if(LODESTONE_SANITIZE)
   set(_san -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-  # -O1, as AddressSanitizer's documentation advises for usable speed: the sanitized tree runs
-  # every service test. At -O0 (a Debug tree's default) test_world took 122 s of a fresh-clone
-  # CI run, at -O1 25 s. Asserts stay on (Debug: no NDEBUG).
-  add_compile_options(${_san} -O1)
+  # Asserts stay on (Debug: no NDEBUG). C and the code where the tests spend their CPU
+  # (lodestone_hot()) build at -O1, as AddressSanitizer's documentation advises for usable speed;
+  # at -O0, a Debug tree's default, test_world took 122 s of a fresh-clone CI run, at -O1 25 s.
+  # The rest is C++ that the tests barely run, at -Og: with everything at -O1 the build took
+  # 915 s of CPU (459 s on 2 cores), this way 582 s (292 s), and the tests take as long.
+  add_compile_options(${_san} $<$<COMPILE_LANGUAGE:C>:-O1> $<$<COMPILE_LANGUAGE:CXX>:-Og>)
   add_link_options(${_san})
 endif()
+
+# Code where the tests spend their CPU (the estimator, the simulated world): -O1 in the sanitized
+# tree, not its -Og. A no-op in every other build.
+function(lodestone_hot target)
+  if(LODESTONE_SANITIZE)
+    target_compile_options(${target} PRIVATE -O1)
+  endif()
+endfunction()
 
 if(LODESTONE_FUZZ)
   if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")

@@ -19,6 +19,7 @@ add_library(lodestone_core STATIC
   core/estimator.cpp
   core/config_keys.cpp)
 target_include_directories(lodestone_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+lodestone_hot(lodestone_core)
 target_compile_options(lodestone_core PRIVATE ${_det_flags} -Wshadow -Wconversion
                        -Wno-sign-conversion)
 target_compile_options(lodestone_core PUBLIC ${_det_flags})

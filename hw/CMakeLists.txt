@@ -40,6 +40,7 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   target_include_directories(lodestone_world PUBLIC sim/world)
   target_link_libraries(lodestone_world PUBLIC lodestone_sim_node)
   target_compile_options(lodestone_world PRIVATE -Wshadow)
+  lodestone_hot(lodestone_world)
   # the firmware's C headers name functions after their structs, which C++ calls shadowing
   set_source_files_properties(sim/world/radio.cpp PROPERTIES COMPILE_OPTIONS -Wno-shadow)
   target_compile_definitions(lodestone_world PRIVATE
