@@ -11,7 +11,7 @@
 #                   plus the ARMv6 unit tests under qemu
 #   make test-eval  the estimator on the shared recordings: LOBO accuracy, fixed vs double
 #   make cross      static ARMv6 binaries for the Pi Zero: build-armv6/bin/
-#   make test-armv6 the C unit tests as ARMv6 code under qemu-arm -cpu arm1176
+#   make test-armv6 the portable unit tests as ARMv6 code under qemu-arm -cpu arm1176
 #   make test-vm    the hardware transports against real kernel drivers: Debian's kernel under
 #                   qemu TCG (vcan + ISO-TP, dummy_hcd + f_hid / FunctionFS, hci_vhci + btvirt)
 #   make lint       clang-format check + clang-tidy, zero findings

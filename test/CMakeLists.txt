@@ -96,7 +96,7 @@ if(CMAKE_CROSSCOMPILING AND LODESTONE_NATIVE_LODESTONE AND TARGET lodestone)
             $<TARGET_FILE:lodestone> ${LODESTONE_QEMU_ARM} ${_slam3d}
             ${CMAKE_CURRENT_BINARY_DIR}/cross)
   set_tests_properties(estimator_fixed_identical_on_armv6 PROPERTIES LABELS "daemon;cross"
-    TIMEOUT 900)
+    TIMEOUT 900 COST 30)
 endif()
 
 # End-to-end simulation: the firmware on simulated hardware.

@@ -2,6 +2,10 @@
 # End-to-end ranging: the real firmware on simulated DW1000s (the issue's "must show" list).
 lodestone_cmocka_test(NAME test_sim_ranging SOURCES test_sim_ranging.c
   LIBS lodestone_sim_ranging LABELS sim)
+if(CMAKE_CROSSCOMPILING)
+  # (about 50 s under qemu, the longest ARMv6 test: started first)
+  set_tests_properties(test_sim_ranging PROPERTIES COST 50)
+endif()
 
 if(NOT LODESTONE_PORTABLE_ONLY)
   # The command-line contract other tools rely on: exact flags, JSON keys, exit codes.

@@ -4,10 +4,15 @@ foreach(t fixed particle_filter magmap)
   lodestone_cmocka_test(NAME test_daemon_${t} SOURCES core/test_${t}.cpp LIBS lodestone_core
     LABELS daemon)
 endforeach()
-# The estimator's in three shards that ctest runs side by side (under qemu they take three
-# minutes in one, the double ones 90% of it): test_daemon_estimator_1of3 and so on.
+# The estimator's in three shards that ctest runs side by side: test_daemon_estimator_1of3 and
+# so on. As ARMv6 code it runs the production filter's cases, not the double reference's: under
+# qemu, which emulates the VFP in software, those took 93% of its time (the three shards 199 s,
+# now 15 s); natively both run, in both trees.
+if(CMAKE_CROSSCOMPILING)
+  set(_estimator_args ARGS --without /double)
+endif()
 lodestone_cmocka_test(NAME test_daemon_estimator SOURCES core/test_estimator.cpp
-  LIBS lodestone_core LABELS daemon SHARDS 3)
+  LIBS lodestone_core LABELS daemon SHARDS 3 ${_estimator_args})
 
 # Hardware transports (daemon/transport/): native only.
 if(TARGET lodestone_transport)
