@@ -18,6 +18,10 @@ tools=$(realpath -m "$1"); shift
 apt_dir=$tools/apt
 src_dir=$tools/src
 mkdir -p "$apt_dir"/{lists/partial,cache/archives/partial,sources.list.d,preferences.d} "$src_dir"
+# One run at a time per tools folder: `make test` builds the ARMv6 tree in the background while
+# the native trees fetch their sources.
+exec 9>"$apt_dir/.lock"
+flock 9
 
 suite=bookworm
 if [ -r /etc/os-release ]; then
@@ -33,7 +37,7 @@ if [ "$(cat "$apt_dir/sources.list" 2>/dev/null)" != "$sources" ]; then
 	printf '%s\n' "$sources" >"$apt_dir/sources.list"
 	rm -f "$apt_dir/.updated"
 fi
-cat >"$apt_dir/apt.conf" <<CONF
+cat >"$apt_dir/apt.conf.new" <<CONF
 Dir::Etc::sourcelist "$apt_dir/sources.list";
 Dir::Etc::sourceparts "$apt_dir/sources.list.d";
 Dir::Etc::preferencesparts "$apt_dir/preferences.d";
@@ -41,6 +45,7 @@ Dir::State::Lists "$apt_dir/lists";
 Dir::Cache "$apt_dir/cache";
 APT::Sandbox::User "root";
 CONF
+mv "$apt_dir/apt.conf.new" "$apt_dir/apt.conf"
 export APT_CONFIG=$apt_dir/apt.conf
 
 updated=0

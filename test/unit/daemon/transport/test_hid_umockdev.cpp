@@ -303,7 +303,16 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	// Replugged: a new stream, from seq 1 again.
 	bed.plug(script_read(0, report(1, 0, true)) + script_read(gap, report(2, 1234)), 1);
 	got = read_for(t, 3000, 2);
-	assert_int_equal(got.size(), 2);
+	if (got.size() != 2) {
+		// (seen once in a CI run, not in 90 runs here: say what the reader saw)
+		const auto &x = t.stats();
+
+		fail_msg("after the replug got %zu: opens %llu open failures %llu reports %llu "
+			 "connected %d path '%s'",
+			 got.size(), (unsigned long long)x.opens,
+			 (unsigned long long)x.open_failures, (unsigned long long)x.reports,
+			 t.connected() ? 1 : 0, t.path().c_str());
+	}
 	assert_int_equal(got[1], 1234);
 	assert_int_equal(t.stats().opens, 2);
 	assert_string_equal(t.path().c_str(), "/dev/hidraw1");
