@@ -84,13 +84,15 @@ sources: deps
 # The ARMv6 build (zig's runtimes, CMocka, libgpiod, the tree: about 6 minutes of both cores on
 # a fresh machine) runs in the background at idle priority (SCHED_IDLE, else nice 19) from the
 # start: it takes only the CPU that the native trees' tests leave idle, most of all the service
-# tests, which wait on simulated walks. Its output is shown when it is joined.
+# tests, which wait on simulated walks. Its output is shown when it is joined. (Its own process
+# group, to be stopped with the rest on an error, but not its own session: the kernel's
+# autogroups would give a new session half the CPU whatever its priority.)
 CROSS_LOG := $(BUILD)/cross-background.log
 test: deps sources
 	@mkdir -p $(BUILD); \
 	if chrt --idle 0 true 2>/dev/null; then idle='chrt --idle 0'; else idle='nice -n 19'; fi; \
 	echo "make test: building the ARMv6 tree in the background ($$idle; log: $(CROSS_LOG))"; \
-	setsid $$idle $(MAKE) --no-print-directory cross >$(CROSS_LOG) 2>&1 & cross=$$!; \
+	set -m; $$idle $(MAKE) --no-print-directory cross </dev/null >$(CROSS_LOG) 2>&1 & cross=$$!; set +m; \
 	trap 'kill -- -$$cross 2>/dev/null || true' EXIT; trap 'exit 130' INT TERM; \
 	$(MAKE) --no-print-directory test-native test-release test-eval; \
 	echo "make test: joining the ARMv6 build"; \
