@@ -181,6 +181,25 @@ bool under_umockdev()
 	return p != nullptr && std::strstr(p, "umockdev") != nullptr;
 }
 
+// What a reader saw, for a failure's message.
+std::string seen(const HidTag &t)
+{
+	const auto &x = t.stats();
+	char b[320];
+
+	std::snprintf(
+		b, sizeof b,
+		"opens %llu open failures %llu unplugs %llu reports %llu short %llu over %llu "
+		"len %llu bad %llu dup %llu ooo %llu, connected %d path '%s'",
+		(unsigned long long)x.opens, (unsigned long long)x.open_failures,
+		(unsigned long long)x.unplugs, (unsigned long long)x.reports,
+		(unsigned long long)x.short_reports, (unsigned long long)x.oversize,
+		(unsigned long long)x.bad_length, (unsigned long long)x.malformed,
+		(unsigned long long)x.duplicate, (unsigned long long)x.out_of_order,
+		t.connected() ? 1 : 0, t.path().c_str());
+	return b;
+}
+
 // Read envelopes for up to @p ms; their range_mm in order (hellos as -1).
 std::vector<std::int32_t> read_for(HidTag &t, int ms, std::size_t want)
 {
@@ -266,14 +285,7 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	auto got = read_for(t, 3000, 5);
 
 	if (got.size() != 5) {
-		const auto &x = t.stats();
-
-		fail_msg("got %zu: reports %llu short %llu over %llu len %llu bad %llu dup %llu "
-			 "ooo %llu",
-			 got.size(), (unsigned long long)x.reports,
-			 (unsigned long long)x.short_reports, (unsigned long long)x.oversize,
-			 (unsigned long long)x.bad_length, (unsigned long long)x.malformed,
-			 (unsigned long long)x.duplicate, (unsigned long long)x.out_of_order);
+		fail_msg("got %zu: %s", got.size(), seen(t).c_str());
 	}
 	const std::int32_t want[] = {-1, 2000, 3000, 4000, 7000};
 
@@ -303,15 +315,8 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	// Replugged: a new stream, from seq 1 again.
 	bed.plug(script_read(0, report(1, 0, true)) + script_read(gap, report(2, 1234)), 1);
 	got = read_for(t, 3000, 2);
-	if (got.size() != 2) {
-		// (seen once in a CI run, not in 90 runs here: say what the reader saw)
-		const auto &x = t.stats();
-
-		fail_msg("after the replug got %zu: opens %llu open failures %llu reports %llu "
-			 "connected %d path '%s'",
-			 got.size(), (unsigned long long)x.opens,
-			 (unsigned long long)x.open_failures, (unsigned long long)x.reports,
-			 t.connected() ? 1 : 0, t.path().c_str());
+	if (got.size() != 2) { // (seen once in a CI run, not in 90 runs here)
+		fail_msg("after the replug got %zu: %s", got.size(), seen(t).c_str());
 	}
 	assert_int_equal(got[1], 1234);
 	assert_int_equal(t.stats().opens, 2);
