@@ -12,8 +12,15 @@ equally valid runs of the production filter show. With --max-ratio R it exits 1 
 fixed-vs-double p80 reaches R times that floor (where N particles cannot resolve a smaller
 difference, this is the bound that means something).
 
+With --perturb KEY=VALUE it also runs the double reference (seed S) with that one setting changed,
+on top of every --set, and reports double against perturbed double. Changed by a hair (say
+range_bias_m=0.2000001, every range 0.1 µm shorter: ten thousand times finer than the fixed-point
+filter's 1-mm grid), it shows what any arithmetic that is not the reference's to the last bit
+must expect, however exact (daemon/core/README.md, "Where it stands").
+
 usage: scalar_diff.py --bin build/bin/lodestone --out DIR [--seed S] [--seeds K] [--particles N]
-                      [--max-p80 M] [--seed-floor [--max-ratio R]] [--json FILE]
+                      [--max-p80 M] [--seed-floor [--max-ratio R]] [--perturb KEY=VALUE]
+                      [--json FILE]
                       [--set KEY=VALUE ...] TRACE_DIR ...
 """
 import argparse
@@ -65,6 +72,8 @@ def main():
                     help="also compare fixed seed S with fixed seed S+1")
     ap.add_argument("--max-ratio", type=float, metavar="R",
                     help="fail when fixed-vs-double p80 reaches R times the seed floor's")
+    ap.add_argument("--perturb", metavar="KEY=VALUE",
+                    help="also compare double with double with this setting changed")
     ap.add_argument("--json")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="estimator setting for every run (lodestoned --config-keys)")
@@ -89,15 +98,19 @@ def main():
         runs += [(tag("fixed", i), sd, "fixed"), (tag("double", i), sd, "double")]
     if a.seed_floor:
         runs.append((tag("fixed", a.seeds), str(int(a.seed) + a.seeds), "fixed"))
+    if a.perturb:
+        if "=" not in a.perturb:
+            ap.error("--perturb: expected KEY=VALUE")
+        runs.append(("double_perturbed", a.seed, "double", ["--set", a.perturb]))
     jobs = []
     for tr in a.traces:
         name = os.path.basename(os.path.dirname(tr.rstrip("/"))) + "_" + os.path.basename(tr.rstrip("/"))
-        for tg, seed, sc in runs:
+        for tg, seed, sc, *more in runs:
             out = os.path.join(a.out, f"{name}_{tg}.csv")
             jobs.append((name, tg, out, [a.bin, "replay", "--format", "slam3d", "--trace", tr,
                                          "--particles", a.particles, "--seed", seed,
                                          "--scalar", sc, "--out", out] +
-                         [x for kv in a.set for x in ("--set", kv)]))
+                         [x for kv in a.set for x in ("--set", kv)] + (more[0] if more else [])))
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         for (name, sc, out, cmd), r in zip(jobs, ex.map(
                 lambda j: subprocess.run(j[3], capture_output=True, text=True), jobs)):
@@ -123,6 +136,15 @@ def main():
                       f"3-D p50 {fl['p50_3d']:.4f}  p80 {fl['p80_3d']:.4f}  max {fl['max_3d']:.3f} m"
                       f"   (fixed vs double p80 = {s['p80_3d'] / fl['p80_3d']:.2f} x the floor)")
             per.append(s)
+        if a.perturb:
+            pf = compare(csv(tag("double", 0)), csv("double_perturbed"))
+            per[0]["perturbed"] = dict(pf, setting=a.perturb)
+            head = f"{name}: double vs double with {a.perturb}"
+            print(f"{head}: identical" if pf["max_3d"] == 0 else
+                  f"{head}: rows {pf['rows']}  3-D p50 {pf['p50_3d']:.4f}  p80 {pf['p80_3d']:.4f}  "
+                  f"max {pf['max_3d']:.3f} m   xy p80 {pf['p80_xy']:.4f} m" +
+                  (f"   (fixed vs double p80 = {per[0]['p80_3d'] / pf['p80_3d']:.2f} x this)"
+                   if pf["p80_3d"] > 0 else ""))
         p80 = sum(x["p80_3d"] for x in per) / len(per)
         floor = (sum(x["seed_floor"]["p80_3d"] for x in per) / len(per)) if a.seed_floor else None
         if a.seeds == 1:
