@@ -2,14 +2,14 @@
 //
 // lodestoned --listen HOST:PORT --store FILE.db [--config FILE] [--mqtt HOST:PORT]
 // The gateway service (service/server.hpp). Serves until SIGTERM or SIGINT; a missing store is
-// created. `lodestoned --config-keys` lists the configuration keys.
+// created. `lodestoned --config-keys` prints every configuration key with its default, as a
+// configuration file.
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <exception>
 
 #include "cli/args.hpp"
-#include "core/config_keys.hpp"
 #include "service/config.hpp"
 #include "service/server.hpp"
 
@@ -18,9 +18,10 @@ namespace
 
 int usage(FILE *f)
 {
-	std::fprintf(f, "usage: lodestoned --listen HOST:PORT --store FILE.db [--config FILE] "
-			"[--mqtt HOST:PORT]\n"
-			"       lodestoned --config-keys   (the configuration file's keys)\n");
+	std::fprintf(
+		f, "usage: lodestoned --listen HOST:PORT --store FILE.db [--config FILE] "
+		   "[--mqtt HOST:PORT]\n"
+		   "       lodestoned --config-keys   (every configuration key and its default)\n");
 	return f == stderr ? 2 : 0;
 }
 
@@ -33,14 +34,7 @@ int main(int argc, char **argv)
 		return usage(stdout);
 	}
 	if (argc == 2 && std::strcmp(argv[1], "--config-keys") == 0) {
-		for (const auto &k : service::service_config_keys()) {
-			std::printf("%-28s %s\n", k.name, k.help);
-		}
-		std::printf("%-28s %s\n", "estimator.seed", "the filters' random seed (as --seed)");
-		std::printf("%-28s %s\n", "estimator.scalar", "fixed | double (as --scalar)");
-		for (const auto &k : estimator_config_keys()) {
-			std::printf("estimator.%-18s %s\n", k.name, k.help);
-		}
+		std::fputs(service::config_reference().c_str(), stdout);
 		return 0;
 	}
 	try {

@@ -2,6 +2,7 @@
 #include "core/config_keys.hpp"
 
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <functional>
@@ -16,24 +17,29 @@ struct Entry {
 	ConfigKey key;
 	double min, max;
 	std::function<void(EstimatorConfig &, double)> set;
+	std::function<double(const EstimatorConfig &)> get;
 };
 
-#define NUM(field, lo, hi, help)                                                          \
-	Entry                                                                             \
-	{                                                                                 \
-		{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; } \
+#define NUM(field, lo, hi, help)                                                              \
+	Entry                                                                                 \
+	{                                                                                     \
+		{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; },    \
+			[](const EstimatorConfig &c) { return static_cast<double>(c.field); } \
 	}
-#define SUB(name, field, lo, hi, help)                                                  \
-	Entry                                                                           \
-	{                                                                               \
-		{name, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; } \
+#define SUB(name, field, lo, hi, help)                                                        \
+	Entry                                                                                 \
+	{                                                                                     \
+		{name, help}, lo, hi, [](EstimatorConfig &c, double v) { c.field = v; },      \
+			[](const EstimatorConfig &c) { return static_cast<double>(c.field); } \
 	}
-#define INT(field, lo, hi, help)                                           \
-	Entry                                                              \
-	{                                                                  \
-		{#field, help}, lo, hi, [](EstimatorConfig &c, double v) { \
-			c.field = static_cast<decltype(c.field)>(v);       \
-		}                                                          \
+#define INT(field, lo, hi, help)                                                              \
+	Entry                                                                                 \
+	{                                                                                     \
+		{#field, help}, lo, hi,                                                       \
+			[](EstimatorConfig &c, double v) {                                    \
+				c.field = static_cast<decltype(c.field)>(v);                  \
+			},                                                                    \
+			[](const EstimatorConfig &c) { return static_cast<double>(c.field); } \
 	}
 
 const std::vector<Entry> &table()
@@ -50,7 +56,8 @@ const std::vector<Entry> &table()
 		Entry{{"use_nlos_hint", "1: use receive diagnostics, 0: ignore"},
 		      0,
 		      1,
-		      [](EstimatorConfig &c, double v) { c.use_nlos_hint = v != 0; }},
+		      [](EstimatorConfig &c, double v) { c.use_nlos_hint = v != 0; },
+		      [](const EstimatorConfig &c) { return c.use_nlos_hint ? 1.0 : 0.0; }},
 		SUB("range_nlos_mean_m", range.nlos_mean_m, 0, 10, "NLOS extra length [m]"),
 		SUB("range_nlos_sigma_m", range.nlos_sigma_m, 0.01, 10, "NLOS spread [m]"),
 		SUB("range_outlier_prob", range.outlier_prob, 0.0001, 0.5, "uniform garbage share"),
@@ -112,14 +119,18 @@ const std::vector<Entry> &table()
 		       "1: apply the map's calibration of a device whose platform bias matches"},
 		      0,
 		      1,
-		      [](EstimatorConfig &c, double v) { c.mag_map_calibration = v != 0; }},
+		      [](EstimatorConfig &c, double v) { c.mag_map_calibration = v != 0; },
+		      [](const EstimatorConfig &c) { return c.mag_map_calibration ? 1.0 : 0.0; }},
 		NUM(mag_calibration_match_ut, 0, 100,
 		    "platform bias distance that matches a map's device calibration [uT]"),
 		Entry{{"mag_attitude_interpolate",
 		       "1: attitude at each magnetometer sample's time, 0: the latest VIO's"},
 		      0,
 		      1,
-		      [](EstimatorConfig &c, double v) { c.mag_attitude_interpolate = v != 0; }},
+		      [](EstimatorConfig &c, double v) { c.mag_attitude_interpolate = v != 0; },
+		      [](const EstimatorConfig &c) {
+			      return c.mag_attitude_interpolate ? 1.0 : 0.0;
+		      }},
 		NUM(contribute_sigma_theta_deg, 0.1, 90, "map contribution threshold [deg]"),
 		NUM(contribute_sigma_xy, 0.01, 10, "map contribution threshold [m]"),
 		NUM(contribute_theta_smooth_s, 0, 600, "θ averaging for map contributions [s]"),
@@ -162,6 +173,24 @@ std::string set_estimator_config(EstimatorConfig &cfg, const std::string &key,
 		return {};
 	}
 	return "unknown key";
+}
+
+std::string get_estimator_config(const EstimatorConfig &cfg, const std::string &key)
+{
+	for (const auto &e : table()) {
+		if (key == e.key.name) {
+			return format_config_number(e.get(cfg));
+		}
+	}
+	return {};
+}
+
+std::string format_config_number(double v)
+{
+	// The shortest text that reads back as exactly @p v (1/0.98 is 1.0204081632653061).
+	char b[32];
+	const auto r = std::to_chars(b, b + sizeof b, v);
+	return std::string(b, r.ptr);
 }
 
 } // namespace lodestone

@@ -27,4 +27,10 @@ const std::vector<ConfigKey> &estimator_config_keys();
 std::string set_estimator_config(EstimatorConfig &cfg, const std::string &key,
 				 const std::string &value);
 
+/// @p key's value in @p cfg as set_estimator_config reads it back exactly; empty if unknown.
+std::string get_estimator_config(const EstimatorConfig &cfg, const std::string &key);
+
+/// The shortest decimal text that reads back as exactly @p v.
+std::string format_config_number(double v);
+
 } // namespace lodestone

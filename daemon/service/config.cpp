@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "service/config.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -25,33 +26,42 @@ struct Key {
 	} kind;
 	double min, max;
 	std::function<void(ServiceConfig &, double, const std::string &)> set;
+	std::function<std::string(const ServiceConfig &)> get;
 };
 
-#define NUMK(name, lo, hi, field, help)                                                      \
+#define NUMK(name, lo, hi, field, help)                                                       \
+	Key                                                                                   \
+	{                                                                                     \
+		{name, help}, Key::num, lo, hi,                                               \
+			[](ServiceConfig &c, double v, const std::string &) { c.field = v; }, \
+			[](const ServiceConfig &c) {                                          \
+				return format_config_number(static_cast<double>(c.field));    \
+			}                                                                     \
+	}
+#define INTK(name, lo, hi, field, help)                                                    \
+	Key                                                                                \
+	{                                                                                  \
+		{name, help}, Key::integer, lo, hi,                                        \
+			[](ServiceConfig &c, double v, const std::string &) {              \
+				c.field = static_cast<decltype(c.field)>(v);               \
+			},                                                                 \
+			[](const ServiceConfig &c) {                                       \
+				return format_config_number(static_cast<double>(c.field)); \
+			}                                                                  \
+	}
+#define FLAGK(name, field, help)                                                                   \
+	Key                                                                                        \
+	{                                                                                          \
+		{name, help}, Key::flag, 0, 1,                                                     \
+			[](ServiceConfig &c, double v, const std::string &) { c.field = v != 0; }, \
+			[](const ServiceConfig &c) { return std::string(c.field ? "1" : "0"); }    \
+	}
+#define TEXTK(name, field, help)                                                             \
 	Key                                                                                  \
 	{                                                                                    \
-		{name, help}, Key::num, lo, hi,                                              \
-			[](ServiceConfig &c, double v, const std::string &) { c.field = v; } \
-	}
-#define INTK(name, lo, hi, field, help)                                       \
-	Key                                                                   \
-	{                                                                     \
-		{name, help}, Key::integer, lo, hi,                           \
-			[](ServiceConfig &c, double v, const std::string &) { \
-				c.field = static_cast<decltype(c.field)>(v);  \
-			}                                                     \
-	}
-#define FLAGK(name, field, help)                                                                  \
-	Key                                                                                       \
-	{                                                                                         \
-		{name, help}, Key::flag, 0, 1,                                                    \
-			[](ServiceConfig &c, double v, const std::string &) { c.field = v != 0; } \
-	}
-#define TEXTK(name, field, help)                                                            \
-	Key                                                                                 \
-	{                                                                                   \
-		{name, help}, Key::text, 0, 0,                                              \
-			[](ServiceConfig &c, double, const std::string &s) { c.field = s; } \
+		{name, help}, Key::text, 0, 0,                                               \
+			[](ServiceConfig &c, double, const std::string &s) { c.field = s; }, \
+			[](const ServiceConfig &c) { return std::string(c.field); }          \
 	}
 
 const std::vector<Key> &table()
@@ -267,6 +277,50 @@ std::string set_config(ServiceConfig &c, const std::string &key, const std::stri
 		return "";
 	}
 	return "unknown key";
+}
+
+std::string get_config(const ServiceConfig &c, const std::string &key)
+{
+	if (key == "estimator.scalar") {
+		return c.estimator.scalar == Scalar::fixed ? "fixed" : "double";
+	}
+	if (key == "estimator.seed") {
+		return std::to_string(c.estimator.seed);
+	}
+	if (key.rfind("estimator.", 0) == 0) {
+		return get_estimator_config(c.estimator, key.substr(10));
+	}
+	for (const auto &e : table()) {
+		if (key == e.key.name) {
+			if (key == "align.relay_latency_ms") {
+				return format_config_number(
+					static_cast<double>(c.session.relay_latency_us) / 1000.0);
+			}
+			return e.get(c);
+		}
+	}
+	return {};
+}
+
+std::string config_reference(const ServiceConfig &c)
+{
+	std::string out =
+		"# lodestoned's configuration keys (lodestoned --config FILE), each with its\n"
+		"# value here and what it does. Every line reads back as it is.\n";
+	auto line = [&](const std::string &key, const char *help) {
+		std::string kv = key + " = " + get_config(c, key);
+		kv.resize(std::max<std::size_t>(kv.size() + 1, 44), ' ');
+		out += kv + "# " + help + "\n";
+	};
+	for (const auto &e : table()) {
+		line(e.key.name, e.key.help);
+	}
+	line("estimator.seed", "the filters' random seed (as --seed)");
+	line("estimator.scalar", "fixed | double (as --scalar)");
+	for (const auto &k : estimator_config_keys()) {
+		line(std::string("estimator.") + k.name, k.help);
+	}
+	return out;
 }
 
 ServiceConfig load_config(const std::string &path)

@@ -114,4 +114,13 @@ struct ServiceKey {
 };
 const std::vector<ServiceKey> &service_config_keys();
 
+/// @p key's value in @p c, as set_config reads it back exactly (estimator keys too); empty if
+/// the key is unknown.
+std::string get_config(const ServiceConfig &c, const std::string &key);
+
+/// Every key with its value in @p c and its help, one "key = value  # help" line each, under a
+/// comment: a configuration file that load_config reads back as @p c (`lodestoned
+/// --config-keys` prints it for the defaults).
+std::string config_reference(const ServiceConfig &c = ServiceConfig{});
+
 } // namespace lodestone::service

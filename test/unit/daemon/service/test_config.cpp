@@ -5,7 +5,9 @@
 #include <cstdio>
 #include <string>
 #include <unistd.h>
+#include <vector>
 
+#include "core/config_keys.hpp"
 #include "service/config.hpp"
 #include "../session/cmocka_cpp.hpp"
 
@@ -95,6 +97,85 @@ void test_tls_needs_both_files(void **)
 	assert_true(e.find("tls.cert and tls.key go together") != std::string::npos);
 }
 
+// The keys of a config_reference() text, in order.
+std::vector<std::string> keys_of(const std::string &text)
+{
+	std::vector<std::string> k;
+	std::size_t at = 0;
+	while (at < text.size()) {
+		const std::size_t end = text.find('\n', at);
+		const std::string line = text.substr(at, end - at);
+		at = end == std::string::npos ? text.size() : end + 1;
+		if (!line.empty() && line[0] != '#') {
+			k.push_back(line.substr(0, line.find(" = ")));
+		}
+	}
+	return k;
+}
+
+// What `lodestoned --config-keys` prints is a config file: it loads, it names every key once
+// with the value a missing key has, and numbers come back to the last bit.
+void test_the_key_reference_is_a_config_file_of_the_defaults(void **)
+{
+	const ServiceConfig d;
+	const std::string text = config_reference();
+	const std::vector<std::string> keys = keys_of(text);
+	// every key once: the service's own, seed and scalar, and the estimator's
+	std::size_t want =
+		service_config_keys().size() + 2 + lodestone::estimator_config_keys().size();
+	assert_int_equal(keys.size(), want);
+	for (std::size_t i = 0; i < keys.size(); i++) {
+		for (std::size_t j = 0; j < i; j++) {
+			assert_string_not_equal(keys[i].c_str(), keys[j].c_str());
+		}
+	}
+	const std::string p = write(text.c_str());
+	const ServiceConfig c = load_config(p);
+	unlink(p.c_str());
+	for (const auto &k : keys) {
+		const std::string v = get_config(c, k);
+		if (v != get_config(d, k)) {
+			fail_msg("%s: '%s' read back, '%s' by default", k.c_str(), v.c_str(),
+				 get_config(d, k).c_str());
+		}
+	}
+	// 1/0.98 is no short decimal: the text must still read back as exactly it
+	assert_true(c.estimator.scale_prior_mean == d.estimator.scale_prior_mean);
+	assert_true(text.find("estimator.scale_prior_mean = 1.0204081632653061 ") !=
+		    std::string::npos);
+	assert_true(text.find("\nalign.relay_latency_ms = 0 ") != std::string::npos);
+	assert_string_equal(get_config(c, "no.such").c_str(), "");
+}
+
+// A changed configuration, printed and loaded again, is the same configuration.
+void test_a_changed_config_reads_back_exactly(void **)
+{
+	ServiceConfig c;
+	const char *const changes[][2] = {
+		{"align.relay_latency_ms", "20"},      {"estimator.range_sigma_m", "0.1"},
+		{"estimator.scalar", "double"},        {"estimator.seed", "7"},
+		{"estimator.use_nlos_hint", "0"},      {"estimator.particles", "2500"},
+		{"mqtt.prefix", "site-b/lodestone"},   {"store.synchronous_full", "1"},
+		{"tls.cert", "/etc/lodestone/gw.pem"}, {"tls.key", "/etc/lodestone/gw.key"},
+		{"map.half_life_days", "0.3"},
+	};
+	for (const auto &kv : changes) {
+		assert_string_equal(set_config(c, kv[0], kv[1]).c_str(), "");
+		assert_string_equal(get_config(c, kv[0]).c_str(), kv[1]);
+	}
+	assert_int_equal(c.session.relay_latency_us, 20000);
+	const std::string text = config_reference(c);
+	const std::string p = write(text.c_str());
+	const ServiceConfig r = load_config(p);
+	unlink(p.c_str());
+	for (const auto &k : keys_of(text)) {
+		assert_string_equal(get_config(r, k).c_str(), get_config(c, k).c_str());
+	}
+	assert_int_equal(r.session.relay_latency_us, 20000);
+	assert_true(r.estimator.scalar == lodestone::Scalar::dbl);
+	assert_false(r.estimator.use_nlos_hint);
+}
+
 } // namespace
 
 int main(void)
@@ -103,6 +184,8 @@ int main(void)
 		cmocka_unit_test(test_keys_set_what_they_name),
 		cmocka_unit_test(test_mistakes_name_file_line_and_key),
 		cmocka_unit_test(test_tls_needs_both_files),
+		cmocka_unit_test(test_the_key_reference_is_a_config_file_of_the_defaults),
+		cmocka_unit_test(test_a_changed_config_reads_back_exactly),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
