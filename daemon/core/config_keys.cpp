@@ -101,6 +101,8 @@ const std::vector<Entry> &table()
 		NUM(inject_max, 0, 1, "largest share of headings redrawn per update"),
 		NUM(map_uniform_share, 0, 1, "share of headings drawn uniformly at start"),
 		NUM(map_min_confidence, 0, 1, "map cells below this are ignored"),
+		NUM(map_redraw_sigma_xy, 0, 100,
+		    "once the cloud is this narrow, headings are drawn from the map again [m]"),
 		NUM(mag_period_s, 0.01, 60, "heading measurement window [s]"),
 		NUM(mag_move_m, 0, 100, "distance between heading measurements [m]"),
 		NUM(mag_each_sigma_xy, 0, 100,

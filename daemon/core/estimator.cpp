@@ -144,6 +144,7 @@ struct Estimator::Impl {
 
 	// filter state
 	bool initialized = false, ever_initialized = false;
+	bool heading_redrawn = false; ///< since the last (re)initialization
 	PoseStatus status = PoseStatus::initializing;
 	pf::CloudStats st{};
 	double sigma_xy = 0, sigma_z = 0, sigma_theta = det::kPi;
@@ -453,6 +454,7 @@ struct Estimator::Impl {
 			}
 			initialized = true;
 			ever_initialized = true;
+			heading_redrawn = false;
 			status = PoseStatus::converging;
 			misses = 0;
 			w_fast = w_slow = -1;
@@ -527,7 +529,42 @@ struct Estimator::Impl {
 			misses = 0;
 			return;
 		}
+		redraw_headings_once_placed();
 		update_status();
+	}
+
+	// Eq. 4 again once the ranges have placed the phone. The first range put the particles on
+	// a shell metres wide, each with a heading from the map where it stood, and the ranges
+	// since kept the few near the phone: their headings were read from the map at the wrong
+	// spots, and resampling has left only a few dozen distinct ones. So when the cloud is
+	// first narrower than map_redraw_sigma_xy, still converging, every particle draws its
+	// heading anew where it now is (as a heading injection does; uniform off the map).
+	// cic/0 from the other half's map, seeds 1-8: 79.7% of starts within 10° at 2 s without
+	// this, 83.5% with it (daemon/core/README.md).
+	void redraw_headings_once_placed()
+	{
+		if (heading_redrawn || status != PoseStatus::converging ||
+		    !(sigma_xy < cfg.map_redraw_sigma_xy) || map == nullptr || !recent_phi()) {
+			return;
+		}
+		// Where the map does not answer at the cloud's mean, or answers less surely than the
+		// cloud already knows its heading, a redraw would throw away what the ranges and the
+		// motion have taught the cloud: wait, still converging, for a spot where it does.
+		double mx, my, mz;
+		mean_now(mx, my, mz);
+		const MagLookup l = map->lookup(mx, my, cfg.map_min_confidence);
+		if (!l.ok || l.confidence < cfg.map_min_confidence ||
+		    !(l.sigma_rad < sigma_theta)) {
+			return;
+		}
+		heading_redrawn = true;
+		with([&](auto &p) {
+			Rng &rng = p.rng();
+			return p.redraw_headings(
+				1.0, [&](double x, double y) { return draw_heading(rng, x, y); });
+		});
+		counters.heading_redraws++;
+		refresh_stats(true);
 	}
 
 	// The device attitude at a magnetometer sample's time (attitude_at), into mq.

@@ -125,6 +125,9 @@ struct EstimatorConfig {
 	double inject_max = 0.10;
 	double map_uniform_share = 0.10; ///< share of θ drawn uniformly even where a map exists
 	double map_min_confidence = 0.15;
+	/// Once the cloud is first this narrow after a (re)initialization, still converging, every
+	/// particle's heading is drawn again from the map where it is (Eq. 4; 0: never) [m]
+	double map_redraw_sigma_xy = 1.0;
 	double mag_period_s = 0.25; ///< heading measurement cadence
 	double mag_move_m = 0.3;    ///< ... and only after moving this far (a new cell)
 	/// While the cloud is wider than this, each particle reads the map where it is (the map at
@@ -176,6 +179,7 @@ struct EstimatorCounters {
 	std::uint64_t mag = 0, mag_rejected = 0, mag_windows_disturbed = 0, heading_updates = 0,
 		      heading_no_map = 0, mag_map_calibrated = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
+	std::uint64_t heading_redraws = 0; ///< whole clouds' headings drawn again once placed
 };
 
 class Estimator

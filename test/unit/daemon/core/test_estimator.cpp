@@ -781,6 +781,51 @@ static void test_map_concentrates_the_initial_heading_eq4(void **state)
 	assert_true(resultant(deaf) < 0.1);
 }
 
+// Once the ranges have placed the phone (the cloud narrower than map_redraw_sigma_xy), Eq. 4
+// again where each particle now is: the headings drawn from N(θ, σ²), σ the map's (its 2°
+// floor), with no uniform share, so R = exp(−σ²/2), whatever the shell's draws left. Once
+// per initialization, and never where the map does not answer or when turned off.
+static void test_the_map_is_read_again_once_the_ranges_place_the_phone(void **state)
+{
+	Scenario sc;
+	sc.mag = true;
+	sc.range_start = 2.0;
+	sc.t_end = 8;
+	const auto ev = make_events(sc);
+	const MagMap map = constant_map(sc.field_dir, -12, 20, -12, 18);
+	const MagMap elsewhere = constant_map(sc.field_dir, 100, 104, 100, 104);
+	// the pose right after the redraw (none: the last), and how many there were
+	auto redraw = [&](const MagMap *m, double sigma_xy, PoseOutput &at) {
+		EstimatorConfig cfg = config(scalar_of(state));
+		cfg.map_redraw_sigma_xy = sigma_xy;
+		Estimator est(cfg, sc.beacons, m);
+		bool seen = false;
+		for (const auto &e : ev) {
+			feed(est, e);
+			if (!seen && est.counters().heading_redraws > 0) {
+				at = est.pose();
+				seen = true;
+			}
+		}
+		if (!seen) {
+			at = est.pose();
+		}
+		return est.counters().heading_redraws;
+	};
+	PoseOutput p;
+	const EstimatorConfig d = config(scalar_of(state));
+	assert_int_equal(redraw(&map, d.map_redraw_sigma_xy, p), 1);
+	const double want = std::exp(-0.5 * (2 * kDeg) * (2 * kDeg));
+	print_message("after the redraw: σxy %.2f m, R %.4f (want %.4f), θ off by %.2f°\n",
+		      p.sigma_xy, resultant(p), want,
+		      wrap(p.theta - session_at(sc, p.t).theta) / kDeg);
+	assert_true(p.sigma_xy < d.map_redraw_sigma_xy);
+	expect_near(resultant(p), want, 0.01);
+	expect_near(wrap(p.theta - session_at(sc, p.t).theta), 0, 1 * kDeg);
+	assert_int_equal(redraw(&elsewhere, d.map_redraw_sigma_xy, p), 0);
+	assert_int_equal(redraw(&map, 0, p), 0);
+}
+
 static void test_only_a_converged_session_contributes_to_the_map(void **state)
 {
 	Scenario sc;
@@ -1115,6 +1160,7 @@ int main(int argc, char **argv)
 		BOTH(test_one_beacon_never_claims_to_track),
 		BOTH(test_outputs_up_to_t_do_not_depend_on_later_inputs),
 		BOTH(test_map_concentrates_the_initial_heading_eq4),
+		BOTH(test_the_map_is_read_again_once_the_ranges_place_the_phone),
 		BOTH(test_only_a_converged_session_contributes_to_the_map),
 		BOTH(test_map_contributions_after_an_ar_restart_use_the_new_heading_alone),
 		BOTH(test_a_maps_device_calibration_applies_to_the_matching_platform_bias),
