@@ -89,8 +89,19 @@ const std::vector<Key> &table()
 		      "answer every VioPose with a pose once initialized"),
 		FLAGK("pose.after_range", session.pose_after_range,
 		      "answer every RangeReport with a pose once initialized"),
-		NUMK("align.relay_latency_ms", 0, 10000, session.relay_latency_us,
-		     "tag -> phone relay latency for clock alignment [ms]"),
+		// given in ms, kept in µs
+		Key{{"align.relay_latency_ms",
+		     "tag -> phone relay latency for clock alignment [ms]"},
+		    Key::num,
+		    0,
+		    10000,
+		    [](ServiceConfig &c, double v, const std::string &) {
+			    c.session.relay_latency_us = static_cast<std::int64_t>(v * 1000.0);
+		    },
+		    [](const ServiceConfig &c) {
+			    return format_config_number(
+				    static_cast<double>(c.session.relay_latency_us) / 1000.0);
+		    }},
 		FLAGK("map.contribute", map_contribute, "converged sessions build the shared map"),
 		FLAGK("map.refresh_on_reinit", map_refresh_on_reinit,
 		      "a re-initializing session takes the newest map"),
@@ -270,9 +281,6 @@ std::string set_config(ServiceConfig &c, const std::string &key, const std::stri
 		if (e.kind == Key::integer && v != std::floor(v)) {
 			return "expected an integer, got '" + value + "'";
 		}
-		if (std::string(e.key.name) == "align.relay_latency_ms") {
-			v *= 1000.0; // stored in µs
-		}
 		e.set(c, v, value);
 		return "";
 	}
@@ -292,10 +300,6 @@ std::string get_config(const ServiceConfig &c, const std::string &key)
 	}
 	for (const auto &e : table()) {
 		if (key == e.key.name) {
-			if (key == "align.relay_latency_ms") {
-				return format_config_number(
-					static_cast<double>(c.session.relay_latency_us) / 1000.0);
-			}
 			return e.get(c);
 		}
 	}
