@@ -306,13 +306,66 @@ std::string get_config(const ServiceConfig &c, const std::string &key)
 	return {};
 }
 
+std::string quote_config_value(const std::string &v)
+{
+	const bool plain = v.find_first_of("#\"") == std::string::npos && trim(v) == v;
+	if (plain) {
+		return v;
+	}
+	std::string q = "\"";
+	for (const char ch : v) {
+		if (ch == '"' || ch == '\\') {
+			q += '\\';
+		}
+		q += ch;
+	}
+	return q + '"';
+}
+
+namespace
+{
+
+// The value of a line's "= value" part: up to a '#' and trimmed, or, when it starts with a
+// double quote, what the quotes hold, with \" and \\ standing for " and \ (so that a password
+// may hold a '#'). After the closing quote only a comment may follow. Returns the error, or "".
+std::string parse_value(const std::string &rest, std::string &value)
+{
+	const std::size_t b = rest.find_first_not_of(" \t\r");
+	if (b == std::string::npos || rest[b] != '"') {
+		value = trim(rest.substr(0, rest.find('#')));
+		return "";
+	}
+	value.clear();
+	std::size_t i = b + 1;
+	for (; i < rest.size() && rest[i] != '"'; i++) {
+		if (rest[i] == '\\') {
+			if (i + 1 == rest.size() || (rest[i + 1] != '"' && rest[i + 1] != '\\')) {
+				return "in quotes, a backslash must be followed by \" or \\";
+			}
+			i++;
+		}
+		value += rest[i];
+	}
+	if (i == rest.size()) {
+		return "no closing quote";
+	}
+	const std::string after = trim(rest.substr(i + 1));
+	if (!after.empty() && after[0] != '#') {
+		return "expected a comment or nothing after the closing quote, found '" + after +
+		       "'";
+	}
+	return "";
+}
+
+} // namespace
+
 std::string config_reference(const ServiceConfig &c)
 {
 	std::string out =
 		"# lodestoned's configuration keys (lodestoned --config FILE), each with its\n"
 		"# value here and what it does. Every line reads back as it is.\n";
 	auto line = [&](const std::string &key, const char *help) {
-		std::string kv = key + " = " + get_config(c, key);
+		std::string kv = key + " = " + quote_config_value(get_config(c, key));
 		kv.resize(std::max<std::size_t>(kv.size() + 1, 44), ' ');
 		out += kv + "# " + help + "\n";
 	};
@@ -339,15 +392,15 @@ ServiceConfig load_config(const std::string &path)
 	std::size_t no = 0;
 	while (std::getline(in, line)) {
 		no++;
-		const auto hash = line.find('#');
-		if (hash != std::string::npos) {
-			line = line.substr(0, hash);
+		// a '#' before the '=' makes the rest a comment; after it, parse_value decides
+		const auto eq = line.find_first_of("#=");
+		const bool has_eq = eq != std::string::npos && line[eq] == '=';
+		if (!has_eq) {
+			line = trim(line.substr(0, eq));
+			if (line.empty()) {
+				continue;
+			}
 		}
-		line = trim(line);
-		if (line.empty()) {
-			continue;
-		}
-		const auto eq = line.find('=');
 		// "FILE:LINE: " + what, built by appending (no temporaries in the loop)
 		auto fail = [&](std::initializer_list<std::string> parts) {
 			std::string m = path;
@@ -359,12 +412,16 @@ ServiceConfig load_config(const std::string &path)
 			}
 			throw ConfigError(m);
 		};
-		if (eq == std::string::npos) {
+		if (!has_eq) {
 			fail({"expected 'key = value', found '", line, "'"});
 		}
-		const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+		const std::string key = trim(line.substr(0, eq));
 		if (key.empty()) {
 			fail({"missing key before '='"});
+		}
+		std::string value;
+		if (const std::string bad = parse_value(line.substr(eq + 1), value); !bad.empty()) {
+			fail({"key '", key, "': ", bad});
 		}
 		for (const auto &s : seen) {
 			if (s == key) {

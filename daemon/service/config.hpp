@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 //
-// lodestoned's configuration file: one `key = value` per line, `#` starts a comment. Keys
+// lodestoned's configuration file: one `key = value` per line, `#` starts a comment, and a
+// value in double quotes may hold a `#` (`mqtt.password = "a#b"`, with \" and \\ inside). Keys
 // `estimator.NAME` are the estimator's tunables (core/config_keys.hpp — the same names the
 // CLI's --set takes); the others are the service's own, listed in config.cpp with their ranges
 // and in daemon/README.md. An unknown key, a bad value or a key given twice is an error naming
@@ -117,6 +118,10 @@ const std::vector<ServiceKey> &service_config_keys();
 /// @p key's value in @p c, as set_config reads it back exactly (estimator keys too); empty if
 /// the key is unknown.
 std::string get_config(const ServiceConfig &c, const std::string &key);
+
+/// @p v as a configuration file holds it: as it is, or in double quotes (with \" and \\) when it
+/// holds a '#' or a quote, or begins or ends with blanks.
+std::string quote_config_value(const std::string &v);
 
 /// Every key with its value in @p c and its help, one "key = value  # help" line each, under a
 /// comment: a configuration file that load_config reads back as @p c (`lodestoned

@@ -91,6 +91,44 @@ void test_mistakes_name_file_line_and_key(void **)
 			    ":1: key 'estimator.scalar': expected fixed or double, got 'float'");
 }
 
+std::string password_of(const char *text)
+{
+	const std::string p = write(text);
+	const ServiceConfig c = load_config(p);
+	unlink(p.c_str());
+	return c.mqtt_password;
+}
+
+// A '#' starts a comment, except inside double quotes: a broker password may hold one.
+void test_quoted_values_may_hold_a_hash(void **)
+{
+	assert_string_equal(password_of("mqtt.password = a # comment\n").c_str(), "a");
+	assert_string_equal(password_of("mqtt.password = \"a#b\"  # comment\n").c_str(), "a#b");
+	assert_string_equal(password_of("mqtt.password = \" a\\\"b\\\\ \"\r\n").c_str(),
+			    " a\"b\\ ");
+	assert_string_equal(password_of("mqtt.password = ab\"c\n").c_str(), "ab\"c");
+	assert_string_equal(password_of("# mqtt.password = \"x\"\n").c_str(), "");
+	assert_string_equal(password_of("mqtt.password = \"\"\n").c_str(), "");
+	assert_string_equal(error_of("mqtt.password = \"a#b\n").c_str(),
+			    ":1: key 'mqtt.password': no closing quote");
+	assert_string_equal(
+		error_of("\nmqtt.password = \"a\" b\n").c_str(),
+		":2: key 'mqtt.password': expected a comment or nothing after the closing quote, "
+		"found 'b'");
+	assert_string_equal(
+		error_of("mqtt.password = \"a\\nb\"\n").c_str(),
+		":1: key 'mqtt.password': in quotes, a backslash must be followed by \" or \\");
+	assert_string_equal(error_of("workers # = 2\n").c_str(),
+			    ":1: expected 'key = value', found 'workers'");
+	// the printed form reads back as what it quotes, and plain values stay plain
+	for (const char *v : {"a#b", "\"q\"", " lead", "trail\t", "back\\slash", "plain"}) {
+		const std::string line = "mqtt.password = " + quote_config_value(v) + "\n";
+		assert_string_equal(password_of(line.c_str()).c_str(), v);
+	}
+	assert_string_equal(quote_config_value("back\\slash").c_str(), "back\\slash");
+	assert_string_equal(quote_config_value("a#b").c_str(), "\"a#b\"");
+}
+
 void test_tls_needs_both_files(void **)
 {
 	const std::string e = error_of("tls.cert = /x.pem\n");
@@ -157,7 +195,7 @@ void test_a_changed_config_reads_back_exactly(void **)
 		{"estimator.use_nlos_hint", "0"},      {"estimator.particles", "2500"},
 		{"mqtt.prefix", "site-b/lodestone"},   {"store.synchronous_full", "1"},
 		{"tls.cert", "/etc/lodestone/gw.pem"}, {"tls.key", "/etc/lodestone/gw.key"},
-		{"map.half_life_days", "0.3"},
+		{"map.half_life_days", "0.3"},         {"mqtt.password", "s3cr#t \"x\""},
 	};
 	for (const auto &kv : changes) {
 		assert_string_equal(set_config(c, kv[0], kv[1]).c_str(), "");
@@ -183,6 +221,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_keys_set_what_they_name),
 		cmocka_unit_test(test_mistakes_name_file_line_and_key),
+		cmocka_unit_test(test_quoted_values_may_hold_a_hash),
 		cmocka_unit_test(test_tls_needs_both_files),
 		cmocka_unit_test(test_the_key_reference_is_a_config_file_of_the_defaults),
 		cmocka_unit_test(test_a_changed_config_reads_back_exactly),
