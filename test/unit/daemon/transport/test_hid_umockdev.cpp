@@ -128,9 +128,9 @@ struct Bed {
 	{
 		return "/dev/hidraw" + std::to_string(n);
 	}
-	// Plug the tag in as hidraw@p num (the kernel numbers a replugged device anew) with
-	// @p script as what it sends.
-	void plug(const std::string &script, int num = 0)
+	// Plug the tag in as hidraw@p num (the kernel numbers a replugged device anew). It sends
+	// nothing until play().
+	void plug(int num = 0)
 	{
 		GError *err = nullptr;
 		const std::string N = std::to_string(num);
@@ -153,16 +153,25 @@ struct Bed {
 		assert_true(umockdev_testbed_add_from_string(tb, rawdev.c_str(), &err));
 		umockdev_testbed_set_attribute_link(tb, raw().c_str(), "device",
 						    "../../../0003:1D6B:0104.0001");
-		std::string path = dir + "/tag.script";
+		handler = umockdev_ioctl_base_new();
+		g_signal_connect(handler, "handle-ioctl", G_CALLBACK(on_ioctl), nullptr);
+		assert_true(umockdev_testbed_attach_ioctl(tb, node().c_str(), handler, &err));
+	}
+	// The tag sends @p script from now. umockdev's node is a pty whose script runs on its own
+	// clock from here, and bytes written while no reader has the node open are lost (as a
+	// kernel hidraw node drops reports for a file nobody holds), so a test plays its script
+	// only once the reader is connected: played at plug time, a reader slower than the
+	// script's first 40 ms lost it all (1 run in 5 with six test processes at once).
+	void play(const std::string &script)
+	{
+		GError *err = nullptr;
+		std::string path = dir + "/tag" + std::to_string(n) + ".script";
 		FILE *f = std::fopen(path.c_str(), "w");
 
 		assert_non_null(f);
 		std::fputs(script.c_str(), f);
 		std::fclose(f);
 		assert_true(umockdev_testbed_load_script(tb, node().c_str(), path.c_str(), &err));
-		handler = umockdev_ioctl_base_new();
-		g_signal_connect(handler, "handle-ioctl", G_CALLBACK(on_ioctl), nullptr);
-		assert_true(umockdev_testbed_attach_ioctl(tb, node().c_str(), handler, &err));
 	}
 	void unplug()
 	{
@@ -218,6 +227,25 @@ std::vector<std::int32_t> read_for(HidTag &t, int ms, std::size_t want)
 	return got;
 }
 
+// Let @p t find and open the plugged tag (within @p ms), then have the tag play @p script.
+void connect_then_play(HidTag &t, Bed &bed, const std::string &script, int ms = 3000)
+{
+	const std::uint64_t end = mono_us() + static_cast<std::uint64_t>(ms) * 1000u;
+
+	while (!t.connected() && mono_us() < end) {
+		ls_envelope e;
+
+		assert_false(t.read(e, 20, mono_us())); // nothing is sent yet
+		if (!t.connected()) {
+			usleep(5000);
+		}
+	}
+	if (!t.connected()) {
+		fail_msg("the tag was not opened within %d ms: %s", ms, seen(t).c_str());
+	}
+	bed.play(script);
+}
+
 void test_enumeration_finds_the_tag_by_ids_and_usage_page(void **)
 {
 	if (!under_umockdev()) {
@@ -225,8 +253,9 @@ void test_enumeration_finds_the_tag_by_ids_and_usage_page(void **)
 	}
 	Bed bed;
 
-	bed.plug(script_read(0, report(1, 0, true)));
+	bed.plug();
 	HidTag t(HidTagOptions{});
+	connect_then_play(t, bed, script_read(0, report(1, 0, true)));
 	auto got = read_for(t, 2000, 1);
 
 	assert_int_equal(got.size(), 1);
@@ -277,11 +306,12 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	big.resize(LS_HID_REPORT_LEN + 16); // oversize report
 	s += script_read(gap, big);
 	s += script_read(gap, report(9, 9000));
-	bed.plug(s);
+	bed.plug();
 	HidTagOptions o;
 
 	o.rescan_ms = 50;
 	HidTag t(o);
+	connect_then_play(t, bed, s);
 	auto got = read_for(t, 3000, 5);
 
 	if (got.size() != 5) {
@@ -313,9 +343,11 @@ void test_bad_reports_are_counted_and_skipped_and_unplug_replug_recovers(void **
 	assert_false(t.connected());
 	assert_int_equal(t.stats().unplugs, 1);
 	// Replugged: a new stream, from seq 1 again.
-	bed.plug(script_read(0, report(1, 0, true)) + script_read(gap, report(2, 1234)), 1);
+	bed.plug(1);
+	connect_then_play(t, bed,
+			  script_read(0, report(1, 0, true)) + script_read(gap, report(2, 1234)));
 	got = read_for(t, 3000, 2);
-	if (got.size() != 2) { // (seen once in a CI run, not in 90 runs here)
+	if (got.size() != 2) {
 		fail_msg("after the replug got %zu: %s", got.size(), seen(t).c_str());
 	}
 	assert_int_equal(got[1], 1234);
@@ -341,7 +373,7 @@ void test_lodestoneds_hid_link_hands_on_good_ranges_and_counts_the_rest(void **)
 	s += script_read(gap, shorter);
 	s += script_read(gap, report(2, 2222)); // duplicate
 	s += script_read(gap, report(4, 4000));
-	bed.plug(s);
+	bed.plug();
 	std::mutex mu;
 	std::vector<std::int32_t> got;
 	std::string json;
@@ -356,7 +388,18 @@ void test_lodestoneds_hid_link_hands_on_good_ranges_and_counts_the_rest(void **)
 				got.push_back(r.range_mm);
 			},
 			[](const lodestone_v1_BeaconHealth &) {});
-		const std::uint64_t end = mono_us() + 3000000;
+		std::uint64_t end = mono_us() + 3000000;
+
+		// the link's thread opens the tag first (Bed::play says why)
+		while (links.stats_json().find("\"connected\": true") == std::string::npos) {
+			if (mono_us() > end) {
+				fail_msg("the link did not open the tag: %s",
+					 links.stats_json().c_str());
+			}
+			usleep(5000);
+		}
+		bed.play(s);
+		end = mono_us() + 3000000;
 
 		for (;;) {
 			{
