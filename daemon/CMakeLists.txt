@@ -164,7 +164,8 @@ if(NOT LODESTONE_PORTABLE_ONLY)
   target_compile_options(lodestone_console_model PRIVATE -Wshadow -Wconversion
                          -Wno-sign-conversion)
   add_library(lodestone_console STATIC console/console.cpp)
-  target_link_libraries(lodestone_console PUBLIC lodestone_console_model lodestone_service)
+  target_link_libraries(lodestone_console PUBLIC lodestone_console_model lodestone_service
+                        lodestone_client_static)
   target_compile_options(lodestone_console PRIVATE -Wshadow -Wconversion -Wno-sign-conversion)
 
   # the service's commands of the `lodestone` tool

@@ -3,11 +3,15 @@
 // lodestone console [--mqtt HOST:PORT] [--listen HOST:PORT] [--prefix P] [--cell M]
 //                   [--ca FILE [--cert FILE --key FILE]] [--user U [--password-file F]]
 //                   [--seconds S] [--snapshot FILE.json] [--snapshot-html FILE.html] [--quiet]
+//                   [--gateway HOST:PORT --token T [--gateway-ca FILE]]
 //     The web console: a live page of what the gateways publish to the broker (beacons and
 //     their health, phones' poses and trails, the crowd map, shared content, gateways), served
 //     at http://LISTEN/ (default 127.0.0.1:8080; console/console.hpp for the HTTP API).
 //     --seconds: exit after that long (or at SIGTERM/SIGINT); then --snapshot writes /api/state
 //     into FILE.json and --snapshot-html the page with that state in it, to open from a file.
+//     --gateway: the page may create, move and delete content anchors, through that lodestoned
+//     under --token (a console or admin token from `lodestone device add`), which every edit
+//     must also carry (the page asks for it); --gateway-ca: TLS to it, verified with FILE.
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -33,7 +37,10 @@ int cmd_console(int argc, char **argv)
 		      {"seconds", true},
 		      {"snapshot", true},
 		      {"snapshot-html", true},
-		      {"quiet", false}});
+		      {"quiet", false},
+		      {"gateway", true},
+		      {"token", true},
+		      {"gateway-ca", true}});
 	console::ConsoleOptions o;
 	o.mqtt = a.get("mqtt", o.mqtt);
 	o.listen = a.get("listen", o.listen);
@@ -64,6 +71,19 @@ int cmd_console(int argc, char **argv)
 	o.snapshot = a.get("snapshot", "");
 	o.snapshot_html = a.get("snapshot-html", "");
 	o.quiet = a.has("quiet");
+	o.gateway = a.get("gateway", "");
+	o.token = a.get("token", "");
+	o.gateway_ca = a.get("gateway-ca", "");
+	if (o.gateway.empty() != o.token.empty()) {
+		throw UsageError("lodestone console: --gateway and --token go together");
+	}
+	if (!o.gateway_ca.empty() && o.gateway.empty()) {
+		throw UsageError("lodestone console: --gateway-ca needs --gateway");
+	}
+	if (!o.gateway.empty() && o.gateway.rfind(':') == std::string::npos) {
+		throw UsageError("lodestone console: --gateway: expected HOST:PORT, got '" +
+				 o.gateway + "'");
+	}
 	return console::run_console(o);
 }
 

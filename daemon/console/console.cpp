@@ -3,25 +3,36 @@
 // `lodestone console`: libmosquitto's network thread hands every message to a bounded queue
 // and wakes the one poll loop here, which applies it to the Model and tells the page's event
 // streams. HTTP is served by the same loop: non-blocking sockets, a bounded request head, a
-// bounded output per client (a stream that does not read is closed, not waited for).
+// bounded output per client (a stream that does not read is closed, not waited for). With
+// --gateway, an Editor thread holds a connection to lodestoned under a console token and makes
+// the content edits that POST /api/content asks for, one at a time; its answers wake the loop.
+#include <algorithm>
 #include <arpa/inet.h>
+#include <cmath>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <condition_variable>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <deque>
 #include <fcntl.h>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <netdb.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <random>
 #include <stdexcept>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
+#include <thread>
 #include <unistd.h>
+
+#include "lodestone.pb.h"
+#include "lodestone_client.h"
 
 #include "console/console.hpp"
 #include "service/host_port.hpp"
@@ -35,12 +46,14 @@ namespace
 {
 
 constexpr std::size_t kMaxHead = 8192;    // request line and headers
+constexpr std::size_t kMaxBody = 4096;    // a POST's form
 constexpr std::size_t kMaxOut = 8u << 20; // queued for one client
 constexpr std::size_t kMaxClients = 64;
 constexpr std::size_t kMaxQueue = 20000; // messages waiting for the loop
 constexpr double kHeadTimeout_s = 10;    // to send a whole request head
 constexpr double kAnswerTimeout_s = 30;  // for the peer to read an answer
 constexpr double kLinger_s = 2;          // after the answer, for the peer to close
+constexpr double kEditWait_s = 60;       // for the gateway's verdict on an edit
 constexpr double kMapEvery_s = 1, kConsoleEvery_s = 2, kKeepalive_s = 15;
 
 volatile std::sig_atomic_t g_stop = 0;
@@ -55,6 +68,307 @@ double mono_s()
 		.count();
 }
 
+// One content edit, as POST /api/content asked for it, and its answer.
+struct EditJob {
+	std::uint64_t request = 0; // the HTTP request waiting for it
+	lsc_anchor anchor{};
+};
+struct EditAnswer {
+	std::uint64_t request = 0;
+	int code = 200;
+	const char *reason = "OK";
+	std::string body; // JSON
+};
+
+std::string anchor_json(const lsc_anchor &a)
+{
+	char b[256];
+	std::snprintf(b, sizeof(b),
+		      ",\"version\":%u,\"deleted\":%s,\"position\":[%.4f,%.4f,%.4f],"
+		      "\"orientation\":[%.6f,%.6f,%.6f,%.6f],\"updated_us\":%llu}",
+		      a.version, a.deleted ? "true" : "false", static_cast<double>(a.position[0]),
+		      static_cast<double>(a.position[1]), static_cast<double>(a.position[2]),
+		      static_cast<double>(a.orientation[0]), static_cast<double>(a.orientation[1]),
+		      static_cast<double>(a.orientation[2]), static_cast<double>(a.orientation[3]),
+		      static_cast<unsigned long long>(a.updated_us));
+	return "{\"id\":" + json_string(a.id) + ",\"owner\":" + json_string(a.owner) +
+	       ",\"payload\":" +
+	       json_string(
+		       std::string_view(reinterpret_cast<const char *>(a.payload), a.payload_len)) +
+	       b;
+}
+
+// The connection to lodestoned that edits go through: its own thread, so that connecting or
+// waiting for the gateway's answer never holds up the page's streams. It connects when the
+// first edit comes (and again after the gateway went away), reads and drops the content
+// changes the gateway sends between edits, and answers each edit with the gateway's verdict.
+class Editor
+{
+      public:
+	static constexpr std::size_t kMaxJobs = 16;
+	static constexpr int kAnswerMs = 5000;
+
+	Editor(const ConsoleOptions &o, std::function<void()> wake)
+	    : o_(o), wake_(std::move(wake)), thread_([this] { run(); })
+	{
+	}
+	~Editor()
+	{
+		{
+			std::lock_guard<std::mutex> l(mu_);
+			stop_ = true;
+		}
+		cv_.notify_one();
+		thread_.join();
+		lsc_close(c_);
+	}
+	bool submit(const EditJob &j)
+	{
+		{
+			std::lock_guard<std::mutex> l(mu_);
+			if (jobs_.size() >= kMaxJobs) {
+				return false;
+			}
+			jobs_.push_back(j);
+		}
+		cv_.notify_one();
+		return true;
+	}
+	std::deque<EditAnswer> answers()
+	{
+		std::lock_guard<std::mutex> l(mu_);
+		std::deque<EditAnswer> a;
+		a.swap(answers_);
+		return a;
+	}
+	bool connected() const noexcept
+	{
+		return connected_.load();
+	}
+	std::uint64_t accepted() const noexcept
+	{
+		return accepted_.load();
+	}
+	std::uint64_t refused() const noexcept
+	{
+		return refused_.load();
+	}
+
+      private:
+	void run()
+	{
+		for (;;) {
+			EditJob j;
+			{
+				std::unique_lock<std::mutex> l(mu_);
+				cv_.wait_for(l, std::chrono::milliseconds(200),
+					     [this] { return stop_ || !jobs_.empty(); });
+				if (stop_) {
+					return;
+				}
+				if (jobs_.empty()) {
+					l.unlock();
+					idle();
+					continue;
+				}
+				j = jobs_.front();
+				jobs_.pop_front();
+			}
+			EditAnswer a = edit(j);
+			a.request = j.request;
+			(a.code == 200 ? accepted_ : refused_)++;
+			{
+				std::lock_guard<std::mutex> l(mu_);
+				answers_.push_back(std::move(a));
+			}
+			wake_();
+		}
+	}
+
+	void disconnect()
+	{
+		lsc_close(c_);
+		c_ = nullptr;
+		connected_ = false;
+	}
+
+	// between edits: take what the gateway sends, so that its buffer for us never fills
+	void idle()
+	{
+		if (c_ == nullptr) {
+			return;
+		}
+		if (lsc_read(c_) < 0) {
+			service::log(service::Level::error, "gateway %s: the connection closed",
+				     o_.gateway.c_str());
+			disconnect();
+			return;
+		}
+		lsc_event e;
+		while (lsc_next_event(c_, &e) == 1) {
+		}
+	}
+
+	static EditAnswer answer(int code, const char *reason, const std::string &what,
+				 const std::string &text)
+	{
+		return {0, code, reason,
+			"{\"ok\":false,\"error\":" + json_string(what) +
+				",\"text\":" + json_string(text) + "}"};
+	}
+
+	EditAnswer edit(const EditJob &j)
+	{
+		if (c_ == nullptr) {
+			std::string host, port;
+			service::split_host_port(o_.gateway, host, port);
+			lsc_options lo{};
+			lo.host = host.c_str();
+			lo.port = port.c_str();
+			lo.token = o_.token.c_str();
+			lo.capabilities = LSC_CAP_CONTENT;
+			lo.software = "lodestone-console";
+			lo.tls = !o_.gateway_ca.empty();
+			lo.tls_ca_file = lo.tls ? o_.gateway_ca.c_str() : nullptr;
+			lo.timeout_ms = 3000;
+			char err[256] = "";
+			const int r = lsc_connect(&lo, &c_, err, sizeof(err));
+			if (r != 0) {
+				c_ = nullptr;
+				service::log(service::Level::error, "gateway %s: %s",
+					     o_.gateway.c_str(), err);
+				return r == -EACCES ? answer(502, "Bad Gateway", "token",
+							     "the gateway refused the console's "
+							     "token: " +
+								     std::string(err))
+						    : answer(502, "Bad Gateway", "gateway",
+							     "cannot reach the gateway " +
+								     o_.gateway + ": " + err);
+			}
+			connected_ = true;
+			service::log(service::Level::info, "gateway %s: connected for edits",
+				     o_.gateway.c_str());
+		}
+		idle();
+		if (c_ == nullptr) {
+			return answer(502, "Bad Gateway", "gateway",
+				      "the gateway closed the connection");
+		}
+		std::uint32_t seq = 0;
+		if (lsc_send_anchor(c_, &j.anchor, &seq) != 0 || lsc_flush(c_) < 0) {
+			disconnect();
+			return answer(502, "Bad Gateway", "gateway", "cannot send to the gateway");
+		}
+		const auto end =
+			std::chrono::steady_clock::now() + std::chrono::milliseconds(kAnswerMs);
+		for (;;) {
+			const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+						  end - std::chrono::steady_clock::now())
+						  .count();
+			if (left <= 0) {
+				return answer(504, "Gateway Timeout", "timeout",
+					      "no answer from the gateway within 5 s");
+			}
+			if (lsc_wait(c_, static_cast<int>(left)) < 0) {
+				disconnect();
+				return answer(502, "Bad Gateway", "gateway",
+					      "the gateway closed the connection");
+			}
+			lsc_event e;
+			while (lsc_next_event(c_, &e) == 1) {
+				if (e.type == LSC_EVENT_ERROR && e.u.error.ref_seq == seq) {
+					return refusal(e.u.error.code, e.u.error.text);
+				}
+				// the gateway names the new state with the id this edit gave
+				if (e.type == LSC_EVENT_CONTENT &&
+				    std::strcmp(e.u.anchor.id, j.anchor.id) == 0 &&
+				    e.u.anchor.version == j.anchor.version + 1) {
+					return {0, 200, "OK",
+						"{\"ok\":true,\"anchor\":" +
+							anchor_json(e.u.anchor) + "}"};
+				}
+			}
+		}
+	}
+
+	static EditAnswer refusal(int code, const char *text)
+	{
+		switch (code) {
+		case lodestone_v1_ErrorCode_ERROR_CONFLICT:
+			return answer(409, "Conflict", "conflict", text);
+		case lodestone_v1_ErrorCode_ERROR_PERMISSION:
+			return answer(403, "Forbidden", "permission", text);
+		case lodestone_v1_ErrorCode_ERROR_NOT_FOUND:
+			return answer(404, "Not Found", "not_found", text);
+		case lodestone_v1_ErrorCode_ERROR_MALFORMED:
+			return answer(400, "Bad Request", "invalid", text);
+		default:
+			return answer(502, "Bad Gateway", "gateway", text);
+		}
+	}
+
+	const ConsoleOptions &o_;
+	std::function<void()> wake_;
+	lsc_client *c_ = nullptr; // the thread's only
+	std::mutex mu_;
+	std::condition_variable cv_;
+	std::deque<EditJob> jobs_;
+	std::deque<EditAnswer> answers_;
+	bool stop_ = false;
+	std::atomic<bool> connected_{false};
+	std::atomic<std::uint64_t> accepted_{0}, refused_{0};
+	std::thread thread_; // last: it starts once the rest is built
+};
+
+// application/x-www-form-urlencoded: name=value&... (+ for space, %XX); false if malformed
+bool parse_form(const std::string &body, std::map<std::string, std::string> &out)
+{
+	auto hex = [](char h) -> int {
+		return h >= '0' && h <= '9'   ? h - '0'
+		       : h >= 'a' && h <= 'f' ? h - 'a' + 10
+		       : h >= 'A' && h <= 'F' ? h - 'A' + 10
+					      : -1;
+	};
+	auto decode = [&](std::string_view s, std::string &d) {
+		d.clear();
+		for (std::size_t i = 0; i < s.size(); i++) {
+			if (s[i] == '+') {
+				d += ' ';
+			} else if (s[i] == '%') {
+				if (i + 2 >= s.size()) {
+					return false;
+				}
+				const int a = hex(s[i + 1]), b = hex(s[i + 2]);
+				if (a < 0 || b < 0) {
+					return false;
+				}
+				d += static_cast<char>(a * 16 + b);
+				i += 2;
+			} else {
+				d += s[i];
+			}
+		}
+		return true;
+	};
+	std::size_t at = 0;
+	while (at <= body.size() && !body.empty()) {
+		const std::size_t amp = std::min(body.find('&', at), body.size());
+		const std::string_view kv(body.data() + at, amp - at);
+		if (!kv.empty()) {
+			const std::size_t eq = kv.find('=');
+			std::string k, v;
+			if (!decode(kv.substr(0, eq), k) ||
+			    (eq != std::string_view::npos && !decode(kv.substr(eq + 1), v)) ||
+			    out.count(k) != 0) {
+				return false;
+			}
+			out[k] = v;
+		}
+		at = amp + 1;
+	}
+	return true;
+}
+
 struct Client {
 	int fd = -1;
 	std::string in;
@@ -65,6 +379,7 @@ struct Client {
 	bool closing = false;   // close once out is written
 	bool lingering = false; // answered and half-closed: reading until the peer closes
 	double last_sent = 0;
+	std::uint64_t edit = 0; // waiting for the Editor's answer to this request
 };
 
 class Console
@@ -150,10 +465,17 @@ class Console
 				(void)!::write(wake_fd_, &one, sizeof(one));
 			});
 		mqtt_->subscribe(o.prefix + "/#", 0);
+		if (!o.gateway.empty()) {
+			editor_ = std::make_unique<Editor>(o_, [this] {
+				const std::uint64_t one = 1;
+				(void)!::write(wake_fd_, &one, sizeof(one));
+			});
+		}
 	}
 
 	~Console()
 	{
+		editor_.reset();
 		mqtt_->stop();
 		for (auto &c : clients_) {
 			close(c->fd);
@@ -172,10 +494,13 @@ class Console
 			if (host.find(':') != std::string::npos) {
 				host = "[" + host + "]";
 			}
-			std::fprintf(stderr,
-				     "lodestone console: http://%s:%u/ (broker %s, topics %s/#)\n",
-				     host.empty() ? "0.0.0.0" : host.c_str(), port_,
-				     o_.mqtt.c_str(), o_.prefix.c_str());
+			std::fprintf(
+				stderr,
+				"lodestone console: http://%s:%u/ (broker %s, topics %s/#%s%s)\n",
+				host.empty() ? "0.0.0.0" : host.c_str(), port_, o_.mqtt.c_str(),
+				o_.prefix.c_str(),
+				editor_ ? "; content edits through the gateway " : "",
+				editor_ ? o_.gateway.c_str() : "");
 		}
 		double last_map = 0, last_console = 0;
 		while (!g_stop) {
@@ -220,6 +545,7 @@ class Console
 				}
 			}
 			drain();
+			answer_edits();
 			const double t = mono_s();
 			if (map_dirty_ && t - last_map >= kMapEvery_s) {
 				last_map = t;
@@ -240,6 +566,17 @@ class Console
 					}
 				} else if (c->closing && t - c->since > kAnswerTimeout_s) {
 					drop(*c); // an answer the peer does not read
+				} else if (c->edit != 0) {
+					if (t - c->since > kEditWait_s) {
+						c->edit = 0;
+						respond(*c, 504, "Gateway Timeout",
+							"application/json",
+							"{\"ok\":false,\"error\":\"timeout\","
+							"\"text\":"
+							"\"edits are queued behind a slow "
+							"gateway\"}",
+							false);
+					}
 				} else if (!c->stream && !c->closing &&
 					   t - c->since > kHeadTimeout_s) {
 					bad_requests_++;
@@ -319,12 +656,14 @@ class Console
 
 	std::string console_json(double now) const
 	{
-		char b[512];
+		char b[768];
 		std::snprintf(b, sizeof(b),
 			      "{\"prefix\":%s,\"broker\":%s,\"connected\":%s,\"messages\":%llu,"
 			      "\"malformed\":%llu,\"dropped\":%llu,\"topics\":%zu,\"segments\":%zu,"
 			      "\"clients\":%zu,\"http_requests\":%llu,\"http_bad\":%llu,"
-			      "\"slow_clients\":%llu,\"uptime_s\":%.1f}",
+			      "\"slow_clients\":%llu,\"uptime_s\":%.1f,\"edit\":%s,"
+			      "\"gateway_connected\":%s,\"edits_accepted\":%llu,"
+			      "\"edits_refused\":%llu}",
 			      json_string(o_.prefix).c_str(), json_string(o_.mqtt).c_str(),
 			      mqtt_->connected() ? "true" : "false",
 			      static_cast<unsigned long long>(model_.messages()),
@@ -332,7 +671,11 @@ class Console
 			      model_.topics(), model_.segments(), streams(),
 			      static_cast<unsigned long long>(requests_),
 			      static_cast<unsigned long long>(bad_requests_),
-			      static_cast<unsigned long long>(slow_clients_), now - started_);
+			      static_cast<unsigned long long>(slow_clients_), now - started_,
+			      editor_ ? "true" : "false",
+			      editor_ && editor_->connected() ? "true" : "false",
+			      static_cast<unsigned long long>(editor_ ? editor_->accepted() : 0),
+			      static_cast<unsigned long long>(editor_ ? editor_->refused() : 0));
 		return b;
 	}
 
@@ -405,7 +748,7 @@ class Console
 			if (n < 0) {
 				return;
 			}
-			if (c.stream || c.closing) {
+			if (c.stream || c.closing || c.edit != 0) {
 				continue; // nothing more is read from a stream or an answered request
 			}
 			c.in.append(b, static_cast<std::size_t>(n));
@@ -414,15 +757,70 @@ class Console
 				respond(c, 431, "Request Header Fields Too Large", "text/plain",
 					"request head longer than 8192 bytes\n", false);
 			} else if (end != std::string::npos) {
-				request(c, c.in.substr(0, end));
+				const std::string head = c.in.substr(0, end);
+				long long len = 0;
+				if (head.compare(0, 5, "POST ") == 0) {
+					len = content_length(head);
+				}
+				if (len < 0) {
+					respond(c, 411, "Length Required", "text/plain",
+						"a POST needs a Content-Length (a number; not "
+						"chunked)\n",
+						false);
+				} else if (len > static_cast<long long>(kMaxBody)) {
+					respond(c, 413, "Content Too Large", "text/plain",
+						"a form longer than 4096 bytes\n", false);
+				} else if (c.in.size() - end - 4 < static_cast<std::size_t>(len)) {
+					continue; // the rest of the body
+				} else {
+					request(c, head,
+						c.in.substr(end + 4,
+							    static_cast<std::size_t>(len)));
+				}
 			}
-			if (c.closing || c.stream) {
+			if (c.closing || c.stream || c.edit != 0) {
 				c.in.clear();
 			}
 		}
 	}
 
-	void request(Client &c, const std::string &head)
+	// Content-Length of a request head: 0 when absent (no body), -1 when not a number or
+	// when the body comes chunked (not taken here)
+	static long long content_length(const std::string &head)
+	{
+		if (!header(head, "transfer-encoding").empty()) {
+			return -1;
+		}
+		const std::string v = header(head, "content-length");
+		if (v.empty()) {
+			return 0;
+		}
+		if (v.size() > 12 || v.find_first_not_of("0123456789") != std::string::npos) {
+			return -1;
+		}
+		return std::stoll(v);
+	}
+
+	// a header's value (trimmed), "" when absent
+	static std::string header(const std::string &head, const char *name)
+	{
+		const std::size_t nl = std::strlen(name);
+		std::size_t at = 0;
+		while ((at = head.find("\r\n", at)) != std::string::npos) {
+			at += 2;
+			if (strncasecmp(head.c_str() + at, name, nl) != 0 || head[at + nl] != ':') {
+				continue;
+			}
+			std::string v =
+				head.substr(at + nl + 1, head.find("\r\n", at) - at - nl - 1);
+			v.erase(0, v.find_first_not_of(" \t"));
+			v.erase(v.find_last_not_of(" \t") + 1);
+			return v;
+		}
+		return "";
+	}
+
+	void request(Client &c, const std::string &head, const std::string &body)
 	{
 		requests_++;
 		const auto eol = head.find("\r\n");
@@ -436,7 +834,13 @@ class Console
 		const std::string method = line.substr(0, sp1);
 		std::string target = line.substr(sp1 + 1, sp2 - sp1 - 1);
 		const bool head_only = method == "HEAD";
-		if (method != "GET" && !head_only) {
+		const bool edit = target.substr(0, target.find('?')) == "/api/content";
+		if (edit && method != "POST") {
+			respond(c, 405, "Method Not Allowed", "text/plain", "POST only\n",
+				head_only, "Allow: POST\r\n");
+			return;
+		}
+		if (!edit && method != "GET" && !head_only) {
 			respond(c, 405, "Method Not Allowed", "text/plain", "GET or HEAD only\n",
 				false, "Allow: GET, HEAD\r\n");
 			return;
@@ -450,7 +854,9 @@ class Console
 		}
 		target = target.substr(0, target.find('?'));
 		const double now = mono_s();
-		if (target == "/" || target == "/index.html") {
+		if (edit) {
+			edit_request(c, head, body);
+		} else if (target == "/" || target == "/index.html") {
 			respond(c, 200, "OK", "text/html; charset=utf-8", kConsolePage, head_only);
 		} else if (target == "/api/state") {
 			respond(c, 200, "OK", "application/json", state_json(now), head_only);
@@ -470,6 +876,165 @@ class Console
 			respond(c, 404, "Not Found", "text/plain", "no such page: " + target + "\n",
 				head_only);
 		}
+	}
+
+	// POST /api/content: a form (id, version, x, y, z, qw, qx, qy, qz, payload, delete) that
+	// the Editor sends to the gateway as a ContentAnchor; the answer waits for its verdict.
+	void edit_request(Client &c, const std::string &head, const std::string &body)
+	{
+		auto refuse = [&](int code, const char *reason, const char *what,
+				  const std::string &text, const char *extra = "") {
+			respond(c, code, reason, "application/json",
+				std::string("{\"ok\":false,\"error\":\"") + what +
+					"\",\"text\":" + json_string(text) + "}",
+				false, extra);
+		};
+		if (!editor_) {
+			refuse(403, "Forbidden", "read_only",
+			       "this console only shows: start it with --gateway HOST:PORT --token "
+			       "T "
+			       "to edit content");
+			return;
+		}
+		const std::string auth = header(head, "authorization");
+		const std::string want = "Bearer " + o_.token;
+		unsigned diff = auth.size() != want.size();
+		for (std::size_t i = 0; i < auth.size() && i < want.size(); i++) {
+			diff |= static_cast<unsigned char>(auth[i] ^ want[i]);
+		}
+		if (diff != 0) {
+			refuse(401, "Unauthorized", "token",
+			       "an edit needs the console's token (Authorization: Bearer TOKEN)",
+			       "WWW-Authenticate: Bearer\r\n");
+			return;
+		}
+		std::map<std::string, std::string> f;
+		if (!parse_form(body, f)) {
+			refuse(400, "Bad Request", "form",
+			       "not a form (application/x-www-form-urlencoded, each name once)");
+			return;
+		}
+		EditJob j;
+		lsc_anchor &a = j.anchor;
+		a.orientation[0] = 1;
+		std::string why;
+		auto number = [&](const char *k, double lo, double hi, double &v) {
+			const auto it = f.find(k);
+			if (it == f.end()) {
+				return true;
+			}
+			char *e = nullptr;
+			v = std::strtod(it->second.c_str(), &e);
+			if (it->second.empty() || *e != '\0' || !(v >= lo && v <= hi)) {
+				why = std::string(k) + ": expected a number in [" +
+				      format_number(lo) + ", " + format_number(hi) + "], got '" +
+				      it->second + "'";
+				return false;
+			}
+			return true;
+		};
+		double version = 0, del = 0, pos[3] = {NAN, NAN, NAN}, q[4] = {1, 0, 0, 0};
+		const char *const qk[4] = {"qw", "qx", "qy", "qz"};
+		bool ok = number("version", 0, 4294967295.0, version) &&
+			  number("delete", 0, 1, del) && number("x", -1e4, 1e4, pos[0]) &&
+			  number("y", -1e4, 1e4, pos[1]) && number("z", -1e4, 1e4, pos[2]);
+		for (int i = 0; ok && i < 4; i++) {
+			ok = number(qk[i], -1, 1, q[i]);
+		}
+		for (const auto &[k, v] : f) {
+			static const char *const known[] = {"id", "version", "delete", "x",
+							    "y",  "z",       "qw",     "qx",
+							    "qy", "qz",      "payload"};
+			if (ok && std::none_of(std::begin(known), std::end(known),
+					       [&](const char *n) { return k == n; })) {
+				ok = false;
+				why = "no field '" + k + "'";
+			}
+		}
+		std::string id = f.count("id") ? f["id"] : "";
+		if (ok && id.size() > sizeof(a.id) - 1) {
+			ok = false;
+			why = "id: at most 36 characters";
+		}
+		if (ok &&
+		    id.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+					 "0123456789-_.:") != std::string::npos) {
+			ok = false;
+			why = "id: letters, digits and -_.: only";
+		}
+		if (ok && version != std::floor(version)) {
+			ok = false;
+			why = "version: expected an integer";
+		}
+		if (ok && del == 0 &&
+		    !(std::isfinite(pos[0]) && std::isfinite(pos[1]) && std::isfinite(pos[2]))) {
+			ok = false;
+			why = "x, y and z: an anchor needs a position (in the beacon frame, "
+			      "metres)";
+		}
+		const std::string payload = f.count("payload") ? f["payload"] : "";
+		if (ok && payload.size() > sizeof(a.payload)) {
+			ok = false;
+			why = "payload: at most 256 bytes";
+		}
+		if (ok && id.empty() && version != 0) {
+			ok = false;
+			why = "version: an edit names the anchor it changes (id)";
+		}
+		if (!ok) {
+			refuse(400, "Bad Request", "invalid", why);
+			return;
+		}
+		if (id.empty()) {
+			// a new anchor: named here, so that the gateway's answer can be told by its id
+			std::random_device rd;
+			static const char hex[] = "0123456789abcdef";
+			for (int i = 0; i < 32; i++) {
+				id += hex[rd() & 15u];
+			}
+		}
+		std::memcpy(a.id, id.c_str(), id.size() + 1);
+		for (int i = 0; i < 3; i++) {
+			a.position[i] = std::isfinite(pos[i]) ? static_cast<float>(pos[i]) : 0.0f;
+		}
+		for (int i = 0; i < 4; i++) {
+			a.orientation[i] = static_cast<float>(q[i]);
+		}
+		std::memcpy(a.payload, payload.data(), payload.size());
+		a.payload_len = payload.size();
+		a.version = static_cast<std::uint32_t>(version);
+		a.deleted = del != 0;
+		j.request = ++edit_requests_;
+		if (!editor_->submit(j)) {
+			refuse(503, "Service Unavailable", "busy", "16 edits are already waiting",
+			       "Retry-After: 1\r\n");
+			return;
+		}
+		c.edit = j.request;
+		c.since = mono_s();
+	}
+
+	void answer_edits()
+	{
+		if (!editor_) {
+			return;
+		}
+		for (auto &a : editor_->answers()) {
+			for (auto &c : clients_) {
+				if (c->fd >= 0 && c->edit == a.request) {
+					c->edit = 0;
+					respond(*c, a.code, a.reason, "application/json", a.body,
+						false);
+				}
+			}
+		}
+	}
+
+	static std::string format_number(double v)
+	{
+		char b[32];
+		std::snprintf(b, sizeof(b), "%g", v);
+		return b;
 	}
 
 	static bool host_is_local(const std::string &head)
@@ -609,6 +1174,8 @@ class Console
 	std::deque<std::pair<std::string, std::vector<std::uint8_t>>> queue_;
 	std::atomic<std::uint64_t> queue_dropped_{0}; // counted on the MQTT thread
 	bool map_dirty_ = false;
+	std::unique_ptr<Editor> editor_;
+	std::uint64_t edit_requests_ = 0;
 	double started_ = 0;
 	std::uint64_t requests_ = 0, bad_requests_ = 0, slow_clients_ = 0;
 };

@@ -7,11 +7,19 @@
 //   Model        what the broker said, topic by topic (pure: no I/O, no clock; tested alone)
 //   run_console  the process: libmosquitto's thread feeds a queue, one poll loop serves HTTP
 //
-// HTTP (read-only; GET and HEAD; one request per connection):
+// HTTP (GET and HEAD; one request per connection; POST for edits with --gateway):
 //   /             the page (console.html, compiled in)
 //   /api/state    {"console":{...},"topics":{TOPIC:{"payload":{...},"age_s":A}},"map":{...}}
 //   /api/events   Server-Sent Events: "state" (the above) first, then "msg" {"topic","payload"}
 //                 per message, "map" at most once a second when it changed, "console" every 2 s
+//   /api/content  POST, with --gateway and "Authorization: Bearer TOKEN" (the console's token):
+//                 an application/x-www-form-urlencoded edit of one ContentAnchor: id (empty,
+//                 with version 0: a new anchor, named here), version (the one edited from),
+//                 x, y, z [m, beacon frame], qw, qx, qy, qz (default 1 0 0 0), payload (text),
+//                 delete=1. Answered once the gateway has: 200 {"ok":true,"anchor":{...}}, or
+//                 {"ok":false,"error":E,"text":T} with 400 invalid, 401 token, 403 read_only or
+//                 permission, 404 not_found, 409 conflict (edited from an old version), 502
+//                 gateway, 503 busy, 504 timeout.
 #pragma once
 
 #include <cstdint>
@@ -126,6 +134,9 @@ struct ConsoleOptions {
 	std::string snapshot;      ///< at exit, /api/state into this file
 	std::string snapshot_html; ///< ... and the page with that state in it (no server needed)
 	bool quiet = false;
+	std::string gateway;    ///< lodestoned HOST:PORT: POST /api/content edits through it
+	std::string token;      ///< a console (or admin) token, for the gateway and for edits
+	std::string gateway_ca; ///< non-empty: TLS to the gateway, verified with this CA file
 };
 
 /// Serve until SIGINT/SIGTERM or opt.seconds. @return the exit status

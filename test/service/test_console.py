@@ -15,6 +15,7 @@ import sys
 import time
 import unittest
 import urllib.error
+import urllib.parse
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -47,6 +48,20 @@ def raw(port, data: bytes, timeout=5):
             out += b
     finally:
         s.close()
+
+
+def post(port, path, form, token=None, timeout=15):
+    """POST @p form (a dict, or bytes as they are) as application/x-www-form-urlencoded."""
+    data = form if isinstance(form, bytes) else urllib.parse.urlencode(form).encode()
+    req = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=data, method="POST")
+    req.add_header("Content-Type", "application/x-www-form-urlencoded")
+    if token is not None:
+        req.add_header("Authorization", "Bearer " + token)
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
 
 
 class Events:
@@ -106,6 +121,7 @@ class Console(unittest.TestCase):
         cls.beacons = {int(r["id"]): (float(r["x"]), float(r["y"]), float(r["z"]))
                        for r in csv.DictReader(io.StringIO(
                            ENV.run("beacon", "list", "--store", cls.store).stdout))}
+        cls.console_token = ENV.device(cls.store, "web", "console")
         cls.broker = svc.Broker(ENV, "console")
         cls.d = svc.Daemon(ENV, cls.store, mqtt=cls.broker.port,
                            config={"mqtt.gateway_id": "gw-c", "mqtt.stats_s": 0.5,
@@ -115,12 +131,20 @@ class Console(unittest.TestCase):
                             "--listen", f"127.0.0.1:{cls.port}"],
                            os.path.join(cls.dir, "console.log"))
         cls.con.wait_log(f"http://127.0.0.1:{cls.port}/")
+        # a second console that edits content through the gateway
+        cls.eport = svc.free_port()
+        cls.econ = svc.Proc([ENV.lodestone, "console", "--mqtt", f"127.0.0.1:{cls.broker.port}",
+                             "--listen", f"127.0.0.1:{cls.eport}", "--gateway", cls.d.addr,
+                             "--token", cls.console_token],
+                            os.path.join(cls.dir, "console-edit.log"))
+        cls.econ.wait_log(f"http://127.0.0.1:{cls.eport}/")
         # one walk in the room, with an anchor: poses, a session's map segments, content
         cls.walk, _ = svc.phone(ENV, cls.d, cls.token, "--scenario", "room", "--speed", "4",
                                 "--duration", "20", "--create-anchor", "lamp,1.5,2.0,1.2,desk lamp")
 
     @classmethod
     def tearDownClass(cls):
+        cls.econ.stop()
         cls.con.stop()
         cls.d.stop()
         cls.broker.stop()
@@ -248,11 +272,125 @@ class Console(unittest.TestCase):
         self.assertEqual(st["console"]["http_bad"], bad0 + 6)
         self.assertTrue(self.con.alive())
 
+    def content_topic(self, port, anchor_id, pred, timeout=10):
+        """The anchor's retained MQTT state as that console shows it, once pred holds."""
+        end = time.time() + timeout
+        while time.time() < end:
+            code, _, body = get(port, "/api/state")
+            t = json.loads(body)["topics"].get(f"lodestone/content/{anchor_id}")
+            if t and t["payload"] and pred(t["payload"]):
+                return t["payload"]
+            time.sleep(0.1)
+        self.fail(f"lodestone/content/{anchor_id}: not as expected within {timeout} s")
+
+    def test_content_is_created_moved_and_deleted_from_the_console(self):
+        st0 = json.loads(get(self.eport, "/api/state")[2])["console"]
+        self.assertTrue(st0["edit"])
+        # create: the console names it, the gateway makes it version 1, owned by the console
+        code, r = post(self.eport, "/api/content",
+                       {"x": "1.25", "y": "2.5", "z": "1.1", "payload": "exit #3"},
+                       self.console_token)
+        self.assertEqual(code, 200, r)
+        a = r["anchor"]
+        self.assertRegex(a["id"], "^[0-9a-f]{32}$")
+        self.assertEqual((a["version"], a["owner"], a["deleted"], a["payload"]),
+                         (1, "web", False, "exit #3"))
+        self.assertEqual(a["position"], [1.25, 2.5, 1.1])
+        # what the gateway published (the broker, as both consoles read it) is that anchor
+        for port in (self.port, self.eport):
+            m = self.content_topic(port, a["id"], lambda p: p["version"] == 1)
+            self.assertAlmostEqual(m["pose"]["position"]["x"], 1.25, places=4)
+        # move it, edited from version 1
+        code, r = post(self.eport, "/api/content",
+                       {"id": a["id"], "version": "1", "x": "3", "y": "2.5", "z": "1.1",
+                        "payload": "exit #3"}, self.console_token)
+        self.assertEqual((code, r["anchor"]["version"], r["anchor"]["position"][0]),
+                         (200, 2, 3.0), r)
+        # an edit from the old version is a conflict, and changes nothing
+        code, r = post(self.eport, "/api/content",
+                       {"id": a["id"], "version": "1", "x": "9", "y": "9", "z": "1"},
+                       self.console_token)
+        self.assertEqual((code, r["error"]), (409, "conflict"), r)
+        # a console token may edit a phone's anchor
+        lamp = self.content_topic(self.eport, "lamp", lambda p: True)
+        code, r = post(self.eport, "/api/content",
+                       {"id": "lamp", "version": str(lamp["version"]), "x": "1.5", "y": "2.2",
+                        "z": "1.2", "payload": "desk lamp"}, self.console_token)
+        self.assertEqual((code, r["anchor"]["version"]), (200, lamp["version"] + 1), r)
+        # delete
+        code, r = post(self.eport, "/api/content",
+                       {"id": a["id"], "version": "2", "delete": "1"}, self.console_token)
+        self.assertEqual((code, r["anchor"]["deleted"], r["anchor"]["version"]), (200, True, 3))
+        self.content_topic(self.port, a["id"], lambda p: p.get("deleted") is True)
+        code, r = post(self.eport, "/api/content", {"id": "nope", "version": "4", "delete": "1"},
+                       self.console_token)
+        self.assertEqual((code, r["error"]), (404, "not_found"), r)
+        st = json.loads(get(self.eport, "/api/state")[2])["console"]
+        self.assertTrue(st["gateway_connected"])
+        self.assertEqual(st["edits_accepted"] - st0["edits_accepted"], 4)
+        self.assertEqual(st["edits_refused"] - st0["edits_refused"], 2)
+
+    def test_an_edit_needs_the_token_and_a_good_form(self):
+        ok = {"x": "1", "y": "1", "z": "1"}
+        for token in (None, "", self.console_token + "x", self.token):
+            code, r = post(self.eport, "/api/content", ok, token)
+            self.assertEqual((code, r["error"]), (401, "token"), token)
+        for form, needle in (({"x": "1", "y": "1"}, "x, y and z"),
+                             ({"x": "1", "y": "1", "z": "nan"}, "z: expected a number"),
+                             ({"x": "1", "y": "1", "z": "1", "colour": "red"}, "'colour'"),
+                             ({"id": "a b", "x": "1", "y": "1", "z": "1"}, "id:"),
+                             ({"x": "1", "y": "1", "z": "1", "version": "2"}, "names the anchor"),
+                             ({"x": "1", "y": "1", "z": "1", "payload": "p" * 257}, "256 bytes"),
+                             (b"x=1&x=2&y=1&z=1", "each name once"),
+                             (b"x=%zz&y=1&z=1", "not a form")):
+            code, r = post(self.eport, "/api/content", form, self.console_token)
+            self.assertEqual(code, 400, (form, r))
+            self.assertIn(needle, r["text"], form)
+        # the console without --gateway only shows; GET is not an edit
+        code, r = post(self.port, "/api/content", ok, self.console_token)
+        self.assertEqual((code, r["error"]), (403, "read_only"))
+        self.assertEqual(get(self.eport, "/api/content")[0], 405)
+        h = raw(self.eport, b"POST /api/content HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                b"Transfer-Encoding: chunked\r\n\r\n0\r\n\r\n")
+        self.assertTrue(h.startswith(b"HTTP/1.1 411"), h[:40])
+        h = raw(self.eport, b"POST /api/content HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                b"Content-Length: 5000\r\n\r\n")
+        self.assertTrue(h.startswith(b"HTTP/1.1 413"), h[:40])
+        # a rebound DNS name cannot edit either
+        req = urllib.request.Request(f"http://127.0.0.1:{self.eport}/api/content", data=b"x=1",
+                                     method="POST")
+        req.add_header("Host", "evil.example")
+        req.add_header("Authorization", "Bearer " + self.console_token)
+        with self.assertRaises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(req, timeout=5)
+        self.assertEqual(e.exception.code, 421)
+        self.assertTrue(self.econ.alive())
+
+    def test_an_unreachable_gateway_is_an_answer_not_a_hang(self):
+        port, gw = svc.free_port(), svc.free_port()  # nothing listens on gw
+        con = svc.Proc([ENV.lodestone, "console", "--mqtt", f"127.0.0.1:{self.broker.port}",
+                        "--listen", f"127.0.0.1:{port}", "--gateway", f"127.0.0.1:{gw}",
+                        "--token", self.console_token], os.path.join(self.dir, "console-gw.log"))
+        try:
+            con.wait_log(f"http://127.0.0.1:{port}/")
+            t0 = time.time()
+            code, r = post(port, "/api/content", {"x": "1", "y": "1", "z": "1"},
+                           self.console_token)
+            self.assertEqual((code, r["error"]), (502, "gateway"), r)
+            self.assertIn(f"127.0.0.1:{gw}", r["text"])
+            self.assertLess(time.time() - t0, 10)
+            self.assertEqual(get(port, "/api/state")[0], 200)  # and it keeps serving
+        finally:
+            con.stop()
+
     def test_options_are_checked(self):
         for args, needle in ((["--listen", "nope"], "HOST:PORT"),
                              (["--prefix", "a/#"], "--prefix"),
                              (["--cell", "0"], "--cell"),
-                             (["--mqtt", "127.0.0.1:99999"], "--mqtt")):
+                             (["--mqtt", "127.0.0.1:99999"], "--mqtt"),
+                             (["--gateway", "127.0.0.1:7700"], "--token"),
+                             (["--token", "t"], "--gateway"),
+                             (["--gateway", "nope", "--token", "t"], "HOST:PORT")):
             out = ENV.run("console", *args, "--seconds", "0.1", check=False)
             self.assertNotEqual(out.returncode, 0, args)
             self.assertIn(needle, out.stderr, args)
