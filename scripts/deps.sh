@@ -35,8 +35,9 @@ PACKAGES=(
 	qemu-system-x86 busybox-static iproute2 can-utils bluez-test-tools kmod cpio
 	# evaluation scripts (the shared LOBO scorer) and `lodestone eval`'s plots (PNG and SVG)
 	python3-numpy python3-matplotlib
-	# the web console page's script, tested under node (test/unit/daemon/console/)
-	nodejs
+	# the web console page's script, tested under node (test/unit/daemon/console/), and the page
+	# itself in headless Chromium over WebDriver (test/service/test_console_browser.py)
+	nodejs chromium chromium-driver
 )
 BACKPORT_PACKAGES=(libgpiod-dev gpiod)
 

@@ -33,6 +33,7 @@
 
 #include "lodestone.pb.h"
 #include "lodestone_client.h"
+#include "ls_msg.h"
 
 #include "console/console.hpp"
 #include "service/host_port.hpp"
@@ -80,22 +81,34 @@ struct EditAnswer {
 	std::string body; // JSON
 };
 
+// An anchor as the gateway publishes it on PREFIX/content/ID (proto3 JSON: payload base64,
+// defaults left out), so that the page reads an answer as it reads the broker.
 std::string anchor_json(const lsc_anchor &a)
 {
-	char b[256];
-	std::snprintf(b, sizeof(b),
-		      ",\"version\":%u,\"deleted\":%s,\"position\":[%.4f,%.4f,%.4f],"
-		      "\"orientation\":[%.6f,%.6f,%.6f,%.6f],\"updated_us\":%llu}",
-		      a.version, a.deleted ? "true" : "false", static_cast<double>(a.position[0]),
-		      static_cast<double>(a.position[1]), static_cast<double>(a.position[2]),
-		      static_cast<double>(a.orientation[0]), static_cast<double>(a.orientation[1]),
-		      static_cast<double>(a.orientation[2]), static_cast<double>(a.orientation[3]),
-		      static_cast<unsigned long long>(a.updated_us));
-	return "{\"id\":" + json_string(a.id) + ",\"owner\":" + json_string(a.owner) +
-	       ",\"payload\":" +
-	       json_string(
-		       std::string_view(reinterpret_cast<const char *>(a.payload), a.payload_len)) +
-	       b;
+	static thread_local ls_envelope e;
+	e = ls_envelope{};
+	e.which_body = lodestone_v1_Envelope_content_tag;
+	lodestone_v1_ContentAnchor &m = e.body.content;
+	std::memcpy(m.id, a.id, sizeof(m.id));
+	m.has_pose = m.pose.has_position = m.pose.has_orientation = true;
+	m.pose.position = {a.position[0], a.position[1], a.position[2]};
+	m.pose.orientation.w = a.orientation[0];
+	m.pose.orientation.x = a.orientation[1];
+	m.pose.orientation.y = a.orientation[2];
+	m.pose.orientation.z = a.orientation[3];
+	m.payload.size = static_cast<pb_size_t>(std::min(a.payload_len, sizeof(m.payload.bytes)));
+	std::memcpy(m.payload.bytes, a.payload, m.payload.size);
+	std::memcpy(m.owner, a.owner, sizeof(m.owner));
+	m.version = a.version;
+	m.deleted = a.deleted != 0;
+	m.updated_us = a.updated_us;
+	static thread_local char buf[2048];
+	const int n = ls_msg_to_json(&e, buf, sizeof(buf));
+	const std::string s(buf, n > 0 ? static_cast<std::size_t>(n) : 0);
+	const auto colon = s.find(':'); // {"content":{...}}
+	return colon == std::string::npos || s.size() < 4
+		       ? "{}"
+		       : s.substr(colon + 1, s.size() - colon - 2);
 }
 
 // The connection to lodestoned that edits go through: its own thread, so that connecting or

@@ -24,6 +24,7 @@ lodestone_service_test(service_calibration test_calibration.py 300)
 lodestone_service_test(service_replay test_replay.py 600 --trace ${_trace})
 lodestone_service_test(service_load_short test_load.py 300 --phones 10 --seconds 10)
 lodestone_service_test(service_console test_console.py 300)
+lodestone_service_test(service_console_browser test_console_browser.py 300)
 # ctest -j starts the costliest tests first. A fresh tree has no CTestCostData.txt to learn it
 # from, so it ran these last, in number order, and the sanitized run ended on one of them with
 # the other core idle. COST: seconds each took in the sanitized tree (-O1, 2 cores).

@@ -5,6 +5,7 @@
 
 Usage: test_console.py --build BUILD --source SRC --work DIR [unittest args]
 """
+import base64
 import csv
 import io
 import json
@@ -291,11 +292,14 @@ class Console(unittest.TestCase):
                        {"x": "1.25", "y": "2.5", "z": "1.1", "payload": "exit #3"},
                        self.console_token)
         self.assertEqual(code, 200, r)
-        a = r["anchor"]
+        a = r["anchor"]  # as the gateway publishes it: payload base64, defaults left out
         self.assertRegex(a["id"], "^[0-9a-f]{32}$")
-        self.assertEqual((a["version"], a["owner"], a["deleted"], a["payload"]),
-                         (1, "web", False, "exit #3"))
-        self.assertEqual(a["position"], [1.25, 2.5, 1.1])
+        self.assertEqual((a["version"], a["owner"], a.get("deleted", False),
+                          base64.b64decode(a["payload"])), (1, "web", False, b"exit #3"))
+        p = a["pose"]["position"]
+        for k, v in (("x", 1.25), ("y", 2.5), ("z", 1.1)):
+            self.assertAlmostEqual(p[k], v, places=5)
+        self.assertGreater(int(a["updated_us"]), 0)
         # what the gateway published (the broker, as both consoles read it) is that anchor
         for port in (self.port, self.eport):
             m = self.content_topic(port, a["id"], lambda p: p["version"] == 1)
@@ -304,7 +308,7 @@ class Console(unittest.TestCase):
         code, r = post(self.eport, "/api/content",
                        {"id": a["id"], "version": "1", "x": "3", "y": "2.5", "z": "1.1",
                         "payload": "exit #3"}, self.console_token)
-        self.assertEqual((code, r["anchor"]["version"], r["anchor"]["position"][0]),
+        self.assertEqual((code, r["anchor"]["version"], r["anchor"]["pose"]["position"]["x"]),
                          (200, 2, 3.0), r)
         # an edit from the old version is a conflict, and changes nothing
         code, r = post(self.eport, "/api/content",
@@ -320,7 +324,7 @@ class Console(unittest.TestCase):
         # delete
         code, r = post(self.eport, "/api/content",
                        {"id": a["id"], "version": "2", "delete": "1"}, self.console_token)
-        self.assertEqual((code, r["anchor"]["deleted"], r["anchor"]["version"]), (200, True, 3))
+        self.assertEqual((code, r["anchor"].get("deleted"), r["anchor"]["version"]), (200, True, 3))
         self.content_topic(self.port, a["id"], lambda p: p.get("deleted") is True)
         code, r = post(self.eport, "/api/content", {"id": "nope", "version": "4", "delete": "1"},
                        self.console_token)

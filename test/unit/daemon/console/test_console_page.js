@@ -151,4 +151,39 @@ test("the view fits everything inside the canvas's margins, and screen and world
   assert(yTop < yBottom, "y is up");
 });
 
+test("an edit's form carries every byte as it is, and an anchor's edit keeps what is not moved", () => {
+  // decoded as application/x-www-form-urlencoded does (the console's parse_form): %XX, + is space
+  const decode = (body) => {
+    const out = {};
+    for (const kv of body.split("&")) {
+      const [k, v] = kv.split("=");
+      const bytes = [];
+      for (let i = 0; i < v.length; i++) {
+        if (v[i] === "%") { bytes.push(parseInt(v.slice(i + 1, i + 3), 16)); i += 2; } else bytes.push(v.charCodeAt(i));
+      }
+      out[decodeURIComponent(k)] = Buffer.from(bytes);
+    }
+    return out;
+  };
+  const f = decode(P.editForm({ id: "lamp", x: -1.5, payload: "a&b=c #é+", bin: Uint8Array.from([0, 38, 255]), none: null }));
+  assert.deepStrictEqual(Object.keys(f), ["id", "x", "payload", "bin"]);
+  assert.strictEqual(f.x.toString(), "-1.5");
+  assert.strictEqual(f.payload.toString("utf8"), "a&b=c #é+");
+  assert.deepStrictEqual([...f.bin], [0, 38, 255]);
+  assert(!/[^A-Za-z0-9._%=&-]/.test(P.editForm({ p: "a b/?+&=" })), "reserved characters are escaped");
+
+  const lamp = { id: "lamp", version: 4, payload: Buffer.from("desk lamp").toString("base64"),
+    pose: { position: { x: 1.5, y: 2, z: 0.8 }, orientation: { w: 0.5, x: 0.5, y: 0.5, z: 0.5 } } };
+  assert.deepStrictEqual(P.anchorEdit(lamp, 3, 4), { id: "lamp", version: 4, x: 3, y: 4, z: 0.8,
+    qw: 0.5, qx: 0.5, qy: 0.5, qz: 0.5, payload: "desk lamp" });
+  // proto3 JSON leaves defaults out: no orientation is the identity, no version is 0
+  const bare = P.anchorEdit({ id: "b", pose: { position: { x: 1 } } });
+  assert.deepStrictEqual([bare.version, bare.x, bare.y, bare.qw, bare.qx, bare.payload], [0, 1, 0, 1, 0, ""]);
+  // a binary payload stays bytes, to go back as it came
+  const bin = P.anchorEdit({ id: "c", payload: Buffer.from([0, 200]).toString("base64") });
+  assert(bin.payload instanceof Uint8Array);
+  assert.deepStrictEqual([...bin.payload], [0, 200]);
+  assert.strictEqual(P.payloadText(Buffer.from([0xff]).toString("base64")), null);
+});
+
 console.log(passed + " passed, 0 failed");
