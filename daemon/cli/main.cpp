@@ -34,7 +34,8 @@ int usage(FILE *f)
 		"  recording  list | export session recordings: --store FILE.db\n"
 		"  console    the live web console of what the gateways publish: --mqtt "
 		"HOST:PORT\n"
-		"             --listen HOST:PORT (default 127.0.0.1:8080)\n"
+		"             --listen HOST:PORT (default 127.0.0.1:8080); edits content with\n"
+		"             --gateway HOST:PORT --token T\n"
 #endif
 	);
 	return f == stderr ? 2 : 0;
