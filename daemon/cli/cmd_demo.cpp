@@ -275,7 +275,7 @@ void screen(FILE *f, bool tty, double elapsed, const world::Scenario &sc, int po
 		     sc.name.c_str(), sc.area_m2(), sc.beacons.size(), port, elapsed);
 	std::fprintf(f, "store   %s/site.db (temporary)\n", dir.c_str());
 	if (!console.empty()) {
-		std::fprintf(f, "console %s (live: open it in a browser)\n", console.c_str());
+		std::fprintf(f, "console %s\n", console.c_str());
 	}
 	std::fprintf(f,
 		     "radio   %zu beacons and each phone's tag run the firmware on simulated "
@@ -428,6 +428,10 @@ int cmd_demo(int argc, char **argv)
 		run_capture({lodestone, "device", "add", "--store", store, "--id", "mapper"}, dir);
 	const std::string tok_visitor =
 		run_capture({lodestone, "device", "add", "--store", store, "--id", "visitor"}, dir);
+	// the web console edits content through the gateway under its own token
+	const std::string tok_console = run_capture({lodestone, "device", "add", "--store", store,
+						     "--id", "console", "--role", "console"},
+						    dir);
 	const int port = free_port();
 	const std::string addr = "127.0.0.1:" + std::to_string(port);
 	std::signal(SIGINT, on_signal);
@@ -458,9 +462,12 @@ int cmd_demo(int argc, char **argv)
 		gw_args.insert(gw_args.end(), {"--mqtt", mq_addr});
 		con.start({lodestone, "console", "--mqtt", mq_addr, "--listen", console_listen,
 			   "--snapshot", out + "/console.json", "--snapshot-html",
-			   out + "/console.html"},
+			   out + "/console.html", "--gateway", addr, "--token", tok_console},
 			  dir + "/console.out", dir + "/console.log");
-		console_url = "http://" + console_listen + "/";
+		console_url = "http://" + console_listen +
+			      "/ (live: open it in a browser; to edit "
+			      "content there, the token " +
+			      tok_console + ")";
 		if (!quiet && !tty) {
 			std::printf("console %s\n", console_url.c_str());
 		}
