@@ -954,7 +954,8 @@ class Console
 		for (int i = 0; ok && i < 4; i++) {
 			ok = number(qk[i], -1, 1, q[i]);
 		}
-		for (const auto &[k, v] : f) {
+		for (const auto &field : f) {
+			const std::string &k = field.first;
 			static const char *const known[] = {"id", "version", "delete", "x",
 							    "y",  "z",       "qw",     "qx",
 							    "qy", "qz",      "payload"};
