@@ -23,6 +23,7 @@
 #include <mutex>
 #include <netdb.h>
 #include <netinet/in.h>
+#include <optional>
 #include <poll.h>
 #include <random>
 #include <stdexcept>
@@ -814,8 +815,8 @@ class Console
 		return std::stoll(v);
 	}
 
-	// a header's value (trimmed), "" when absent
-	static std::string header(const std::string &head, const char *name)
+	// a header's value (trimmed), nullopt when absent
+	static std::optional<std::string> find_header(const std::string &head, const char *name)
 	{
 		const std::size_t nl = std::strlen(name);
 		std::size_t at = 0;
@@ -830,7 +831,11 @@ class Console
 			v.erase(v.find_last_not_of(" \t") + 1);
 			return v;
 		}
-		return "";
+		return std::nullopt;
+	}
+	static std::string header(const std::string &head, const char *name)
+	{
+		return find_header(head, name).value_or("");
 	}
 
 	void request(Client &c, const std::string &head, const std::string &body)
@@ -1053,25 +1058,17 @@ class Console
 
 	static bool host_is_local(const std::string &head)
 	{
-		std::size_t at = 0;
-		while ((at = head.find("\r\n", at)) != std::string::npos) {
-			at += 2;
-			if (strncasecmp(head.c_str() + at, "host:", 5) != 0) {
-				continue;
-			}
-			std::string h = head.substr(at + 5, head.find("\r\n", at) - at - 5);
-			h.erase(0, h.find_first_not_of(" \t"));
-			h.erase(h.find_last_not_of(" \t") + 1);
-			std::string name = h;
-			if (!h.empty() && h[0] == '[') {
-				name = h.substr(0, h.find(']') + 1);
-			} else if (h.find(':') != std::string::npos) {
-				name = h.substr(0, h.find(':'));
-			}
-			return name == "localhost" || name == "[::1]" ||
-			       name.compare(0, 4, "127.") == 0;
+		const auto h = find_header(head, "host");
+		if (!h) {
+			return true; // HTTP/1.0 without Host: no name to have been rebound
 		}
-		return true; // HTTP/1.0 without Host: no name to have been rebound
+		std::string name = *h;
+		if (!h->empty() && (*h)[0] == '[') {
+			name = h->substr(0, h->find(']') + 1);
+		} else if (h->find(':') != std::string::npos) {
+			name = h->substr(0, h->find(':'));
+		}
+		return name == "localhost" || name == "[::1]" || name.compare(0, 4, "127.") == 0;
 	}
 
 	void respond(Client &c, int code, const char *reason, const char *type,
