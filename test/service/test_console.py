@@ -370,21 +370,40 @@ class Console(unittest.TestCase):
         self.assertEqual(e.exception.code, 421)
         self.assertTrue(self.econ.alive())
 
-    def test_an_unreachable_gateway_is_an_answer_not_a_hang(self):
-        port, gw = svc.free_port(), svc.free_port()  # nothing listens on gw
+    def test_an_unreachable_gateway_is_an_answer_not_a_hang_and_is_reached_once_up(self):
+        store = os.path.join(ENV.tmpdir("console-gw"), "s.db")
+        token = ENV.device(store, "web2", "console")
+        port, gw = svc.free_port(), svc.free_port()  # nothing listens on gw yet
         con = svc.Proc([ENV.lodestone, "console", "--mqtt", f"127.0.0.1:{self.broker.port}",
                         "--listen", f"127.0.0.1:{port}", "--gateway", f"127.0.0.1:{gw}",
-                        "--token", self.console_token], os.path.join(self.dir, "console-gw.log"))
+                        "--token", token], os.path.join(self.dir, "console-gw.log"))
+        new = {"x": "1", "y": "1", "z": "1"}
+        d = None
         try:
             con.wait_log(f"http://127.0.0.1:{port}/")
             t0 = time.time()
-            code, r = post(port, "/api/content", {"x": "1", "y": "1", "z": "1"},
-                           self.console_token)
+            code, r = post(port, "/api/content", new, token)
             self.assertEqual((code, r["error"]), (502, "gateway"), r)
             self.assertIn(f"127.0.0.1:{gw}", r["text"])
             self.assertLess(time.time() - t0, 10)
             self.assertEqual(get(port, "/api/state")[0], 200)  # and it keeps serving
+            # the gateway comes up: the next edit connects
+            d = svc.Daemon(ENV, store, port=gw, name="gw2")
+            code, r = post(port, "/api/content", new, token)
+            self.assertEqual((code, r["anchor"]["owner"]), (200, "web2"), r)
+            # it goes away: an edit says so; it comes back: the console connects again
+            d.stop()
+            code, r = post(port, "/api/content", new, token)
+            self.assertEqual((code, r["error"]), (502, "gateway"), r)
+            d = svc.Daemon(ENV, store, port=gw, name="gw2b")
+            code, r = post(port, "/api/content", new, token)
+            self.assertEqual(code, 200, r)
+            st = json.loads(get(port, "/api/state")[2])["console"]
+            self.assertEqual((st["edits_accepted"], st["edits_refused"], st["gateway_connected"]),
+                             (2, 2, True))
         finally:
+            if d:
+                d.stop()
             con.stop()
 
     def test_options_are_checked(self):
