@@ -167,6 +167,7 @@ class ConsoleInABrowser(unittest.TestCase):
         bx, by = [p[0] for p in self.beacons], [p[1] for p in self.beacons]
         self.assertTrue(min(bx) <= x <= max(bx) and min(by) <= y <= max(by), (x, y))
         b.type("#edPayload", "exit sign #2")
+        b.type("#edYaw", "90")  # facing +y
         b.click("#edSave")
         msg = b.wait("const m = document.getElementById('edMsg').textContent;"
                      "return /done|: [0-9]{3} /.test(m) && m", what="an answer")
@@ -177,6 +178,9 @@ class ConsoleInABrowser(unittest.TestCase):
         self.assertEqual((a["owner"], base64.b64decode(a["payload"])), ("web", b"exit sign #2"))
         self.assertAlmostEqual(a["pose"]["position"]["x"], round(x, 2), places=4)
         self.assertAlmostEqual(a["pose"]["position"]["y"], round(y, 2), places=4)
+        o = a["pose"]["orientation"]  # a quarter turn about z: w = z = cos 45°
+        for k, v in (("w", 0.5 ** 0.5), ("x", 0), ("y", 0), ("z", 0.5 ** 0.5)):
+            self.assertAlmostEqual(o.get(k, 0), v, places=5)
         # the table and the plan have it (drawn as picked)
         b.wait("return [...document.querySelectorAll('#anchors tr')].some((r) =>"
                f" r.textContent.includes('{aid}') && r.textContent.includes('exit sign #2'))",
@@ -190,8 +194,9 @@ class ConsoleInABrowser(unittest.TestCase):
         b.wait("return /save [0-9a-f]+: done/.test(document.getElementById('edMsg').textContent)",
                what="the move's answer")
         self.assertEqual(self.form()[1], "2")
-        self.assertAlmostEqual(self.published(aid, lambda p: p["version"] == 2)
-                               ["pose"]["position"]["x"], round(x2, 2), places=4)
+        a2 = self.published(aid, lambda p: p["version"] == 2)
+        self.assertAlmostEqual(a2["pose"]["position"]["x"], round(x2, 2), places=4)
+        self.assertEqual(a2["pose"]["orientation"], o)  # moved, not turned
         # deleted, after the confirmation
         b.click("#edDelete")
         b.accept_alert()

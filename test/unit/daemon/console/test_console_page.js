@@ -186,4 +186,23 @@ test("an edit's form carries every byte as it is, and an anchor's edit keeps wha
   assert.strictEqual(P.payloadText(Buffer.from([0xff]).toString("base64")), null);
 });
 
+test("a heading turns an anchor about the vertical and keeps its tilt", () => {
+  const close = (a, b, what) => assert(Math.abs(a - b) < 1e-9, what + ": " + a + " vs " + b);
+  const wrap = (a) => Math.atan2(Math.sin(a), Math.cos(a));
+  // a rotation with every part: 30° about x (a tilt), then 50° about z
+  const t = [Math.cos(Math.PI / 12), Math.sin(Math.PI / 12), 0, 0];
+  const q = P.turnAboutZ(t, 50 * Math.PI / 180);
+  close(P.yawOf(q), 50 * Math.PI / 180, "heading after the turn");
+  close(Math.hypot(...q), 1, "still a unit quaternion");
+  // where the object's z axis points in F_BEAC: its vertical part is the tilt, unchanged by any turn
+  const zUp = (r) => { const [w, x, y] = r; return 1 - 2 * (x * x + y * y); };
+  for (const d of [-3, -1, 0.5, 2.9]) {
+    const r = P.turnAboutZ(q, d);
+    close(zUp(r), zUp(t), "tilt after " + d);
+    close(wrap(P.yawOf(r) - P.yawOf(q) - d), 0, "heading after " + d);
+  }
+  close(P.yawOf([1, 0, 0, 0]), 0, "the identity");
+  close(P.yawOf(P.turnAboutZ([1, 0, 0, 0], Math.PI / 2)), Math.PI / 2, "a quarter turn");
+});
+
 console.log(passed + " passed, 0 failed");
