@@ -45,10 +45,10 @@ if(NOT LODESTONE_PORTABLE_ONLY)
               --out ${_eval_out}/scalar_cic --seed-floor --seeds 3 --max-ratio 1.5
               ${_slam3d_root}/cic/0)
     # heading 2 s after fresh starts, maps from other data of the same site (the estimator
-    # goal: >= 80% within 10°). cic's map from the other half meets it at the default seed
-    # (84.9%), not at every seed (seeds 1-8: 78.5-86.0%, mean 83.5%: see daemon/core/README.md).
+    # goal: >= 80% within 10°). cic's map from the other half meets it at every seed 1-8
+    # (80.6-86.0%, mean 83.4%: see daemon/core/README.md), by 3.9 points at the default seed.
     # The leave-out maps here serve 4 starts each (each map without every one of its starts'
-    # ±15 s, and up to 6 s more): a quarter of the map builds, cic/0 93.5% at seed 1.
+    # ±15 s, and up to 6 s more): a quarter of the map builds, cic/0 96.8% at seed 1.
     add_test(NAME eval_heading_scott
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/heading_scott --modes halves,leaveout --leave-out-group 4

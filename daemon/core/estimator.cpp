@@ -773,7 +773,12 @@ struct Estimator::Impl {
 				counters.heading_no_map++;
 				return;
 			}
-			const double sg = inflate * det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
+			// the map's own variation over where the phone may be: a field that turns
+			// fast near it makes one lookup at the mean a weaker measurement
+			const double sp = map->spread(x, y, cfg.map_position_spread * sigma_xy,
+						      cfg.map_min_confidence, l.mean_rad);
+			const double sg =
+				inflate * det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms + sp * sp);
 			lik = with(
 				[&](auto &p) { return p.update_heading(l.mean_rad - phi_ar, sg); });
 		}

@@ -134,6 +134,12 @@ struct EstimatorConfig {
 	/// the mean is not the map at the phone); narrower, one lookup at the mean serves all.
 	double mag_each_sigma_xy = 1.0;
 	double mag_sigma_deg = 4; ///< magnetometer direction noise in F_AR
+	/// A heading measurement from one lookup at the cloud's mean also carries the map's own
+	/// variation over where the phone may be: the RMS of the map's answers at this many σ_xy
+	/// either side of the mean in x and y, about its answer at the mean, is added to its σ
+	/// (0: not; for a field whose direction changes by g rad/m, 1 adds g σ_xy / √2, the spread
+	/// of the direction over an isotropic position error of that σ_xy).
+	double map_position_spread = 1;
 	/// Magnetometer samples taken while the phone turns faster than this are skipped. Even
 	/// rotated with the attitude at their own time, fast turns make them worse heading
 	/// measurements on the recordings: with 100 rad/s (none skipped) cic/0 from the other half

@@ -166,6 +166,32 @@ bool MagMap::level_lookup(int level, double x, double y, MagLookup &out) const
 	return true;
 }
 
+double MagMap::spread(double x, double y, double r, double min_confidence, double at_rad) const
+{
+	if (!(r > 0)) {
+		return 0;
+	}
+	const double dx[4] = {r, -r, 0, 0}, dy[4] = {0, 0, r, -r};
+	double ss = 0;
+	int n = 0;
+	for (int k = 0; k < 4; k++) {
+		const MagLookup l = lookup(x + dx[k], y + dy[k], min_confidence);
+		if (!l.ok || l.confidence < min_confidence) {
+			continue;
+		}
+		double d = l.mean_rad - at_rad; // into (-pi, pi], with basic operations only
+		while (d > det::kPi) {
+			d -= 2 * det::kPi;
+		}
+		while (d <= -det::kPi) {
+			d += 2 * det::kPi;
+		}
+		ss += d * d;
+		n++;
+	}
+	return n > 0 ? det::sqrt(ss / n) : 0;
+}
+
 MagLookup MagMap::lookup(double x, double y, double min_confidence) const
 {
 	MagLookup out, best;

@@ -140,6 +140,13 @@ class MagMap
 	/// cell around it, which pools more passes); if none has, the most confident answer.
 	MagLookup lookup(double x, double y, double min_confidence = 0) const;
 
+	/// How far the map's answer moves over a position error of @p r about (x, y): the RMS,
+	/// about @p at_rad, of its answers at (x ± r, y) and (x, y ± r), those with at least
+	/// @p min_confidence (0 when none has, or r <= 0). For a field whose direction turns by
+	/// g rad/m, r g / √2: the direction's spread over an isotropic position error whose
+	/// sqrt(var x + var y) is r.
+	double spread(double x, double y, double r, double min_confidence, double at_rad) const;
+
 	/// Number of populated cells of the finest level.
 	std::size_t cells() const noexcept
 	{

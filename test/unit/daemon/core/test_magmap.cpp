@@ -211,6 +211,36 @@ static void test_lookup_interpolates_bilinearly_between_cell_centres(void **)
 	expect_near(c.sigma_rad, floor, 1e-9);
 }
 
+// A field turning at g rad/m along x: over a position error of r (sqrt(var x + var y)), its
+// direction spreads by r g / √2, which is what spread() reads off the map's four answers at ±r.
+// A constant field does not spread; the spread is measured about the caller's direction, and
+// across the ±π wrap.
+static void test_spread_is_the_fields_turn_over_the_position_error(void **)
+{
+	const double g = 0.5, a = 170 * kDeg; // rad/m; the field at x = 0 (it wraps at x ≈ 0.35 m)
+	MagMap ramp, flat;
+	const double c = ramp.cell_m();
+	for (int ix = -10; ix < 10; ix++) {
+		for (int iy = -10; iy < 10; iy++) {
+			fill_cell(ramp, ix, iy, wrap(a + g * (ix + 0.5) * c));
+			fill_cell(flat, ix, iy, a);
+		}
+	}
+	for (double x : {-0.9, 0.0, 0.35, 0.8}) {
+		for (double r : {0.1, 0.3, 0.6}) {
+			const double y = 0.2, at = ramp.lookup(x, y).mean_rad;
+			// bilinear blends of unit vectors 0.15 rad apart follow the line to 0.1%
+			expect_near(ramp.spread(x, y, r, 0.5, at), r * g / std::sqrt(2.0),
+				    0.01 * r * g);
+			expect_near(flat.spread(x, y, r, 0.5, a), 0, 1e-12);
+			// about another direction: the RMS of the offsets, 0.2 rad more
+			expect_near(flat.spread(x, y, r, 0.5, wrap(a + 0.2)), 0.2, 1e-12);
+		}
+	}
+	expect_near(ramp.spread(0, 0, 0, 0.5, a), 0, 0);     // no position error
+	expect_near(ramp.spread(50, 50, 0.3, 0.5, a), 0, 0); // nowhere the map answers
+}
+
 static void test_lookup_interpolates_across_the_wrap(void **)
 {
 	MagMap m;
@@ -663,6 +693,7 @@ int main(void)
 		cmocka_unit_test(test_counts_and_sums_are_the_observations_weights),
 		cmocka_unit_test(test_sessions_and_heading_sectors_are_counted_per_cell),
 		cmocka_unit_test(test_lookup_interpolates_bilinearly_between_cell_centres),
+		cmocka_unit_test(test_spread_is_the_fields_turn_over_the_position_error),
 		cmocka_unit_test(test_lookup_interpolates_across_the_wrap),
 		cmocka_unit_test(test_confidence_grows_with_samples_and_heading_diversity),
 		cmocka_unit_test(test_lookup_falls_back_to_coarser_levels_with_a_wider_sigma),
