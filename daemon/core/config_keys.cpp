@@ -109,7 +109,8 @@ const std::vector<Entry> &table()
 		    "per-particle map lookups while wider than this [m]"),
 		NUM(mag_sigma_deg, 0.1, 90, "magnetometer direction noise [deg]"),
 		NUM(map_position_spread, 0, 10,
-		    "the map's spread over this many sigma_xy adds to a heading measurement's sigma"),
+		    "the map's spread over this many sigma_xy adds to a heading measurement's "
+		    "sigma"),
 		NUM(mag_max_rotation_rad_s, 0.1, 100,
 		    "skip magnetometer samples while turning faster [rad/s]"),
 		NUM(mag_time_offset_s, -1, 1, "magnetometer time stamp to VIO's [s]"),
