@@ -231,39 +231,55 @@ class Editor
 				",\"text\":" + json_string(text) + "}"};
 	}
 
+	// Connect to the gateway: "" on success, else why (and *token: it refused the token).
+	std::string connect(bool *token)
+	{
+		std::string host, port;
+		service::split_host_port(o_.gateway, host, port);
+		lsc_options lo{};
+		lo.host = host.c_str();
+		lo.port = port.c_str();
+		lo.token = o_.token.c_str();
+		lo.capabilities = LSC_CAP_CONTENT;
+		lo.software = "lodestone-console";
+		lo.tls = !o_.gateway_ca.empty();
+		lo.tls_ca_file = lo.tls ? o_.gateway_ca.c_str() : nullptr;
+		lo.timeout_ms = 3000;
+		char err[256] = "";
+		const int r = lsc_connect(&lo, &c_, err, sizeof(err));
+		if (r != 0) {
+			c_ = nullptr;
+			*token = r == -EACCES;
+			service::log(service::Level::error, "gateway %s: %s", o_.gateway.c_str(),
+				     err);
+			return err[0] != '\0' ? err : "cannot connect";
+		}
+		connected_ = true;
+		service::log(service::Level::info, "gateway %s: connected for edits",
+			     o_.gateway.c_str());
+		return "";
+	}
+
 	EditAnswer edit(const EditJob &j)
 	{
-		if (c_ == nullptr) {
-			std::string host, port;
-			service::split_host_port(o_.gateway, host, port);
-			lsc_options lo{};
-			lo.host = host.c_str();
-			lo.port = port.c_str();
-			lo.token = o_.token.c_str();
-			lo.capabilities = LSC_CAP_CONTENT;
-			lo.software = "lodestone-console";
-			lo.tls = !o_.gateway_ca.empty();
-			lo.tls_ca_file = lo.tls ? o_.gateway_ca.c_str() : nullptr;
-			lo.timeout_ms = 3000;
-			char err[256] = "";
-			const int r = lsc_connect(&lo, &c_, err, sizeof(err));
-			if (r != 0) {
-				c_ = nullptr;
-				service::log(service::Level::error, "gateway %s: %s",
-					     o_.gateway.c_str(), err);
-				return r == -EACCES ? answer(502, "Bad Gateway", "token",
-							     "the gateway refused the console's "
-							     "token: " +
-								     std::string(err))
-						    : answer(502, "Bad Gateway", "gateway",
-							     "cannot reach the gateway " +
-								     o_.gateway + ": " + err);
+		// A connection found closed before anything is sent (a gateway restarted since the
+		// last edit) is made again at once: nothing of this edit can have reached it.
+		for (int attempt = 0; attempt < 2 && (c_ == nullptr || attempt == 0); attempt++) {
+			if (c_ == nullptr) {
+				bool token = false;
+				const std::string why = connect(&token);
+				if (!why.empty()) {
+					return token ? answer(502, "Bad Gateway", "token",
+							      "the gateway refused the console's "
+							      "token: " +
+								      why)
+						     : answer(502, "Bad Gateway", "gateway",
+							      "cannot reach the gateway " +
+								      o_.gateway + ": " + why);
+				}
 			}
-			connected_ = true;
-			service::log(service::Level::info, "gateway %s: connected for edits",
-				     o_.gateway.c_str());
+			idle();
 		}
-		idle();
 		if (c_ == nullptr) {
 			return answer(502, "Bad Gateway", "gateway",
 				      "the gateway closed the connection");

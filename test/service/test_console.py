@@ -398,9 +398,14 @@ class Console(unittest.TestCase):
             d = svc.Daemon(ENV, store, port=gw, name="gw2b")
             code, r = post(port, "/api/content", new, token)
             self.assertEqual(code, 200, r)
+            # restarted between two edits: the next one connects again and goes through
+            d.stop()
+            d = svc.Daemon(ENV, store, port=gw, name="gw2c")
+            code, r = post(port, "/api/content", new, token)
+            self.assertEqual(code, 200, r)
             st = json.loads(get(port, "/api/state")[2])["console"]
             self.assertEqual((st["edits_accepted"], st["edits_refused"], st["gateway_connected"]),
-                             (2, 2, True))
+                             (3, 2, True))
         finally:
             if d:
                 d.stop()
