@@ -15,17 +15,7 @@ namespace
 constexpr double kDeg = det::kPi / 180.0;
 constexpr double kTwoPi = 2 * det::kPi;
 
-double wrap_pi(double a)
-{
-	// into (-pi, pi] with basic operations only
-	while (a > det::kPi) {
-		a -= kTwoPi;
-	}
-	while (a <= -det::kPi) {
-		a += kTwoPi;
-	}
-	return a;
-}
+using det::wrap_pi;
 
 int popcount16(std::uint32_t v)
 {

@@ -80,6 +80,18 @@ namespace det
 
 inline constexpr double kPi = 3.141592653589793238462643383279502884;
 
+/// @p a into (-pi, pi], with basic operations only (the same result on every platform).
+constexpr double wrap_pi(double a)
+{
+	while (a > kPi) {
+		a -= 2 * kPi;
+	}
+	while (a <= -kPi) {
+		a += 2 * kPi;
+	}
+	return a;
+}
+
 /// sin(x) for |x| <= pi/4 by Taylor series to x^19 (error < 1e-17).
 constexpr double sin_small(double x)
 {

@@ -179,13 +179,7 @@ double MagMap::spread(double x, double y, double r, double min_confidence, doubl
 		if (!l.ok || l.confidence < min_confidence) {
 			continue;
 		}
-		double d = l.mean_rad - at_rad; // into (-pi, pi], with basic operations only
-		while (d > det::kPi) {
-			d -= 2 * det::kPi;
-		}
-		while (d <= -det::kPi) {
-			d += 2 * det::kPi;
-		}
+		const double d = det::wrap_pi(l.mean_rad - at_rad);
 		ss += d * d;
 		n++;
 	}

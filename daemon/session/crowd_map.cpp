@@ -17,16 +17,7 @@ constexpr double kDeg = det::kPi / 180.0;
 // Stand-in session ids of other gateways' sessions start here (local ones count from 1).
 constexpr std::uint64_t kRemoteSession = std::uint64_t{1} << 62;
 
-double wrap_pi(double a)
-{
-	while (a > det::kPi) {
-		a -= 2 * det::kPi;
-	}
-	while (a <= -det::kPi) {
-		a += 2 * det::kPi;
-	}
-	return a;
-}
+using det::wrap_pi;
 
 int yaw_sector(double yaw)
 {
