@@ -34,9 +34,9 @@
 
 #include "lodestone.pb.h"
 #include "lodestone_client.h"
-#include "ls_msg.h"
 
 #include "console/console.hpp"
+#include "service/body_json.hpp"
 #include "service/host_port.hpp"
 #include "service/log.hpp"
 #include "service/mqtt.hpp"
@@ -103,13 +103,7 @@ std::string anchor_json(const lsc_anchor &a)
 	m.version = a.version;
 	m.deleted = a.deleted != 0;
 	m.updated_us = a.updated_us;
-	static thread_local char buf[2048];
-	const int n = ls_msg_to_json(&e, buf, sizeof(buf));
-	const std::string s(buf, n > 0 ? static_cast<std::size_t>(n) : 0);
-	const auto colon = s.find(':'); // {"content":{...}}
-	return colon == std::string::npos || s.size() < 4
-		       ? "{}"
-		       : s.substr(colon + 1, s.size() - colon - 2);
+	return service::body_json(e);
 }
 
 // The connection to lodestoned that edits go through: its own thread, so that connecting or

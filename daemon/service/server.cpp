@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include "io/error.hpp"
+#include "service/body_json.hpp"
 #include "service/host_port.hpp"
 #include "service/json_escape.hpp"
 #include "service/log.hpp"
@@ -49,23 +50,6 @@ int set_nonblock(int fd)
 {
 	const int fl = fcntl(fd, F_GETFL, 0);
 	return fl < 0 ? -1 : fcntl(fd, F_SETFL, fl | O_NONBLOCK);
-}
-
-// JSON of an envelope's body alone: ls_msg_to_json gives {"pose":{...}}; the topic names the
-// type, so the payload is the inner object.
-std::string body_json(const ls_envelope &env)
-{
-	static thread_local char buf[4096];
-	const int n = ls_msg_to_json(&env, buf, sizeof(buf));
-	if (n < 0) {
-		return "{}";
-	}
-	std::string s(buf, static_cast<std::size_t>(n));
-	const auto colon = s.find(':');
-	if (s.size() < 4 || colon == std::string::npos || s.back() != '}') {
-		return s;
-	}
-	return s.substr(colon + 1, s.size() - colon - 2);
 }
 
 std::string random_id()
