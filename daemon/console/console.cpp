@@ -36,6 +36,7 @@
 #include "lodestone_client.h"
 
 #include "console/console.hpp"
+#include "core/config_keys.hpp"
 #include "service/body_json.hpp"
 #include "service/host_port.hpp"
 #include "service/log.hpp"
@@ -955,8 +956,8 @@ class Console
 			v = std::strtod(it->second.c_str(), &e);
 			if (it->second.empty() || *e != '\0' || !(v >= lo && v <= hi)) {
 				why = std::string(k) + ": expected a number in [" +
-				      format_number(lo) + ", " + format_number(hi) + "], got '" +
-				      it->second + "'";
+				      format_config_number(lo) + ", " + format_config_number(hi) +
+				      "], got '" + it->second + "'";
 				return false;
 			}
 			return true;
@@ -1057,13 +1058,6 @@ class Console
 				}
 			}
 		}
-	}
-
-	static std::string format_number(double v)
-	{
-		char b[32];
-		std::snprintf(b, sizeof(b), "%g", v);
-		return b;
 	}
 
 	static bool host_is_local(const std::string &head)
