@@ -1132,6 +1132,7 @@ bool Server::on_hello(Conn &c, const ls_envelope &env)
 	c.dev = *d;
 	c.device = name;
 	c.caps = h.capabilities;
+	s->caps = h.capabilities;
 	s->conn = c.id;
 	ls_envelope w{};
 	w.which_body = lodestone_v1_Envelope_welcome_tag;
@@ -1575,9 +1576,26 @@ void Server::publish_session_state(const Session &s, const char *state)
 	if (!mqtt_) {
 		return;
 	}
+	// The Hello's capability bits by name (proto/lodestone.proto, enum Capability), so a page
+	// can tell a phone that has no pose yet from a console that will never send one.
+	static constexpr std::pair<std::uint32_t, const char *> kCaps[] = {
+		{lodestone_v1_Capability_CAPABILITY_VIO, "vio"},
+		{lodestone_v1_Capability_CAPABILITY_MAG, "mag"},
+		{lodestone_v1_Capability_CAPABILITY_RANGES, "ranges"},
+		{lodestone_v1_Capability_CAPABILITY_CONTENT, "content"},
+		{lodestone_v1_Capability_CAPABILITY_POSE, "pose"},
+		{lodestone_v1_Capability_CAPABILITY_BEACON, "beacon"},
+	};
+	std::string caps;
+	for (const auto &[bit, name] : kCaps) {
+		if ((s.caps & bit) != 0) {
+			caps += std::string(caps.empty() ? "\"" : ",\"") + name + "\"";
+		}
+	}
 	const std::string j = "{\"device\":\"" + json_escape(s.device) + "\",\"session\":\"" +
 			      s.name + "\",\"state\":\"" + state + "\",\"gateway\":\"" +
-			      json_escape(gateway_) + "\"}";
+			      json_escape(gateway_) + "\",\"role\":\"" +
+			      session::role_name(s.role) + "\",\"capabilities\":[" + caps + "]}";
 	mqtt_->publish(topic("device/" + s.device + "/session"), j, 1, true);
 }
 

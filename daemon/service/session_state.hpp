@@ -77,6 +77,9 @@ struct Session {
 	std::atomic<bool> ending{false};           ///< finish after the queued inputs
 	const session::Role role;
 	const bool record;
+	/// Capabilities of the newest Hello that took this session (I/O thread only): what the
+	/// device sends and wants, so a content-only editor is not shown as a phone without a pose
+	std::uint32_t caps = 0;
 
 	// ---- worker-owned
 	struct Work {

@@ -192,8 +192,11 @@ class Console(unittest.TestCase):
         self.assertTrue(min(xs) - 1 <= x <= max(xs) + 1 and min(ys) - 1 <= y <= max(ys) + 1,
                         (x, y, xs, ys))
         self.assertLess(pose["sigma_xy"], 0.5)
-        self.assertIn(topics["lodestone/device/phone-c/session"]["payload"]["state"],
-                      ("disconnected", "ended"))
+        ss = topics["lodestone/device/phone-c/session"]["payload"]
+        self.assertIn(ss["state"], ("disconnected", "ended"))
+        # what its Hello said it does, by name, and the role of its token
+        self.assertEqual((ss["role"], ss["capabilities"]),
+                         ("phone", ["vio", "mag", "ranges", "content", "pose"]))
         anchor = topics["lodestone/content/lamp"]["payload"]
         self.assertAlmostEqual(anchor["pose"]["position"]["x"], 1.5, places=3)
         self.assertEqual(anchor["owner"], "phone-c")
@@ -331,6 +334,11 @@ class Console(unittest.TestCase):
         self.assertEqual((code, r["error"]), (404, "not_found"), r)
         st = json.loads(get(self.eport, "/api/state")[2])["console"]
         self.assertTrue(st["gateway_connected"])
+        # the editing console's own session says it only edits content: the page shows it as
+        # an editor, not as a phone that has no pose
+        ss = json.loads(get(self.eport, "/api/state")[2])["topics"]["lodestone/device/web/session"]
+        self.assertEqual((ss["payload"]["state"], ss["payload"]["role"], ss["payload"]["capabilities"]),
+                         ("connected", "console", ["content"]))
         self.assertEqual(st["edits_accepted"] - st0["edits_accepted"], 4)
         self.assertEqual(st["edits_refused"] - st0["edits_refused"], 2)
 

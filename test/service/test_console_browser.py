@@ -185,6 +185,14 @@ class ConsoleInABrowser(unittest.TestCase):
         b.wait("return [...document.querySelectorAll('#anchors tr')].some((r) =>"
                f" r.textContent.includes('{aid}') && r.textContent.includes('exit sign #2'))",
                what="the anchor's row")
+        # the console's own connection to the gateway is a row that says it edits, not a
+        # greyed phone without a pose
+        row = b.wait("const r = [...document.querySelectorAll('#devices tr')].find((r) =>"
+                     " r.cells[0] && r.cells[0].textContent === 'web');"
+                     " return r && [r.cells[1].textContent.trim(), r.className]",
+                     what="the console's own device row")
+        self.assertEqual(row[0], "editor", row)
+        self.assertNotIn("stale", row[1], row)
         b.screenshot(os.path.join(self.dir, "console.png"))
         # moved: a click 60 px to the right sets x larger, Save makes version 2 there
         b.click_at("#cv", 60, 0)

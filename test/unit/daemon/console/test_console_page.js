@@ -66,6 +66,26 @@ test("beacon health: a fresh report at >= 80% is ok, a lower rate or an older on
   assert.strictEqual(P.beaconState({ info: {} }, T0), "none");
 });
 
+test("a content-only session is an editor, not a phone without a pose; a phone without one is greyed", () => {
+  const m = P.newModel();
+  const session = (dev, caps, state) => P.applyTopic(m, "lodestone/device/" + dev + "/session",
+    { device: dev, session: "s1", state: state || "connected", gateway: "gw1", role: "console", capabilities: caps }, T0);
+  session("console-1", ["content"]);
+  session("phone-b", ["vio", "mag", "ranges", "pose"]);
+  session("old", []); // a gateway from before capabilities were published names none
+  assert.strictEqual(P.isEditor(m.devices["console-1"]), true);
+  assert.strictEqual(P.deviceStale(m.devices["console-1"], T0 + 60000), false); // it never has a pose
+  assert.strictEqual(P.isEditor(m.devices["phone-b"]), false);
+  assert.strictEqual(P.deviceStale(m.devices["phone-b"], T0), true); // no pose yet
+  assert.strictEqual(P.isEditor(m.devices.old), false);
+  assert.strictEqual(P.deviceStale(m.devices.old, T0), true);
+  P.applyTopic(m, "lodestone/device/phone-b/pose", { status: "POSE_TRACKING", position: { x: 1, y: 1 } }, T0);
+  assert.strictEqual(P.deviceStale(m.devices["phone-b"], T0 + 5000), false);
+  assert.strictEqual(P.deviceStale(m.devices["phone-b"], T0 + 11000), true); // a pose older than 10 s
+  session("console-1", ["content"], "disconnected");
+  assert.strictEqual(P.deviceStale(m.devices["console-1"], T0), true);
+});
+
 test("an initializing filter draws no position; a tracking one leaves a trail", () => {
   const m = P.newModel();
   P.applyTopic(m, "lodestone/device/p/pose", { status: "POSE_INITIALIZING", position: { x: 0, y: 0 } }, T0);
