@@ -72,16 +72,19 @@ struct CloudStats {
 	double qa = 1, qb = 0;         ///< E[s cos θ], E[s sin θ]: the mean similarity
 	double vx = 0, vy = 0, vz = 0; ///< variances [m²] (spread statistics)
 	double s_mean = 1, s_var = 0;  ///< (spread statistics)
+	double theta_r = 0;            ///< mean resultant length of θ alone (spread statistics)
 
 	double theta() const
 	{
 		return fx::det::atan2(qb, qa);
 	}
-	/// Mean resultant length of θ (0: uniform, 1: a single heading).
+	/// Mean resultant length of θ (0: uniform, 1: a single heading), from the same particles
+	/// and the same moment as the other spread statistics. (|E[s e^iθ]| / E[s] would mix the
+	/// means' sample with the spread's and the moment of the last update with that of the
+	/// last refresh: a scale mean off by 0.5% reads as 5.7° of spread, one too high as none.)
 	double resultant() const
 	{
-		const double r = fx::det::sqrt(qa * qa + qb * qb) / (s_mean > 0 ? s_mean : 1);
-		return r > 1 ? 1 : r;
+		return theta_r > 1 ? 1 : (theta_r < 0 ? 0 : theta_r);
 	}
 	/// Circular standard deviation of θ, sqrt(−2 ln R) (Mardia & Jupp 2000, §2.3.4) [rad].
 	double theta_sigma() const
@@ -1357,7 +1360,7 @@ template <class T> class ParticleFilter
 	{
 		// The spread only sizes the kernel and the reported σ: every 4th sampled particle
 		// (every 32nd of 10,000) is plenty.
-		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0;
+		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0, sc = 0, ssn = 0;
 		const std::size_t step = n_ >= 4096 ? 4 * stride_ : stride_;
 		for (std::size_t i = 0; i < n_; i += step) {
 			const double w = static_cast<double>(p_[i].w);
@@ -1373,8 +1376,13 @@ template <class T> class ParticleFilter
 			vx += w * dx * dx;
 			vy += w * dy * dy;
 			vz += w * dz * dz;
-			sm += w * std::sqrt(ss); // IEEE sqrt: correctly rounded everywhere
+			const double sq = std::sqrt(ss); // IEEE sqrt: correctly rounded everywhere
+			sm += w * sq;
 			s2 += w * ss;
+			if (sq > 0) {
+				sc += w * (a / sq); // cos θ, sin θ
+				ssn += w * (b / sq);
+			}
 		}
 		if (sw > 0) {
 			stats_.vx = vx / sw;
@@ -1383,6 +1391,7 @@ template <class T> class ParticleFilter
 			stats_.s_mean = sm / sw;
 			stats_.s_var = s2 / sw - stats_.s_mean * stats_.s_mean;
 			stats_.s_var = stats_.s_var < 0 ? 0 : stats_.s_var;
+			stats_.theta_r = std::sqrt(sc * sc + ssn * ssn) / sw;
 		}
 	}
 

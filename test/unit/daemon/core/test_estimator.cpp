@@ -418,6 +418,22 @@ static void test_sigmas_shrink_and_status_goes_initializing_converging_tracking(
 		}
 	}
 	assert_true(inside > 0.95 * n);
+	// and about the heading: σθ is the cloud's own circular spread, never exactly zero while
+	// the particles differ, and the error is within 3 σθ (the same share as for position)
+	int th_inside = 0, th_n = 0;
+	double th_min = 1;
+	for (const auto &r : rows) {
+		if (r.kind == kVio && r.t >= 10) {
+			th_n++;
+			th_inside += std::fabs(wrap(r.p.theta - session_at(sc, r.t).theta)) <
+				     3 * r.p.sigma_theta;
+			th_min = std::fmin(th_min, r.p.sigma_theta);
+		}
+	}
+	print_message("θ within 3σθ: %d of %d rows, least σθ %.2f°\n", th_inside, th_n,
+		      th_min / kDeg);
+	assert_true(th_min > 0);
+	assert_true(th_inside > 0.95 * th_n);
 	// the status went initializing → converging → tracking, and stayed
 	const auto seq = status_sequence(rows);
 	assert_int_equal(seq.size(), 3);

@@ -246,6 +246,35 @@ template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
 	assert_true(pf.last_resample_distinct() > n / 10);
 }
 
+template <class T> static void test_heading_spread_is_the_headings_alone_whatever_the_scales(void **)
+{
+	// Particles carry s (cos θ, sin θ): the heading's spread must not read the scales'.
+	const std::size_t n = 10000;
+	auto pf = make<T>(n, 5);
+	Rng rng(9);
+	const double sigma = 0.05; // [rad]
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {rng.gauss() * 0.3, rng.gauss() * 0.3, 1.2, 0.3 + sigma * rng.gauss(),
+			   1.02 + 0.03 * rng.gauss()});
+	}
+	pf.reset_weights();
+	// the circular σ of a wrapped normal is its σ; the spread comes from a sample of the cloud
+	// (every 64th particle: ~6% relative error in σ)
+	expect_near(pf.refresh_spread().theta_sigma(), sigma, 0.2 * sigma);
+	// one heading, scales 3% apart: no spread (a scale mean off by 0.3% alone would read as
+	// 4.4°, or, too high, as none)
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {rng.gauss() * 0.3, rng.gauss() * 0.3, 1.2, 0.3, 1.02 + 0.03 * rng.gauss()});
+	}
+	pf.reset_weights();
+	assert_true(pf.refresh_spread().theta_sigma() < 2e-3);
+	// and a range update, which reweighs the scales with the positions, does not change it
+	const double beacon[3] = {0, 0, 2.5};
+	pf.predict_update(Motion{}, beacon, 1.4, 0, false);
+	assert_true(pf.stats().theta_sigma() < 2e-3);
+	assert_true(pf.refresh_spread().theta_sigma() < 2e-3);
+}
+
 // (a template name cannot be parenthesized)
 // NOLINTNEXTLINE(bugprone-macro-parentheses)
 #define BOTH(name) cmocka_unit_test(name<FixedTraits>), cmocka_unit_test(name<DoubleTraits>)
@@ -260,6 +289,7 @@ int main(void)
 		BOTH(test_systematic_counts_sum_to_n_and_track_the_weights),
 		BOTH(test_weights_have_an_exact_total_after_every_operation),
 		BOTH(test_resampling_keeps_the_weighted_mean),
+		BOTH(test_heading_spread_is_the_headings_alone_whatever_the_scales),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
