@@ -246,7 +246,8 @@ template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
 	assert_true(pf.last_resample_distinct() > n / 10);
 }
 
-template <class T> static void test_heading_spread_is_the_headings_alone_whatever_the_scales(void **)
+template <class T>
+static void test_heading_spread_is_the_headings_alone_whatever_the_scales(void **)
 {
 	// Particles carry s (cos θ, sin θ): the heading's spread must not read the scales'.
 	const std::size_t n = 10000;
@@ -264,7 +265,8 @@ template <class T> static void test_heading_spread_is_the_headings_alone_whateve
 	// one heading, scales 3% apart: no spread (a scale mean off by 0.3% alone would read as
 	// 4.4°, or, too high, as none)
 	for (std::size_t i = 0; i < n; i++) {
-		pf.set(i, {rng.gauss() * 0.3, rng.gauss() * 0.3, 1.2, 0.3, 1.02 + 0.03 * rng.gauss()});
+		pf.set(i,
+		       {rng.gauss() * 0.3, rng.gauss() * 0.3, 1.2, 0.3, 1.02 + 0.03 * rng.gauss()});
 	}
 	pf.reset_weights();
 	assert_true(pf.refresh_spread().theta_sigma() < 2e-3);
