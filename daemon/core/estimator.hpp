@@ -164,7 +164,7 @@ struct EstimatorConfig {
 	/// particular device apply (empty: any; not a config key, the session sets it).
 	std::string mag_device;
 	double mag_calibration_match_ut = 5;
-	double contribute_sigma_theta_deg = 5; ///< map contributions need this converged
+	double contribute_sigma_theta_deg = 8; ///< map contributions need this converged
 	double contribute_sigma_xy = 0.35;
 	/// Map contributions are rotated into F_BEAC with θ averaged over the last this many
 	/// seconds of converged estimates (an exponential average), not the instantaneous θ:

@@ -130,16 +130,19 @@ void ChunkBuilder::add(const MagObservation &o, double t)
 		cells_.emplace_back(k, CellSums{});
 		c = &cells_.back().second;
 	}
+	// each observation by its own weight (the estimator's 1/σθ² against the full-weight σθ);
+	// the device's trust multiplies the whole chunk later (CrowdMap::add_chunk)
+	const double w = o.weight;
 	double sn = 0, cs = 0;
 	det::sincos(o.dir_rad, sn, cs);
-	c->n += 1;
-	c->c += cs;
-	c->s += sn;
-	c->mag += o.magnitude_ut;
-	c->mag2 += o.magnitude_ut * o.magnitude_ut;
-	c->inc += o.inclination_rad;
-	c->inc2 += o.inclination_rad * o.inclination_rad;
-	c->sector[yaw_sector(o.device_yaw_rad)] += 1;
+	c->n += w;
+	c->c += w * cs;
+	c->s += w * sn;
+	c->mag += w * o.magnitude_ut;
+	c->mag2 += w * o.magnitude_ut * o.magnitude_ut;
+	c->inc += w * o.inclination_rad;
+	c->inc2 += w * o.inclination_rad * o.inclination_rad;
+	c->sector[yaw_sector(o.device_yaw_rad)] += w;
 	samples_++;
 }
 

@@ -189,6 +189,32 @@ void test_converged_sessions_build_a_map_of_the_field(void **)
 	assert_true(std::fabs(m.total_weight() - 2 * 0.5 * 10 * 26) < 1e-9);
 }
 
+void test_a_chunk_counts_each_observation_by_its_weight(void **)
+{
+	// The estimator weighs a contribution by 1/σθ² against the full-weight σθ: four at full
+	// weight pointing east and four at a quarter pointing north make one east-north-east
+	// cell of weight 5, every sum by the same weights.
+	ChunkBuilder b(0.30);
+	for (int i = 0; i < 8; i++) {
+		MagObservation o;
+		o.x = 1.05, o.y = 2.05;
+		o.dir_rad = i < 4 ? 0.0 : kPi / 2;
+		o.magnitude_ut = i < 4 ? 40.0 : 50.0;
+		o.inclination_rad = 1.0;
+		o.device_yaw_rad = 0.1;
+		o.weight = i < 4 ? 1.0 : 0.25;
+		b.add(o, 0.1 * i);
+	}
+	const auto cells = b.take();
+	assert_int_equal(cells.size(), 1);
+	const CellSums &c = cells[0].second;
+	assert_true(std::fabs((c.n) - (5.0)) < 1e-12);
+	assert_true(std::fabs(std::atan2(c.s, c.c) - std::atan2(1.0, 4.0)) < 1e-9);
+	assert_true(std::fabs((c.mag / c.n) - ((4 * 40.0 + 50.0) / 5)) < 1e-9);
+	assert_true(std::fabs((c.inc / c.n) - (1.0)) < 1e-12);
+	assert_true(std::fabs((c.sector[0]) - (5.0)) < 1e-12);
+}
+
 void test_an_inconsistent_session_is_rolled_back_exactly(void **)
 {
 	CrowdMap m;
@@ -823,6 +849,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_converged_sessions_build_a_map_of_the_field),
 		cmocka_unit_test(test_tombstones_are_listed_by_the_time_of_their_rollback),
+		cmocka_unit_test(test_a_chunk_counts_each_observation_by_its_weight),
 		cmocka_unit_test(test_an_inconsistent_session_is_rolled_back_exactly),
 		cmocka_unit_test(test_one_session_adds_at_most_its_cap_to_a_cell),
 		cmocka_unit_test(test_a_collapsed_session_loses_its_recent_segments),
