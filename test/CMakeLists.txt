@@ -46,9 +46,9 @@ if(NOT LODESTONE_PORTABLE_ONLY)
               ${_slam3d_root}/cic/0)
     # heading 2 s after fresh starts, maps from other data of the same site (the estimator
     # goal: >= 80% within 10°). cic's map from the other half meets it at every seed 1-8
-    # (80.6-86.0%, mean 83.4%: see daemon/core/README.md), by 3.9 points at the default seed.
+    # (80.6-89.2%, mean 84.9%: see daemon/core/README.md), by 9.2 points at the default seed.
     # The leave-out maps here serve 4 starts each (each map without every one of its starts'
-    # ±15 s, and up to 6 s more): a quarter of the map builds, cic/0 96.8% at seed 1.
+    # ±15 s, and up to 6 s more): a quarter of the map builds, cic/0 97.8% at seed 1.
     add_test(NAME eval_heading_scott
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/heading_scott --modes halves,leaveout --leave-out-group 4
