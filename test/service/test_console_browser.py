@@ -205,6 +205,17 @@ class ConsoleInABrowser(unittest.TestCase):
         a2 = self.published(aid, lambda p: p["version"] == 2)
         self.assertAlmostEqual(a2["pose"]["position"]["x"], round(x2, 2), places=4)
         self.assertEqual(a2["pose"]["orientation"], o)  # moved, not turned
+        # stood up: roll 90° on heading 90° makes the sign face +y on a wall, (½, ½, ½, ½)
+        self.assertEqual(b.js("return ['edYaw','edPitch','edRoll']"
+                              ".map((k) => document.getElementById(k).value)"), ["90.0", "0.0", "0.0"])
+        b.type("#edRoll", "90")
+        b.click("#edSave")
+        b.wait("return /save [0-9a-f]+: done, [0-9a-f]+ version 3/.test("
+               "document.getElementById('edMsg').textContent)", what="the tilt's answer")
+        a3 = self.published(aid, lambda p: p["version"] == 3)
+        for k in "wxyz":
+            self.assertAlmostEqual(a3["pose"]["orientation"].get(k, 0), 0.5, places=5)
+        self.assertEqual(a3["pose"]["position"], a2["pose"]["position"])
         # deleted, after the confirmation
         b.click("#edDelete")
         b.accept_alert()

@@ -225,4 +225,33 @@ test("a heading turns an anchor about the vertical and keeps its tilt", () => {
   close(P.yawOf(P.turnAboutZ([1, 0, 0, 0], Math.PI / 2)), Math.PI / 2, "a quarter turn");
 });
 
+test("heading, pitch and roll: the z-y-x rotation and back, as one rotation", () => {
+  const close = (a, b, what) => assert(Math.abs(a - b) < 1e-12, what + ": " + a + " vs " + b);
+  const sameRot = (p, q, what) => { // q and -q are the same rotation
+    const d = Math.abs(p[0] * q[0] + p[1] * q[1] + p[2] * q[2] + p[3] * q[3]);
+    close(d, 1, what);
+  };
+  const mul = (a, b) => [a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]];
+  const axis = (k, a) => { const q = [Math.cos(a / 2), 0, 0, 0]; q[k] = Math.sin(a / 2); return q; };
+  for (const [h, p, r] of [[0, 0, 0], [0.3, -0.2, 0.1], [-2.9, 1.2, -3.0], [Math.PI / 2, 0, Math.PI / 2], [1, -1.5, 2]]) {
+    const q = P.fromEuler(h, p, r);
+    // Rz(h) Ry(p) Rx(r), built from its three turns
+    sameRot(q, mul(mul(axis(3, h), axis(2, p)), axis(1, r)), "the product of the turns");
+    close(Math.hypot(...q), 1, "a unit quaternion");
+    const e = P.eulerOf(q);
+    [h, p, r].forEach((v, i) => close(e[i], v, "angle " + i + " of " + [h, p, r]));
+    close(e[0], P.yawOf(q), "the heading is yawOf's");
+  }
+  // a sign facing +y, stood up on its edge: heading 90°, roll 90° is (½, ½, ½, ½)
+  P.fromEuler(Math.PI / 2, 0, Math.PI / 2).forEach((v) => close(v, 0.5, "the wall sign"));
+  // a heading alone is the turn about z the heading field makes
+  sameRot(P.fromEuler(0.7, 0, 0), P.turnAboutZ([1, 0, 0, 0], 0.7), "a heading alone");
+  // at pitch 90° heading and roll are one freedom: the angles differ, the rotation does not
+  const g = P.fromEuler(0.4, Math.PI / 2, 0.3);
+  sameRot(P.fromEuler(...P.eulerOf(g)), g, "gimbal lock");
+});
+
 console.log(passed + " passed, 0 failed");
