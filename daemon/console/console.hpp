@@ -46,6 +46,7 @@ struct ModelLimits {
 	std::size_t max_payload =
 		std::size_t{64} * 1024;    ///< larger JSON payloads are counted, not kept
 	std::size_t max_segments = 100000; ///< map segments kept
+	std::size_t max_trail = 200;       ///< positions kept per device (the page's trail)
 };
 
 class Model
@@ -65,7 +66,9 @@ class Model
 	Kind apply(const std::string &topic, const std::vector<std::uint8_t> &payload,
 		   double now_s);
 
-	/// {"topics":{...},"map":{...}} members (no braces), ages against @p now_s
+	/// {"topics":{...},"map":{...}} members (no braces), ages against @p now_s; a device's
+	/// pose topic also carries "trail":[[x,y,age_s,"time_us"],...], its last max_trail
+	/// positions (poses past initialization), oldest first
 	std::string topics_json(double now_s) const;
 	/// {"cell_m":C,"segments":S,"version":V,"cells":[[ix,iy,dir_rad,weight,R],...]}: the
 	/// published segments' cells summed (no decay: what the gateways published, not their map)
@@ -104,10 +107,18 @@ class Model
 	}
 
       private:
+	/// A device's position as one of its poses gave it: the page's trail, kept here so that
+	/// a page loaded later (or again) starts with the walk so far.
+	struct TrailPoint {
+		double x = 0, y = 0, t = 0;
+		std::string time_us;
+	};
 	struct Topic {
 		std::string payload;
 		double t = 0;
+		std::vector<TrailPoint> trail; ///< device/ID/pose topics only, oldest first
 	};
+	void add_trail(Topic &t, double now_s) const;
 	struct Segment {
 		std::uint64_t revision = 0;
 		std::vector<std::pair<session::CellKey, session::CellSums>> cells;

@@ -335,6 +335,10 @@ Model::Kind Model::apply(const std::string &topic, const std::vector<std::uint8_
 	}
 	it->second.payload.assign(text);
 	it->second.t = now_s;
+	if (rest.compare(0, 7, "device/") == 0 && rest.size() > 12 &&
+	    rest.compare(rest.size() - 5, 5, "/pose") == 0) {
+		add_trail(it->second, now_s);
+	}
 	if (rest == "map/version") {
 		const double c = json_number(it->second.payload, "cell_m");
 		const double v = json_number(it->second.payload, "version");
@@ -348,18 +352,81 @@ Model::Kind Model::apply(const std::string &topic, const std::vector<std::uint8_
 	return Kind::json;
 }
 
+// A pose's position, if it has one and is past initialization (as the page draws it): its
+// status (a name, or the enum's number; absent is 0, POSE_INITIALIZING, as proto3 JSON leaves a
+// default out), its position object's x and y (absent: 0), its time_us.
+void Model::add_trail(Topic &t, double now_s) const
+{
+	const std::string &p = t.payload;
+	const auto st = p.find("\"status\":");
+	if (st == std::string::npos) {
+		return;
+	}
+	const std::size_t v = st + 9;
+	if (v < p.size() && p[v] == '"') {
+		if (p.compare(v, 19, "\"POSE_INITIALIZING\"") == 0) {
+			return;
+		}
+	} else if (!(json_number(p, "status") > 0)) {
+		return;
+	}
+	const auto pos = p.find("\"position\":{");
+	if (pos == std::string::npos) {
+		return;
+	}
+	const auto end = p.find('}', pos);
+	if (end == std::string::npos) {
+		return;
+	}
+	const std::string vec = p.substr(pos + 11, end - pos - 11);
+	const double x = json_number(vec, "x"), y = json_number(vec, "y");
+	TrailPoint q;
+	q.x = std::isnan(x) ? 0 : x;
+	q.y = std::isnan(y) ? 0 : y;
+	if (!std::isfinite(q.x) || !std::isfinite(q.y)) {
+		return;
+	}
+	q.t = now_s;
+	const auto tu = p.find("\"time_us\":\"");
+	if (tu != std::string::npos) {
+		const auto e = p.find('"', tu + 11);
+		if (e != std::string::npos) {
+			q.time_us = p.substr(tu + 11, e - tu - 11);
+		}
+	}
+	if (!t.trail.empty() && !q.time_us.empty() && t.trail.back().time_us == q.time_us) {
+		return; // the same pose again (a reconnect's repeat)
+	}
+	t.trail.push_back(std::move(q));
+	if (t.trail.size() > lim_.max_trail) {
+		t.trail.erase(t.trail.begin(),
+			      t.trail.begin() + static_cast<std::ptrdiff_t>(t.trail.size() - lim_.max_trail));
+	}
+}
+
 std::string Model::topics_json(double now_s) const
 {
 	std::string o = "\"topics\":{";
 	bool first = true;
-	char b[64];
+	char b[160];
 	for (const auto &[name, t] : topics_) {
 		if (!first) {
 			o += ',';
 		}
 		first = false;
+		o += json_string(name) + ":{\"payload\":" + t.payload;
+		if (!t.trail.empty()) {
+			o += ",\"trail\":[";
+			for (std::size_t i = 0; i < t.trail.size(); i++) {
+				const TrailPoint &q = t.trail[i];
+				std::snprintf(b, sizeof(b), "%s[%.3f,%.3f,%.3f,", i ? "," : "", q.x, q.y,
+					      now_s > q.t ? now_s - q.t : 0.0);
+				o += b + json_string(q.time_us) + "]";
+			}
+			o += "]";
+		}
 		std::snprintf(b, sizeof(b), ",\"age_s\":%.3f}", now_s > t.t ? now_s - t.t : 0.0);
-		o += json_string(name) + ":{\"payload\":" + t.payload + b;
+		o += b;
 	}
 	return o + "},\"map\":" + map_json();
 }

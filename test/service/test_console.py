@@ -192,6 +192,15 @@ class Console(unittest.TestCase):
         self.assertTrue(min(xs) - 1 <= x <= max(xs) + 1 and min(ys) - 1 <= y <= max(ys) + 1,
                         (x, y, xs, ys))
         self.assertLess(pose["sigma_xy"], 0.5)
+        # the walk so far, kept by the console for a page loaded later: oldest first, inside
+        # the room, the last point the pose itself
+        trail = topics["lodestone/device/phone-c/pose"]["trail"]
+        self.assertGreater(len(trail), 10)
+        self.assertEqual(trail[-1][3], pose["time_us"])
+        self.assertEqual(trail, sorted(trail, key=lambda q: -q[2]))
+        for tx, ty, _, _ in trail:
+            self.assertTrue(min(xs) - 1 <= tx <= max(xs) + 1 and min(ys) - 1 <= ty <= max(ys) + 1,
+                            (tx, ty))
         ss = topics["lodestone/device/phone-c/session"]["payload"]
         self.assertIn(ss["state"], ("disconnected", "ended"))
         # what its Hello said it does, by name, and the role of its token

@@ -113,6 +113,41 @@ void test_json_topics_keep_their_latest_payload_and_bad_ones_are_counted(void **
 	assert_true(has(m.map_json(), "\"cell_m\":0.25,\"segments\":0,\"version\":7,"));
 }
 
+void test_a_devices_poses_leave_a_trail_a_late_page_starts_with(void **)
+{
+	ModelLimits lim;
+	lim.max_trail = 3;
+	Model m("lodestone", 0.3, lim);
+	auto pose = [&](const std::string &status, double x, double y, int tus, double at) {
+		const std::string j = "{\"device_id\":\"p\",\"time_us\":\"" + std::to_string(tus) +
+				      "\",\"theta\":0.5,\"position\":{" +
+				      (x != 0 ? "\"x\":" + std::to_string(x) + "," : std::string()) +
+				      "\"y\":" + std::to_string(y) + ",\"z\":1.2}" + status + "}";
+		return m.apply("lodestone/device/p/pose", bytes(j), at);
+	};
+	// initializing (by name, or left out as proto3's default) leaves no point; tracking does,
+	// an x left out (0) included; the same pose again is one point
+	pose("", 5, 5, 1, 10);
+	pose(",\"status\":\"POSE_INITIALIZING\"", 5, 5, 2, 10);
+	assert_false(has(m.topics_json(10), "\"trail\""));
+	pose(",\"status\":\"POSE_TRACKING\"", 0, 1, 3, 11);
+	pose(",\"status\":\"POSE_TRACKING\"", 0, 1, 3, 11.5);
+	pose(",\"status\":2", 2, 1, 4, 12);
+	const std::string j = m.topics_json(13);
+	assert_true(has(j, "\"trail\":[[0.000,1.000,2.000,\"3\"],[2.000,1.000,1.000,\"4\"]]"));
+	assert_true(json_valid("{" + j + "}"));
+	// the last max_trail points, oldest first
+	for (int i = 0; i < 4; i++) {
+		pose(",\"status\":\"POSE_CONVERGING\"", 3 + i, 1, 10 + i, 20 + i);
+	}
+	assert_true(has(m.topics_json(23), "\"trail\":[[4.000,1.000,2.000,\"11\"],[5.000,1.000,1.000,"
+					    "\"12\"],[6.000,1.000,0.000,\"13\"]]"));
+	// a cleared pose takes its trail with it; other topics never have one
+	m.apply("lodestone/device/p/pose", {}, 30);
+	m.apply("lodestone/device/p/stats", bytes("{\"status\":2,\"position\":{\"x\":1}}"), 30);
+	assert_false(has(m.topics_json(30), "\"trail\""));
+}
+
 void test_limits_bound_what_a_broker_can_make_it_keep(void **)
 {
 	ModelLimits lim;
@@ -210,6 +245,7 @@ int main()
 		cmocka_unit_test(test_json_valid_follows_rfc_8259),
 		cmocka_unit_test(
 			test_json_topics_keep_their_latest_payload_and_bad_ones_are_counted),
+		cmocka_unit_test(test_a_devices_poses_leave_a_trail_a_late_page_starts_with),
 		cmocka_unit_test(test_limits_bound_what_a_broker_can_make_it_keep),
 		cmocka_unit_test(test_the_map_sums_each_segments_newest_state_over_gateways),
 		cmocka_unit_test(

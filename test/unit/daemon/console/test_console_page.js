@@ -58,6 +58,25 @@ test("the served state becomes devices, beacons, gateways, anchors and map cells
   assert.strictEqual(P.cellSize(m), 0.3);
 });
 
+test("a page loaded late starts with the console's trail; a page's own trail goes on", () => {
+  const st = JSON.parse(JSON.stringify(STATE));
+  // the console kept three positions of phone-a, the last the pose itself (time_us 1000)
+  st.topics["lodestone/device/phone-a/pose"].trail = [[0, 3, 4, "800"], [1, 3, 2, "900"], [2, 3, 0.5, "1000"], ["bad"]];
+  const m = P.applyState(null, st, T0), tr = m.devices["phone-a"].trail;
+  assert.deepStrictEqual(tr.map((q) => [q.x, q.y, q.t, q.tus]),
+    [[0, 3, T0 - 4000, "800"], [1, 3, T0 - 2000, "900"], [2, 3, T0 - 500, "1000"]]); // the pose not twice
+  // the same state again while the page runs: the page's trail, with its own later points, stays
+  P.applyTopic(m, "lodestone/device/phone-a/pose", { status: "POSE_TRACKING", time_us: "1100",
+    position: { x: 2.5, y: 3 } }, T0 + 100);
+  const st2 = JSON.parse(JSON.stringify(st)), p2 = st2.topics["lodestone/device/phone-a/pose"];
+  p2.payload.time_us = "1200"; p2.payload.position.x = 3; p2.age_s = 0;
+  p2.trail = [[2, 3, 0.7, "1000"], [3, 3, 0, "1200"]];
+  const m2 = P.applyState(m, st2, T0 + 200);
+  assert.deepStrictEqual(m2.devices["phone-a"].trail.map((q) => q.tus), ["800", "900", "1000", "1100", "1200"]);
+  // a console from before trails were served: the pose alone
+  assert.strictEqual(P.applyState(null, STATE, T0).devices["phone-a"].trail.length, 1);
+});
+
 test("beacon health: a fresh report at >= 80% is ok, a lower rate or an older one not", () => {
   const m = P.applyState(null, STATE, T0);
   assert.strictEqual(P.beaconState(m.beacons["1"], T0), "ok");
