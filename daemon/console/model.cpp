@@ -400,7 +400,8 @@ void Model::add_trail(Topic &t, double now_s) const
 	t.trail.push_back(std::move(q));
 	if (t.trail.size() > lim_.max_trail) {
 		t.trail.erase(t.trail.begin(),
-			      t.trail.begin() + static_cast<std::ptrdiff_t>(t.trail.size() - lim_.max_trail));
+			      t.trail.begin() +
+				      static_cast<std::ptrdiff_t>(t.trail.size() - lim_.max_trail));
 	}
 }
 
@@ -419,8 +420,8 @@ std::string Model::topics_json(double now_s) const
 			o += ",\"trail\":[";
 			for (std::size_t i = 0; i < t.trail.size(); i++) {
 				const TrailPoint &q = t.trail[i];
-				std::snprintf(b, sizeof(b), "%s[%.3f,%.3f,%.3f,", i ? "," : "", q.x, q.y,
-					      now_s > q.t ? now_s - q.t : 0.0);
+				std::snprintf(b, sizeof(b), "%s[%.3f,%.3f,%.3f,", i ? "," : "", q.x,
+					      q.y, now_s > q.t ? now_s - q.t : 0.0);
 				o += b + json_string(q.time_us) + "]";
 			}
 			o += "]";

@@ -119,10 +119,11 @@ void test_a_devices_poses_leave_a_trail_a_late_page_starts_with(void **)
 	lim.max_trail = 3;
 	Model m("lodestone", 0.3, lim);
 	auto pose = [&](const std::string &status, double x, double y, int tus, double at) {
-		const std::string j = "{\"device_id\":\"p\",\"time_us\":\"" + std::to_string(tus) +
-				      "\",\"theta\":0.5,\"position\":{" +
-				      (x != 0 ? "\"x\":" + std::to_string(x) + "," : std::string()) +
-				      "\"y\":" + std::to_string(y) + ",\"z\":1.2}" + status + "}";
+		const std::string j =
+			"{\"device_id\":\"p\",\"time_us\":\"" + std::to_string(tus) +
+			"\",\"theta\":0.5,\"position\":{" +
+			(x != 0 ? "\"x\":" + std::to_string(x) + "," : std::string()) +
+			"\"y\":" + std::to_string(y) + ",\"z\":1.2}" + status + "}";
 		return m.apply("lodestone/device/p/pose", bytes(j), at);
 	};
 	// initializing (by name, or left out as proto3's default) leaves no point; tracking does,
@@ -140,8 +141,9 @@ void test_a_devices_poses_leave_a_trail_a_late_page_starts_with(void **)
 	for (int i = 0; i < 4; i++) {
 		pose(",\"status\":\"POSE_CONVERGING\"", 3 + i, 1, 10 + i, 20 + i);
 	}
-	assert_true(has(m.topics_json(23), "\"trail\":[[4.000,1.000,2.000,\"11\"],[5.000,1.000,1.000,"
-					    "\"12\"],[6.000,1.000,0.000,\"13\"]]"));
+	assert_true(has(m.topics_json(23),
+			"\"trail\":[[4.000,1.000,2.000,\"11\"],[5.000,1.000,1.000,"
+			"\"12\"],[6.000,1.000,0.000,\"13\"]]"));
 	// a cleared pose takes its trail with it; other topics never have one
 	m.apply("lodestone/device/p/pose", {}, 30);
 	m.apply("lodestone/device/p/stats", bytes("{\"status\":2,\"position\":{\"x\":1}}"), 30);
