@@ -3,7 +3,7 @@
 // lodestone console [--mqtt HOST:PORT] [--listen HOST:PORT] [--prefix P] [--cell M]
 //                   [--ca FILE [--cert FILE --key FILE]] [--user U [--password-file F]]
 //                   [--seconds S] [--snapshot FILE.json] [--snapshot-html FILE.html] [--quiet]
-//                   [--gateway HOST:PORT --token T [--gateway-ca FILE]]
+//                   [--gateway HOST:PORT --token T [--gateway-ca FILE]] [--map-half-life-days D]
 //     The web console: a live page of what the gateways publish to the broker (beacons and
 //     their health, phones' poses and trails, the crowd map, shared content, gateways), served
 //     at http://LISTEN/ (default 127.0.0.1:8080; console/console.hpp for the HTTP API).
@@ -12,6 +12,9 @@
 //     --gateway: the page may create, move and delete content anchors, through that lodestoned
 //     under --token (a console or admin token from `lodestone device add`), which every edit
 //     must also carry (the page asks for it); --gateway-ca: TLS to it, verified with FILE.
+//     --map-half-life-days: the gateways' map.half_life_days (default 30, theirs), by which the
+//     page's map decays each published segment from its revision, as a gateway decays another's;
+//     0 shows the sums as published.
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -40,7 +43,8 @@ int cmd_console(int argc, char **argv)
 		      {"quiet", false},
 		      {"gateway", true},
 		      {"token", true},
-		      {"gateway-ca", true}});
+		      {"gateway-ca", true},
+		      {"map-half-life-days", true}});
 	console::ConsoleOptions o;
 	o.mqtt = a.get("mqtt", o.mqtt);
 	o.listen = a.get("listen", o.listen);
@@ -74,6 +78,12 @@ int cmd_console(int argc, char **argv)
 	o.gateway = a.get("gateway", "");
 	o.token = a.get("token", "");
 	o.gateway_ca = a.get("gateway-ca", "");
+	o.map_half_life_days = a.number("map-half-life-days", o.map_half_life_days);
+	if (!(o.map_half_life_days >= 0 && o.map_half_life_days <= 1e5)) {
+		throw UsageError(
+			"lodestone console: --map-half-life-days: expected days in [0, 1e5] "
+			"(0: no decay)");
+	}
 	if (o.gateway.empty() != o.token.empty()) {
 		throw UsageError("lodestone console: --gateway and --token go together");
 	}

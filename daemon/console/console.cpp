@@ -407,11 +407,21 @@ struct Client {
 	std::uint64_t edit = 0; // waiting for the Editor's answer to this request
 };
 
+// The wall clock [µs since the epoch], which the gateways' segment revisions are on.
+std::uint64_t wall_us()
+{
+	return static_cast<std::uint64_t>(
+		std::chrono::duration_cast<std::chrono::microseconds>(
+			std::chrono::system_clock::now().time_since_epoch())
+			.count());
+}
+
 class Console
 {
       public:
 	explicit Console(const ConsoleOptions &o) : o_(o), model_(o.prefix, o.cell_m)
 	{
+		model_.set_half_life_days(o.map_half_life_days);
 		std::string host, port;
 		service::split_host_port(o.listen, host, port);
 		addrinfo hints{}, *res = nullptr;
@@ -575,7 +585,7 @@ class Console
 			if (map_dirty_ && t - last_map >= kMapEvery_s) {
 				last_map = t;
 				map_dirty_ = false;
-				broadcast("map", model_.map_json());
+				broadcast("map", model_.map_json(wall_us()));
 			}
 			if (t - last_console >= kConsoleEvery_s) {
 				last_console = t;
@@ -706,7 +716,8 @@ class Console
 
 	std::string state_json(double now) const
 	{
-		return "{\"console\":" + console_json(now) + "," + model_.topics_json(now) + "}";
+		return "{\"console\":" + console_json(now) + "," +
+		       model_.topics_json(now, wall_us()) + "}";
 	}
 
 	std::size_t streams() const

@@ -10,6 +10,7 @@
 // HTTP (GET and HEAD; one request per connection; POST for edits with --gateway):
 //   /             the page (console.html, compiled in)
 //   /api/state    {"console":{...},"topics":{TOPIC:{"payload":{...},"age_s":A}},"map":{...}}
+//                 (a device's pose topic with "trail" too: Model::topics_json)
 //   /api/events   Server-Sent Events: "state" (the above) first, then "msg" {"topic","payload"}
 //                 per message, "map" at most once a second when it changed, "console" every 2 s
 //   /api/content  POST, with --gateway and "Authorization: Bearer TOKEN" (the console's token):
@@ -69,10 +70,17 @@ class Model
 	/// {"topics":{...},"map":{...}} members (no braces), ages against @p now_s; a device's
 	/// pose topic also carries "trail":[[x,y,age_s,"time_us"],...], its last max_trail
 	/// positions (poses past initialization), oldest first
-	std::string topics_json(double now_s) const;
+	std::string topics_json(double now_s, std::uint64_t now_us = 0) const;
 	/// {"cell_m":C,"segments":S,"version":V,"cells":[[ix,iy,dir_rad,weight,R],...]}: the
-	/// published segments' cells summed (no decay: what the gateways published, not their map)
-	std::string map_json() const;
+	/// published segments' cells summed, each decayed as a gateway decays another gateway's
+	/// segment: by 2^(−age / half-life), its age from its revision (the origin's clock [µs]) to
+	/// @p now_us (wall clock [µs]). No decay with @p now_us 0 or half-life 0.
+	std::string map_json(std::uint64_t now_us = 0) const;
+	/// The gateways' map.half_life_days, for map_json's decay (0: the sums as published).
+	void set_half_life_days(double d) noexcept
+	{
+		half_life_days_ = d > 0 ? d : 0;
+	}
 	/// {"topic":T,"payload":P} of a topic's current payload (null: cleared)
 	std::string msg_json(const std::string &topic) const;
 
@@ -131,6 +139,7 @@ class Model
 	std::map<std::string, Topic> topics_;
 	std::unordered_map<std::string, Segment> segments_; // "GATEWAY/SEGMENT"
 	std::uint64_t map_version_ = 0;
+	double half_life_days_ = 0;
 	std::uint64_t messages_ = 0, malformed_ = 0, dropped_ = 0;
 	std::string last_malformed_;
 };
@@ -148,6 +157,7 @@ struct ConsoleOptions {
 	std::string gateway;    ///< lodestoned HOST:PORT: POST /api/content edits through it
 	std::string token;      ///< a console (or admin) token, for the gateway and for edits
 	std::string gateway_ca; ///< non-empty: TLS to the gateway, verified with this CA file
+	double map_half_life_days = 30; ///< the gateways' map.half_life_days (0: no decay shown)
 };
 
 /// Serve until SIGINT/SIGTERM or opt.seconds. @return the exit status

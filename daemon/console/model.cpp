@@ -405,7 +405,7 @@ void Model::add_trail(Topic &t, double now_s) const
 	}
 }
 
-std::string Model::topics_json(double now_s) const
+std::string Model::topics_json(double now_s, std::uint64_t now_us) const
 {
 	std::string o = "\"topics\":{";
 	bool first = true;
@@ -429,15 +429,22 @@ std::string Model::topics_json(double now_s) const
 		std::snprintf(b, sizeof(b), ",\"age_s\":%.3f}", now_s > t.t ? now_s - t.t : 0.0);
 		o += b;
 	}
-	return o + "},\"map\":" + map_json();
+	return o + "},\"map\":" + map_json(now_us);
 }
 
-std::string Model::map_json() const
+std::string Model::map_json(std::uint64_t now_us) const
 {
 	std::unordered_map<session::CellKey, session::CellSums> sum;
 	for (const auto &[key, seg] : segments_) {
+		// as MapService decays a remote segment when it takes it in
+		const double age_s = now_us > seg.revision
+					     ? static_cast<double>(now_us - seg.revision) * 1e-6
+					     : 0.0;
+		const double f = now_us > 0 && half_life_days_ > 0
+					 ? std::pow(0.5, age_s / (half_life_days_ * 86400.0))
+					 : 1.0;
 		for (const auto &[k, c] : seg.cells) {
-			sum[k].add(c);
+			sum[k].add(c, f);
 		}
 	}
 	std::vector<std::pair<session::CellKey, session::CellSums>> cells(sum.begin(), sum.end());

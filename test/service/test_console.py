@@ -435,7 +435,9 @@ class Console(unittest.TestCase):
                              (["--mqtt", "127.0.0.1:99999"], "--mqtt"),
                              (["--gateway", "127.0.0.1:7700"], "--token"),
                              (["--token", "t"], "--gateway"),
-                             (["--gateway", "nope", "--token", "t"], "HOST:PORT")):
+                             (["--gateway", "nope", "--token", "t"], "HOST:PORT"),
+                             (["--map-half-life-days", "-1"], "--map-half-life-days"),
+                             (["--map-half-life-days", "x"], "map-half-life-days")):
             out = ENV.run("console", *args, "--seconds", "0.1", check=False)
             self.assertNotEqual(out.returncode, 0, args)
             self.assertIn(needle, out.stderr, args)

@@ -220,6 +220,29 @@ void test_the_map_sums_each_segments_newest_state_over_gateways(void **)
 	assert_true(has(m.map_json(), "\"cells\":[]}"));
 }
 
+void test_the_map_decays_each_segment_from_its_revision_as_the_gateways_do(void **)
+{
+	Model m("lodestone");
+	m.set_half_life_days(30);
+	const auto k = session::cell_key(2, 2);
+	const std::uint64_t day = 86400ULL * 1000000ULL, now = 1000 * day;
+	// a fresh segment at 90° and one 30 days old (one half-life) at 0°, 4 observations each
+	m.apply("lodestone/sync/map/gw1/1", segment("gw1", 1, now, 1, {{k, sums(4, M_PI / 2, 1)}}),
+		0);
+	m.apply("lodestone/sync/map/gw2/1",
+		segment("gw2", 1, now - 30 * day, 1, {{k, sums(4, 0, 1)}}), 0);
+	// weights 4 and 2: atan2(4, 2) = 1.1071 rad, weight 6, R = hypot(4, 2) / 6 = 0.745
+	assert_true(has(m.map_json(now), "[2,2,1.1071,6,0.745]"));
+	assert_true(has(m.topics_json(0, now), "[2,2,1.1071,6,0.745]"));
+	// without a clock, or with the half-life 0: the sums as published
+	assert_true(has(m.map_json(), "[2,2,0.7854,8,0.707]"));
+	m.set_half_life_days(0);
+	assert_true(has(m.map_json(now), "[2,2,0.7854,8,0.707]"));
+	// a revision ahead of the console's clock is not grown
+	m.set_half_life_days(30);
+	assert_true(has(m.map_json(now - 30 * day), "[2,2,0.7854,8,0.707]"));
+}
+
 void test_a_snapshot_page_holds_the_state_as_json_that_cannot_end_its_element(void **)
 {
 	const std::string state = "{\"topics\":{\"p/x\":{\"payload\":\"</script><b>\"}}}";
@@ -250,6 +273,8 @@ int main()
 		cmocka_unit_test(test_a_devices_poses_leave_a_trail_a_late_page_starts_with),
 		cmocka_unit_test(test_limits_bound_what_a_broker_can_make_it_keep),
 		cmocka_unit_test(test_the_map_sums_each_segments_newest_state_over_gateways),
+		cmocka_unit_test(
+			test_the_map_decays_each_segment_from_its_revision_as_the_gateways_do),
 		cmocka_unit_test(
 			test_a_snapshot_page_holds_the_state_as_json_that_cannot_end_its_element),
 	};
