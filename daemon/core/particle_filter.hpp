@@ -1359,7 +1359,7 @@ template <class T> class ParticleFilter
 	void second_moments() noexcept
 	{
 		// The spread only sizes the kernel and the reported σ: every 4th sampled particle
-		// (every 32nd of 10,000) is plenty.
+		// (every 64th of 10,000) is plenty.
 		double sw = 0, vx = 0, vy = 0, vz = 0, sm = 0, s2 = 0, sc = 0, ssn = 0;
 		const std::size_t step = n_ >= 4096 ? 4 * stride_ : stride_;
 		for (std::size_t i = 0; i < n_; i += step) {

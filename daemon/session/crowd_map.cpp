@@ -130,8 +130,9 @@ void ChunkBuilder::add(const MagObservation &o, double t)
 		cells_.emplace_back(k, CellSums{});
 		c = &cells_.back().second;
 	}
-	// each observation by its own weight (the estimator's 1/σθ² against the full-weight σθ);
-	// the device's trust multiplies the whole chunk later (CrowdMap::add_chunk)
+	// each observation by its own weight (MagObservation::weight, as MagMap::add counts it;
+	// the estimator's are 1); the device's trust multiplies the whole chunk later
+	// (CrowdMap::add_chunk)
 	const double w = o.weight;
 	double sn = 0, cs = 0;
 	det::sincos(o.dir_rad, sn, cs);

@@ -191,9 +191,9 @@ void test_converged_sessions_build_a_map_of_the_field(void **)
 
 void test_a_chunk_counts_each_observation_by_its_weight(void **)
 {
-	// The estimator weighs a contribution by 1/σθ² against the full-weight σθ: four at full
-	// weight pointing east and four at a quarter pointing north make one east-north-east
-	// cell of weight 5, every sum by the same weights.
+	// An observation counts by its weight, as in MagMap::add: four at full weight pointing
+	// east and four at a quarter pointing north make one east-north-east cell of weight 5,
+	// every sum by the same weights.
 	ChunkBuilder b(0.30);
 	for (int i = 0; i < 8; i++) {
 		MagObservation o;
