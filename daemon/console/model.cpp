@@ -436,13 +436,11 @@ std::string Model::map_json(std::uint64_t now_us) const
 {
 	std::unordered_map<session::CellKey, session::CellSums> sum;
 	for (const auto &[key, seg] : segments_) {
-		// as MapService decays a remote segment when it takes it in
-		const double age_s = now_us > seg.revision
-					     ? static_cast<double>(now_us - seg.revision) * 1e-6
-					     : 0.0;
-		const double f = now_us > 0 && half_life_days_ > 0
-					 ? std::pow(0.5, age_s / (half_life_days_ * 86400.0))
-					 : 1.0;
+		// as a gateway decays another's segment when it takes it in
+		const double f =
+			now_us > 0 && half_life_days_ > 0
+				? session::segment_decay(seg.revision, now_us, half_life_days_)
+				: 1.0;
 		for (const auto &[k, c] : seg.cells) {
 			sum[k].add(c, f);
 		}

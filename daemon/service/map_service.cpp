@@ -547,9 +547,8 @@ void MapService::handle(Event &e, std::uint64_t now)
 		remote_calibrations(*rc, now);
 	} else if (auto *st = std::get_if<session::SegmentState>(&e)) {
 		// the decay the origin would have applied since it took this state
-		const double age_s =
-			now > st->revision ? static_cast<double>(now - st->revision) * 1e-6 : 0.0;
-		const double factor = std::pow(0.5, age_s / (cfg_.map_half_life_days * 86400.0));
+		const double factor =
+			session::segment_decay(st->revision, now, cfg_.map_half_life_days);
 		const auto v = map_.put_remote(*st, factor, now);
 		if (v == session::CrowdMap::remote_rejected) {
 			log(Level::error, "map: segment %llu from gateway %s rejected (malformed)",

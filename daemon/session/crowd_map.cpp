@@ -80,6 +80,13 @@ std::uint8_t CellSums::sector_bits() const noexcept
 	return static_cast<std::uint8_t>(b);
 }
 
+double segment_decay(std::uint64_t revision_us, std::uint64_t now_us, double half_life_days)
+{
+	const double age_s =
+		now_us > revision_us ? static_cast<double>(now_us - revision_us) * 1e-6 : 0.0;
+	return std::pow(0.5, age_s / (half_life_days * 86400.0));
+}
+
 CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept
 {
 	return static_cast<CellKey>(

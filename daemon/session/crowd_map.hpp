@@ -79,6 +79,10 @@ struct CellSums {
 
 using CellKey = std::int64_t;
 CellKey cell_key(std::int32_t ix, std::int32_t iy) noexcept;
+/// The decay a segment state of revision @p revision_us (its origin's clock [µs]) has had by
+/// @p now_us at a half-life of @p half_life_days: 2^(−age / half-life), 1 for a revision not
+/// older than now. A gateway takes another's state in with it; the web console draws it so.
+double segment_decay(std::uint64_t revision_us, std::uint64_t now_us, double half_life_days);
 /// The key of the cell of @p cell_m holding (x, y); false (and @p k untouched) where the
 /// position is not finite or lies beyond ±1e6 m.
 bool cell_of(double x, double y, double cell_m, CellKey &k) noexcept;
