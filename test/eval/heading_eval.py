@@ -16,10 +16,14 @@ For one trace:
      map-less start takes to settle within 10° of the reference for good.
 
 usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FILE]
-                       [--set KEY=VALUE ...] [--map-passes N] [--seed S] [--leave-out-group K]
-                       [--modes halves,leaveout,nomap] [--require MODE=SHARE ...] TRACE
+                       [--set KEY=VALUE ...] [--start-set KEY=VALUE ...] [--map-passes N]
+                       [--seed S] [--leave-out-group K] [--modes halves,leaveout,nomap]
+                       [--require MODE=SHARE ...] TRACE
 (--set goes to every `lodestone replay` and `lodestone map build`: the estimator keys
-`lodestoned --config-keys` lists.)
+`lodestoned --config-keys` lists. --start-set goes to the fresh starts' replays only, on top of
+--set, so the reference and the maps stay as they were: `--start-set mag_map_calibration=0` is
+a phone whose platform calibration state the map has not seen, as a recording from another day
+can be, judged against the reference of the phone as it was.)
 """
 import argparse
 import concurrent.futures as cf
@@ -83,6 +87,9 @@ def main():
                          "(K times fewer map builds)")
     ap.add_argument("--ref-nomap", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--start-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a setting for the fresh starts' replays only (not the reference's, not "
+                         "the maps')")
     ap.add_argument("--map-passes", type=int, help="`lodestone map build --passes` (its default)")
     ap.add_argument("--map-hard-iron", choices=["fit", "off"],
                     help="`lodestone map build --hard-iron` (its default)")
@@ -106,6 +113,7 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     lod = a.bin
     sets = [x for kv in a.set for x in ("--set", kv)] + (["--seed", a.seed] if a.seed else [])
+    ssets = sets + [x for kv in a.start_set for x in ("--set", kv)]
     msets = sets + (["--passes", str(a.map_passes)] if a.map_passes else []) + \
         (["--hard-iron", a.map_hard_iron] if a.map_hard_iron else [])
     t0, t1 = trace_span(a.trace)
@@ -148,7 +156,7 @@ def main():
         out = os.path.join(a.out, f"start_{T:.1f}_{mode}.csv")
         stop = T + (max([3.0] + [x + 0.5 for x in also]) if mode != "nomap" else a.settle_window)
         cmd = [lod, "replay", "--format", "slam3d", "--trace", a.trace, "--start-at", f"{T:.3f}",
-               "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"] + sets
+               "--stop-at", f"{stop:.3f}", "--out", out, "--quiet"] + ssets
         if mode == "halves":
             cmd += ["--map", maps["first"] if T > mid else maps["second"]]
         elif mode == "leaveout":
@@ -221,6 +229,8 @@ def main():
         return o
 
     out = {"trace": a.trace}
+    if a.start_set:
+        out["start_set"] = a.start_set
     for m in modes:
         out[m] = summary(m)
     if "nomap" in modes:
