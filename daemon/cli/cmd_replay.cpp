@@ -30,6 +30,7 @@
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <string>
 
 #include "io/error.hpp"
 
@@ -64,15 +65,21 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 		     (unsigned long long)c.vio_resets, (unsigned long long)c.heading_updates,
 		     (unsigned long long)c.resamples, (unsigned long long)c.reinits,
 		     (unsigned long long)unsorted);
+	const std::string fallback =
+		c.mag_map_calibrated_fallback
+			? ": the mean of the map's " +
+				  std::to_string(c.mag_calibration_fallback_of) +
+				  " for other platform calibration states"
+			: std::string();
 	std::fprintf(stderr,
 		     "replay: final VIO scale %.4f; magnetometer %llu samples (%llu "
 		     "rejected, %llu "
 		     "disturbed windows, %llu heading lookups off the map, %llu corrected by "
-		     "the map's device calibration)\n",
+		     "the map's device calibration%s)\n",
 		     scale, (unsigned long long)c.mag, (unsigned long long)c.mag_rejected,
 		     (unsigned long long)c.mag_windows_disturbed,
-		     (unsigned long long)c.heading_no_map,
-		     (unsigned long long)c.mag_map_calibrated);
+		     (unsigned long long)c.heading_no_map, (unsigned long long)c.mag_map_calibrated,
+		     fallback.c_str());
 }
 
 // Through the wire for real: encode to bytes and decode again (the path the daemon's inputs

@@ -126,6 +126,15 @@ const std::vector<Entry> &table()
 		      1,
 		      [](EstimatorConfig &c, double v) { c.mag_map_calibration = v != 0; },
 		      [](const EstimatorConfig &c) { return c.mag_map_calibration ? 1.0 : 0.0; }},
+		Entry{{"mag_calibration_fallback",
+		       "1: a platform state the map has no calibration for takes the mean of the "
+		       "device's others"},
+		      0,
+		      1,
+		      [](EstimatorConfig &c, double v) { c.mag_calibration_fallback = v != 0; },
+		      [](const EstimatorConfig &c) {
+			      return c.mag_calibration_fallback ? 1.0 : 0.0;
+		      }},
 		NUM(mag_calibration_match_ut, 0, 100,
 		    "platform bias distance that matches a map's device calibration [uT]"),
 		Entry{{"mag_attitude_interpolate",

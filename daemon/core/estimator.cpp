@@ -128,7 +128,7 @@ struct Estimator::Impl {
 	static constexpr int kCalSamples = 9;
 	double cal_pb[3][kCalSamples] = {};
 	int cal_n = 0;
-	bool cal_known = false, cal_decided = false, cal_applied = false;
+	bool cal_known = false, cal_decided = false, cal_applied = false, cal_fallback = false;
 	double cal_b[3] = {0, 0, 0};
 	double cal_med[3] = {0, 0, 0}; // the platform bias decided on
 
@@ -601,6 +601,10 @@ struct Estimator::Impl {
 				cal_b[k] = c->hard_iron[k];
 			}
 			cal_applied = true;
+		} else if (cfg.mag_calibration_fallback) {
+			const std::size_t n = map->mean_calibration(cfg.mag_device, cal_b);
+			cal_applied = cal_fallback = n > 0;
+			counters.mag_calibration_fallback_of = n;
 		}
 	}
 
@@ -612,6 +616,7 @@ struct Estimator::Impl {
 		const double bd[3] = {m.bx - hi[0] - cal_b[0], m.by - hi[1] - cal_b[1],
 				      m.bz - hi[2] - cal_b[2]};
 		counters.mag_map_calibrated += cal_applied ? 1 : 0;
+		counters.mag_map_calibrated_fallback += cal_fallback ? 1 : 0;
 		const double norm = det::sqrt(bd[0] * bd[0] + bd[1] * bd[1] + bd[2] * bd[2]);
 		if (!have_vio || !m.calibrated || norm < 1.0 ||
 		    rot_rate > cfg.mag_max_rotation_rad_s) {

@@ -160,6 +160,10 @@ struct EstimatorConfig {
 	/// Apply the map's device calibration (MagMap::calibrations) whose platform bias is
 	/// within mag_calibration_match_ut of the session's (median of its first samples).
 	bool mag_map_calibration = true;
+	/// A session whose platform bias matches none of the map's calibrations for its device
+	/// takes the mean of its device's calibrations in other states (MagMap::mean_calibration)
+	/// rather than none: what a platform's recalibration leaves of a phone's residual.
+	bool mag_calibration_fallback = true;
 	/// The session's device ("ID" or "ID:N"): only its own calibrations and those fitted for no
 	/// particular device apply (empty: any; not a config key, the session sets it).
 	std::string mag_device;
@@ -184,6 +188,9 @@ struct EstimatorCounters {
 		      ranges_applied = 0, ranges_backwards = 0;
 	std::uint64_t mag = 0, mag_rejected = 0, mag_windows_disturbed = 0, heading_updates = 0,
 		      heading_no_map = 0, mag_map_calibrated = 0;
+	/// of mag_map_calibrated, by the mean of the device's other calibration states (how many
+	/// were averaged: mag_calibration_fallback_of)
+	std::uint64_t mag_map_calibrated_fallback = 0, mag_calibration_fallback_of = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
 	std::uint64_t heading_redraws = 0; ///< whole clouds' headings drawn again once placed
 };

@@ -269,6 +269,31 @@ const DeviceCalibration *MagMap::find_calibration(const double platform_bias[3],
 	return nullptr;
 }
 
+std::size_t MagMap::mean_calibration(const std::string &device, double b[3]) const noexcept
+{
+	double sum[3] = {0, 0, 0}, w = 0;
+	std::size_t n = 0;
+	for (const auto &c : calibrations_) {
+		if (!device.empty() && c.device != device) {
+			continue;
+		}
+		// a calibration of unknown weight (an old file's 0) counts as one observation
+		const double cw = c.observations > 1 ? c.observations : 1.0;
+		for (int k = 0; k < 3; k++) {
+			sum[k] += cw * c.hard_iron[k];
+		}
+		w += cw;
+		n++;
+	}
+	if (n == 0) {
+		return 0;
+	}
+	for (int k = 0; k < 3; k++) {
+		b[k] = sum[k] / w;
+	}
+	return n;
+}
+
 namespace
 {
 

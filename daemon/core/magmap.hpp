@@ -192,6 +192,14 @@ class MagMap
 	/// phone) takes any.
 	const DeviceCalibration *find_calibration(const double platform_bias[3], double max_ut,
 						  const std::string &device = {}) const noexcept;
+	/// For a platform calibration state the map has no calibration of (find_calibration
+	/// found none): the mean residual of @p device's calibrations in its other states,
+	/// weighted by their observations, into @p b. A platform's recalibration moves the
+	/// residual it leaves, but not all of it: the slam3d iPhone's, fitted a month and 55 µT
+	/// of platform bias apart, share +2.4 to +3.3 µT along x. Never another device's; an
+	/// empty @p device (a replay that does not know the phone) takes all of them.
+	/// @return how many were averaged (0: none, @p b untouched)
+	std::size_t mean_calibration(const std::string &device, double b[3]) const noexcept;
 
 	/// Circular mean and circular standard deviation of one cell.
 	static bool cell_direction(const MagCell &c, double &mean, double &sigma);

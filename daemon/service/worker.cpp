@@ -361,15 +361,22 @@ void Worker::calibrate(Session &s)
 	const double weakest = std::min({f.info[0], f.info[1], f.info[2]});
 	const double gain = f.rms_before > 0 ? 1 - f.rms_after / f.rms_before : 0;
 	const unsigned long long corrected = est.counters().mag_map_calibrated;
+	// where what it applied came from, when it was not its platform state's own
+	const std::string from =
+		est.counters().mag_map_calibrated_fallback
+			? " (no calibration of its platform state: the mean of its " +
+				  std::to_string(est.counters().mag_calibration_fallback_of) +
+				  " in others)"
+			: std::string();
 	if (f.cells < static_cast<std::size_t>(cfg_.map_calibration_min_cells) ||
 	    weakest < cfg_.map_calibration_min_information ||
 	    !(gain >= cfg_.map_calibration_min_gain)) {
 		log(Level::info,
 		    "session %s: no device calibration (%zu cells seen turned, information %.0f, "
 		    "field residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu "
-		    "samples",
+		    "samples%s",
 		    s.name.c_str(), f.cells, weakest, f.rms_before, f.rms_after, applied[0],
-		    applied[1], applied[2], corrected);
+		    applied[1], applied[2], corrected, from.c_str());
 		s.w.cal.clear();
 		return;
 	}
@@ -379,9 +386,9 @@ void Worker::calibrate(Session &s)
 	c.observations = static_cast<double>(f.observations);
 	log(Level::info,
 	    "session %s: hard iron [%.2f, %.2f, %.2f] uT from %zu cells seen turned (field "
-	    "residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu samples",
+	    "residual %.2f -> %.2f uT); it applied [%.2f, %.2f, %.2f] uT to %llu samples%s",
 	    s.name.c_str(), f.b[0], f.b[1], f.b[2], f.cells, f.rms_before, f.rms_after, applied[0],
-	    applied[1], applied[2], corrected);
+	    applied[1], applied[2], corrected, from.c_str());
 	c.device = s.device;
 	// The map corrects what this session contributed with the calibration it keeps (its
 	// observations are handed over as the phone read them).

@@ -56,6 +56,9 @@ const std::vector<ScenarioName> &scenario_names()
 		{"room-badmag", "room, with a magnetometer that reads the field rotated by 60 deg"},
 		{"room-hardiron", "room, one phone whose calibration leaves a hard-iron residual"},
 		{"room-magcase", "room-hardiron's phone in a magnetic case: a 26 uT residual"},
+		{"room-recalibrated",
+		 "room-hardiron's phone after its platform recalibrated: 12 uT of platform bias "
+		 "away, most of the residual left"},
 		{"room-rearranged", "room, with the field beyond x = 8 m turned by 70 deg"},
 		{"idle", "room, the phone standing still in the middle"},
 	};
@@ -84,13 +87,18 @@ Scenario::Scenario(const std::string &name, std::uint64_t seed)
 	stand_ = name == "idle";
 	mag_rot_ = name == "room-badmag" ? 60.0 * det::kPi / 180.0 : 0.0;
 	rearranged_ = name == "room-rearranged";
-	if (name == "room-hardiron" || name == "room-magcase") {
+	if (name == "room-hardiron" || name == "room-magcase" || name == "room-recalibrated") {
 		// |b| = 2.7 µT, within the 0.5-3 µT of the world model's phones (hw/sim/world); in
 		// the case, 26 µT more than the platform calibrated out (a magnetic clasp or mount
-		// plate adds tens of µT), as much as the horizontal field
+		// plate adds tens of µT), as much as the horizontal field. Recalibrated: the
+		// platform's new estimate of the phone's offset is 12 µT from the old, and its
+		// residual moved by 0.5 µT (the slam3d iPhone's, 55 µT of platform bias and a month
+		// apart, kept +2.4 to +3.3 µT along x).
 		const bool cased = name == "room-magcase";
-		const double b[3] = {cased ? 20.0 : 2.0, cased ? -14.0 : -1.5, cased ? 8.0 : 1.0},
-			     pb[3] = {31.0, -18.0, 24.5};
+		const bool recal = name == "room-recalibrated";
+		const double b[3] = {cased ? 20.0 : (recal ? 2.4 : 2.0),
+				     cased ? -14.0 : (recal ? -1.2 : -1.5), cased ? 8.0 : 1.0},
+			     pb[3] = {recal ? 43.0 : 31.0, -18.0, 24.5};
 		for (int k = 0; k < 3; k++) {
 			hard_iron_[k] = b[k];
 			platform_bias_[k] = pb[k];

@@ -42,6 +42,8 @@ ENV = None
 TRUTH = (2.0, -1.5, 1.0)     # daemon/sim/scenario.cpp, room-hardiron
 PLATFORM = (31.0, -18.0, 24.5)
 CASE = (20.0, -14.0, 8.0)    # room-magcase
+RECAL = (2.4, -1.2, 1.0)     # room-recalibrated, under the platform bias RECAL_PLATFORM
+RECAL_PLATFORM = (43.0, -18.0, 24.5)
 
 
 def calibrations(store):
@@ -288,6 +290,57 @@ class DeviceCalibrations(unittest.TestCase):
         finally:
             dm.stop()
         self.assertEqual(svc.check_store(store), [])
+
+    def test_a_new_platform_state_starts_from_the_devices_other_states(self):
+        """The phone's platform recalibrates (room-recalibrated: its platform bias 12 uT from
+        the state the map has a calibration of, more than estimator.mag_calibration_match_ut,
+        and the residual moved by 0.5 uT). Its session has no calibration of that state, so
+        it applies the mean of its device's others (the one it has), not none: its map
+        contributions carry 0.5 uT of residual instead of 2.8. Its own fit becomes the new
+        state's calibration, beside the old one. With estimator.mag_calibration_fallback 0
+        it applies none."""
+        store, tok, dm = room_gateway("recal", {})
+        try:
+            walk(self, dm, tok, "room-hardiron", 90, 11)
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1),
+                            f"no calibration stored:\n{dm.text()[-3000:]}")
+            old = calibrations(store)[0][2]
+            time.sleep(1.5)  # published with the next map version (map.publish_s 0.5)
+            walk(self, dm, tok, "room-recalibrated", 90, 12)
+            self.assertTrue(svc.wait_for(lambda: len(fits(dm.text())) == 2),
+                            f"the second session made no fit:\n{dm.text()[-3000:]}")
+            fitted, applied, corrected = fits(dm.text())[1]
+            self.assertLess(math.dist(applied, old), 0.011, f"applied {applied}, stored {old}")
+            self.assertGreater(corrected, 1000)
+            self.assertIn("(no calibration of its platform state: the mean of its 1 in "
+                          "others)", dm.text())
+            # its own fit, from the field as the phone read it, is the new residual's
+            self.assertLess(math.dist(fitted, RECAL), 0.5, f"fitted {fitted}, truth {RECAL}")
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 2),
+                            f"the new state was not kept:\n{dm.text()[-3000:]}")
+            cals = calibrations(store)
+            self.assertEqual([c[0] for c in cals], ["phone-a", "phone-a"])
+            states = sorted(cals, key=lambda c: c[1][0])
+            self.assertLess(math.dist(states[0][1], PLATFORM), 1e-3)
+            self.assertLess(math.dist(states[1][1], RECAL_PLATFORM), 1e-3)
+            self.assertLess(math.dist(states[0][2], old), 1e-6)  # the old state's, unchanged
+        finally:
+            dm.stop()
+        self.assertEqual(svc.check_store(store), [])
+        store, tok, dm = room_gateway("recal-off", {"estimator.mag_calibration_fallback": 0})
+        try:
+            walk(self, dm, tok, "room-hardiron", 90, 11)
+            self.assertTrue(svc.wait_for(lambda: len(calibrations(store)) == 1))
+            time.sleep(1.5)
+            walk(self, dm, tok, "room-recalibrated", 90, 12)
+            self.assertTrue(svc.wait_for(lambda: len(fits(dm.text())) == 2))
+            _, applied_off, corrected_off = fits(dm.text())[1]
+            self.assertEqual((applied_off, corrected_off), ((0.0, 0.0, 0.0), 0))
+        finally:
+            dm.stop()
+        print(f"\n  calibration: a new platform state applied {vec(applied)} uT from the old "
+              f"state's {vec(old)}, its own fit {vec(fitted)} (truth {list(RECAL)})",
+              file=sys.stderr)
 
     def test_a_phone_rejected_for_its_residual_is_corrected_next_time(self):
         """A phone in a magnetic case (room-magcase: a 26 uT residual, as much as the

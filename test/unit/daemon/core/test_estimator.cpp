@@ -930,8 +930,10 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 {
 	// The device reads the field plus a residual hard iron b; the map carries b for the
 	// platform calibration state P. A session reporting P has b removed from every sample
-	// (its map contributions then see the field's exact magnitude and inclination); a
-	// session in another state, or with map calibrations off, does not.
+	// (its map contributions then see the field's exact magnitude and inclination). A
+	// session in another state takes the mean of the map's calibrations in other states
+	// (here b alone), unless that fallback is off, or it is a known device and the map's
+	// calibration is not its own; with map calibrations off, none.
 	Scenario sc;
 	sc.mag = true;
 	sc.t_end = 40;
@@ -947,10 +949,14 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 	struct Case {
 		double offset; // of the session's platform bias from P [µT], per axis
 		bool enabled;
+		bool fallback;
+		const char *device;
 		bool corrected;
 	};
 	for (const Case c :
-	     {Case{0.5, true, true}, Case{4.0, true, false}, Case{0.0, false, false}}) {
+	     {Case{0.5, true, true, "", true}, Case{4.0, true, false, "", false},
+	      Case{4.0, true, true, "", true}, Case{4.0, true, true, "phone-a", false},
+	      Case{0.0, false, true, "", false}}) {
 		auto ev = make_events(sc);
 		std::size_t mags = 0;
 		for (auto &e : ev) {
@@ -965,6 +971,8 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 		}
 		EstimatorConfig cfg = config(scalar_of(state));
 		cfg.mag_map_calibration = c.enabled;
+		cfg.mag_calibration_fallback = c.fallback;
+		cfg.mag_device = c.device;
 		Estimator est(cfg, sc.beacons, &map);
 		double worst_mag = 0;
 		std::size_t n = 0;
@@ -977,10 +985,13 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 			}
 		}
 		print_message(
-			"offset %.1f µT, enabled %d: %llu of %zu corrected, %zu contributions, "
-			"worst |B| error %.3f µT\n",
-			c.offset, c.enabled, (unsigned long long)est.counters().mag_map_calibrated,
-			mags, n, worst_mag);
+			"offset %.1f µT, enabled %d, fallback %d, device '%s': %llu of %zu "
+			"corrected "
+			"(%llu by the fallback), %zu contributions, worst |B| error %.3f µT\n",
+			c.offset, c.enabled, c.fallback, c.device,
+			(unsigned long long)est.counters().mag_map_calibrated, mags,
+			(unsigned long long)est.counters().mag_map_calibrated_fallback, n,
+			worst_mag);
 		assert_true(n > 300);
 		// the platform bias the session decided on, whatever the map (what lodestoned
 		// keys the calibration it fits at the session's end by)
@@ -991,6 +1002,9 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 			assert_true(std::fabs(pb[k] - (P[k] + c.offset)) < 1e-12);
 			assert_true(applied[k] == (c.corrected ? b[k] : 0.0));
 		}
+		// the matching state (offset 0.5 µT per axis, 0.9 µT) is no fallback; 4 µT per
+		// axis (6.9 µT) is past mag_calibration_match_ut
+		const bool by_fallback = c.corrected && c.offset > 1;
 		if (c.corrected) {
 			// every sample from the 9th on: the first 9 decide the calibration state
 			assert_true(est.counters().mag_map_calibrated + 8 == mags);
@@ -999,6 +1013,9 @@ static void test_a_maps_device_calibration_applies_to_the_matching_platform_bias
 			assert_true(est.counters().mag_map_calibrated == 0);
 			assert_true(worst_mag > 0.5);
 		}
+		assert_int_equal(est.counters().mag_map_calibrated_fallback,
+				 by_fallback ? mags - 8 : 0);
+		assert_int_equal(est.counters().mag_calibration_fallback_of, by_fallback ? 1 : 0);
 	}
 	// A session that starts without a map decides with the first map that has calibrations,
 	// and corrects every sample from then on.

@@ -683,6 +683,40 @@ static void test_a_device_gets_its_own_calibration_or_an_unattributed_one_never_
 	assert_null(m.find_calibration(pb, 0.1, "phone-a")); // and only within reach
 }
 
+static void test_an_unmatched_state_takes_the_mean_of_the_devices_other_calibrations(void **)
+{
+	// What a platform's recalibration leaves of a phone's residual: the mean of the device's
+	// own calibrations in other states, by their observations; never another device's, nor
+	// an unattributed one, for a known device; all of them for a replay that knows none.
+	MagMap m;
+	double b[3] = {9, 9, 9};
+	assert_int_equal(m.mean_calibration("phone-a", b), 0);
+	assert_int_equal(m.mean_calibration("", b), 0);
+	assert_true(b[0] == 9 && b[1] == 9 && b[2] == 9); // untouched
+	DeviceCalibration a1, a2, other, anyone;
+	a1.device = a2.device = "phone-a", other.device = "phone-b";
+	a1.hard_iron[0] = 2.0, a1.hard_iron[1] = -1.0, a1.observations = 300;
+	a2.hard_iron[0] = 3.0, a2.hard_iron[1] = 1.0, a2.observations = 100;
+	a2.platform_bias[0] = 55; // another state altogether
+	other.hard_iron[0] = -8, other.observations = 1000;
+	anyone.hard_iron[2] = 4; // an old file's: no observations known, counts as one
+	for (const auto &c : {a1, other, anyone, a2}) {
+		m.add_calibration(c);
+	}
+	assert_int_equal(m.mean_calibration("phone-a", b), 2);
+	expect_near(b[0], (300 * 2.0 + 100 * 3.0) / 400, 1e-12);
+	expect_near(b[1], (300 * -1.0 + 100 * 1.0) / 400, 1e-12);
+	expect_near(b[2], 0, 1e-12);
+	assert_int_equal(m.mean_calibration("phone-b", b), 1);
+	expect_near(b[0], -8, 1e-12);
+	b[0] = b[1] = b[2] = 9;
+	assert_int_equal(m.mean_calibration("phone-c", b), 0); // none of its own: none
+	assert_true(b[0] == 9);
+	assert_int_equal(m.mean_calibration("", b), 4);
+	expect_near(b[0], (600 + 300 - 8000) / 1401.0, 1e-12);
+	expect_near(b[2], 4 / 1401.0, 1e-12);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -707,6 +741,8 @@ int main(void)
 		cmocka_unit_test(
 			test_removing_hard_iron_gives_the_fields_direction_magnitude_and_inclination),
 		cmocka_unit_test(test_a_calibration_matches_the_nearest_platform_bias_within_reach),
+		cmocka_unit_test(
+			test_an_unmatched_state_takes_the_mean_of_the_devices_other_calibrations),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
 }
