@@ -196,7 +196,7 @@ class MagMap
 	/// found none): the mean residual of @p device's calibrations in its other states,
 	/// weighted by their observations, into @p b. A platform's recalibration moves the
 	/// residual it leaves, but not all of it: the slam3d iPhone's, fitted a month and 55 µT
-	/// of platform bias apart, share +2.4 to +3.3 µT along x. Never another device's; an
+	/// of platform bias apart, share +2.5 to +3.3 µT along x. Never another device's; an
 	/// empty @p device (a replay that does not know the phone) takes all of them.
 	/// @return how many were averaged (0: none, @p b untouched)
 	std::size_t mean_calibration(const std::string &device, double b[3]) const noexcept;

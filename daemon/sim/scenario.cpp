@@ -93,7 +93,7 @@ Scenario::Scenario(const std::string &name, std::uint64_t seed)
 		// plate adds tens of µT), as much as the horizontal field. Recalibrated: the
 		// platform's new estimate of the phone's offset is 12 µT from the old, and its
 		// residual moved by 0.5 µT (the slam3d iPhone's, 55 µT of platform bias and a month
-		// apart, kept +2.4 to +3.3 µT along x).
+		// apart, kept +2.5 to +3.3 µT along x).
 		const bool cased = name == "room-magcase";
 		const bool recal = name == "room-recalibrated";
 		const double b[3] = {cased ? 20.0 : (recal ? 2.4 : 2.0),
