@@ -12,9 +12,9 @@
 //     --gateway: the page may create, move and delete content anchors, through that lodestoned
 //     under --token (a console or admin token from `lodestone device add`), which every edit
 //     must also carry (the page asks for it); --gateway-ca: TLS to it, verified with FILE.
-//     --map-half-life-days: the gateways' map.half_life_days (default 30, theirs), by which the
-//     page's map decays each published segment from its revision, as a gateway decays another's;
-//     0 shows the sums as published.
+//     --map-half-life-days: the half-life by which the page's map decays each published segment
+//     from its revision, as a gateway decays another's; 0 shows the sums as published. Without
+//     it, the one the gateways' map/version says (their map.half_life_days), 30 until then.
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -79,6 +79,7 @@ int cmd_console(int argc, char **argv)
 	o.token = a.get("token", "");
 	o.gateway_ca = a.get("gateway-ca", "");
 	o.map_half_life_days = a.number("map-half-life-days", o.map_half_life_days);
+	o.map_half_life_given = a.has("map-half-life-days");
 	if (!(o.map_half_life_days >= 0 && o.map_half_life_days <= 1e5)) {
 		throw UsageError(
 			"lodestone console: --map-half-life-days: expected days in [0, 1e5] "

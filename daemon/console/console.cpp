@@ -421,7 +421,7 @@ class Console
       public:
 	explicit Console(const ConsoleOptions &o) : o_(o), model_(o.prefix, o.cell_m)
 	{
-		model_.set_half_life_days(o.map_half_life_days);
+		model_.set_half_life_days(o.map_half_life_days, o.map_half_life_given);
 		std::string host, port;
 		service::split_host_port(o.listen, host, port);
 		addrinfo hints{}, *res = nullptr;

@@ -77,9 +77,16 @@ class Model
 	/// @p now_us (wall clock [µs]). No decay with @p now_us 0 or half-life 0.
 	std::string map_json(std::uint64_t now_us = 0) const;
 	/// The gateways' map.half_life_days, for map_json's decay (0: the sums as published).
-	void set_half_life_days(double d) noexcept
+	/// Until @p fixed, a map/version that says the publishing gateway's half_life_days
+	/// replaces it, as its cell_m replaces the cell size.
+	void set_half_life_days(double d, bool fixed = false) noexcept
 	{
 		half_life_days_ = d > 0 ? d : 0;
+		half_life_fixed_ = fixed;
+	}
+	double half_life_days() const noexcept
+	{
+		return half_life_days_;
 	}
 	/// {"topic":T,"payload":P} of a topic's current payload (null: cleared)
 	std::string msg_json(const std::string &topic) const;
@@ -140,6 +147,7 @@ class Model
 	std::unordered_map<std::string, Segment> segments_; // "GATEWAY/SEGMENT"
 	std::uint64_t map_version_ = 0;
 	double half_life_days_ = 0;
+	bool half_life_fixed_ = false;
 	std::uint64_t messages_ = 0, malformed_ = 0, dropped_ = 0;
 	std::string last_malformed_;
 };
@@ -157,7 +165,9 @@ struct ConsoleOptions {
 	std::string gateway;    ///< lodestoned HOST:PORT: POST /api/content edits through it
 	std::string token;      ///< a console (or admin) token, for the gateway and for edits
 	std::string gateway_ca; ///< non-empty: TLS to the gateway, verified with this CA file
-	double map_half_life_days = 30; ///< the gateways' map.half_life_days (0: no decay shown)
+	/// the gateways' map.half_life_days (0: no decay shown), until map/version says theirs
+	double map_half_life_days = 30;
+	bool map_half_life_given = false; ///< given on the command line: map/version's is ignored
 };
 
 /// Serve until SIGINT/SIGTERM or opt.seconds. @return the exit status

@@ -342,8 +342,12 @@ Model::Kind Model::apply(const std::string &topic, const std::vector<std::uint8_
 	if (rest == "map/version") {
 		const double c = json_number(it->second.payload, "cell_m");
 		const double v = json_number(it->second.payload, "version");
+		const double h = json_number(it->second.payload, "half_life_days");
 		if (std::isfinite(c) && c > 0) {
 			cell_m_ = c;
+		}
+		if (!half_life_fixed_ && std::isfinite(h) && h > 0) {
+			half_life_days_ = h;
 		}
 		if (std::isfinite(v) && v >= 0) {
 			map_version_ = static_cast<std::uint64_t>(v);

@@ -445,9 +445,9 @@ std::string Server::map_version_json(std::uint64_t version, std::size_t cells,
 	char b[256];
 	std::snprintf(b, sizeof(b),
 		      "{\"version\":%llu,\"cells\":%zu,\"total_weight\":%.3f,\"gateway\":\"%s\","
-		      "\"cell_m\":%.6g}",
+		      "\"cell_m\":%.6g,\"half_life_days\":%.6g}",
 		      static_cast<unsigned long long>(version), cells, total_weight,
-		      json_escape(gateway_).c_str(), cfg_.map.cell_m);
+		      json_escape(gateway_).c_str(), cfg_.map.cell_m, cfg_.map_half_life_days);
 	return b;
 }
 

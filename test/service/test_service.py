@@ -126,7 +126,10 @@ class Sessions(unittest.TestCase):
         cls.d = svc.Daemon(ENV, cls.store, mqtt=cls.broker.port,
                            config={"session.linger_s": 30, "rate.messages_per_s": 0,
                                    "mqtt.gateway_id": "gw-test", "mqtt.stats_s": 0.2,
-                                   "estimator.particles": 1000})
+                                   "estimator.particles": 1000,
+                                   # says so in map/version (it decays every 600 s: not
+                                   # within these tests)
+                                   "map.half_life_days": 12.5})
 
     @classmethod
     def tearDownClass(cls):
@@ -228,8 +231,11 @@ class Sessions(unittest.TestCase):
             m.wait(lambda t, p, ret: t == "lodestone/gateway/gw-test/status" and
                    json.loads(p)["state"] == "online")
             m.wait(lambda t, p, ret: t == "lodestone/gateway/gw-test/stats")
-            m.wait(lambda t, p, ret: t == "lodestone/map/version" and
-                   json.loads(p)["version"] >= 1, timeout=15)
+            _, p, _ = m.wait(lambda t, p, ret: t == "lodestone/map/version" and
+                             json.loads(p)["version"] >= 1, timeout=15)
+            v = json.loads(p)
+            self.assertEqual((v["gateway"], v["cell_m"], v["half_life_days"]),
+                             ("gw-test", 0.3, 12.5))
         finally:
             m.close()
 

@@ -241,6 +241,26 @@ void test_the_map_decays_each_segment_from_its_revision_as_the_gateways_do(void 
 	// a revision ahead of the console's clock is not grown
 	m.set_half_life_days(30);
 	assert_true(has(m.map_json(now - 30 * day), "[2,2,0.7854,8,0.707]"));
+	// the gateways' own half-life, as map/version says it: at 15 days the old segment is two
+	// half-lives old, weights 4 and 1: atan2(4, 1) = 1.3258 rad, R = hypot(4, 1) / 5 = 0.825
+	const auto version = [](const char *h) {
+		const std::string p = std::string("{\"version\":3,\"cells\":1,\"total_weight\":8,"
+						  "\"gateway\":\"gw1\",\"cell_m\":0.3") +
+				      h + "}";
+		return std::vector<std::uint8_t>(p.begin(), p.end());
+	};
+	assert_int_equal(m.apply("lodestone/map/version", version(",\"half_life_days\":15"), 0),
+			 Model::Kind::json);
+	assert_true(m.half_life_days() == 15);
+	assert_true(has(m.map_json(now), "[2,2,1.3258,5,0.825]"));
+	// a gateway from before it said none: the half-life stays
+	m.apply("lodestone/map/version", version(""), 0);
+	assert_true(m.half_life_days() == 15);
+	// one given on the command line is kept whatever the gateways say
+	m.set_half_life_days(30, true);
+	m.apply("lodestone/map/version", version(",\"half_life_days\":15"), 0);
+	assert_true(m.half_life_days() == 30);
+	assert_true(has(m.map_json(now), "[2,2,1.1071,6,0.745]"));
 }
 
 void test_a_snapshot_page_holds_the_state_as_json_that_cannot_end_its_element(void **)
