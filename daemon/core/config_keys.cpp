@@ -135,6 +135,8 @@ const std::vector<Entry> &table()
 		      [](const EstimatorConfig &c) {
 			      return c.mag_calibration_fallback ? 1.0 : 0.0;
 		      }},
+		NUM(mag_fallback_sigma_ut, 0, 100,
+		    "a fallback calibration's residual uncertainty, widening the heading [uT]"),
 		NUM(mag_calibration_match_ut, 0, 100,
 		    "platform bias distance that matches a map's device calibration [uT]"),
 		Entry{{"mag_attitude_interpolate",

@@ -116,9 +116,10 @@ struct Estimator::Impl {
 	pf::Motion pending{};
 
 	// magnetometer window
-	double win_c = 0, win_s = 0, win_t0 = -1, win_mag = 0, win_inc = 0;
+	double win_c = 0, win_s = 0, win_t0 = -1, win_mag = 0, win_inc = 0, win_h = 0;
 	int win_n = 0;
 	double phi_ar = 0, phi_t = -1e300; // last window's mean direction in F_AR
+	double h_ar = 0;                   // ... and its mean horizontal field [µT]
 	double last_heading_x = 1e300, last_heading_y = 1e300, last_heading_t = -1e300;
 	// θ averaged over recent converged estimates, for map contributions
 	double smooth_c = 0, smooth_s = 0, smooth_t = -1e300;
@@ -273,10 +274,9 @@ struct Estimator::Impl {
 			if (use_map && rng.uniform() >= cfg.map_uniform_share) {
 				const MagLookup l = map->lookup(q.x, q.y, cfg.map_min_confidence);
 				if (l.ok && l.confidence >= cfg.map_min_confidence) {
+					const double ms = mag_sigma();
 					const double sig =
-						det::sqrt(l.sigma_rad * l.sigma_rad +
-							  cfg.mag_sigma_deg * kDeg *
-								  cfg.mag_sigma_deg * kDeg);
+						det::sqrt(l.sigma_rad * l.sigma_rad + ms * ms);
 					q.theta = wrap_pi(l.mean_rad - phi_ar +
 							  sig * rng.gauss()); // Eq. 4
 				}
@@ -285,6 +285,20 @@ struct Estimator::Impl {
 			p.set(i, q);
 		}
 		p.reset_weights();
+	}
+
+	// The magnetometer's σ in one heading measurement [rad]: its noise, and where the residual
+	// hard iron removed is another platform state's (the fallback), that residual's own
+	// uncertainty as an angle of the last window's horizontal field. It is a bias shared by
+	// every sample, so it widens each measurement rather than averaging out.
+	double mag_sigma() const
+	{
+		const double ms = cfg.mag_sigma_deg * kDeg;
+		if (!cal_fallback || !(h_ar > 0)) {
+			return ms;
+		}
+		const double e = cfg.mag_fallback_sigma_ut / h_ar;
+		return det::sqrt(ms * ms + e * e);
 	}
 
 	// A heading for a fresh particle at (x, y): Eq. 4 from the map where it covers the spot
@@ -640,6 +654,7 @@ struct Estimator::Impl {
 		win_c += ba[0] / h;
 		win_s += ba[1] / h;
 		win_mag += norm;
+		win_h += h;
 		win_inc += inc;
 		win_n++;
 		contribute(m.t, phi, norm, inc, bd);
@@ -710,7 +725,8 @@ struct Estimator::Impl {
 		const double n = win_n;
 		const double R = det::sqrt(win_c * win_c + win_s * win_s) / n;
 		const double phi = det::atan2(win_s, win_c);
-		win_c = win_s = win_mag = win_inc = 0;
+		const double h = win_h / n;
+		win_c = win_s = win_mag = win_inc = win_h = 0;
 		win_n = 0;
 		win_t0 = -1;
 		if (R < 0.9) {
@@ -719,6 +735,7 @@ struct Estimator::Impl {
 		}
 		phi_ar = phi;
 		phi_t = t_now;
+		h_ar = h;
 		if (!initialized || !map) {
 			return;
 		}
@@ -743,7 +760,7 @@ struct Estimator::Impl {
 			heading_repeats = 0;
 		}
 		const double inflate = det::sqrt(1.0 + heading_repeats);
-		const double ms = cfg.mag_sigma_deg * kDeg;
+		const double ms = mag_sigma();
 		double lik = 1;
 		if (sigma_xy > cfg.mag_each_sigma_xy) {
 			// Wide cloud: the map is read where each particle is.

@@ -164,6 +164,10 @@ struct EstimatorConfig {
 	/// takes the mean of its device's calibrations in other states (MagMap::mean_calibration)
 	/// rather than none: what a platform's recalibration leaves of a phone's residual.
 	bool mag_calibration_fallback = true;
+	/// The uncertainty of a fallback's residual [µT]: it widens such a session's heading
+	/// measurements by that much of the horizontal field. The slam3d iPhone's residuals in two
+	/// platform states, a month apart, are 2.5 µT apart.
+	double mag_fallback_sigma_ut = 2.5;
 	/// The session's device ("ID" or "ID:N"): only its own calibrations and those fitted for no
 	/// particular device apply (empty: any; not a config key, the session sets it).
 	std::string mag_device;

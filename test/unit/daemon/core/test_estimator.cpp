@@ -795,6 +795,48 @@ static void test_map_concentrates_the_initial_heading_eq4(void **state)
 	assert_true(resultant(none) < 0.1);
 	assert_true(resultant(far) < 0.1);
 	assert_true(resultant(deaf) < 0.1);
+	// A phone in a platform state the map has no calibration of takes another state's
+	// residual (the fallback; here exactly its own) and widens the magnetometer's σ by that
+	// residual's uncertainty as an angle of the horizontal field: 11.25 µT of the 22.5 µT
+	// field (45 µT at 60° inclination) is 0.5 rad more.
+	MagMap cal_map = constant_map(sc.field_dir, -12, 20, -12, 18);
+	DeviceCalibration cal;
+	const double b[3] = {1.0, -2.0, 0.5};
+	for (int k = 0; k < 3; k++) {
+		cal.platform_bias[k] = 10.0 * (k + 1);
+		cal.hard_iron[k] = b[k];
+	}
+	cal_map.add_calibration(cal);
+	auto ev_b = ev;
+	for (auto &e : ev_b) {
+		if (e.kind == kMag) {
+			e.m.bx += b[0], e.m.by += b[1], e.m.bz += b[2];
+			for (int k = 0; k < 3; k++) {
+				e.m.platform_bias[k] = cal.platform_bias[k] + (k == 0 ? 20.0 : 0.0);
+			}
+			e.m.has_platform_bias = true;
+		}
+	}
+	auto fallback_pose = [&](double sigma_ut) {
+		EstimatorConfig c = cfg;
+		c.mag_fallback_sigma_ut = sigma_ut;
+		Estimator est(c, sc.beacons, &cal_map);
+		std::vector<Row> rows;
+		for (const auto &e : ev_b) {
+			feed(est, e);
+			rows.push_back({e.t, e.kind, est.pose()});
+		}
+		assert_true(est.counters().mag_map_calibrated_fallback > 0);
+		return first_estimate(rows).p;
+	};
+	const PoseOutput same = fallback_pose(0), wide = fallback_pose(11.25);
+	const double sig_w = std::hypot(sig, 0.5);
+	const double want_w = (1 - cfg.map_uniform_share) * std::exp(-0.5 * sig_w * sig_w);
+	print_message("fallback: R %.3f with no widening (want %.3f), %.3f widened (want %.3f)\n",
+		      resultant(same), want, resultant(wide), want_w);
+	expect_near(resultant(same), want, 0.05);
+	expect_near(resultant(wide), want_w, 0.05);
+	expect_near(wrap(wide.theta - sc.ar[0].theta), 0, 3 * kDeg);
 }
 
 // Once the ranges have placed the phone (the cloud narrower than map_redraw_sigma_xy), Eq. 4
