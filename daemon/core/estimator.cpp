@@ -503,6 +503,7 @@ struct Estimator::Impl {
 			[&](auto &p) { return p.predict_update(pending, bp, rc, cls, height); });
 		reset_motion();
 		counters.ranges_applied++;
+		counters.range_log_likelihood += det::log(lik > 1e-300 ? lik : 1e-300);
 		range_seq = r.seq;
 		misses = ((misses << 1) | (lik < cfg.lost_likelihood ? 1u : 0u)) & 0xFFFFu;
 		inject(lik);

@@ -197,6 +197,12 @@ struct EstimatorCounters {
 	std::uint64_t mag_map_calibrated_fallback = 0, mag_calibration_fallback_of = 0;
 	std::uint64_t resamples = 0, reinits = 0, gate_reopens = 0, injected = 0;
 	std::uint64_t heading_redraws = 0; ///< whole clouds' headings drawn again once placed
+	/// Σ ln of each applied range's marginal likelihood under the cloud (relative to its range
+	/// model's peak; a range no particle could explain counts ln 1e-300): the fit's evidence.
+	/// On one recording and seed, a setting such as range_bias_m under which the ranges are
+	/// likelier is the better model of them (gated ranges are not in it: compare with the gate
+	/// open, as test/eval/range_bias_profile.py does).
+	double range_log_likelihood = 0;
 };
 
 class Estimator

@@ -450,6 +450,52 @@ static void test_sigmas_shrink_and_status_goes_initializing_converging_tracking(
 
 // ---- VIO faults -----------------------------------------------------------------------------
 
+/// The fit's evidence (EstimatorCounters::range_log_likelihood) points at a recording's range
+/// bias: ranges offset by 0.10 m are likeliest when the estimator subtracts 0.10 m, not 0 or
+/// 0.2. A bias 0.1 m too large makes every range read short, and with the beacons 1-1.3 m above
+/// the phone the filter lifts it toward them instead (slam3d scott/0: daemon/core/README.md,
+/// "Which range bias the ranges support").
+static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
+{
+	Scenario sc;
+	sc.bias = 0.10;
+	const auto ev = make_events(sc);
+	double ll[3], z_err[3];
+	const double cand[3] = {0.0, 0.10, 0.20};
+	for (int k = 0; k < 3; k++) {
+		EstimatorConfig c = config(scalar_of(state));
+		c.range_bias_m = cand[k];
+		c.gate_min_m = 100; // every range in the sum, whatever the setting
+		Estimator est(c, sc.beacons, nullptr);
+		const auto rows = run(est, ev);
+		ll[k] = est.counters().range_log_likelihood;
+		assert_int_equal(est.counters().ranges_applied, est.counters().ranges - 1);
+		double dz = 0;
+		int n = 0;
+		for (const auto &r : rows) {
+			if (r.kind == kVio && r.t >= 20) {
+				dz += r.p.z - sc.path(r.t).z, n++;
+			}
+		}
+		z_err[k] = dz / n;
+		print_message("range_bias_m %.2f (true %.2f): ln-likelihood %.1f over %llu ranges, "
+			      "mean z error %+.3f m\n",
+			      cand[k], sc.bias, ll[k],
+			      static_cast<unsigned long long>(est.counters().ranges_applied), z_err[k]);
+	}
+	// The true bias explains the ranges best. Here the walk lets the height take up most of a
+	// wrong offset (z moves by 3-4 times it, where a range sees z at 0.2-0.5 of its length),
+	// so the margin is a few nats, not the hundreds of scott/0, where the height prior stops
+	// the phone at the band's edge. A margin of 3 is a Bayes factor over 20: "strong" on Kass
+	// and Raftery's scale (JASA 1995, 2 ln B > 6).
+	assert_true(ll[1] > ll[0] + 3);
+	assert_true(ll[1] > ll[2] + 3);
+	// Subtracting too much lifts the phone toward the beacons; too little lowers it.
+	assert_true(std::fabs(z_err[1]) < 3 * sc.range_sigma);
+	assert_true(z_err[2] > z_err[1] + 0.05);
+	assert_true(z_err[0] < z_err[1] - 0.05);
+}
+
 static void test_vio_relocalization_jump_does_not_teleport_the_cloud(void **state)
 {
 	Scenario sc;
@@ -1224,6 +1270,7 @@ int main(int argc, char **argv)
 {
 	const struct CMUnitTest tests[] = {
 		BOTH(test_converges_to_the_true_position_heading_and_scale),
+		BOTH(test_the_ranges_are_likeliest_under_their_true_bias),
 		BOTH(test_sigmas_shrink_and_status_goes_initializing_converging_tracking),
 		BOTH(test_vio_relocalization_jump_does_not_teleport_the_cloud),
 		BOTH(test_vio_tracking_reset_keeps_the_position_and_finds_the_new_heading),
