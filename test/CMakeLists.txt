@@ -57,8 +57,14 @@ if(NOT LODESTONE_PORTABLE_ONLY)
       COMMAND ${LODESTONE_PYTHON} ${_eval}/heading_eval.py --bin $<TARGET_FILE:lodestone>
               --out ${_eval_out}/heading_cic --modes halves,leaveout --leave-out-group 4
               --require halves=0.8 --require leaveout=0.8 ${_slam3d_root}/cic/0)
+    # the range-bias profile's contract: it reads the replay summary's log-likelihood line
+    # (a change of that line breaks it) and writes its JSON (numbers: daemon/core/README.md)
+    add_test(NAME eval_range_bias_profile
+      COMMAND ${LODESTONE_PYTHON} ${_eval}/range_bias_profile.py --bin $<TARGET_FILE:lodestone>
+              --out ${_eval_out}/range_bias --biases 0.1,0.2,0.3 --seeds 1
+              --json ${_eval_out}/range_bias/profile.json ${_slam3d_root}/scott/0)
     set_tests_properties(eval_lobo_scott eval_lobo_cic eval_scalar_diff_scott
-      eval_scalar_diff_cic eval_heading_scott eval_heading_cic
+      eval_scalar_diff_cic eval_heading_scott eval_heading_cic eval_range_bias_profile
       PROPERTIES LABELS "eval;daemon" TIMEOUT 300)
     # the two long ones first (ctest -j; see test/service/CMakeLists.txt), seconds each took
     set_tests_properties(eval_heading_cic PROPERTIES COST 63)

@@ -82,8 +82,9 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 		     fallback.c_str());
 	std::fprintf(stderr, "replay: ranges' log-likelihood %.3f over %llu applied (mean %.4f)\n",
 		     c.range_log_likelihood, (unsigned long long)c.ranges_applied,
-		     c.ranges_applied ? c.range_log_likelihood / static_cast<double>(c.ranges_applied)
-				      : 0.0);
+		     c.ranges_applied
+			     ? c.range_log_likelihood / static_cast<double>(c.ranges_applied)
+			     : 0.0);
 }
 
 // Through the wire for real: encode to bytes and decode again (the path the daemon's inputs

@@ -481,7 +481,8 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 		print_message("range_bias_m %.2f (true %.2f): ln-likelihood %.1f over %llu ranges, "
 			      "mean z error %+.3f m\n",
 			      cand[k], sc.bias, ll[k],
-			      static_cast<unsigned long long>(est.counters().ranges_applied), z_err[k]);
+			      static_cast<unsigned long long>(est.counters().ranges_applied),
+			      z_err[k]);
 	}
 	// The true bias explains the ranges best. Here the walk lets the height take up most of a
 	// wrong offset (z moves by 3-4 times it, where a range sees z at 0.2-0.5 of its length),
