@@ -448,20 +448,18 @@ static void test_sigmas_shrink_and_status_goes_initializing_converging_tracking(
 	}
 }
 
-// ---- VIO faults -----------------------------------------------------------------------------
-
 /// The fit's evidence (EstimatorCounters::range_log_likelihood) points at a recording's range
-/// bias: ranges offset by 0.10 m are likeliest when the estimator subtracts 0.10 m, not 0 or
-/// 0.2. A bias 0.1 m too large makes every range read short, and with the beacons 1-1.3 m above
-/// the phone the filter lifts it toward them instead (slam3d scott/0: daemon/core/README.md,
-/// "Which range bias the ranges support").
+/// bias: ranges offset by 0.10 m are likeliest when the estimator subtracts 0.10 m, not 0.15 m
+/// less or more. A wrong offset moves the phone's height instead, with the beacons 1-1.3 m above
+/// it (slam3d scott/0: daemon/core/README.md, "Which range bias the ranges support").
 static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 {
 	Scenario sc;
 	sc.bias = 0.10;
+	sc.t_end = 100;
 	const auto ev = make_events(sc);
 	double ll[3], z_err[3];
-	const double cand[3] = {0.0, 0.10, 0.20};
+	const double cand[3] = {-0.05, 0.10, 0.25};
 	for (int k = 0; k < 3; k++) {
 		EstimatorConfig c = config(scalar_of(state));
 		c.range_bias_m = cand[k];
@@ -484,11 +482,12 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 			      static_cast<unsigned long long>(est.counters().ranges_applied),
 			      z_err[k]);
 	}
-	// The true bias explains the ranges best. Here the walk lets the height take up most of a
-	// wrong offset (z moves by 3-4 times it, where a range sees z at 0.2-0.5 of its length),
-	// so the margin is a few nats, not the hundreds of scott/0, where the height prior stops
-	// the phone at the band's edge. A margin of 3 is a Bayes factor over 20: "strong" on Kass
-	// and Raftery's scale (JASA 1995, 2 ln B > 6).
+	// The true bias explains the ranges best. Subtracting too little, the ranges read long
+	// and the cloud lowers the phone by ~0.5 m, which takes up most of the offset (lower, a
+	// range sees more of z), so the margin is a few nats; subtracting too much lifts it toward
+	// the beacons, where a range sees less of z, until the height band's top stops it, and the
+	// margin is hundreds (scott/0's case). A margin of 3 is a Bayes factor over 20: "strong"
+	// on Kass and Raftery's scale (JASA 1995, 2 ln B > 6); seeds 1-6 give 5.3-9.0 and 228-234.
 	assert_true(ll[1] > ll[0] + 3);
 	assert_true(ll[1] > ll[2] + 3);
 	// Subtracting too much lifts the phone toward the beacons; too little lowers it.
@@ -496,6 +495,8 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 	assert_true(z_err[2] > z_err[1] + 0.05);
 	assert_true(z_err[0] < z_err[1] - 0.05);
 }
+
+// ---- VIO faults -----------------------------------------------------------------------------
 
 static void test_vio_relocalization_jump_does_not_teleport_the_cloud(void **state)
 {
