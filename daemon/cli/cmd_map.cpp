@@ -8,6 +8,8 @@
 // localizes the traces again with the previous pass's map for heading and builds the map anew
 // from that pass's contributions: a session that knows its heading from the start converges
 // sooner and contributes where the map-less pass was still converging.
+// The traces must be of one site's beacon frame: every beacon that two deploy files both list
+// within 0.1 m, and at least one in common (else an error names the beacon and both files).
 //
 // --hard-iron fit (the default): after each pass, each trace's residual hard iron is fitted on
 // its contributions (fit_hard_iron), removed from them before they enter the map, and applied
@@ -23,6 +25,7 @@
 // The third pass helps once the fit is there: each pass fits what the last one left.
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 
 #include "cli/common.hpp"
@@ -56,6 +59,46 @@ bool platform_bias(const io::Trace &tr, const io::ReplayOptions &opt, double out
 		out[k] = *mid;
 	}
 	return true;
+}
+
+// A map is of one site's beacon frame: traces whose deploy files put a common beacon in
+// different places (another site, or beacons moved) would mix two frames in one map, each
+// cell's direction from whichever trace walked there. Every beacon both know must agree
+// within 0.1 m (a re-survey), and they must share one.
+void check_same_site(const io::Trace &first, const io::Trace &t)
+{
+	if (&first == &t) {
+		return;
+	}
+	bool common = false;
+	for (const auto &b : t.beacons) {
+		for (const auto &f : first.beacons) {
+			if (f.id != b.id) {
+				continue;
+			}
+			common = true;
+			const double d =
+				std::sqrt((f.x - b.x) * (f.x - b.x) + (f.y - b.y) * (f.y - b.y) +
+					  (f.z - b.z) * (f.z - b.z));
+			if (d > 0.1) {
+				char msg[320];
+				std::snprintf(
+					msg, sizeof(msg),
+					"beacon %u is at (%.3f, %.3f, %.3f) m, but %s/deploy.csv "
+					"has it at (%.3f, %.3f, %.3f) m (%.2f m apart): a map is "
+					"of "
+					"one site's beacon frame",
+					static_cast<unsigned>(b.id), b.x, b.y, b.z,
+					first.dir.c_str(), f.x, f.y, f.z, d);
+				throw io::InputError(t.dir + "/deploy.csv", 0, msg);
+			}
+		}
+	}
+	if (!common) {
+		throw io::InputError(t.dir + "/deploy.csv", 0,
+				     "no beacon in common with " + first.dir +
+					     "/deploy.csv: a map is of one site's beacon frame");
+	}
 }
 
 } // namespace
@@ -119,6 +162,7 @@ int cmd_map(int argc, char **argv)
 	traces.reserve(dirs.size());
 	for (const auto &dir : dirs) {
 		traces.push_back(io::read_slam3d(dir));
+		check_same_site(traces.front(), traces.back());
 	}
 	// Each trace's device hard iron, fitted on its own observations and applied from the
 	// next pass on (each pass fits what is left).

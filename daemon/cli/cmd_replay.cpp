@@ -394,6 +394,27 @@ int cmd_replay(int argc, char **argv)
 		map = std::make_unique<MagMap>(io::read_magmap(a.required("map")));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
+	if (opt.exclude_beacon) {
+		// A beacon the deploy file does not have would exclude nothing, silently: a typo
+		// would score the filter with every beacon.
+		std::string ids;
+		bool found = false;
+		for (const auto &b : tr.beacons) {
+			found = found || b.id == *opt.exclude_beacon;
+			ids += (ids.empty() ? "" : ", ") + std::to_string(b.id);
+		}
+		if (!found) {
+			throw UsageError("lodestone replay: --exclude-beacon " +
+					 std::to_string(*opt.exclude_beacon) + ": " + dir +
+					 "/deploy.csv has no such beacon (its ids: " + ids + ")");
+		}
+	}
+	if (opt.start_at > tr.t_last || opt.stop_at < tr.t_first) {
+		std::fprintf(stderr,
+			     "lodestone replay: warning: --start-at/--stop-at leave none of the "
+			     "recording (%.3f to %.3f): the output has no rows\n",
+			     tr.t_first, tr.t_last);
+	}
 	if (a.has("wire") && a.has("exact")) {
 		throw UsageError("lodestone replay: --wire and --exact exclude each other");
 	}

@@ -110,6 +110,58 @@ class Replay(unittest.TestCase):
         self.assertTrue(filecmp.cmp(phone_csv, wire_csv, shallow=False))
 
 
+class BadArguments(unittest.TestCase):
+    """Arguments that would give a silently wrong answer are refused, naming what is wrong."""
+
+    def site_copy(self, name, shift_m):
+        # the trace with beacon 0 moved by shift_m in x: its recordings linked, its deploy.csv
+        # rewritten
+        d = os.path.join(ENV.tmpdir("replay-args"), name)
+        os.makedirs(d, exist_ok=True)
+        for f in ("vio.csv", "mag.csv", "uwb.csv"):
+            os.symlink(os.path.join(TRACE, f), os.path.join(d, f))
+        with open(os.path.join(TRACE, "deploy.csv")) as src, \
+                open(os.path.join(d, "deploy.csv"), "w") as dst:
+            for line in src:
+                p = line.strip().split(",")
+                if p[0] == "0":
+                    p[1] = f"{float(p[1]) + shift_m:.4f}"
+                dst.write(",".join(p) + "\n")
+        return d
+
+    def test_excluding_a_beacon_the_deploy_file_lacks_is_an_error(self):
+        out = os.path.join(ENV.tmpdir("replay-args"), "x.csv")
+        r = ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--exclude-beacon", "99",
+                    "--out", out, check=False)
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("--exclude-beacon 99", r.stderr)
+        self.assertIn(os.path.join(TRACE, "deploy.csv") + " has no such beacon", r.stderr)
+        self.assertIn("its ids: ", r.stderr)
+
+    def test_a_start_after_the_recording_warns_that_there_are_no_rows(self):
+        out = os.path.join(ENV.tmpdir("replay-args"), "late.csv")
+        r = ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--start-at", "1e10",
+                    "--out", out)
+        self.assertIn("leave none of the recording", r.stderr)
+        with open(out) as f:
+            self.assertEqual(len(f.read().splitlines()), 1)  # the header alone
+
+    def test_a_map_is_built_from_one_sites_beacon_frame(self):
+        out = os.path.join(ENV.tmpdir("replay-args"), "m.map")
+        moved = self.site_copy("moved", 1.0)
+        r = ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace", moved,
+                    "--passes", "1", "--out", out, check=False)
+        self.assertNotEqual(r.returncode, 0)
+        self.assertIn(os.path.join(moved, "deploy.csv") + ": beacon 0 is at", r.stderr)
+        self.assertIn("1.00 m apart", r.stderr)
+        self.assertFalse(os.path.exists(out))
+        # a re-survey 5 cm off is the same site
+        resurveyed = self.site_copy("resurveyed", 0.05)
+        ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace", resurveyed,
+                "--passes", "1", "--out", out)
+        self.assertTrue(os.path.getsize(out) > 0)
+
+
 def main():
     global ENV, TRACE
     ap = argparse.ArgumentParser()
