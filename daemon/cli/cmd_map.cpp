@@ -8,8 +8,9 @@
 // localizes the traces again with the previous pass's map for heading and builds the map anew
 // from that pass's contributions: a session that knows its heading from the start converges
 // sooner and contributes where the map-less pass was still converging.
-// The traces must be of one site's beacon frame: every beacon that two deploy files both list
-// within 0.1 m, and at least one in common (else an error names the beacon and both files).
+// The traces must be of one site's beacon frame: a beacon in common, and the beacons two deploy
+// files both list at most 1 m apart at the median (else an error names a beacon and both files;
+// one beacon more than 0.1 m off is a warning).
 //
 // --hard-iron fit (the default): after each pass, each trace's residual hard iron is fitted on
 // its contributions (fit_hard_iron), removed from them before they enter the map, and applied
@@ -61,43 +62,65 @@ bool platform_bias(const io::Trace &tr, const io::ReplayOptions &opt, double out
 	return true;
 }
 
-// A map is of one site's beacon frame: traces whose deploy files put a common beacon in
-// different places (another site, or beacons moved) would mix two frames in one map, each
-// cell's direction from whichever trace walked there. Every beacon both know must agree
-// within 0.1 m (a re-survey), and they must share one.
+// A map is of one site's beacon frame: traces whose deploy files put their beacons in other
+// places (another site) would mix two frames in one map, each cell's direction from whichever
+// trace walked there. They must share a beacon, and the beacons both list must not be more
+// than 1 m apart at the median (an error); one beacon more than 0.1 m off in an otherwise
+// matching layout (moved, or surveyed again) is worth a warning, not a refusal.
 void check_same_site(const io::Trace &first, const io::Trace &t)
 {
 	if (&first == &t) {
 		return;
 	}
-	bool common = false;
+	struct Pair {
+		double d;
+		const BeaconPos *a, *b;
+	};
+	std::vector<Pair> common;
 	for (const auto &b : t.beacons) {
 		for (const auto &f : first.beacons) {
-			if (f.id != b.id) {
-				continue;
-			}
-			common = true;
-			const double d =
-				std::sqrt((f.x - b.x) * (f.x - b.x) + (f.y - b.y) * (f.y - b.y) +
-					  (f.z - b.z) * (f.z - b.z));
-			if (d > 0.1) {
-				char msg[320];
-				std::snprintf(
-					msg, sizeof(msg),
-					"beacon %u is at (%.3f, %.3f, %.3f) m, but %s/deploy.csv "
-					"has it at (%.3f, %.3f, %.3f) m (%.2f m apart): a map is "
-					"of "
-					"one site's beacon frame",
-					static_cast<unsigned>(b.id), b.x, b.y, b.z,
-					first.dir.c_str(), f.x, f.y, f.z, d);
-				throw io::InputError(t.dir + "/deploy.csv", 0, msg);
+			if (f.id == b.id) {
+				common.push_back({std::sqrt((f.x - b.x) * (f.x - b.x) +
+							    (f.y - b.y) * (f.y - b.y) +
+							    (f.z - b.z) * (f.z - b.z)),
+						  &f, &b});
 			}
 		}
 	}
-	if (!common) {
+	if (common.empty()) {
 		throw io::InputError(t.dir + "/deploy.csv", 0,
 				     "no beacon in common with " + first.dir +
 					     "/deploy.csv: a map is of one site's beacon frame");
+	}
+	std::vector<double> d;
+	d.reserve(common.size());
+	for (const auto &c : common) {
+		d.push_back(c.d);
+	}
+	std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
+	const double median = d[d.size() / 2];
+	for (const auto &c : common) {
+		if (c.d <= 0.1) {
+			continue;
+		}
+		char msg[320];
+		std::snprintf(msg, sizeof(msg),
+			      "beacon %u is at (%.3f, %.3f, %.3f) m, but %s/deploy.csv has it at "
+			      "(%.3f, %.3f, %.3f) m (%.2f m apart)",
+			      static_cast<unsigned>(c.b->id), c.b->x, c.b->y, c.b->z,
+			      first.dir.c_str(), c.a->x, c.a->y, c.a->z, c.d);
+		if (median > 1.0) {
+			char tail[96];
+			std::snprintf(tail, sizeof(tail),
+				      ": a map is of one site's beacon frame, and the beacons both "
+				      "list are a median %.2f m apart",
+				      median);
+			throw io::InputError(t.dir + "/deploy.csv", 0, std::string(msg) + tail);
+		}
+		std::fprintf(stderr,
+			     "lodestone map: warning: %s/deploy.csv: %s; the map takes both as one "
+			     "frame\n",
+			     t.dir.c_str(), msg);
 	}
 }
 

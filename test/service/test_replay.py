@@ -113,9 +113,9 @@ class Replay(unittest.TestCase):
 class BadArguments(unittest.TestCase):
     """Arguments that would give a silently wrong answer are refused, naming what is wrong."""
 
-    def site_copy(self, name, shift_m):
-        # the trace with beacon 0 moved by shift_m in x: its recordings linked, its deploy.csv
-        # rewritten
+    def site_copy(self, name, shift_m, every=True):
+        # the trace with its beacons (every=False: beacon 0 alone) moved by shift_m in x: its
+        # recordings linked, its deploy.csv rewritten
         d = os.path.join(ENV.tmpdir("replay-args"), name)
         os.makedirs(d, exist_ok=True)
         for f in ("vio.csv", "mag.csv", "uwb.csv"):
@@ -124,7 +124,7 @@ class BadArguments(unittest.TestCase):
                 open(os.path.join(d, "deploy.csv"), "w") as dst:
             for line in src:
                 p = line.strip().split(",")
-                if p[0] == "0":
+                if every or p[0] == "0":
                     p[1] = f"{float(p[1]) + shift_m:.4f}"
                 dst.write(",".join(p) + "\n")
         return d
@@ -148,18 +148,22 @@ class BadArguments(unittest.TestCase):
 
     def test_a_map_is_built_from_one_sites_beacon_frame(self):
         out = os.path.join(ENV.tmpdir("replay-args"), "m.map")
-        moved = self.site_copy("moved", 1.0)
+        moved = self.site_copy("moved", 2.0)
         r = ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace", moved,
                     "--passes", "1", "--out", out, check=False)
         self.assertNotEqual(r.returncode, 0)
         self.assertIn(os.path.join(moved, "deploy.csv") + ": beacon 0 is at", r.stderr)
-        self.assertIn("1.00 m apart", r.stderr)
+        self.assertIn("(2.00 m apart)", r.stderr)
+        self.assertIn("a median 2.00 m apart", r.stderr)
         self.assertFalse(os.path.exists(out))
-        # a re-survey 5 cm off is the same site
-        resurveyed = self.site_copy("resurveyed", 0.05)
-        ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace", resurveyed,
-                "--passes", "1", "--out", out)
-        self.assertTrue(os.path.getsize(out) > 0)
+        # one beacon moved 0.4 m in the same layout: a warning; a re-survey 5 cm off: nothing
+        for name, shift, warned in (("one-moved", 0.4, True), ("resurveyed", 0.05, False)):
+            other = self.site_copy(name, shift, every=False)
+            r = ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace",
+                        other, "--passes", "1", "--out", out)
+            self.assertEqual("warning: " + os.path.join(other, "deploy.csv") + ": beacon 0"
+                             in r.stderr, warned, r.stderr)
+            self.assertTrue(os.path.getsize(out) > 0)
 
 
 def main():
