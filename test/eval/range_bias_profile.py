@@ -17,8 +17,11 @@ peak, so the same constant for every b). It prints, per trace, the log-likelihoo
 seeds), the mean height and the share of rows with z inside 0.7-1.8 m (after the first 10 s),
 and the b with the highest evidence, refined by a parabola through it and its neighbours.
 
+Each input is a slam3d trace folder or a session's recording from lodestoned (a file, from
+`lodestone recording export`): a deployer's own walk through the site, replayed as recorded.
+
 usage: range_bias_profile.py --bin build/bin/lodestone --out DIR [--biases 0,0.05,...]
-                             [--seeds K] [--json FILE] [--set KEY=VALUE ...] TRACE_DIR ...
+                             [--seeds K] [--json FILE] [--set KEY=VALUE ...] TRACE_DIR|FILE.lsr ...
 """
 import argparse
 import concurrent.futures as cf
@@ -32,7 +35,9 @@ LL = re.compile(r"ranges' log-likelihood (-?[0-9.]+) over ([0-9]+) applied")
 
 
 def replay(a, trace, bias, seed, out):
-    cmd = [a.bin, "replay", "--format", "slam3d", "--trace", trace, "--seed", str(seed),
+    # a folder is a slam3d trace; a file, a lodestone recording (`lodestone recording export`)
+    fmt = "slam3d" if os.path.isdir(trace) else "lodestone"
+    cmd = [a.bin, "replay", "--format", fmt, "--trace", trace, "--seed", str(seed),
            "--set", f"range_bias_m={bias}", "--set", "gate_min_m=100", "--out", out]
     for kv in a.set:
         cmd += ["--set", kv]
@@ -79,7 +84,7 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="more estimator settings for every replay")
-    ap.add_argument("traces", nargs="+")
+    ap.add_argument("traces", nargs="+", help="slam3d trace folders or exported recordings")
     a = ap.parse_args()
     try:
         bs = sorted(float(v) for v in a.biases.split(","))
@@ -90,6 +95,8 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     report = {}
     for tr in a.traces:
+        if not os.path.exists(tr):
+            sys.exit(f"range_bias_profile: {tr}: no such trace folder or recording")
         name = os.path.normpath(tr).replace(os.sep, "_").strip("._")
         jobs = {}
         with cf.ThreadPoolExecutor(max_workers=a.jobs) as ex:

@@ -15,8 +15,10 @@ Usage: test_replay.py --build BUILD --source SRC --work DIR --trace DIR
 import argparse
 import csv
 import filecmp
+import json
 import math
 import os
+import subprocess
 import sys
 import unittest
 
@@ -98,10 +100,24 @@ class Replay(unittest.TestCase):
                      if math.hypot(float(x[1]) - float(y[1]), float(x[2]) - float(y[2])) <=
                      2 * max(float(x[6]), float(y[6])) + 0.02)
         n = len(a)
+        # the session's recording profiles its range bias as the trace does, to the digit
+        prof = {}
+        for name, src in (("trace", TRACE), ("recording", os.path.join(
+                os.path.dirname(lsr_csv), "session.lsr"))):
+            js = os.path.join(os.path.dirname(lsr_csv), f"profile-{name}.json")
+            subprocess.run([sys.executable, os.path.join(ENV.source, "test", "eval",
+                                                         "range_bias_profile.py"),
+                            "--bin", ENV.lodestone, "--out", os.path.dirname(js),
+                            "--biases", "0.1,0.2", "--seeds", "1", "--json", js, src],
+                           check=True, capture_output=True, text=True, timeout=300)
+            with open(js) as f:
+                prof[name] = [r["log_likelihood"] for r in json.load(f)[src]["rows"]]
+        self.assertEqual(prof["trace"], prof["recording"])
         print(f"\n  {n} rows: phone == replay == recording replay, byte for byte; vs "
               f"replay --exact: {same} rows identical, position difference median "
               f"{dxy[n // 2]:.4f} m, p99 {dxy[int(0.99 * n)]:.4f} m, max {dxy[-1]:.4f} m; "
-              f"{within} rows within 2 sigma_xy", file=sys.stderr)
+              f"{within} rows within 2 sigma_xy; range-bias profile (0.1, 0.2 m) of the trace and "
+              f"of the recording: {prof['trace']} == {prof['recording']}", file=sys.stderr)
         self.assertGreater(within, 0.98 * n)
 
     def test_real_time_pacing_changes_nothing(self):
