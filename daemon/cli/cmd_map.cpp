@@ -62,65 +62,23 @@ bool platform_bias(const io::Trace &tr, const io::ReplayOptions &opt, double out
 	return true;
 }
 
-// A map is of one site's beacon frame: traces whose deploy files put their beacons in other
-// places (another site) would mix two frames in one map, each cell's direction from whichever
-// trace walked there. They must share a beacon, and the beacons both list must not be more
-// than 1 m apart at the median (an error); one beacon more than 0.1 m off in an otherwise
-// matching layout (moved, or surveyed again) is worth a warning, not a refusal.
+// A map is of one site's beacon frame: traces of two sites would mix two frames in one map,
+// each cell's direction from whichever trace walked there (compare_frames).
 void check_same_site(const io::Trace &first, const io::Trace &t)
 {
 	if (&first == &t) {
 		return;
 	}
-	struct Pair {
-		double d;
-		const BeaconPos *a, *b;
-	};
-	std::vector<Pair> common;
-	for (const auto &b : t.beacons) {
-		for (const auto &f : first.beacons) {
-			if (f.id == b.id) {
-				common.push_back({std::sqrt((f.x - b.x) * (f.x - b.x) +
-							    (f.y - b.y) * (f.y - b.y) +
-							    (f.z - b.z) * (f.z - b.z)),
-						  &f, &b});
-			}
-		}
+	const FrameCheck fc = compare_frames(first.beacons, first.dir + "/deploy.csv", t.beacons,
+					     t.dir + "/deploy.csv");
+	if (fc.other_site) {
+		throw UsageError("lodestone map build: " + fc.why +
+				 ": a map is of one site's beacon frame");
 	}
-	if (common.empty()) {
-		throw io::InputError(t.dir + "/deploy.csv", 0,
-				     "no beacon in common with " + first.dir +
-					     "/deploy.csv: a map is of one site's beacon frame");
-	}
-	std::vector<double> d;
-	d.reserve(common.size());
-	for (const auto &c : common) {
-		d.push_back(c.d);
-	}
-	std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
-	const double median = d[d.size() / 2];
-	for (const auto &c : common) {
-		if (c.d <= 0.1) {
-			continue;
-		}
-		char msg[320];
-		std::snprintf(msg, sizeof(msg),
-			      "beacon %u is at (%.3f, %.3f, %.3f) m, but %s/deploy.csv has it at "
-			      "(%.3f, %.3f, %.3f) m (%.2f m apart)",
-			      static_cast<unsigned>(c.b->id), c.b->x, c.b->y, c.b->z,
-			      first.dir.c_str(), c.a->x, c.a->y, c.a->z, c.d);
-		if (median > 1.0) {
-			char tail[96];
-			std::snprintf(tail, sizeof(tail),
-				      ": a map is of one site's beacon frame, and the beacons both "
-				      "list are a median %.2f m apart",
-				      median);
-			throw io::InputError(t.dir + "/deploy.csv", 0, std::string(msg) + tail);
-		}
+	for (const auto &m : fc.moved) {
 		std::fprintf(stderr,
-			     "lodestone map: warning: %s/deploy.csv: %s; the map takes both as one "
-			     "frame\n",
-			     t.dir.c_str(), msg);
+			     "lodestone map: warning: %s; the map takes both as one frame\n",
+			     m.c_str());
 	}
 }
 
@@ -253,7 +211,7 @@ int cmd_map(int argc, char **argv)
 		c.observations = static_cast<double>(fitted[k]);
 		map.add_calibration(c);
 	}
-	io::write_magmap(map, out);
+	io::write_magmap(map, out, traces.front().beacons);
 	if (!a.has("quiet")) {
 		std::fprintf(stderr, "map: %zu cells of %.2f m written to %s\n", map.cells(),
 			     mp.cell_m, out.c_str());

@@ -390,10 +390,27 @@ int cmd_replay(int argc, char **argv)
 	opt.start_at = a.number("start-at", -1e300);
 	opt.stop_at = a.number("stop-at", 1e300);
 	std::unique_ptr<MagMap> map;
+	std::vector<BeaconPos> map_beacons;
 	if (a.has("map")) {
-		map = std::make_unique<MagMap>(io::read_magmap(a.required("map")));
+		map = std::make_unique<MagMap>(io::read_magmap(a.required("map"), &map_beacons));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
+	if (!map_beacons.empty()) {
+		// a map of another site's frame gives headings from the wrong cells: say so (the run
+		// goes on: a map is a prior, and a frame moved by a beacon or two is still the site's)
+		const FrameCheck fc = compare_frames(map_beacons, a.required("map"), tr.beacons,
+						     dir + "/deploy.csv");
+		if (fc.other_site) {
+			std::fprintf(
+				stderr,
+				"lodestone replay: warning: the map was built in another beacon "
+				"frame: %s; its headings will be wrong here\n",
+				fc.why.c_str());
+		}
+		for (const auto &m : fc.moved) {
+			std::fprintf(stderr, "lodestone replay: warning: %s\n", m.c_str());
+		}
+	}
 	if (opt.exclude_beacon) {
 		// A beacon the deploy file does not have would exclude nothing, silently: a typo
 		// would score the filter with every beacon.

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "cli/args.hpp"
 #include "core/estimator.hpp"
@@ -25,6 +26,18 @@ class Progress
 	bool tty_;
 	int last_ = -1;
 };
+
+/// Whether two beacon layouts are one site's frame. A map is of one frame: layouts that share no
+/// beacon, or whose common beacons are a median of more than 1 m apart, are another site's
+/// (@c other_site, with @c why naming a beacon and both files); one beacon more than 0.1 m off in
+/// an otherwise matching layout (moved, or surveyed again) is listed in @c moved.
+struct FrameCheck {
+	bool other_site = false;
+	std::string why;
+	std::vector<std::string> moved;
+};
+FrameCheck compare_frames(const std::vector<BeaconPos> &a, const std::string &a_file,
+			  const std::vector<BeaconPos> &b, const std::string &b_file);
 
 int cmd_replay(int argc, char **argv);
 int cmd_map(int argc, char **argv);

@@ -17,15 +17,16 @@ namespace
 {
 constexpr const char *kMagic = "lodestone-magmap";
 // Version 2 added the device calibrations ("calibrations K" and K "calibration" lines before
-// the column line); version 1 files still load, without them.
-constexpr int kVersion = 2;
+// the column line), version 3 the beacon frame ("beacons K" and K "beacon" lines after them);
+// version 1 and 2 files still load, without them.
+constexpr int kVersion = 3;
 constexpr const char *kColumns = "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors,sessions";
 constexpr const char *kCalibrationColumns =
 	"platform_bias_x,platform_bias_y,platform_bias_z,hard_iron_x,hard_iron_y,hard_iron_z,"
 	"observations";
 } // namespace
 
-MagMap read_magmap(const std::string &path)
+MagMap read_magmap(const std::string &path, std::vector<BeaconPos> *beacons_out)
 {
 	std::ifstream in(path);
 	if (!in) {
@@ -47,7 +48,7 @@ MagMap read_magmap(const std::string &path)
 		return line.substr(sp + 1);
 	};
 	const std::string ver = header(kMagic);
-	if (ver != "1" && ver != std::to_string(kVersion)) {
+	if (ver != "1" && ver != "2" && ver != std::to_string(kVersion)) {
 		throw InputError(path, no,
 				 "map format version " + ver +
 					 " is not supported (this build reads 1 to " +
@@ -105,6 +106,36 @@ MagMap read_magmap(const std::string &path)
 			}
 			c.observations = v[6];
 			cals.push_back(c);
+		}
+	}
+	std::vector<BeaconPos> beacons;
+	if (ver == "3") {
+		unsigned long long k = 0;
+		if (!parse_uint(header("beacons"), k) || k > 100000) {
+			throw InputError(path, no, "beacons: expected a count");
+		}
+		for (unsigned long long i = 0; i < k; i++) {
+			const std::string row = header("beacon"); // f points into it
+			split_csv(row, f);
+			unsigned long long id = 0;
+			double v[3];
+			if (f.size() != 4) {
+				throw InputError(path, no,
+						 "beacon: expected id,x,y,z, found " +
+							 std::to_string(f.size()) + " columns");
+			}
+			if (!parse_uint(f[0], id) || id > 0xFFFFFFFFull) {
+				throw InputError(path, no, "beacon: id is not a 32-bit count");
+			}
+			for (int j = 0; j < 3; j++) {
+				if (!parse_double(f[static_cast<std::size_t>(j) + 1], v[j]) ||
+				    !std::isfinite(v[j])) {
+					throw InputError(path, no,
+							 "beacon column " + std::to_string(j + 2) +
+								 ": not a number");
+				}
+			}
+			beacons.push_back({static_cast<std::uint32_t>(id), v[0], v[1], v[2]});
 		}
 	}
 	if (!std::getline(in, line) || (no++, line != kColumns)) {
@@ -177,10 +208,13 @@ MagMap read_magmap(const std::string &path)
 					 std::to_string(seen) + " (truncated?)");
 	}
 	map.set_version(version);
+	if (beacons_out) {
+		*beacons_out = std::move(beacons);
+	}
 	return map;
 }
 
-void write_magmap(const MagMap &map, const std::string &path)
+void write_magmap(const MagMap &map, const std::string &path, const std::vector<BeaconPos> &beacons)
 {
 	const std::string tmp = path + ".tmp";
 	FILE *f = std::fopen(tmp.c_str(), "w");
@@ -189,7 +223,7 @@ void write_magmap(const MagMap &map, const std::string &path)
 	}
 	const auto cells = map.entries();
 	std::fprintf(f, "%s %d\ncell_m %.17g\nlevels %d\nversion %llu\ncells %zu\n", kMagic,
-		     kVersion, map.params().cell_m, map.params().levels,
+		     beacons.empty() ? 2 : kVersion, map.params().cell_m, map.params().levels,
 		     static_cast<unsigned long long>(map.version()), cells.size());
 	const auto &cals = map.calibrations();
 	std::fprintf(f, "calibrations %zu\n", cals.size());
@@ -200,6 +234,13 @@ void write_magmap(const MagMap &map, const std::string &path)
 		std::fprintf(f, "calibration %.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
 			     c.platform_bias[0], c.platform_bias[1], c.platform_bias[2],
 			     c.hard_iron[0], c.hard_iron[1], c.hard_iron[2], c.observations);
+	}
+	if (!beacons.empty()) {
+		std::fprintf(f, "beacons %zu\n", beacons.size());
+		for (const auto &b : beacons) {
+			std::fprintf(f, "beacon %u,%.17g,%.17g,%.17g\n",
+				     static_cast<unsigned>(b.id), b.x, b.y, b.z);
+		}
 	}
 	std::fprintf(f, "%s\n", kColumns);
 	for (const auto &e : cells) {

@@ -180,6 +180,16 @@ class BadArguments(unittest.TestCase):
             self.assertEqual("warning: " + os.path.join(other, "deploy.csv") + ": beacon 0"
                              in r.stderr, warned, r.stderr)
             self.assertTrue(os.path.getsize(out) > 0)
+        # the map keeps its frame (the first trace's), and a replay of another site's trace
+        # with it is warned; of its own site's, not
+        with open(out) as f:
+            self.assertEqual(f.readline().strip(), "lodestone-magmap 3")
+        csv_out = os.path.join(ENV.tmpdir("replay-args"), "with-map.csv")
+        for trace, warned in ((moved, True), (TRACE, False)):
+            r = ENV.run("replay", "--format", "slam3d", "--trace", trace, "--map", out,
+                        "--particles", "1000", "--out", csv_out)
+            self.assertEqual("the map was built in another beacon frame" in r.stderr, warned,
+                             r.stderr)
 
 
 def main():

@@ -228,6 +228,57 @@ static void test_a_version_1_map_still_reads(void **)
 	assert_true(none[6].rfind("ix,iy,", 0) == 0);
 }
 
+static void test_a_map_carries_the_beacon_frame_it_was_built_in(void **)
+{
+	TempDir d;
+	const MagMap m = sample_map(MagMap::Params{});
+	// digits a float would lose, and an id past 2^31
+	const std::vector<BeaconPos> b = {{0, 1.607, 9.771, 2.559},
+					  {4000000000u, -7.883000000000001, 3.257, 2.568}};
+	const std::string path = d / "framed.map";
+	io::write_magmap(m, path, b);
+	const auto lines = lines_of(read_text(path));
+	assert_true(lines[0] == "lodestone-magmap 3");
+	std::vector<BeaconPos> r;
+	const MagMap back = io::read_magmap(path, &r);
+	expect_same_cells(m, back);
+	assert_int_equal(r.size(), 2);
+	for (std::size_t i = 0; i < 2; i++) {
+		assert_int_equal(r[i].id, b[i].id);
+		assert_true(r[i].x == b[i].x && r[i].y == b[i].y && r[i].z == b[i].z);
+	}
+	// without a frame it is a version 2 file, as before; reading one gives no beacons
+	io::write_magmap(m, d / "plain.map");
+	assert_true(lines_of(read_text(d / "plain.map"))[0] == "lodestone-magmap 2");
+	r = b;
+	(void)io::read_magmap(d / "plain.map", &r);
+	assert_true(r.empty());
+	// a damaged beacon line is an error naming its line
+	std::size_t at = 0;
+	while (lines[at].rfind("beacons ", 0) != 0) {
+		at++;
+	}
+	const std::string ok = read_text(path), p = d / "bad.map";
+	struct Case {
+		std::size_t line;
+		std::string repl;
+		const char *what;
+	};
+	const Case cases[] = {
+		{at + 1, "beacons two", "beacons: expected a count"},
+		{at + 1, "beacon 2", "expected 'beacons ...'"},
+		{at + 2, "beacon 0,1.6,9.7", "beacon: expected id,x,y,z, found 3 columns"},
+		{at + 2, "beacon x,1.6,9.7,2.5", "beacon: id is not a 32-bit count"},
+		{at + 2, "beacon 4294967296,1.6,9.7,2.5", "beacon: id is not a 32-bit count"},
+		{at + 2, "beacon 0,1.6,nan,2.5", "beacon column 3: not a number"},
+		{at + 3, "ix,iy,n,c,s,mag,mag2,inc,inc2,sectors,sessions", "expected 'beacon ...'"},
+	};
+	for (const Case &c : cases) {
+		write_text(p, with_line(ok, c.line, c.repl));
+		expect_read_error(p, c.line, c.what);
+	}
+}
+
 static void test_a_missing_file_is_an_error_naming_it(void **)
 {
 	TempDir d;
@@ -247,7 +298,7 @@ static void test_damaged_headers_are_errors_naming_file_and_line(void **)
 	const Case cases[] = {
 		{1, "lodestone-map 1", "expected 'lodestone-magmap ...'"},
 		{1, "lodestone-magmap", "expected 'lodestone-magmap ...'"},
-		{1, "lodestone-magmap 3", "version 3 is not supported"},
+		{1, "lodestone-magmap 4", "version 4 is not supported"},
 		{1, "lodestone-magmap 0", "version 0 is not supported"},
 		{1, "lodestone-magmap 1.0", "version 1.0 is not supported"},
 		{2, "cell_m abc", "cell_m: not a positive number"},
@@ -410,6 +461,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_a_written_map_reads_back_bit_for_bit),
 		cmocka_unit_test(test_a_version_1_map_still_reads),
+		cmocka_unit_test(test_a_map_carries_the_beacon_frame_it_was_built_in),
 		cmocka_unit_test(test_a_missing_file_is_an_error_naming_it),
 		cmocka_unit_test(test_damaged_headers_are_errors_naming_file_and_line),
 		cmocka_unit_test(test_garbage_in_a_cell_line_is_an_error_naming_file_and_line),
