@@ -122,6 +122,9 @@ int cmd_map(int argc, char **argv)
 	io::ReplayOptions opt; // --start-at / --stop-at: use part of each trace (cross-validation)
 	opt.start_at = a.number("start-at", -1e300);
 	opt.stop_at = a.number("stop-at", 1e300);
+	if (!(opt.start_at < opt.stop_at)) {
+		throw UsageError("lodestone map build: --start-at must come before --stop-at");
+	}
 	for (const auto &w : a.all("exclude-time")) {
 		const auto colon = w.find(':');
 		double from = 0, to = 0;

@@ -389,6 +389,9 @@ int cmd_replay(int argc, char **argv)
 	}
 	opt.start_at = a.number("start-at", -1e300);
 	opt.stop_at = a.number("stop-at", 1e300);
+	if (!(opt.start_at < opt.stop_at)) {
+		throw UsageError("lodestone replay: --start-at must come before --stop-at");
+	}
 	std::unique_ptr<MagMap> map;
 	std::vector<BeaconPos> map_beacons;
 	if (a.has("map")) {

@@ -161,6 +161,10 @@ class BadArguments(unittest.TestCase):
         self.assertIn("leave none of the recording", r.stderr)
         with open(out) as f:
             self.assertEqual(len(f.read().splitlines()), 1)  # the header alone
+        r = ENV.run("replay", "--format", "slam3d", "--trace", TRACE, "--start-at", "5",
+                    "--stop-at", "1", "--out", out, check=False)
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("--start-at must come before --stop-at", r.stderr)
 
     def test_a_map_is_built_from_one_sites_beacon_frame(self):
         out = os.path.join(ENV.tmpdir("replay-args"), "m.map")
