@@ -87,6 +87,28 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 			     : 0.0);
 }
 
+// A map of another site's frame gives headings from the wrong cells: say so. The run goes on:
+// a map is a prior, and a frame moved by a beacon or two is still the site's. (A map from
+// before version 3 has no frame to compare.)
+void warn_frame(const std::vector<BeaconPos> &map_beacons, const std::string &map_file,
+		const std::vector<BeaconPos> &beacons, const std::string &beacons_source)
+{
+	if (map_beacons.empty()) {
+		return;
+	}
+	const FrameCheck fc = compare_frames(map_beacons, map_file, beacons, beacons_source);
+	if (fc.other_site) {
+		std::fprintf(
+			stderr,
+			"lodestone replay: warning: the map was built in another beacon frame: "
+			"%s; its headings will be wrong here\n",
+			fc.why.c_str());
+	}
+	for (const auto &m : fc.moved) {
+		std::fprintf(stderr, "lodestone replay: warning: %s\n", m.c_str());
+	}
+}
+
 // Through the wire for real: encode to bytes and decode again (the path the daemon's inputs
 // take; it also keeps the compiler from folding float round trips away).
 void wire_round_trip(ls_envelope &env)
@@ -207,8 +229,10 @@ int replay_lodestone(const Args &a, const std::string &out)
 	std::string config, device;
 	std::function<std::shared_ptr<MagMap>(std::uint32_t)> map_of;
 	std::shared_ptr<MagMap> file_map;
+	std::vector<BeaconPos> map_beacons;
 	if (a.has("map")) {
-		file_map = std::make_shared<MagMap>(io::read_magmap(a.required("map")));
+		file_map =
+			std::make_shared<MagMap>(io::read_magmap(a.required("map"), &map_beacons));
 	}
 	if (a.has("trace") == a.has("store")) {
 		throw UsageError("lodestone replay --format lodestone: give --trace FILE.lsr or "
@@ -322,10 +346,12 @@ int replay_lodestone(const Args &a, const std::string &out)
 	// First pass for the header (beacons, first map version), second for the inputs.
 	const auto info =
 		session::read_recording(data.data(), data.size(), [](const ls_envelope &) {});
+	const std::string source = a.has("trace") ? a.required("trace") : a.required("store");
 	if (info.beacons.empty()) {
-		throw io::InputError(a.has("trace") ? a.required("trace") : a.required("store"), 0,
-				     "the recording has no beacon map");
+		throw io::InputError(source, 0, "the recording has no beacon map");
 	}
+	warn_frame(map_beacons, a.has("map") ? a.required("map") : std::string(), info.beacons,
+		   source + " (its beacon map)");
 	std::shared_ptr<MagMap> map = map_of(info.map_version);
 	if (cfg.mag_device.empty()) {
 		cfg.mag_device = info.device; // an exported recording: its Hello
@@ -398,22 +424,8 @@ int cmd_replay(int argc, char **argv)
 		map = std::make_unique<MagMap>(io::read_magmap(a.required("map"), &map_beacons));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
-	if (!map_beacons.empty()) {
-		// a map of another site's frame gives headings from the wrong cells: say so (the run
-		// goes on: a map is a prior, and a frame moved by a beacon or two is still the site's)
-		const FrameCheck fc = compare_frames(map_beacons, a.required("map"), tr.beacons,
-						     dir + "/deploy.csv");
-		if (fc.other_site) {
-			std::fprintf(
-				stderr,
-				"lodestone replay: warning: the map was built in another beacon "
-				"frame: %s; its headings will be wrong here\n",
-				fc.why.c_str());
-		}
-		for (const auto &m : fc.moved) {
-			std::fprintf(stderr, "lodestone replay: warning: %s\n", m.c_str());
-		}
-	}
+	warn_frame(map_beacons, a.has("map") ? a.required("map") : std::string(), tr.beacons,
+		   dir + "/deploy.csv");
 	if (opt.exclude_beacon) {
 		// A beacon the deploy file does not have would exclude nothing, silently: a typo
 		// would score the filter with every beacon.

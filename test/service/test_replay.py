@@ -35,6 +35,23 @@ def rows(path):
     return r[0], r[1:]
 
 
+def site_copy(name, shift_m, every=True):
+    # the trace with its beacons (every=False: beacon 0 alone) moved by shift_m in x: its
+    # recordings linked, its deploy.csv rewritten
+    d = os.path.join(ENV.tmpdir("replay-args"), name)
+    os.makedirs(d, exist_ok=True)
+    for f in ("vio.csv", "mag.csv", "uwb.csv"):
+        os.symlink(os.path.join(TRACE, f), os.path.join(d, f))
+    with open(os.path.join(TRACE, "deploy.csv")) as src, \
+            open(os.path.join(d, "deploy.csv"), "w") as dst:
+        for line in src:
+            p = line.strip().split(",")
+            if every or p[0] == "0":
+                p[1] = f"{float(p[1]) + shift_m:.4f}"
+            dst.write(",".join(p) + "\n")
+    return d
+
+
 class Replay(unittest.TestCase):
     def run_case(self, speed, particles=None, seed=None):
         d = ENV.tmpdir("replay")
@@ -113,6 +130,16 @@ class Replay(unittest.TestCase):
             with open(js) as f:
                 prof[name] = [r["log_likelihood"] for r in json.load(f)[src]["rows"]]
         self.assertEqual(prof["trace"], prof["recording"])
+        # a map of another frame is warned against when the recording replays with it too
+        lsr = os.path.join(os.path.dirname(lsr_csv), "session.lsr")
+        for src, warned in ((site_copy("far", 2.0), True), (TRACE, False)):
+            m = os.path.join(os.path.dirname(lsr_csv), f"frame-{warned}.map")
+            ENV.run("map", "build", "--format", "slam3d", "--trace", src, "--passes", "1",
+                    "--particles", "1000", "--out", m)
+            r = ENV.run("replay", "--format", "lodestone", "--trace", lsr, "--map", m,
+                        "--particles", "1000", "--out", os.path.join(os.path.dirname(m), "f.csv"))
+            self.assertEqual("the map was built in another beacon frame" in r.stderr, warned,
+                             r.stderr)
         print(f"\n  {n} rows: phone == replay == recording replay, byte for byte; vs "
               f"replay --exact: {same} rows identical, position difference median "
               f"{dxy[n // 2]:.4f} m, p99 {dxy[int(0.99 * n)]:.4f} m, max {dxy[-1]:.4f} m; "
@@ -128,22 +155,6 @@ class Replay(unittest.TestCase):
 
 class BadArguments(unittest.TestCase):
     """Arguments that would give a silently wrong answer are refused, naming what is wrong."""
-
-    def site_copy(self, name, shift_m, every=True):
-        # the trace with its beacons (every=False: beacon 0 alone) moved by shift_m in x: its
-        # recordings linked, its deploy.csv rewritten
-        d = os.path.join(ENV.tmpdir("replay-args"), name)
-        os.makedirs(d, exist_ok=True)
-        for f in ("vio.csv", "mag.csv", "uwb.csv"):
-            os.symlink(os.path.join(TRACE, f), os.path.join(d, f))
-        with open(os.path.join(TRACE, "deploy.csv")) as src, \
-                open(os.path.join(d, "deploy.csv"), "w") as dst:
-            for line in src:
-                p = line.strip().split(",")
-                if every or p[0] == "0":
-                    p[1] = f"{float(p[1]) + shift_m:.4f}"
-                dst.write(",".join(p) + "\n")
-        return d
 
     def test_excluding_a_beacon_the_deploy_file_lacks_is_an_error(self):
         out = os.path.join(ENV.tmpdir("replay-args"), "x.csv")
@@ -168,7 +179,7 @@ class BadArguments(unittest.TestCase):
 
     def test_a_map_is_built_from_one_sites_beacon_frame(self):
         out = os.path.join(ENV.tmpdir("replay-args"), "m.map")
-        moved = self.site_copy("moved", 2.0)
+        moved = site_copy("moved", 2.0)
         r = ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace", moved,
                     "--passes", "1", "--out", out, check=False)
         self.assertNotEqual(r.returncode, 0)
@@ -178,7 +189,7 @@ class BadArguments(unittest.TestCase):
         self.assertFalse(os.path.exists(out))
         # one beacon moved 0.4 m in the same layout: a warning; a re-survey 5 cm off: nothing
         for name, shift, warned in (("one-moved", 0.4, True), ("resurveyed", 0.05, False)):
-            other = self.site_copy(name, shift, every=False)
+            other = site_copy(name, shift, every=False)
             r = ENV.run("map", "build", "--format", "slam3d", "--trace", TRACE, "--trace",
                         other, "--passes", "1", "--out", out)
             self.assertEqual("warning: " + os.path.join(other, "deploy.csv") + ": beacon 0"
