@@ -53,7 +53,7 @@ namespace
 {
 
 void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
-		    std::uint64_t unsorted)
+		    std::uint64_t unsorted, const pf::HeightModel &height)
 {
 	std::fprintf(stderr,
 		     "replay: %zu rows; ranges %llu (applied %llu, gated %llu, garbage %llu, "
@@ -85,6 +85,19 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 		     c.ranges_applied
 			     ? c.range_log_likelihood / static_cast<double>(c.ranges_applied)
 			     : 0.0);
+	const double nt = c.ranges_tracking ? static_cast<double>(c.ranges_tracking) : 1.0;
+	std::fprintf(
+		stderr,
+		"replay: tracking %llu ranges, after %.1f%% of them within %.1f m of the height "
+		"band's top, %.1f%% of its bottom\n",
+		(unsigned long long)c.ranges_tracking,
+		100 * static_cast<double>(c.ranges_height_top) / nt,
+		EstimatorCounters::kHeightEdgeM,
+		100 * static_cast<double>(c.ranges_height_bottom) / nt);
+	const std::string note = height_edge_note(c, height);
+	if (!note.empty()) {
+		std::fprintf(stderr, "replay: warning: %s\n", note.c_str());
+	}
 }
 
 // A map of another site's frame gives headings from the wrong cells: say so. The run goes on:
@@ -218,7 +231,7 @@ int replay_slam3d_wire(const Args &a, const io::Trace &tr, const io::ReplayOptio
 	csv.close();
 	if (!a.has("quiet")) {
 		print_counters(core.estimator_counters(), run.rows, run.last.scale,
-			       tr.unsorted_rows);
+			       tr.unsorted_rows, cfg.height);
 	}
 	return 0;
 }
@@ -374,7 +387,7 @@ int replay_lodestone(const Args &a, const std::string &out)
 			     "replay: session %s, %llu inputs, %llu damaged frames skipped\n",
 			     info.session_id.c_str(), (unsigned long long)info.inputs,
 			     (unsigned long long)info.bad_frames);
-		print_counters(core.estimator_counters(), run.rows, run.last.scale, 0);
+		print_counters(core.estimator_counters(), run.rows, run.last.scale, 0, cfg.height);
 	}
 	return 0;
 }
@@ -493,7 +506,7 @@ int cmd_replay(int argc, char **argv)
 		std::fclose(diag);
 	}
 	if (!a.has("quiet")) {
-		print_counters(est.counters(), rows, last.scale, tr.unsorted_rows);
+		print_counters(est.counters(), rows, last.scale, tr.unsorted_rows, cfg.height);
 	}
 	return 0;
 }

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <utility>
 
 namespace lodestone
@@ -536,6 +537,14 @@ struct Estimator::Impl {
 		}
 		redraw_headings_once_placed();
 		update_status();
+		if (status == PoseStatus::tracking) {
+			counters.ranges_tracking++;
+			const double h = st.mz - cfg.height.floor_z_m;
+			counters.ranges_height_top +=
+				h > cfg.height.max_m - EstimatorCounters::kHeightEdgeM ? 1 : 0;
+			counters.ranges_height_bottom +=
+				h < cfg.height.min_m + EstimatorCounters::kHeightEdgeM ? 1 : 0;
+		}
 	}
 
 	// Eq. 4 again once the ranges have placed the phone. The first range put the particles on
@@ -855,6 +864,37 @@ void Estimator::on_mag(const MagInput &m) noexcept
 {
 	impl_->on_mag(m);
 }
+std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h)
+{
+	if (c.ranges_tracking < 100) {
+		return {};
+	}
+	const double n = static_cast<double>(c.ranges_tracking);
+	const double top = static_cast<double>(c.ranges_height_top) / n,
+		     bottom = static_cast<double>(c.ranges_height_bottom) / n;
+	char b[400];
+	if (top > 0.5) {
+		std::snprintf(b, sizeof(b),
+			      "the ranges held the phone within %.1f m of the height band's top "
+			      "(%.2f m) after %.0f%% of its tracked ranges: the ranges read short, "
+			      "so range_bias_m (a site's uwb bias_m) may be too large "
+			      "(test/eval/range_bias_profile.py), or the phone is carried above "
+			      "height_max_m",
+			      EstimatorCounters::kHeightEdgeM, h.max_m, 100 * top);
+	} else if (bottom > 0.5) {
+		std::snprintf(b, sizeof(b),
+			      "the ranges held the phone within %.1f m of the height band's bottom "
+			      "(%.2f m) after %.0f%% of its tracked ranges: the ranges read long, "
+			      "so range_bias_m (a site's uwb bias_m) may be too small "
+			      "(test/eval/range_bias_profile.py), or the phone is carried below "
+			      "height_min_m",
+			      EstimatorCounters::kHeightEdgeM, h.min_m, 100 * bottom);
+	} else {
+		return {};
+	}
+	return b;
+}
+
 void Estimator::on_range(const RangeInput &r) noexcept
 {
 	impl_->on_range(r);

@@ -203,7 +203,20 @@ struct EstimatorCounters {
 	/// likelier is the better model of them (gated ranges are not in it: compare with the gate
 	/// open, as test/eval/range_bias_profile.py does).
 	double range_log_likelihood = 0;
+	/// Ranges applied while tracking, and of them those after which the cloud's mean stood
+	/// within kHeightEdgeM of the height band's top or bottom (or past it): the ranges holding
+	/// the phone against the prior. Mostly at the top, the ranges read short (range_bias_m too
+	/// large, daemon/core/README.md "Which range bias the ranges support") or the phone is
+	/// carried higher than the band.
+	std::uint64_t ranges_tracking = 0, ranges_height_top = 0, ranges_height_bottom = 0;
+	static constexpr double kHeightEdgeM = 0.1;
 };
+
+/**
+ * A line for the logs when the ranges held the phone against the height band for most of a
+ * session's tracked ranges (over half of at least 100), naming what to check; empty otherwise.
+ */
+std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h);
 
 class Estimator
 {

@@ -398,6 +398,15 @@ void Worker::calibrate(Session &s)
 
 void Worker::finish(Session &s)
 {
+	if (s.w.core) {
+		// the failure the LOBO score cannot see: ranges that hold the phone against the
+		// height prior (a wrong range bias for the site, most often)
+		const std::string note =
+			height_edge_note(s.w.core->estimator().counters(), cfg_.estimator.height);
+		if (!note.empty()) {
+			log(Level::info, "session %s: %s", s.name.c_str(), note.c_str());
+		}
+	}
 	flush_chunk(s); // first: the calibration recalibrates every contribution, the last too
 	calibrate(s);
 	flush_recording(s, true);

@@ -458,7 +458,8 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 	sc.bias = 0.10;
 	sc.t_end = 100;
 	const auto ev = make_events(sc);
-	double ll[3], z_err[3];
+	double ll[3], z_err[3], top[3], bottom[3];
+	std::string note[3];
 	const double cand[3] = {-0.05, 0.10, 0.25};
 	for (int k = 0; k < 3; k++) {
 		EstimatorConfig c = config(scalar_of(state));
@@ -467,6 +468,12 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 		Estimator est(c, sc.beacons, nullptr);
 		const auto rows = run(est, ev);
 		ll[k] = est.counters().range_log_likelihood;
+		const EstimatorCounters &cc = est.counters();
+		top[k] = static_cast<double>(cc.ranges_height_top) /
+			 static_cast<double>(cc.ranges_tracking);
+		bottom[k] = static_cast<double>(cc.ranges_height_bottom) /
+			    static_cast<double>(cc.ranges_tracking);
+		note[k] = height_edge_note(cc, c.height);
 		assert_int_equal(est.counters().ranges_applied, est.counters().ranges - 1);
 		double dz = 0;
 		int n = 0;
@@ -477,10 +484,10 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 		}
 		z_err[k] = dz / n;
 		print_message("range_bias_m %.2f (true %.2f): ln-likelihood %.1f over %llu ranges, "
-			      "mean z error %+.3f m\n",
+			      "mean z error %+.3f m, at the band's top / bottom %.0f / %.0f%%\n",
 			      cand[k], sc.bias, ll[k],
 			      static_cast<unsigned long long>(est.counters().ranges_applied),
-			      z_err[k]);
+			      z_err[k], 100 * top[k], 100 * bottom[k]);
 	}
 	// The true bias explains the ranges best. Subtracting too little, the ranges read long
 	// and the cloud lowers the phone by ~0.5 m, which takes up most of the offset (lower, a
@@ -494,6 +501,12 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 	assert_true(std::fabs(z_err[1]) < 3 * sc.range_sigma);
 	assert_true(z_err[2] > z_err[1] + 0.05);
 	assert_true(z_err[0] < z_err[1] - 0.05);
+	// And the logs say so where the band holds the phone (height_edge_note): subtracting
+	// too much pins it at the band's top for nearly every tracked range. (Lowered, it stops
+	// short of the bottom, 0.5 m below it, where a range sees more of z.)
+	assert_true(top[1] == 0 && bottom[1] == 0 && note[1].empty());
+	assert_true(top[2] > 0.9 && note[2].find("too large") != std::string::npos);
+	assert_true(top[0] == 0);
 }
 
 // ---- VIO faults -----------------------------------------------------------------------------
