@@ -864,37 +864,6 @@ void Estimator::on_mag(const MagInput &m) noexcept
 {
 	impl_->on_mag(m);
 }
-std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h)
-{
-	if (c.ranges_tracking < 100) {
-		return {};
-	}
-	const double n = static_cast<double>(c.ranges_tracking);
-	const double top = static_cast<double>(c.ranges_height_top) / n,
-		     bottom = static_cast<double>(c.ranges_height_bottom) / n;
-	char b[400];
-	if (top > 0.5) {
-		std::snprintf(b, sizeof(b),
-			      "the ranges held the phone within %.1f m of the height band's top "
-			      "(%.2f m) after %.0f%% of its tracked ranges: the ranges read short, "
-			      "so range_bias_m (a site's uwb bias_m) may be too large "
-			      "(test/eval/range_bias_profile.py), or the phone is carried above "
-			      "height_max_m",
-			      EstimatorCounters::kHeightEdgeM, h.max_m, 100 * top);
-	} else if (bottom > 0.5) {
-		std::snprintf(b, sizeof(b),
-			      "the ranges held the phone within %.1f m of the height band's bottom "
-			      "(%.2f m) after %.0f%% of its tracked ranges: the ranges read long, "
-			      "so range_bias_m (a site's uwb bias_m) may be too small "
-			      "(test/eval/range_bias_profile.py), or the phone is carried below "
-			      "height_min_m",
-			      EstimatorCounters::kHeightEdgeM, h.min_m, 100 * bottom);
-	} else {
-		return {};
-	}
-	return b;
-}
-
 void Estimator::on_range(const RangeInput &r) noexcept
 {
 	impl_->on_range(r);
@@ -940,6 +909,32 @@ std::size_t Estimator::bytes_per_particle() const noexcept
 {
 	return impl_->fixed ? pf::ParticleFilter<pf::FixedTraits>::bytes_per_particle()
 			    : pf::ParticleFilter<pf::DoubleTraits>::bytes_per_particle();
+}
+
+std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h)
+{
+	if (c.ranges_tracking < 100) {
+		return {};
+	}
+	const double n = static_cast<double>(c.ranges_tracking);
+	const double top = static_cast<double>(c.ranges_height_top) / n,
+		     bottom = static_cast<double>(c.ranges_height_bottom) / n;
+	if (!(top > 0.5 || bottom > 0.5)) {
+		return {};
+	}
+	// at the top the ranges read short (too much subtracted), at the bottom long
+	const bool at_top = top > 0.5;
+	char b[400];
+	std::snprintf(b, sizeof(b),
+		      "the ranges held the phone within %.1f m of the height band's %s (%.2f m) "
+		      "after %.0f%% of its tracked ranges: the ranges read %s, so range_bias_m (a "
+		      "site's uwb bias_m) may be too %s (test/eval/range_bias_profile.py), or the "
+		      "phone is carried %s height_%s_m",
+		      EstimatorCounters::kHeightEdgeM, at_top ? "top" : "bottom",
+		      at_top ? h.max_m : h.min_m, 100 * (at_top ? top : bottom),
+		      at_top ? "short" : "long", at_top ? "large" : "small",
+		      at_top ? "above" : "below", at_top ? "max" : "min");
+	return b;
 }
 
 } // namespace lodestone
