@@ -408,7 +408,21 @@ struct Estimator::Impl {
 		} else {
 			pending.dx += dx;
 			pending.dy += dy;
-			pending.dz += dz;
+			// VIO's vertical motion is not followed past the height band's edge: a hand-held
+			// phone stays in the band, so a climb that would take the cloud's mean out of it
+			// is VIO's drift (ARKit's z on slam3d scott/0 rises 0.9 m in 4 s before its
+			// tracking resets). The particles' prior alone lets it through: resampling keeps
+			// the lowest of a cloud that VIO lifts as a whole. One comparison per VIO sample.
+			double vz = dz;
+			if (initialized) {
+				const double h = st.mz + pending.dz - cfg.height.floor_z_m;
+				if (vz > 0 && h + vz > cfg.height.max_m) {
+					vz = std::fmax(0.0, cfg.height.max_m - h);
+				} else if (vz < 0 && h + vz < cfg.height.min_m) {
+					vz = std::fmin(0.0, cfg.height.min_m - h);
+				}
+			}
+			pending.dz += vz;
 			if (v.tracking != Tracking::normal) {
 				// limited tracking: heading may wander faster
 				const double e = 2 * kDeg * det::sqrt(std::fmax(dt, 0.0));

@@ -70,6 +70,8 @@ struct Scenario {
 	double field_dir = 130 * kDeg; ///< horizontal field direction in F_BEAC (90° from θ)
 	double field_ut = 45, field_inclination = 60 * kDeg;
 	std::uint64_t noise_seed = 1;
+	/// VIO's own vertical error [m] at time t, added to every VIO z (none if empty)
+	std::function<double(double)> vio_z_drift;
 };
 
 enum Kind {
@@ -130,7 +132,7 @@ std::vector<Event> make_events(const Scenario &sc)
 		e.v.t = t;
 		e.v.px = (c * dx + sn * dy) / sc.scale;
 		e.v.py = (-sn * dx + c * dy) / sc.scale;
-		e.v.pz = dz / sc.scale;
+		e.v.pz = dz / sc.scale + (sc.vio_z_drift ? sc.vio_z_drift(t) : 0.0);
 		double q[4];
 		attitude(p.yaw - s.theta, q);
 		e.v.qw = q[0], e.v.qx = q[1], e.v.qy = q[2], e.v.qz = q[3];
@@ -510,6 +512,46 @@ static void test_the_ranges_are_likeliest_under_their_true_bias(void **state)
 }
 
 // ---- VIO faults -----------------------------------------------------------------------------
+
+/// ARKit's z can climb while the phone does not: on slam3d scott/0 it rises 0.9 m in 4 s
+/// (10-14 s) before its tracking goes limited and resets. A hand-held phone stays in the
+/// height band, so the estimate must not follow VIO past the band's edge, even where the ranges
+/// already hold the cloud against it (a range bias 0.15 m too large: scott/0's case at 0.2 m).
+static void test_vio_climbing_does_not_carry_the_phone_out_of_the_height_band(void **state)
+{
+	for (const double wrong_bias : {0.0, 0.15}) {
+		Scenario sc;
+		sc.bias = 0.10;
+		sc.vio_z_drift = [](double t) { return 0.225 * std::clamp(t - 30, 0.0, 4.0); };
+		EstimatorConfig c = config(scalar_of(state));
+		c.range_bias_m = sc.bias + wrong_bias;
+		const pf::HeightModel &hm = c.height;
+		Estimator est(c, sc.beacons, nullptr);
+		const auto rows = run(est, make_events(sc));
+		double z_max = 0;
+		for (const auto &r : rows) {
+			if (r.kind == kVio && r.t >= 20) {
+				z_max = std::fmax(z_max, r.p.z);
+			}
+		}
+		const Errors before = errors(sc, rows, 20, 30), during = errors(sc, rows, 30, 40);
+		print_message(
+			"range bias off by %.2f m: highest z %.3f m (the phone at %.2f m, VIO "
+			"climbing to %.2f m); z error before / during the climb %.3f / %.3f m, "
+			"xy %.3f / %.3f m\n",
+			wrong_bias, z_max, sc.path(30).z, sc.path(30).z + sc.vio_z_drift(40),
+			before.z, during.z, before.xy, during.xy);
+		// The band's top holds: its Gaussian shoulder is 2 cm (edge_sigma_m), and at one σ
+		// past it the prior has already cost a particle 40% of its weight. Without the band
+		// the estimate would have followed VIO to 2.2 m (the ranges see z weakly where the
+		// beacons hang 1-1.3 m above the phone, several metres away).
+		assert_true(z_max < hm.max_m + hm.edge_sigma_m);
+		// The ranges trade the height's error for a horizontal one: held at the band's top,
+		// 0.5 m too high, the phone is 5-10 cm off sideways (seeds 1-6); carried to 1.9 m by
+		// VIO, 15 cm.
+		assert_true(during.xy < 4 * sc.range_sigma);
+	}
+}
 
 static void test_vio_relocalization_jump_does_not_teleport_the_cloud(void **state)
 {
@@ -1287,6 +1329,7 @@ int main(int argc, char **argv)
 		BOTH(test_converges_to_the_true_position_heading_and_scale),
 		BOTH(test_the_ranges_are_likeliest_under_their_true_bias),
 		BOTH(test_sigmas_shrink_and_status_goes_initializing_converging_tracking),
+		BOTH(test_vio_climbing_does_not_carry_the_phone_out_of_the_height_band),
 		BOTH(test_vio_relocalization_jump_does_not_teleport_the_cloud),
 		BOTH(test_vio_tracking_reset_keeps_the_position_and_finds_the_new_heading),
 		BOTH(test_garbage_ranges_are_counted_and_change_nothing),
