@@ -57,14 +57,15 @@ void print_counters(const EstimatorCounters &c, std::size_t rows, double scale,
 {
 	std::fprintf(stderr,
 		     "replay: %zu rows; ranges %llu (applied %llu, gated %llu, garbage %llu, "
-		     "unknown beacon %llu); vio jumps %llu, resets %llu; heading updates %llu; "
+		     "unknown beacon %llu); vio jumps %llu, resets %llu (heading carried over "
+		     "%llu); heading updates %llu; "
 		     "resamples %llu, re-initializations %llu; unsorted input rows %llu\n",
 		     rows, (unsigned long long)c.ranges, (unsigned long long)c.ranges_applied,
 		     (unsigned long long)c.ranges_gated, (unsigned long long)c.ranges_garbage,
 		     (unsigned long long)c.ranges_unknown_beacon, (unsigned long long)c.vio_jumps,
-		     (unsigned long long)c.vio_resets, (unsigned long long)c.heading_updates,
-		     (unsigned long long)c.resamples, (unsigned long long)c.reinits,
-		     (unsigned long long)unsorted);
+		     (unsigned long long)c.vio_resets, (unsigned long long)c.vio_resets_carried,
+		     (unsigned long long)c.heading_updates, (unsigned long long)c.resamples,
+		     (unsigned long long)c.reinits, (unsigned long long)unsorted);
 	const std::string fallback =
 		c.mag_map_calibrated_fallback
 			? ": the mean of the map's " +

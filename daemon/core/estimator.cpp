@@ -360,6 +360,68 @@ struct Estimator::Impl {
 		}
 	}
 
+	/**
+	 * A new F_AR (VIO's session restarted) while the phone kept its attitude. Both frames are
+	 * gravity-aligned, so they differ by a turn a about z, and the device's attitude in each
+	 * gives it: R_old<-new = R_old<-dev R_new<-dev^-1 at the same instant. Then
+	 * X_BEAC = R(θ) X_old = R(θ + a) X_new (Eq. 1): every particle's θ turns by a, widened by
+	 * vio_reset_heading_sigma_deg and by what the phone may have turned between the two
+	 * samples, and the magnetometer's last direction in F_AR turns by −a with it. Positions
+	 * stay. Only when the samples are more than vio_reset_max_gap_s apart, or an attitude is
+	 * missing, is θ unknown again: drawn from the map or uniform (respread_heading).
+	 */
+	void restart_frame(const VioInput &v, double dt)
+	{
+		const double qo[4] = {vio.qw, vio.qx, vio.qy, vio.qz};
+		const double qn[4] = {v.qw, v.qx, v.qy, v.qz};
+		const double no = qo[0] * qo[0] + qo[1] * qo[1] + qo[2] * qo[2] + qo[3] * qo[3];
+		const double nn = qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3];
+		if (!(dt >= 0 && dt <= cfg.vio_reset_max_gap_s) || !(std::fabs(no - 1) < 0.01) ||
+		    !(std::fabs(nn - 1) < 0.01)) {
+			// the magnetometer's direction so far is in the old frame: the map can give
+			// θ again from the first window in the new one
+			phi_t = -1e300;
+			win_c = win_s = win_mag = win_inc = win_h = 0;
+			win_n = 0;
+			win_t0 = -1;
+			with([&](auto &p) { respread_heading(p); });
+			refresh_stats(true);
+			status = PoseStatus::converging;
+			return;
+		}
+		// a = the yaw of R_old<-new: the new frame's x axis, through the device frame, in
+		// the old frame (horizontal in both, as both frames are gravity-aligned)
+		double xd[3], xo[3];
+		const double ex[3] = {1, 0, 0};
+		quat_rotate(qn[0], -qn[1], -qn[2], -qn[3], ex, xd); // F_new's x in the device frame
+		quat_rotate(qo[0], qo[1], qo[2], qo[3], xd, xo);    // ... in F_old
+		const double a = det::atan2(xo[1], xo[0]);
+		// the phone's own turn between the two samples, at the rate before them
+		const double turn = rot_rate * dt;
+		const double sg = det::sqrt(cfg.vio_reset_heading_sigma_deg * kDeg *
+						    cfg.vio_reset_heading_sigma_deg * kDeg +
+					    turn * turn);
+		with([&](auto &p) { carry_heading(p, a, sg); });
+		phi_ar = wrap_pi(phi_ar - a);
+		double c = 0, sn = 0;
+		det::sincos(-a, sn, c);
+		const double wc = c * win_c - sn * win_s, ws = sn * win_c + c * win_s;
+		win_c = wc, win_s = ws;
+		counters.vio_resets_carried++;
+		refresh_stats(true);
+		update_status();
+	}
+
+	template <class P> void carry_heading(P &p, double a, double sg)
+	{
+		Rng &rng = p.rng();
+		for (std::size_t i = 0; i < p.size(); i++) {
+			pf::ParticleD q = p.get(i);
+			q.theta = wrap_pi(q.theta + a + sg * rng.gauss());
+			p.set(i, q);
+		}
+	}
+
 	void reset_motion()
 	{
 		pending = pf::Motion{};
@@ -387,16 +449,18 @@ struct Estimator::Impl {
 		const double dot =
 			std::fabs(v.qw * vio.qw + v.qx * vio.qx + v.qy * vio.qy + v.qz * vio.qz);
 		const double ang = 2 * det::atan2(det::sqrt(std::fmax(0.0, 1 - dot * dot)), dot);
-		rot_rate = dt > 1e-3 ? ang / dt : rot_rate;
 		const double from_origin = det::sqrt(v.px * v.px + v.py * v.py + v.pz * v.pz);
-		if (step > cfg.vio_jump_m && from_origin < 0.05) {
-			// The AR session restarted at its origin: a new F_AR, so θ is unknown again.
+		const bool restart = step > cfg.vio_jump_m && from_origin < 0.05;
+		// (across a restart the two attitudes are in different frames: the rate stays)
+		rot_rate = dt > 1e-3 && !restart ? ang / dt : rot_rate;
+		if (restart) {
+			// The AR session restarted at its origin: a new F_AR.
 			counters.vio_resets++;
 			smooth_t = -1e300;
 			if (initialized) {
-				with([&](auto &p) { respread_heading(p); });
-				refresh_stats(true);
-				status = PoseStatus::converging;
+				// the old frame's motion since the last range, before it is lost
+				with([&](auto &p) { p.predict(pending); });
+				restart_frame(v, dt);
 			}
 			reset_motion();
 		} else if (step > cfg.vio_jump_m) {

@@ -108,7 +108,12 @@ struct EstimatorConfig {
 	int resample_every = 0;          ///< resample after this many updates regardless (0: off)
 	double regularization = 0.55;    ///< kernel bandwidth, fraction of the cloud's spread
 	double vio_jump_m = 0.25;        ///< a single VIO step longer than this is a jump
-	double gate_sigmas = 4.0;        ///< outlier gate, in combined σ
+	/// A VIO session restart keeps θ, turned by the frames' difference that the attitude
+	/// before and after it gives, when the two samples are at most this far apart [s] (0:
+	/// never; θ starts over)
+	double vio_reset_max_gap_s = 0.5;
+	double vio_reset_heading_sigma_deg = 2.0; ///< the carried θ's added uncertainty
+	double gate_sigmas = 4.0;                 ///< outlier gate, in combined σ
 	double gate_min_m = 0.6;
 	int gate_reopen = 6;            ///< consecutive rejections that reopen the gate
 	double tracking_sigma_xy = 0.5; ///< status thresholds
@@ -188,6 +193,8 @@ struct EstimatorConfig {
 /// Counters of what the estimator saw and skipped (bad input is counted, never fatal).
 struct EstimatorCounters {
 	std::uint64_t vio = 0, vio_backwards = 0, vio_jumps = 0, vio_resets = 0;
+	/// restarts across which θ was carried (the rest started it over)
+	std::uint64_t vio_resets_carried = 0;
 	std::uint64_t ranges = 0, ranges_garbage = 0, ranges_unknown_beacon = 0, ranges_gated = 0,
 		      ranges_applied = 0, ranges_backwards = 0;
 	std::uint64_t mag = 0, mag_rejected = 0, mag_windows_disturbed = 0, heading_updates = 0,

@@ -70,6 +70,7 @@ struct Scenario {
 	double field_dir = 130 * kDeg; ///< horizontal field direction in F_BEAC (90° from θ)
 	double field_ut = 45, field_inclination = 60 * kDeg;
 	std::uint64_t noise_seed = 1;
+	double pitch = 0; ///< the phone's tilt about its x axis [rad] (0: flat)
 	/// VIO's own vertical error [m] at time t, added to every VIO z (none if empty)
 	std::function<double(double)> vio_z_drift;
 };
@@ -105,10 +106,18 @@ void yaw_quat(double a, double q[4])
 	q[0] = std::cos(a / 2), q[1] = 0, q[2] = 0, q[3] = std::sin(a / 2);
 }
 
-/// The phone's attitude R_AR<-dev: flat, its y axis (top edge) along @p yaw_ar.
-void attitude(double yaw_ar, double q[4])
+/// The phone's attitude R_AR<-dev: its y axis (top edge) along @p yaw_ar, tilted up about its
+/// x axis by @p pitch (0: flat, screen up).
+void attitude(double yaw_ar, double q[4], double pitch = 0)
 {
-	yaw_quat(yaw_ar - M_PI / 2, q);
+	double y[4];
+	yaw_quat(yaw_ar - M_PI / 2, y);
+	// q = y (cos p/2, sin p/2, 0, 0)
+	const double c = std::cos(pitch / 2), sn = std::sin(pitch / 2);
+	q[0] = y[0] * c - y[1] * sn;
+	q[1] = y[0] * sn + y[1] * c;
+	q[2] = y[2] * c + y[3] * sn;
+	q[3] = y[3] * c - y[2] * sn;
 }
 
 std::vector<Event> make_events(const Scenario &sc)
@@ -134,7 +143,7 @@ std::vector<Event> make_events(const Scenario &sc)
 		e.v.py = (-sn * dx + c * dy) / sc.scale;
 		e.v.pz = dz / sc.scale + (sc.vio_z_drift ? sc.vio_z_drift(t) : 0.0);
 		double q[4];
-		attitude(p.yaw - s.theta, q);
+		attitude(p.yaw - s.theta, q, sc.pitch);
 		e.v.qw = q[0], e.v.qx = q[1], e.v.qy = q[2], e.v.qz = q[3];
 		ev.push_back(e);
 	}
@@ -149,7 +158,7 @@ std::vector<Event> make_events(const Scenario &sc)
 			const double bz = -sc.field_ut * std::sin(sc.field_inclination);
 			const double a = sc.field_dir - s.theta;
 			double q[4];
-			attitude(p.yaw - s.theta, q);
+			attitude(p.yaw - s.theta, q, sc.pitch);
 			const double bar[3] = {h * std::cos(a), h * std::sin(a), bz};
 			double bd[3];
 			quat_rotate(q[0], -q[1], -q[2], -q[3], bar, bd);
@@ -580,29 +589,68 @@ static void test_vio_relocalization_jump_does_not_teleport_the_cloud(void **stat
 
 static void test_vio_tracking_reset_keeps_the_position_and_finds_the_new_heading(void **state)
 {
+	// At 30 s the AR session restarts: a new F_AR, origin where the phone is, turned 1.7 rad
+	// against the old one. The phone, held tilted 40° up, turns on as before.
 	Scenario sc;
 	sc.t_end = 60;
-	// at 30 s the AR session restarts: a new F_AR, origin where the phone is, another θ
+	sc.pitch = 40 * kDeg;
 	const double theta2 = sc.ar[0].theta + 1.7;
 	sc.ar.push_back({30.0, theta2});
-	Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
-	const auto rows = run(est, make_events(sc));
-	assert_int_equal(est.counters().vio_resets, 1);
-	assert_int_equal(est.counters().vio_jumps, 0);
-	// right after the reset θ is unknown again: converging, uniform θ
-	const Row &r = row_at(rows, 30.0);
-	assert_true(r.p.status == PoseStatus::converging);
-	assert_true(resultant(r.p) < 0.1);
-	// positions are kept; while θ is rebuilt the estimate lags by at most a few steps of
-	// motion (0.6 m/s)
-	const Errors during = errors(sc, rows, 30, 32);
-	const Errors after = errors(sc, rows, 40, sc.t_end);
-	print_message("after the reset: xy ≤ %.3f m (30-32 s), %.3f m and θ %.2f° (40-60 s)\n",
-		      during.xy, after.xy, after.theta / kDeg);
-	assert_true(during.xy < 0.3);
-	assert_true(after.xy < 2 * sc.range_sigma);
-	assert_true(after.theta < 2 * kDeg); // against the new θ
-	assert_true(est.status() == PoseStatus::tracking);
+	const auto ev = make_events(sc);
+	{
+		// The attitude before the restart and after it, 33 ms apart, give the frames'
+		// turn (both are gravity-aligned): θ is carried over, and the phone keeps its
+		// status and its heading through the restart.
+		Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
+		const auto rows = run(est, ev);
+		assert_int_equal(est.counters().vio_resets, 1);
+		assert_int_equal(est.counters().vio_resets_carried, 1);
+		assert_int_equal(est.counters().vio_jumps, 0);
+		const Errors before = errors(sc, rows, 25, 29.9), during = errors(sc, rows, 30, 32),
+			     after = errors(sc, rows, 40, sc.t_end);
+		print_message("carried over: θ error ≤ %.2f° before (25-30 s), %.2f° after (30-32 "
+			      "s), xy ≤ %.3f / %.3f m\n",
+			      before.theta / kDeg, during.theta / kDeg, before.xy, during.xy);
+		for (const auto &r : rows) {
+			if (r.t >= 25 && r.t <= 35) {
+				assert_true(r.p.status == PoseStatus::tracking);
+			}
+		}
+		// θ against the new frame's from the first row on, within the carried σ (2°)
+		// of what it was
+		assert_true(during.theta < before.theta + 2 * kDeg);
+		assert_true(during.xy < 2 * sc.range_sigma);
+		assert_true(after.xy < 2 * sc.range_sigma);
+		assert_true(after.theta < 2 * kDeg);
+	}
+	{
+		// VIO's samples stop for a second before the restart: the phone may have turned
+		// in between, so θ is unknown again (converging, uniform) and found from the
+		// motion.
+		std::vector<Event> gap;
+		for (const auto &e : ev) {
+			if (!(e.kind == kVio && e.t >= 29 && e.t < 30)) {
+				gap.push_back(e);
+			}
+		}
+		Estimator est(config(scalar_of(state)), sc.beacons, nullptr);
+		const auto rows = run(est, gap);
+		assert_int_equal(est.counters().vio_resets, 1);
+		assert_int_equal(est.counters().vio_resets_carried, 0);
+		const Row &r = row_at(rows, 30.0);
+		assert_true(r.p.status == PoseStatus::converging);
+		assert_true(resultant(r.p) < 0.1);
+		// positions are kept; the estimate lags by the second of motion VIO did not
+		// report (0.6 m) and, while θ is rebuilt, a few steps more
+		const Errors during = errors(sc, rows, 30, 32);
+		const Errors after = errors(sc, rows, 40, sc.t_end);
+		print_message("started over: xy ≤ %.3f m (30-32 s), %.3f m and θ %.2f° (40-60 s)\n",
+			      during.xy, after.xy, after.theta / kDeg);
+		assert_true(during.xy < 0.6 + 0.3);
+		assert_true(after.xy < 2 * sc.range_sigma);
+		assert_true(after.theta < 2 * kDeg); // against the new θ
+		assert_true(est.status() == PoseStatus::tracking);
+	}
 }
 
 // ---- bad ranges -----------------------------------------------------------------------------
