@@ -376,8 +376,8 @@ struct Estimator::Impl {
 		const double qn[4] = {v.qw, v.qx, v.qy, v.qz};
 		const double no = qo[0] * qo[0] + qo[1] * qo[1] + qo[2] * qo[2] + qo[3] * qo[3];
 		const double nn = qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3];
-		if (!(dt >= 0 && dt <= cfg.vio_reset_max_gap_s) || !(std::fabs(no - 1) < 0.01) ||
-		    !(std::fabs(nn - 1) < 0.01)) {
+		if (!(cfg.vio_reset_max_gap_s > 0 && dt >= 0 && dt <= cfg.vio_reset_max_gap_s) ||
+		    !(std::fabs(no - 1) < 0.01) || !(std::fabs(nn - 1) < 0.01)) {
 			// the magnetometer's direction so far is in the old frame: the map can give
 			// θ again from the first window in the new one
 			phi_t = -1e300;
