@@ -218,10 +218,27 @@ SeedResult run_one(const world::Scenario &sc, std::uint64_t seed, const Options 
 				stop_mid.push_back(0.5 * (st.t0 + st.t1));
 			}
 		}
-		std::size_t next_stop = 0;
+		std::size_t next_stop = 0, next_restart = 0;
+		double before_err = NAN; // at the last sample before the next restart
+		res.vio_restarts += ps.restarts.size();
 		feed(est, ps, ranges[static_cast<std::size_t>(k)], 0, map_s,
 		     [&](std::size_t i, const PoseOutput &pose) {
 			     const auto &tr = ps.truth[i];
+			     if (next_restart < ps.restarts.size() &&
+				 tr.t < ps.restarts[next_restart]) {
+				     before_err = angle_err_deg(pose.theta, tr.theta);
+			     }
+			     // the heading a second after each AR session restart, in the new
+			     // frame (restarts while the estimate still converges excepted)
+			     while (next_restart < ps.restarts.size() &&
+				    tr.t >= ps.restarts[next_restart] + opt.acquire_s) {
+				     if (ps.restarts[next_restart] >= wp.skip_s) {
+					     res.restart_heading_err_deg.push_back(
+						     angle_err_deg(pose.theta, tr.theta));
+					     res.restart_heading_before_deg.push_back(before_err);
+				     }
+				     next_restart++;
+			     }
 			     if (tr.t < wp.skip_s) {
 				     return;
 			     }
@@ -402,6 +419,12 @@ Result run(const Options &opt, const std::function<void(double)> &progress)
 								x.heading_err_all_deg[k].end());
 			}
 			s.fix_s.insert(s.fix_s.end(), x.fix_s.begin(), x.fix_s.end());
+			s.restart_heading_err_deg.insert(s.restart_heading_err_deg.end(),
+							 x.restart_heading_err_deg.begin(),
+							 x.restart_heading_err_deg.end());
+			s.restart_heading_before_deg.insert(s.restart_heading_before_deg.end(),
+							    x.restart_heading_before_deg.begin(),
+							    x.restart_heading_before_deg.end());
 			for (const auto &c : x.cells) {
 				s.map_std_deg.push_back(c.std_deg);
 			}

@@ -68,10 +68,15 @@ struct SeedResult {
 	/// premise: "once the magnetic field is mapped"), and at every fresh start
 	std::vector<double> heading_err_deg[kMapKinds], heading_err_all_deg[kMapKinds];
 	std::vector<double> fix_s; ///< time to fix per fresh start (all of them)
+	/// mapping sessions: heading error acquire_s after each AR session restart past skip_s
+	std::vector<double> restart_heading_err_deg;
+	/// ... and at the last VIO sample before each of those restarts (NaN: not yet initialized)
+	std::vector<double> restart_heading_before_deg;
 	int starts = 0, starts_on_map = 0, no_fix = 0;
 	world::FieldVariation variation;
 	std::vector<CellOut> cells; ///< the 30 cm map
-	std::uint64_t ranges = 0, ranges_nlos = 0, vio_jumps = 0, observations = 0;
+	std::uint64_t ranges = 0, ranges_nlos = 0, vio_jumps = 0, vio_restarts = 0,
+		      observations = 0;
 	double wall_s = 0;
 };
 
@@ -82,7 +87,8 @@ struct SiteResult {
 	std::vector<SeedResult> seeds;
 	// pooled over seeds
 	std::vector<double> loc_err_m, loc_err_all_m, loc_err_2d_m, heading_err_deg[kMapKinds],
-		heading_err_all_deg[kMapKinds], fix_s;
+		heading_err_all_deg[kMapKinds], fix_s, restart_heading_err_deg,
+		restart_heading_before_deg;
 	world::FieldVariation variation;
 	std::vector<double> map_std_deg;
 	int starts = 0, starts_on_map = 0, no_fix = 0;

@@ -2,7 +2,9 @@
 //
 // The evaluation's outputs: summary JSON, the data behind the plots, the printed table and
 // the goals (the "must show" list). The paper's numbers are quoted from PAPER.md §V.
+#include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <string>
 
 #include "eval/eval.hpp"
@@ -65,6 +67,14 @@ double p80(const std::vector<double> &v)
 	return v.empty() ? NAN : percentile(v, 0.80);
 }
 
+std::vector<double> finite(const std::vector<double> &v)
+{
+	std::vector<double> o;
+	std::copy_if(v.begin(), v.end(), std::back_inserter(o),
+		     [](double x) { return std::isfinite(x); });
+	return o;
+}
+
 // pooled heading errors of the sites the paper evaluates (cafe, office) — or all when neither
 std::vector<double> pooled_heading(const Result &r, int kind)
 {
@@ -106,6 +116,17 @@ std::vector<Goal> goals(const Result &r)
 	g.push_back({"heading_p80_deg grid300 between grid30 and constant", h300, h30, false,
 		     h300 >= h30 && h300 <= hc});
 	add("time_to_fix_p80_s", p80(fix), 2.0, true);
+	// An AR session restart (a new F_AR) while the phone is tracked keeps its heading: a
+	// second later it is to be no worse than a fresh start's on the 30 cm map (the paper's
+	// 11.7°), where a θ started over is uniform (p80 144°). Only sites that simulate them.
+	std::vector<double> restart;
+	for (const auto &s : r.sites) {
+		restart.insert(restart.end(), s.restart_heading_err_deg.begin(),
+			       s.restart_heading_err_deg.end());
+	}
+	if (!restart.empty()) {
+		add("restart_heading_p80_deg", p80(restart), 11.7, true);
+	}
 	for (const auto &s : r.sites) {
 		// Fig. 7 (§V-A1): across 30 cm, <= 3° for half of the pairs, 3-12° for the worst 5 %
 		const double v50 = s.variation.at(0.3, false), v95 = s.variation.at(0.3, true);
@@ -190,16 +211,24 @@ void write_json(const Result &r, const Options &opt, FILE *f)
 		num(f, s.map_std_deg.empty() ? NAN : percentile(s.map_std_deg, 0.5));
 		std::fprintf(f, ", \"map_std_p95_deg\": ");
 		num(f, s.map_std_deg.empty() ? NAN : percentile(s.map_std_deg, 0.95));
-		std::uint64_t ranges = 0, nlos = 0, jumps = 0;
+		std::uint64_t ranges = 0, nlos = 0, jumps = 0, restarts = 0;
 		for (const auto &x : s.seeds) {
 			ranges += x.ranges, nlos += x.ranges_nlos, jumps += x.vio_jumps;
+			restarts += x.vio_restarts;
 		}
 		std::fprintf(f,
 			     ",\n      \"ranges\": %llu, \"ranges_nlos_share\": %.3f, "
-			     "\"vio_jumps\": %llu,\n",
+			     "\"vio_jumps\": %llu, \"vio_restarts\": %llu,\n",
 			     static_cast<unsigned long long>(ranges),
 			     ranges ? static_cast<double>(nlos) / static_cast<double>(ranges) : 0.0,
-			     static_cast<unsigned long long>(jumps));
+			     static_cast<unsigned long long>(jumps),
+			     static_cast<unsigned long long>(restarts));
+		std::fprintf(f, "      \"restart_heading_p80_deg\": ");
+		num(f, p80(s.restart_heading_err_deg));
+		std::fprintf(f, ", \"restart_heading_before_p80_deg\": ");
+		num(f, p80(finite(s.restart_heading_before_deg)));
+		std::fprintf(f, ", \"restart_heading_samples\": %zu,\n",
+			     s.restart_heading_err_deg.size());
 		std::fprintf(f, "      \"paper\": {\"location_p80_m\": ");
 		num(f, p.location_p80_m);
 		std::fprintf(f, ", \"heading_p80_deg\": {");
@@ -328,6 +357,12 @@ void print_table(const Result &r, FILE *f)
 		row(s.name, "  starts on the map, share",
 		    s.starts ? 100.0 * s.starts_on_map / s.starts : NAN, NAN, "%");
 		row(s.name, "time to fix p80", p80(s.fix_s), NAN, " s");
+		if (!s.restart_heading_err_deg.empty()) {
+			row(s.name, "heading p80 1 s after AR restart",
+			    p80(s.restart_heading_err_deg), NAN, "°");
+			row(s.name, "  just before the restart",
+			    p80(finite(s.restart_heading_before_deg)), NAN, "°");
+		}
 		row(s.name, "field change 30 cm p50 (Fig. 7b)", s.variation.at(0.3, false), 3, "°");
 		row(s.name, "field change 30 cm p95 (Fig. 7c)", s.variation.at(0.3, true), 12, "°");
 		row(s.name, "field change 0.7-1.8 m p50 (7a)", s.variation.z_p50_deg, 5, "°");

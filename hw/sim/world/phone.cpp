@@ -79,6 +79,14 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 	double dtheta = 0, next_jump = vp.jumps_per_min > 0
 					       ? t0 + exponential(&rng, 60.0 / vp.jumps_per_min)
 					       : 1e300;
+	// AR session restarts come from a stream of their own, so that a scenario without them
+	// draws every other number as before
+	sim_rng rrng;
+	sim_rng_seed(&rrng, sim_seed_mix(seed, 0x7e57));
+	double next_restart = vp.restarts_per_min > 0
+				      ? t0 + exponential(&rrng, 60.0 / vp.restarts_per_min)
+				      : 1e300;
+	double theta_base = ps.theta0, limited_until = t0 + vp.start_limited_s;
 	double p[3] = {0, 0, 0};
 	TruthSample prev = walk.at(t0);
 	const std::size_t n = static_cast<std::size_t>((t1 - t0) / dt) + 1;
@@ -90,7 +98,7 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 		if (k > 0) {
 			dtheta += sig * std::sqrt(dt) * sim_rng_normal(&rng) +
 				  gyro * (tr.yaw - prev.yaw);
-			const double th = ps.theta0 + dtheta;
+			const double th = theta_base + dtheta;
 			const double dx = tr.x - prev.x, dy = tr.y - prev.y, dz = tr.z - prev.z;
 			const double c = std::cos(th), s = std::sin(th);
 			// F_BEAC -> F_AR is R(-θ); VIO reads s of every distance
@@ -106,9 +114,21 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 				ps.jumps++;
 				next_jump = t + exponential(&rng, 60.0 / vp.jumps_per_min);
 			}
+			if (t >= next_restart) {
+				// the app's AR session starts over where the phone is: a new F_AR,
+				// its origin here and its rotation about z drawn anew, tracking
+				// limited again for its first moments; the scale stays (the same
+				// phone in the same place)
+				theta_base = uniform(&rrng, -kPi, kPi);
+				dtheta = 0;
+				p[0] = p[1] = p[2] = 0;
+				limited_until = t + vp.start_limited_s;
+				ps.restarts.push_back(t);
+				next_restart = t + exponential(&rrng, 60.0 / vp.restarts_per_min);
+			}
 		}
 		prev = tr;
-		const double th = ps.theta0 + dtheta;
+		const double th = theta_base + dtheta;
 		double qb[4], qz[4] = {std::cos(-th / 2), 0, 0, std::sin(-th / 2)}, q[4];
 		// what VIO reports: the attitude with a little noise on each angle
 		const double an = vp.attitude_deg * kDeg;
@@ -128,7 +148,7 @@ PhoneSession make_session(const Scenario &sc, const MagneticField &field, const 
 			    q[1],
 			    q[2],
 			    q[3],
-			    t - t0 < vp.start_limited_s};
+			    t < limited_until};
 		ps.vio.push_back(v);
 		ps.truth.push_back({t, tr.x, tr.y, tr.z, std::remainder(th, 2 * kPi)});
 	}

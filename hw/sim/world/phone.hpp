@@ -12,6 +12,9 @@
 //   scale error times each turn (§III: drift grows with turns); relocalization jumps move
 //   the reported position by 0.3-1.2 m at Poisson times (Fig. 2d); tracking is "limited" for
 //   the first moments. Truth θ_AR→BEAC(t) = θ0 + δθ(t), so X_BEAC = R(θ) X_AR / s + T.
+//   The app's AR session restarts at Poisson times (ARKit starts over after it loses
+//   tracking: scott/0 of the slam3d recordings does at 16.96 s): F_AR then has its origin
+//   where the phone is and a new θ0, and δθ starts from zero.
 // Magnetometer: B_DEV = S R_BEAC←DEV^T B(x, y, z) + hard-iron residual + white noise per axis,
 //   S (soft iron and scale, near identity) and the hard-iron offset fixed in the device frame
 //   per phone: what the phone's calibration leaves with the tag clipped on.
@@ -69,8 +72,10 @@ struct PhoneSession {
 	std::vector<VioSample> vio;
 	std::vector<MagSample> mag;
 	std::vector<SessionTruth> truth; ///< one per VIO sample
-	double theta0 = 0, scale = 1;
+	double theta0 = 0, scale = 1;    ///< θ_AR→BEAC of the first F_AR, and the VIO scale
 	int jumps = 0;
+	/// times of the AR session's restarts: the first VIO sample of each new F_AR
+	std::vector<double> restarts;
 
 	/// Truth at time @p t (the sample at or before it).
 	const SessionTruth &truth_at(double t) const noexcept;

@@ -349,7 +349,15 @@ Scenario parse_scenario(const std::string &text, const std::string &file)
 				.one("jitter_m", &v.jitter_m)
 				.one("attitude_deg", &v.attitude_deg)
 				.one("start_limited_s", &v.start_limited_s)
+				.one("restarts_per_min", &v.restarts_per_min)
 				.parse(l, 1);
+			// Poisson rates of zero or more (a negative one would fire at every sample)
+			if (!(v.jumps_per_min >= 0) || !(v.restarts_per_min >= 0) ||
+			    !(v.start_limited_s >= 0)) {
+				l.fail("jumps_per_min, restarts_per_min and start_limited_s must "
+				       "be 0 "
+				       "or more");
+			}
 		} else if (k == "mag") {
 			MagParams &m = sc.mag;
 			Options()

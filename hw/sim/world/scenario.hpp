@@ -109,6 +109,7 @@ struct VioParams {
 	double jitter_m = 0.002;      ///< white position noise per sample
 	double attitude_deg = 0.3;    ///< white noise on the reported attitude, per axis
 	double start_limited_s = 0.3; ///< tracking "limited" at session start
+	double restarts_per_min = 0;  ///< AR session restarts: a new F_AR at the phone
 };
 
 struct MagParams {

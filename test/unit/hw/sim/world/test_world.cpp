@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The world model against physics and the paper: field formulas, floor geometry, walkers,
 // VIO and magnetometer error models, scenario files, and the shipped sites' Fig. 7 statistics.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -136,6 +137,8 @@ static void test_scenario_errors_name_file_line_and_keyword(void **)
 		 "box.scn:3: beacon: beacon id 1 given twice"},
 		{"lodestone-scenario 1\nname a\nfloor 0 0 5 5\nbeacon 1 0 0 2\n",
 		 "needs name, floor, at least one beacon and two test points"},
+		{"lodestone-scenario 1\nvio restarts_per_min -1\n",
+		 "box.scn:2: vio: jumps_per_min, restarts_per_min and start_limited_s must be 0"},
 	};
 	for (const auto &b : bad) {
 		try {
@@ -221,7 +224,7 @@ static void test_vio_reads_098_of_distance_with_005_spread(void **)
 	std::vector<double> ratio;
 	for (std::uint64_t k = 0; k < 300; k++) {
 		const PhoneSession ps = w.session(0, t, 0, 30, k);
-		if (ps.jumps) {
+		if (ps.jumps || !ps.restarts.empty()) {
 			continue;
 		}
 		double dv = 0, dt = 0;
@@ -260,12 +263,90 @@ static void test_vio_frame_maps_to_the_building_by_the_true_theta_and_scale(void
 		const double dx = (c * (b.px - a.px) - s * (b.py - a.py)) / ps.scale;
 		const double dy = (s * (b.px - a.px) + c * (b.py - a.py)) / ps.scale;
 		const double jump = std::hypot(b.px - a.px, b.py - a.py);
-		if (jump > 0.3) {
-			continue; // a relocalization jump
+		const bool restart = std::any_of(ps.restarts.begin(), ps.restarts.end(),
+						 [&](double r) { return r > a.t && r <= b.t; });
+		if (jump > 0.3 || restart) {
+			continue; // a relocalization jump, or a new F_AR
 		}
 		expect_near(dx, ps.truth[i].x - ps.truth[i - 6].x, 0.012);
 		expect_near(dy, ps.truth[i].y - ps.truth[i - 6].y, 0.012);
 	}
+}
+
+// Yaw of R_a · R_b⁻¹ for unit quaternions a, b (w, x, y, z): the turn about z between two
+// frames that report one device attitude.
+static double frame_turn(const VioSample &a, const VioSample &b)
+{
+	// q = a ⊗ b*
+	const double w = a.qw * b.qw + a.qx * b.qx + a.qy * b.qy + a.qz * b.qz;
+	const double x = -a.qw * b.qx + a.qx * b.qw - a.qy * b.qz + a.qz * b.qy;
+	const double y = -a.qw * b.qy + a.qx * b.qz + a.qy * b.qw - a.qz * b.qx;
+	const double z = -a.qw * b.qz - a.qx * b.qy + a.qy * b.qx + a.qz * b.qw;
+	return std::atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z));
+}
+
+static void test_vio_restart_starts_a_new_frame_at_the_phone(void **)
+{
+	// An AR session restart: the next sample is at the new F_AR's origin, tracking is limited
+	// for start_limited_s, the truth θ jumps, and the attitudes either side differ by the
+	// frames' turn about z (R_new←old = Rz(θ_old − θ_new)); within each frame displacements
+	// still map to the building by that frame's θ and the session's scale.
+	Scenario sc = load_scenario(find_scenario("office"));
+	sc.vio.restarts_per_min = 6;
+	sc.vio.jumps_per_min = 0;
+	World w(sc, 4);
+	const Trajectory t = w.walk(0, 130);
+	int seen = 0;
+	for (std::uint64_t k = 0; k < 4; k++) {
+		const PhoneSession ps = w.session(0, t, 5, 125, k);
+		assert_true(ps.restarts.size() >= 3);
+		for (double tr : ps.restarts) {
+			std::size_t i = 0;
+			while (ps.vio[i].t < tr) {
+				i++;
+			}
+			assert_true(i > 0 && ps.vio[i].t == tr);
+			const VioSample &a = ps.vio[i - 1], &b = ps.vio[i];
+			assert_true(std::hypot(std::hypot(b.px, b.py), b.pz) < 0.02);
+			assert_true(b.limited);
+			const double d =
+				std::remainder(ps.truth[i].theta - ps.truth[i - 1].theta, 2 * kPi);
+			// up to the attitude noise (0.3° per angle, in both samples) and what the
+			// phone turned in the 1/60 s between them
+			const double turned = angle_diff(t.at(b.t).yaw, t.at(a.t).yaw);
+			expect_near(std::remainder(frame_turn(b, a) + d, 2 * kPi), 0,
+				    2 * kDeg + turned);
+			const auto later =
+				std::upper_bound(ps.restarts.begin(), ps.restarts.end(), tr);
+			const double until =
+				std::fmin(tr + 0.6, later == ps.restarts.end() ? 1e300 : *later);
+			for (std::size_t j = i; j < ps.vio.size() && ps.vio[j].t < until; j++) {
+				assert_int_equal(ps.vio[j].limited,
+						 ps.vio[j].t < tr + sc.vio.start_limited_s);
+			}
+			seen++;
+		}
+		for (std::size_t i = 6; i < ps.vio.size(); i += 6) {
+			const auto &a = ps.vio[i - 6], &b = ps.vio[i];
+			bool across = false;
+			for (double tr : ps.restarts) {
+				across = across || (tr > a.t && tr <= b.t);
+			}
+			if (across) {
+				continue;
+			}
+			const double th = ps.truth[i].theta, c = std::cos(th), s = std::sin(th);
+			const double dx = (c * (b.px - a.px) - s * (b.py - a.py)) / ps.scale;
+			const double dy = (s * (b.px - a.px) + c * (b.py - a.py)) / ps.scale;
+			expect_near(dx, ps.truth[i].x - ps.truth[i - 6].x, 0.012);
+			expect_near(dy, ps.truth[i].y - ps.truth[i - 6].y, 0.012);
+		}
+	}
+	assert_true(seen >= 12);
+	// none at a rate of zero
+	sc.vio.restarts_per_min = 0;
+	World w0(sc, 4);
+	assert_true(w0.session(0, t, 5, 125, 0).restarts.empty());
 }
 
 static void test_vio_heading_drift_grows_as_the_square_root_of_time(void **)
@@ -275,6 +356,7 @@ static void test_vio_heading_drift_grows_as_the_square_root_of_time(void **)
 	Scenario sc = load_scenario(find_scenario("cafe"));
 	sc.idle = true;
 	sc.vio.jumps_per_min = 0;
+	sc.vio.restarts_per_min = 0;
 	World w(sc, 5);
 	const Trajectory t = w.walk(0, 70);
 	double sum2 = 0;
@@ -429,6 +511,7 @@ int main(void)
 		cmocka_unit_test(test_vio_reads_098_of_distance_with_005_spread),
 		cmocka_unit_test(test_vio_frame_maps_to_the_building_by_the_true_theta_and_scale),
 		cmocka_unit_test(test_vio_heading_drift_grows_as_the_square_root_of_time),
+		cmocka_unit_test(test_vio_restart_starts_a_new_frame_at_the_phone),
 		cmocka_unit_test(test_magnetometer_rotated_by_vio_gives_the_field_direction),
 		cmocka_unit_test(test_shipped_fields_match_the_papers_figure_7),
 		cmocka_unit_test(test_moved_chairs_change_the_field_near_them_only),
