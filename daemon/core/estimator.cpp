@@ -989,6 +989,24 @@ std::size_t Estimator::bytes_per_particle() const noexcept
 			    : pf::ParticleFilter<pf::DoubleTraits>::bytes_per_particle();
 }
 
+std::string input_summary(const EstimatorCounters &c)
+{
+	const auto u = [](std::uint64_t v) { return static_cast<unsigned long long>(v); };
+	char b[512];
+	std::snprintf(b, sizeof(b),
+		      "ranges %llu (applied %llu, gated %llu, garbage %llu, unknown beacon %llu, "
+		      "out of order %llu); VIO %llu (jumps %llu, AR restarts %llu with the heading "
+		      "carried over %llu, out of order %llu); magnetometer %llu (rejected %llu, "
+		      "disturbed windows %llu); resamplings %llu, re-initializations %llu, gate "
+		      "reopenings %llu",
+		      u(c.ranges), u(c.ranges_applied), u(c.ranges_gated), u(c.ranges_garbage),
+		      u(c.ranges_unknown_beacon), u(c.ranges_backwards), u(c.vio), u(c.vio_jumps),
+		      u(c.vio_resets), u(c.vio_resets_carried), u(c.vio_backwards), u(c.mag),
+		      u(c.mag_rejected), u(c.mag_windows_disturbed), u(c.resamples), u(c.reinits),
+		      u(c.gate_reopens));
+	return b;
+}
+
 std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h)
 {
 	if (c.ranges_tracking < 100) {

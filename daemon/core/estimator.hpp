@@ -225,6 +225,14 @@ struct EstimatorCounters {
  */
 std::string height_edge_note(const EstimatorCounters &c, const pf::HeightModel &h);
 
+/**
+ * What a session's input held and what the estimator made of it, for the log line at its end:
+ * ranges (applied, gated, garbage, unknown beacon, out of order), VIO (jumps, AR restarts and
+ * across how many θ was carried, out of order), magnetometer samples (rejected, disturbed
+ * windows), resamplings, re-initializations, gate reopenings. One line, no newline.
+ */
+std::string input_summary(const EstimatorCounters &c);
+
 class Estimator
 {
       public:

@@ -406,6 +406,9 @@ void Worker::finish(Session &s)
 		if (!note.empty()) {
 			log(Level::info, "session %s: %s", s.name.c_str(), note.c_str());
 		}
+		// what its phone sent, for an operator asking why a session went wrong
+		log(Level::info, "session %s ended: %s", s.name.c_str(),
+		    input_summary(s.w.core->estimator().counters()).c_str());
 	}
 	flush_chunk(s); // first: the calibration recalibrates every contribution, the last too
 	calibrate(s);

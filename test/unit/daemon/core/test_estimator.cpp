@@ -606,6 +606,10 @@ static void test_vio_tracking_reset_keeps_the_position_and_finds_the_new_heading
 		assert_int_equal(est.counters().vio_resets, 1);
 		assert_int_equal(est.counters().vio_resets_carried, 1);
 		assert_int_equal(est.counters().vio_jumps, 0);
+		assert_true(
+			input_summary(est.counters())
+				.find("jumps 0, AR restarts 1 with the heading carried over 1,") !=
+			std::string::npos);
 		const Errors before = errors(sc, rows, 25, 29.9), during = errors(sc, rows, 30, 32),
 			     after = errors(sc, rows, 40, sc.t_end);
 		print_message("carried over: θ error ≤ %.2f° before (25-30 s), %.2f° after (30-32 "
@@ -637,6 +641,9 @@ static void test_vio_tracking_reset_keeps_the_position_and_finds_the_new_heading
 		const auto rows = run(est, gap);
 		assert_int_equal(est.counters().vio_resets, 1);
 		assert_int_equal(est.counters().vio_resets_carried, 0);
+		assert_true(input_summary(est.counters())
+				    .find("AR restarts 1 with the heading carried over 0,") !=
+			    std::string::npos);
 		const Row &r = row_at(rows, 30.0);
 		assert_true(r.p.status == PoseStatus::converging);
 		assert_true(resultant(r.p) < 0.1);
@@ -692,6 +699,14 @@ static void test_garbage_ranges_are_counted_and_change_nothing(void **state)
 	assert_int_equal(cb.ranges, ca.ranges + bad + unknown);
 	assert_int_equal(cb.ranges_applied, ca.ranges_applied);
 	assert_int_equal(ca.ranges_garbage, 0);
+	// ... and the session's end says so
+	const std::string sum = input_summary(cb);
+	print_message("%s\n", sum.c_str());
+	assert_true(sum.find("garbage " + std::to_string(bad) + ",") != std::string::npos);
+	assert_true(sum.find("unknown beacon " + std::to_string(unknown) + ",") !=
+		    std::string::npos);
+	assert_true(sum.find("ranges " + std::to_string(cb.ranges) + " (applied " +
+			     std::to_string(ca.ranges_applied) + ",") == 0);
 	// every pose after a clean input is exactly what the clean run gave
 	std::size_t j = 0;
 	for (std::size_t i = 0; i < rb.size(); i++) {
