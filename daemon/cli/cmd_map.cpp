@@ -146,6 +146,10 @@ int cmd_map(int argc, char **argv)
 	traces.reserve(dirs.size());
 	for (const auto &dir : dirs) {
 		traces.push_back(io::read_slam3d(dir));
+		if (!traces.back().has_mag) {
+			throw io::InputError(dir + "/mag.csv", 0,
+					     "missing: a map is built from the magnetometer");
+		}
 		check_same_site(traces.front(), traces.back());
 	}
 	// Each trace's device hard iron, fitted on its own observations and applied from the

@@ -438,6 +438,13 @@ int cmd_replay(int argc, char **argv)
 		map = std::make_unique<MagMap>(io::read_magmap(a.required("map"), &map_beacons));
 	}
 	const io::Trace tr = io::read_slam3d(dir);
+	if (!tr.has_mag) {
+		std::fprintf(
+			stderr,
+			"lodestone replay: warning: %s/mag.csv is missing: no magnetometer, so "
+			"the heading comes from the ranges and VIO's motion alone%s\n",
+			dir.c_str(), a.has("map") ? " (the map goes unused)" : "");
+	}
 	warn_frame(map_beacons, a.has("map") ? a.required("map") : std::string(), tr.beacons,
 		   dir + "/deploy.csv");
 	if (opt.exclude_beacon) {

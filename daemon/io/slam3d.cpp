@@ -2,6 +2,7 @@
 #include "io/slam3d.hpp"
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 
 #include "core/fixed.hpp"
@@ -224,7 +225,12 @@ Trace read_slam3d(const std::string &dir)
 			tr.vio.push_back(v);
 		}
 	}
-	{
+	// The magnetometer is optional: a trace without it still localizes. Only a file that is
+	// not there at all counts as missing; one that is there but cannot be read is an error.
+	std::error_code ec;
+	tr.has_mag = std::filesystem::symlink_status(dir + "/mag.csv", ec).type() !=
+		     std::filesystem::file_type::not_found;
+	if (tr.has_mag) {
 		Lines l(dir + "/mag.csv");
 		double last = -1e300;
 		double uncal[3] = {0, 0, 0};

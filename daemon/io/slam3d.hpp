@@ -41,11 +41,14 @@ struct Trace {
 	std::vector<RangeInput> ranges;
 	std::vector<TraceEvent> events;  ///< all inputs in time order (stable: vio, mag, range)
 	std::uint64_t unsorted_rows = 0; ///< rows whose time went backwards within their file
+	/// mag.csv was there (without it the trace localizes, heading from ranges and motion
+	/// alone, but cannot build a map)
+	bool has_mag = true;
 	double t_first = 0, t_last = 0;
 };
 
 /**
- * Read a slam3d trace directory.
+ * Read a slam3d trace directory. mag.csv may be missing (Trace::has_mag); the others may not.
  * @throws InputError naming the file and line of the first structural problem, or a missing
  *         file
  */

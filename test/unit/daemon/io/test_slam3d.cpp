@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "io/error.hpp"
 #include "io/slam3d.hpp"
 #include "temp_dir.hpp"
@@ -376,7 +378,7 @@ static void test_structural_problems_name_file_and_line(void **)
 
 static void test_a_missing_file_is_named(void **)
 {
-	for (const char *file : {"deploy.csv", "uwb.csv", "vio.csv", "mag.csv"}) {
+	for (const char *file : {"deploy.csv", "uwb.csv", "vio.csv"}) {
 		TempDir d;
 		write_trace(d.path(), Files{});
 		std::remove((d / file).c_str());
@@ -388,6 +390,35 @@ static void test_a_missing_file_is_named(void **)
 			assert_int_equal(e.line(), 0);
 			assert_non_null(std::strstr(e.what(), "cannot open"));
 		}
+	}
+}
+
+static void test_a_trace_without_magnetometer_reads_the_rest(void **)
+{
+	// mag.csv is optional: the positions need only deploy, uwb and vio
+	TempDir d;
+	write_trace(d.path(), Files{});
+	const io::Trace full = io::read_slam3d(d.path());
+	assert_true(full.has_mag);
+	assert_true(!full.mag.empty());
+	std::remove((d / "mag.csv").c_str());
+	const io::Trace tr = io::read_slam3d(d.path());
+	assert_false(tr.has_mag);
+	assert_true(tr.mag.empty());
+	assert_int_equal(tr.vio.size(), full.vio.size());
+	assert_int_equal(tr.ranges.size(), full.ranges.size());
+	assert_int_equal(tr.events.size(), full.vio.size() + full.ranges.size());
+	// but one that is there and cannot be read is an error, not a trace without it
+	TempDir e;
+	write_trace(e.path(), Files{});
+	std::remove((e / "mag.csv").c_str());
+	assert_int_equal(symlink("no-such-file", (e / "mag.csv").c_str()), 0);
+	try {
+		(void)io::read_slam3d(e.path());
+		fail_msg("read a dangling mag.csv");
+	} catch (const io::InputError &x) {
+		assert_true(x.file() == e / "mag.csv");
+		assert_non_null(std::strstr(x.what(), "cannot open"));
 	}
 }
 
@@ -530,6 +561,7 @@ int main(void)
 		cmocka_unit_test(test_time_going_backwards_is_counted_and_the_events_are_sorted),
 		cmocka_unit_test(test_structural_problems_name_file_and_line),
 		cmocka_unit_test(test_a_missing_file_is_named),
+		cmocka_unit_test(test_a_trace_without_magnetometer_reads_the_rest),
 		cmocka_unit_test(test_damaged_files_give_input_errors_never_a_crash),
 		cmocka_unit_test(test_attitude_follows_the_documented_arkit_conventions),
 		cmocka_unit_test(
