@@ -8,13 +8,18 @@ For every trace and every beacon k of its deploy.csv, runs
 trace: the debiased LOBO p80 and the share of estimate rows whose z lies in the height band.
 Writes a JSON summary.
 
+With --start-after S every replay starts afresh S seconds after the trace's first range
+(`--start-at`: the phone relocalizes there, knowing nothing of what came before) and is scored
+from 10 s after that; a full run scored over the same window (--skip S + 10) is what to compare
+it with (`../shared/eval/lobo.py --debias --skip S+10` on the full run's estimates).
+
 With --max-p80 M and/or --min-height-share F it is a check: it exits 1, naming what was missed,
 when a trace's debiased LOBO p80 is above M metres or its share of z inside the band is below F
 (the measured numbers are printed either way).
 
 usage: lobo_eval.py --bin build/bin/lodestone --out DIR [--json FILE] [--particles N]
                     [--seed S] [--scalar fixed|double] [--set KEY=VALUE ...]
-                    [--max-p80 M] [--min-height-share F] TRACE_DIR ...
+                    [--start-after S] [--max-p80 M] [--min-height-share F] TRACE_DIR ...
 """
 import argparse
 import concurrent.futures as cf
@@ -67,12 +72,16 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="estimator setting passed to every replay")
+    ap.add_argument("--start-after", type=float, default=0.0, metavar="S",
+                    help="start every replay afresh S seconds after the first range")
     ap.add_argument("--max-p80", type=float, metavar="M",
                     help="fail when a trace's debiased LOBO p80 exceeds M metres")
     ap.add_argument("--min-height-share", type=float, metavar="F",
                     help="fail when less than this share of a trace's z lies in 0.7-1.8 m")
     ap.add_argument("traces", nargs="+")
     a = ap.parse_args()
+    if not a.start_after >= 0:
+        ap.error("--start-after: expected 0 or more seconds")
 
     runs = []
     for tr in a.traces:
@@ -87,6 +96,8 @@ def main():
         cmd = [a.bin, "replay", "--format", "slam3d", "--trace", tr, "--exclude-beacon", str(k),
                "--particles", a.particles, "--seed", a.seed, "--scalar", a.scalar, "--out", out,
                "--quiet"] + [x for kv in a.set for x in ("--set", kv)]
+        if a.start_after > 0:
+            cmd += ["--start-at", repr(first_uwb_time(tr) + a.start_after)]
         subprocess.run(cmd, check=True)
 
     with cf.ThreadPoolExecutor(a.jobs) as ex:
@@ -100,12 +111,13 @@ def main():
         name = tr.rstrip("/").replace("/", "_").strip("._")
         d = os.path.join(a.out, name)
         js = os.path.join(d, "lobo.json")
-        res = subprocess.run([sys.executable, SCORER, "--debias", "--json", js, "--trace", tr,
-                              os.path.join(d, "est_{k}.csv")], check=True, capture_output=True,
-                             text=True)
+        skip = a.start_after + 10.0
+        res = subprocess.run([sys.executable, SCORER, "--debias", "--skip", repr(skip), "--json",
+                              js, "--trace", tr, os.path.join(d, "est_{k}.csv")], check=True,
+                             capture_output=True, text=True)
         with open(js) as f:
             s = json.load(f)[tr]
-        t0 = first_uwb_time(tr) + 10.0
+        t0 = first_uwb_time(tr) + skip
         hs = [height_share(os.path.join(d, f"est_{k}.csv"), 0.7, 1.8, t0) for k in beacons(tr)]
         summary[tr] = {"lobo_p80_m": s["p80"], "lobo_median_m": s["median"],
                        "lobo_p95_m": s["p95"], "n": s["n"],
