@@ -23,7 +23,11 @@ usage: heading_eval.py --bin build/bin/lodestone --out DIR [--step 2] [--json FI
 `lodestoned --config-keys` lists. --start-set goes to the fresh starts' replays only, on top of
 --set, so the reference and the maps stay as they were: `--start-set mag_map_calibration=0` is
 a phone whose platform calibration state the map has not seen, as a recording from another day
-can be, judged against the reference of the phone as it was.)
+can be, judged against the reference of the phone as it was.
+--calibration-from MAP puts MAP's device calibrations (another recording's, from `lodestone map
+build` on it) into the maps of the fresh starts in place of their own: the phone's platform state
+then matches none of them, and the estimator falls back to their mean (mag_calibration_fallback),
+as a phone would that the map's builders saw in other states only.)
 """
 import argparse
 import concurrent.futures as cf
@@ -72,6 +76,26 @@ def trace_span(trace):
     return ts[0], ts[-1]
 
 
+def calibration_block(path):
+    """The 'calibrations K' line, its column line and its K lines of a map file."""
+    with open(path) as f:
+        lines = f.read().split("\n")
+    for i, line in enumerate(lines):
+        if line.startswith("calibrations "):
+            k = int(line.split()[1])
+            return lines, i, i + 1 + (k + 1 if k > 0 else 0)
+    raise SystemExit(f"heading_eval: {path}: no 'calibrations' line (a map of version 2 or "
+                     f"later is needed)")
+
+
+def replace_calibrations(path, source):
+    """Write @p source's device calibrations into the map @p path in place of its own."""
+    src, i0, i1 = calibration_block(source)
+    dst, j0, j1 = calibration_block(path)
+    with open(path, "w") as f:
+        f.write("\n".join(dst[:j0] + src[i0:i1] + dst[j1:]))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", required=True)
@@ -94,6 +118,9 @@ def main():
     ap.add_argument("--map-hard-iron", choices=["fit", "off"],
                     help="`lodestone map build --hard-iron` (its default)")
     ap.add_argument("--seed", help="the filters' seed, for every replay and map build")
+    ap.add_argument("--calibration-from", metavar="MAP",
+                    help="the fresh starts' maps carry MAP's device calibrations instead of "
+                         "their own")
     ap.add_argument("--modes", default="halves,leaveout,nomap",
                     help="comma-separated subset of halves, leaveout, nomap")
     ap.add_argument("--require", action="append", default=[], metavar="MODE=SHARE",
@@ -131,6 +158,9 @@ def main():
          "--out", maps["first"], "--quiet"] + msets)
     run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--start-at", str(mid),
          "--out", maps["second"], "--quiet"] + msets)
+    if a.calibration_from:
+        for m in maps.values():
+            replace_calibrations(m, a.calibration_from)
     R = read_csv(ref)
 
     starts = []
@@ -149,6 +179,8 @@ def main():
         run([lod, "map", "build", "--format", "slam3d", "--trace", a.trace, "--exclude-time",
              f"{group[0] - a.leave_out:.3f}:{group[-1] + a.leave_out:.3f}", "--out", m,
              "--quiet"] + msets)
+        if a.calibration_from:
+            replace_calibrations(m, a.calibration_from)
         return group, m
 
     def one(job):
