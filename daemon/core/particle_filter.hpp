@@ -225,41 +225,67 @@ struct FixedTraits {
 			static_cast<std::uint32_t>(
 				fx::round_to_i64(pm.scale_max * pm.scale_max * (1 << 28)))};
 	}
-	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a,
-							 rot_t &b, std::uint32_t r1,
-							 std::uint32_t r2, const Jitter &j)
+	/// One kernel step, drawn from two random words: a displacement and the complex factor
+	/// that turns q by the heading step and scales it by 1 + the scale step (Q14).
+	struct Kick {
+		std::int32_t dx, dy, dz, c, sn;
+	};
+	static Kick kick(std::uint32_t r1, std::uint32_t r2, const Jitter &j)
 	{
-		x += static_cast<pos_t>(q12(j.x, Rng::gauss_q12(r1)));
-		y += static_cast<pos_t>(q12(j.y, Rng::gauss_q12(r1 << 12)));
-		z = static_cast<hgt_t>(z + q12(j.z, Rng::gauss_q12(r2)));
 		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r2 << 12)));
-		// rotate by d and scale by 1 + js g, in one complex product
 		const std::int32_t k =
 			4096 + static_cast<std::int32_t>(q12(j.s, Rng::gauss_q12(r2 << 24)));
-		const std::int32_t c = static_cast<std::int32_t>(q12(fx::cos_q14(d), k - 4096) +
-								 fx::cos_q14(d)),
-				   sn = static_cast<std::int32_t>(q12(fx::sin_q14(d), k - 4096) +
-								  fx::sin_q14(d));
-		std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
-		std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
+		return {static_cast<std::int32_t>(q12(j.x, Rng::gauss_q12(r1))),
+			static_cast<std::int32_t>(q12(j.y, Rng::gauss_q12(r1 << 12))),
+			static_cast<std::int32_t>(q12(j.z, Rng::gauss_q12(r2))),
+			static_cast<std::int32_t>(q12(fx::cos_q14(d), k - 4096) + fx::cos_q14(d)),
+			static_cast<std::int32_t>(q12(fx::sin_q14(d), k - 4096) + fx::sin_q14(d))};
+	}
+	[[gnu::always_inline]] static inline void apply(pos_t &x, pos_t &y, hgt_t &z, rot_t &a,
+							rot_t &b, const Kick &e, const Jitter &j)
+	{
+		x += static_cast<pos_t>(e.dx);
+		y += static_cast<pos_t>(e.dy);
+		z = static_cast<hgt_t>(z + e.dz);
+		std::int32_t na = (a * e.c - b * e.sn + (1 << 13)) >> 14;
+		std::int32_t nb = (a * e.sn + b * e.c + (1 << 13)) >> 14;
 		clamp_scale(na, nb, j.smin2, j.smax2);
 		a = static_cast<rot_t>(na);
 		b = static_cast<rot_t>(nb);
 	}
+	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a,
+							 rot_t &b, std::uint32_t r1,
+							 std::uint32_t r2, const Jitter &j)
+	{
+		apply(x, y, z, a, b, kick(r1, r2, j), j);
+	}
 
 	/// The epoch's process noise alone (survivors of a resampling): heading drift and an
 	/// isotropic position share, from one random word (three 10-bit quantiles).
+	struct Nudge {
+		std::int32_t dx, dy, c, sn;
+	};
+	static Nudge nudge(std::uint32_t r, const Jitter &j)
+	{
+		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r << 20)));
+		return {static_cast<std::int32_t>(q12(j.x, Rng::gauss_q12(r))),
+			static_cast<std::int32_t>(q12(j.y, Rng::gauss_q12(r << 10))),
+			fx::cos_q14(d), fx::sin_q14(d)};
+	}
+	[[gnu::always_inline]] static inline void apply(pos_t &x, pos_t &y, rot_t &a, rot_t &b,
+							const Nudge &e)
+	{
+		x += static_cast<pos_t>(e.dx);
+		y += static_cast<pos_t>(e.dy);
+		const std::int32_t na = (a * e.c - b * e.sn + (1 << 13)) >> 14;
+		const std::int32_t nb = (a * e.sn + b * e.c + (1 << 13)) >> 14;
+		a = static_cast<rot_t>(na);
+		b = static_cast<rot_t>(nb);
+	}
 	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r,
 			    const Jitter &j)
 	{
-		x += static_cast<pos_t>(q12(j.x, Rng::gauss_q12(r)));
-		y += static_cast<pos_t>(q12(j.y, Rng::gauss_q12(r << 10)));
-		const fx::bam16 d = static_cast<fx::bam16>(q12(j.th, Rng::gauss_q12(r << 20)));
-		const std::int32_t c = fx::cos_q14(d), sn = fx::sin_q14(d);
-		const std::int32_t na = (a * c - b * sn + (1 << 13)) >> 14;
-		const std::int32_t nb = (a * sn + b * c + (1 << 13)) >> 14;
-		a = static_cast<rot_t>(na);
-		b = static_cast<rot_t>(nb);
+		apply(x, y, a, b, nudge(r, j));
 	}
 
 	/// Keep s in [smin, smax] by nudging |q| 1/64 at a time (no divide).
@@ -516,16 +542,23 @@ struct DoubleTraits {
 		const double z = FixedTraits::pos_m(FixedTraits::pos(jz));
 		return {x, y, z, jth, js, pm.scale_min, pm.scale_max};
 	}
-	static void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
-			   std::uint32_t r2, const Jitter &j)
+	struct Kick {
+		double dx, dy, dz, c, sn;
+	};
+	static Kick kick(std::uint32_t r1, std::uint32_t r2, const Jitter &j)
 	{
-		x += j.x * g(r1);
-		y += j.y * g(r1 << 12);
-		z += j.z * g(r2);
 		const double d = j.th * g(r2 << 12);
 		const double k = 1.0 + j.s * g(r2 << 24);
-		const double c = std::cos(d) * k, sn = std::sin(d) * k;
-		double na = a * c - b * sn, nb = a * sn + b * c;
+		return {j.x * g(r1), j.y * g(r1 << 12), j.z * g(r2), std::cos(d) * k,
+			std::sin(d) * k};
+	}
+	static void apply(pos_t &x, pos_t &y, hgt_t &z, rot_t &a, rot_t &b, const Kick &e,
+			  const Jitter &j)
+	{
+		x += e.dx;
+		y += e.dy;
+		z += e.dz;
+		double na = a * e.c - b * e.sn, nb = a * e.sn + b * e.c;
 		const double s = std::sqrt(na * na + nb * nb);
 		if (s > j.smax || s < j.smin) {
 			const double f = (s > j.smax ? j.smax : j.smin) / s;
@@ -534,17 +567,32 @@ struct DoubleTraits {
 		a = na;
 		b = nb;
 	}
+	static void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
+			   std::uint32_t r2, const Jitter &j)
+	{
+		apply(x, y, z, a, b, kick(r1, r2, j), j);
+	}
 
+	struct Nudge {
+		double dx, dy, c, sn;
+	};
+	static Nudge nudge(std::uint32_t r, const Jitter &j)
+	{
+		const double d = j.th * g(r << 20);
+		return {j.x * g(r), j.y * g(r << 10), std::cos(d), std::sin(d)};
+	}
+	static void apply(pos_t &x, pos_t &y, rot_t &a, rot_t &b, const Nudge &e)
+	{
+		x += e.dx;
+		y += e.dy;
+		const double na = a * e.c - b * e.sn, nb = a * e.sn + b * e.c;
+		a = na;
+		b = nb;
+	}
 	static void process(pos_t &x, pos_t &y, rot_t &a, rot_t &b, std::uint32_t r,
 			    const Jitter &j)
 	{
-		x += j.x * g(r);
-		y += j.y * g(r << 10);
-		const double d = j.th * g(r << 20);
-		const double c = std::cos(d), sn = std::sin(d);
-		const double na = a * c - b * sn, nb = a * sn + b * c;
-		a = na;
-		b = nb;
+		apply(x, y, a, b, nudge(r, j));
 	}
 
 	struct RangeTable {
@@ -1104,6 +1152,10 @@ template <class T> class ParticleFilter
 		Acc acc{};
 		Rng rng = rng_;
 		std::size_t hole = 0, distinct = 0;
+		// The kernel's steps (and the epoch's process noise) come from codebooks drawn once
+		// per resampling, which the copies (and survivors) take in turn from a random start.
+		const std::size_t bmask = fill_books<Noisy>(rng, jc, jp);
+		std::uint32_t kix = rng.next(), pix = rng.next();
 		for (std::size_t i = 0; i < n_; i++) {
 			P &o = p_[i];
 			if (o.w == placed) {
@@ -1133,8 +1185,7 @@ template <class T> class ParticleFilter
 				}
 				P &d = p_[hole];
 				d.x = x, d.y = y, d.z = z, d.a = o.a, d.b = o.b;
-				const std::uint32_t r1 = rng.next(), r2 = rng.next();
-				T::jitter(d.x, d.y, d.z, d.a, d.b, r1, r2, jc);
+				T::apply(d.x, d.y, d.z, d.a, d.b, book_[kix++ & bmask], jc);
 				d.z = z_lim.clamp(d.z);
 				if ((hole & mask) == 0) {
 					acc.add(d, d.x, d.y, d.z, u);
@@ -1145,7 +1196,7 @@ template <class T> class ParticleFilter
 				d.w = hole < i ? u : placed;
 			}
 			if constexpr (Noisy) {
-				T::process(o.x, o.y, o.a, o.b, rng.next(), jp);
+				T::apply(o.x, o.y, o.a, o.b, pbook_[pix++ & bmask]);
 				x = o.x, y = o.y;
 			}
 			o.w = u;
@@ -1164,6 +1215,30 @@ template <class T> class ParticleFilter
 		}
 		rng_ = rng;
 		summarize(acc); // means of the new cloud; the spread in stats_ is kept
+	}
+
+	/// Draw the codebooks for one resampling (their size: a power of two near N/8, 64 to
+	/// 1,024); returns the index mask.
+	template <bool Noisy>
+	std::size_t fill_books(Rng &rng, const typename T::Jitter &jc,
+			       const typename T::Jitter &jp) noexcept
+	{
+		std::size_t n = 64;
+		while (n < 1024 && n * 16 <= n_) {
+			n *= 2;
+		}
+		book_.resize(n);
+		for (auto &e : book_) {
+			const std::uint32_t r1 = rng.next(), r2 = rng.next();
+			e = T::kick(r1, r2, jc);
+		}
+		if constexpr (Noisy) {
+			pbook_.resize(n);
+			for (auto &e : pbook_) {
+				e = T::nudge(rng.next(), jp);
+			}
+		}
+		return n - 1;
 	}
 
       private:
@@ -1501,6 +1576,8 @@ template <class T> class ParticleFilter
 	std::vector<std::uint16_t> d2_tab_ =
 		std::vector<std::uint16_t>(FixedTraits::kD2Entries + 1);
 	double jp_th_ = 0, jp_pos_ = 0;            // the current epoch's process noise
+	std::vector<typename T::Kick> book_;       // resampling's kernel steps
+	std::vector<typename T::Nudge> pbook_;     // ... and process-noise steps
 	std::uint64_t prev_total_ = 0xFFFFFFFFull; // fixed: the previous exact total
 	double norm_ = 1.0;                        // double: reciprocal of the previous total
 	CloudStats stats_{};
