@@ -1232,13 +1232,50 @@ template <class T> class ParticleFilter
 			const std::uint32_t r1 = rng.next(), r2 = rng.next();
 			e = T::kick(r1, r2, jc);
 		}
+		// A book's steps are centred: every copy takes one, so the cloud's mean moves by what
+		// the book's mean is, σ/√n where independent steps would move it by σ/√N.
+		center(
+			book_, [](auto &e) -> auto & { return e.dx; });
+		center(
+			book_, [](auto &e) -> auto & { return e.dy; });
+		center(
+			book_, [](auto &e) -> auto & { return e.dz; });
 		if constexpr (Noisy) {
 			pbook_.resize(n);
 			for (auto &e : pbook_) {
 				e = T::nudge(rng.next(), jp);
 			}
+			center(
+				pbook_, [](auto &e) -> auto & { return e.dx; });
+			center(
+				pbook_, [](auto &e) -> auto & { return e.dy; });
 		}
 		return n - 1;
+	}
+
+	/// Subtract the mean of one field over a book (rounded to nearest in fixed point).
+	template <class B, class F> static void center(B &book, F field) noexcept
+	{
+		if constexpr (kFixed) {
+			std::int64_t sum = 0;
+			for (auto &e : book) {
+				sum += field(e);
+			}
+			const auto n = static_cast<std::int64_t>(book.size());
+			const std::int64_t m = sum >= 0 ? (sum + n / 2) / n : -((n / 2 - sum) / n);
+			for (auto &e : book) {
+				field(e) = static_cast<std::int32_t>(field(e) - m);
+			}
+		} else {
+			double sum = 0;
+			for (auto &e : book) {
+				sum += field(e);
+			}
+			const double m = sum / static_cast<double>(book.size());
+			for (auto &e : book) {
+				field(e) -= m;
+			}
+		}
 	}
 
       private:
