@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The particle filter's models and operations, each test run on both arithmetics (fixed point,
 // the production one, and the double reference) with the tolerance each can promise.
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -246,6 +248,60 @@ template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
 	assert_true(pf.last_resample_distinct() > n / 10);
 }
 
+template <class T> static void test_resampling_copies_take_distinct_kernel_steps(void **)
+{
+	// Resampling's copies take the kernel's steps from a codebook in turn: every copy of a
+	// parent gets its own step (no two particles alike afterwards), and the steps have the
+	// kernel's size, h times the weighted cloud's spread (regularized PF, Musso et al. 2001):
+	// the copies add h² of that variance, and the book is centred, so nothing else changes.
+	const std::size_t n = 10000;
+	const double h = 0.5;
+	auto pf = make<T>(n, 33);
+	Rng rng(8);
+	for (std::size_t i = 0; i < n; i++) {
+		pf.set(i, {rng.gauss() * 0.5 + 3, rng.gauss() * 0.5 - 1, 1.2 + 0.1 * rng.gauss(),
+			   0.3 + 0.1 * rng.gauss(), 1});
+	}
+	pf.reset_weights();
+	const double beacon[3] = {0, 0, 2.5};
+	pf.predict_update(Motion{}, beacon, 3.3, 0, false);
+	double sw = 0, mx = 0, my = 0;
+	for (std::size_t i = 0; i < n; i++) {
+		const ParticleD p = pf.get(i);
+		const double w = pf.weight(i);
+		sw += w, mx += w * p.x, my += w * p.y;
+	}
+	mx /= sw, my /= sw;
+	double vw = 0; // weighted variance of x + y
+	for (std::size_t i = 0; i < n; i++) {
+		const ParticleD p = pf.get(i);
+		vw += pf.weight(i) * ((p.x - mx) * (p.x - mx) + (p.y - my) * (p.y - my));
+	}
+	vw /= sw;
+	pf.resample(h);
+	const std::size_t distinct = pf.last_resample_distinct();
+	assert_true(distinct > 100 && distinct < n / 2); // most slots are copies
+	std::vector<std::array<double, 3>> st(n);
+	double ax = 0, ay = 0;
+	for (std::size_t i = 0; i < n; i++) {
+		const ParticleD p = pf.get(i);
+		st[i] = {p.x, p.y, p.theta};
+		ax += p.x / static_cast<double>(n), ay += p.y / static_cast<double>(n);
+	}
+	double va = 0;
+	for (const auto &q : st) {
+		va += ((q[0] - ax) * (q[0] - ax) + (q[1] - ay) * (q[1] - ay)) /
+		      static_cast<double>(n);
+	}
+	std::sort(st.begin(), st.end());
+	assert_true(std::adjacent_find(st.begin(), st.end()) == st.end());
+	const double copies = 1.0 - static_cast<double>(distinct) / static_cast<double>(n);
+	const double expect = vw * (1 + copies * h * h);
+	print_message("distinct %zu, spread %.4f m² before, %.4f after, %.4f expected\n", distinct,
+		      vw, va, expect);
+	assert_true(va > 0.85 * expect && va < 1.15 * expect);
+}
+
 template <class T>
 static void test_heading_spread_is_the_headings_alone_whatever_the_scales(void **)
 {
@@ -291,6 +347,7 @@ int main(void)
 		BOTH(test_systematic_counts_sum_to_n_and_track_the_weights),
 		BOTH(test_weights_have_an_exact_total_after_every_operation),
 		BOTH(test_resampling_keeps_the_weighted_mean),
+		BOTH(test_resampling_copies_take_distinct_kernel_steps),
 		BOTH(test_heading_spread_is_the_headings_alone_whatever_the_scales),
 	};
 	return cmocka_run_group_tests(tests, nullptr, nullptr);
