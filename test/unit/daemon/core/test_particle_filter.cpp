@@ -213,18 +213,25 @@ template <class T> static void test_weights_have_an_exact_total_after_every_oper
 	}
 }
 
-template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
+// A cloud around (3, −1) at hand height, weighed by one range of 3.3 m from a beacon at
+// (0, 0, 2.5): the ring it selects leaves part of the cloud to resample.
+template <class T> static void weigh_a_cloud_by_one_range(ParticleFilter<T> &pf, std::uint64_t seed)
 {
-	const std::size_t n = 10000;
-	auto pf = make<T>(n, 21);
-	Rng rng(4);
-	for (std::size_t i = 0; i < n; i++) {
+	Rng rng(seed);
+	for (std::size_t i = 0; i < pf.size(); i++) {
 		pf.set(i, {rng.gauss() * 0.5 + 3, rng.gauss() * 0.5 - 1, 1.2 + 0.1 * rng.gauss(),
 			   0.3 + 0.1 * rng.gauss(), 1});
 	}
 	pf.reset_weights();
 	const double beacon[3] = {0, 0, 2.5};
 	pf.predict_update(Motion{}, beacon, 3.3, 0, false);
+}
+
+template <class T> static void test_resampling_keeps_the_weighted_mean(void **)
+{
+	const std::size_t n = 10000;
+	auto pf = make<T>(n, 21);
+	weigh_a_cloud_by_one_range(pf, 4);
 	// exact weighted means over every particle (the filter's own statistics subsample)
 	auto means = [&](double &mx, double &my, double &th) {
 		double sx = 0, sy = 0, sc = 0, ss = 0;
@@ -257,14 +264,7 @@ template <class T> static void test_resampling_copies_take_distinct_kernel_steps
 	const std::size_t n = 10000;
 	const double h = 0.5;
 	auto pf = make<T>(n, 33);
-	Rng rng(8);
-	for (std::size_t i = 0; i < n; i++) {
-		pf.set(i, {rng.gauss() * 0.5 + 3, rng.gauss() * 0.5 - 1, 1.2 + 0.1 * rng.gauss(),
-			   0.3 + 0.1 * rng.gauss(), 1});
-	}
-	pf.reset_weights();
-	const double beacon[3] = {0, 0, 2.5};
-	pf.predict_update(Motion{}, beacon, 3.3, 0, false);
+	weigh_a_cloud_by_one_range(pf, 8);
 	double sw = 0, mx = 0, my = 0;
 	for (std::size_t i = 0; i < n; i++) {
 		const ParticleD p = pf.get(i);
