@@ -381,9 +381,7 @@ struct Estimator::Impl {
 			// the magnetometer's direction so far is in the old frame: the map can give
 			// θ again from the first window in the new one
 			phi_t = -1e300;
-			win_c = win_s = win_mag = win_inc = win_h = 0;
-			win_n = 0;
-			win_t0 = -1;
+			clear_window();
 			with([&](auto &p) { respread_heading(p); });
 			refresh_stats(true);
 			status = PoseStatus::converging;
@@ -808,15 +806,20 @@ struct Estimator::Impl {
 		contributions.push_back(o);
 	}
 
+	void clear_window()
+	{
+		win_c = win_s = win_mag = win_inc = win_h = 0;
+		win_n = 0;
+		win_t0 = -1;
+	}
+
 	void close_window()
 	{
 		const double n = win_n;
 		const double R = det::sqrt(win_c * win_c + win_s * win_s) / n;
 		const double phi = det::atan2(win_s, win_c);
 		const double h = win_h / n;
-		win_c = win_s = win_mag = win_inc = win_h = 0;
-		win_n = 0;
-		win_t0 = -1;
+		clear_window();
 		if (R < 0.9) {
 			counters.mag_windows_disturbed++;
 			return; // the field direction moved within the window: disturbed, skip

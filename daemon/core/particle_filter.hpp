@@ -253,12 +253,6 @@ struct FixedTraits {
 		a = static_cast<rot_t>(na);
 		b = static_cast<rot_t>(nb);
 	}
-	[[gnu::always_inline]] static inline void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a,
-							 rot_t &b, std::uint32_t r1,
-							 std::uint32_t r2, const Jitter &j)
-	{
-		apply(x, y, z, a, b, kick(r1, r2, j), j);
-	}
 
 	/// The epoch's process noise alone (survivors of a resampling): heading drift and an
 	/// isotropic position share, from one random word (three 10-bit quantiles).
@@ -566,11 +560,6 @@ struct DoubleTraits {
 		}
 		a = na;
 		b = nb;
-	}
-	static void jitter(pos_t &x, pos_t &y, hgt_t &z, rot_t &a, rot_t &b, std::uint32_t r1,
-			   std::uint32_t r2, const Jitter &j)
-	{
-		apply(x, y, z, a, b, kick(r1, r2, j), j);
 	}
 
 	struct Nudge {
